@@ -1,0 +1,33 @@
+"""Bernoulli bandits: posteriors, policies, Gittins indices and stopping rules."""
+
+from mabgrasp.bandits.policies import (
+    KLLUCB,
+    POLICY_NAMES,
+    BayesUCB,
+    GittinsIndexPolicy,
+    IterativePruning,
+    Policy,
+    SequentialHalving,
+    ThompsonSampling,
+    TopTwoThompson,
+    UniformAllocation,
+    make_policy,
+)
+from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
+from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
+from mabgrasp.bandits.synthetic import BernoulliArms
+
+
+def gittins_index(alpha, beta, gamma, **kwargs):
+    """Beta–Bernoulli Gittins index; see :func:`mabgrasp.bandits.gittins.gittins_index`."""
+    from mabgrasp.bandits.gittins import gittins_index as _gi
+
+    return _gi(alpha, beta, gamma, **kwargs)
+
+
+__all__ = [
+    "BetaPosterior", "argmax_random_tie", "KLLUCB", "POLICY_NAMES", "BayesUCB",
+    "GittinsIndexPolicy", "IterativePruning", "Policy", "SequentialHalving", "ThompsonSampling",
+    "TopTwoThompson", "UniformAllocation", "make_policy", "AnyOf", "Budget", "IntervalWidth",
+    "Separation", "StoppingRule", "BernoulliArms", "gittins_index",
+]

@@ -1,0 +1,162 @@
+"""Beta posteriors of a Bernoulli bandit, held as two ``(K,)`` arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import special
+
+from mabgrasp.errors import ConfigError, check_positive
+
+
+def argmax_random_tie(values: np.ndarray, rng: np.random.Generator, k: int = 1) -> np.ndarray:
+    """Indices of the ``k`` largest entries, ties broken uniformly at random.
+
+    This is the one tie-break helper every policy and the best-arm estimate use.
+    Ties matter: at the start all arms share the Beta(1, 1) prior, and a fixed
+    tie order would always favour arm 0.
+
+    Parameters
+    ----------
+    values : (K,) float
+        Scores; larger is better. ``-inf`` marks arms that must not be chosen.
+    rng : numpy.random.Generator
+        Source of the tie-breaking noise.
+    k : int
+        How many indices to return (``1 <= k <= K``).
+
+    Returns
+    -------
+    (k,) int64
+        Distinct arm indices, best first.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    n = values.shape[0]
+    if not 1 <= k <= n:
+        raise ConfigError(f"k must be in [1, {n}], got {k}")
+    if k == 1:
+        top = np.flatnonzero(values == values.max())
+        if top.size == 0:  # all NaN
+            top = np.arange(n)
+        pick = top[0] if top.size == 1 else top[rng.integers(0, top.size)]
+        return np.array([pick], dtype=np.int64)
+    # A random permutation followed by a stable sort breaks ties uniformly.
+    perm = rng.permutation(n)
+    order = np.argsort(-values[perm], kind="stable")[:k]
+    return perm[order].astype(np.int64)
+
+
+class BetaPosterior:
+    """Independent Beta posteriors over ``K`` Bernoulli arms.
+
+    Parameters
+    ----------
+    n_arms : int
+        Number of arms ``K >= 1``.
+    alpha0, beta0 : float
+        Prior pseudo-counts (the paper uses Beta(1, 1)).
+
+    Attributes
+    ----------
+    alpha, beta : (K,) float64
+        Posterior parameters: prior plus successes and failures.
+    """
+
+    def __init__(self, n_arms: int, alpha0: float = 1.0, beta0: float = 1.0) -> None:
+        if int(n_arms) != n_arms or n_arms < 1:
+            raise ConfigError(f"n_arms must be an integer >= 1, got {n_arms!r}")
+        check_positive("alpha0", alpha0)
+        check_positive("beta0", beta0)
+        self.alpha0 = float(alpha0)
+        self.beta0 = float(beta0)
+        self.alpha = np.full(int(n_arms), self.alpha0)
+        self.beta = np.full(int(n_arms), self.beta0)
+
+    @classmethod
+    def from_arrays(
+        cls, alpha: np.ndarray, beta: np.ndarray, alpha0: float = 1.0, beta0: float = 1.0
+    ) -> BetaPosterior:
+        """Build a posterior from existing ``(K,)`` parameter arrays (copied)."""
+        alpha = np.asarray(alpha, dtype=np.float64)
+        beta = np.asarray(beta, dtype=np.float64)
+        if alpha.shape != beta.shape or alpha.ndim != 1:
+            raise ConfigError("alpha and beta must be (K,) arrays of one shape")
+        post = cls(alpha.shape[0], alpha0, beta0)
+        post.alpha[:] = alpha
+        post.beta[:] = beta
+        return post
+
+    @property
+    def n_arms(self) -> int:
+        return self.alpha.shape[0]
+
+    def update(self, arms: np.ndarray, rewards: np.ndarray) -> None:
+        """Add a batch of observations.
+
+        Parameters
+        ----------
+        arms : (n,) int
+            Arm indices; repeats are allowed and all counted.
+        rewards : (n,) bool or {0, 1}
+            Observed rewards.
+        """
+        arms = np.asarray(arms, dtype=np.int64).ravel()
+        r = np.asarray(rewards, dtype=np.float64).ravel()
+        if arms.shape != r.shape:
+            raise ConfigError("arms and rewards must have the same length")
+        np.add.at(self.alpha, arms, r)
+        np.add.at(self.beta, arms, 1.0 - r)
+
+    @property
+    def pulls(self) -> np.ndarray:
+        """(K,) float: observations per arm, ``alpha + beta - alpha0 - beta0``."""
+        return self.alpha + self.beta - self.alpha0 - self.beta0
+
+    @property
+    def total_pulls(self) -> int:
+        return int(round(float(self.pulls.sum())))
+
+    def mean(self) -> np.ndarray:
+        """(K,) float: posterior means ``alpha / (alpha + beta)`` (the paper's Eq. 1)."""
+        return self.alpha / (self.alpha + self.beta)
+
+    def sample_mean(self) -> np.ndarray:
+        """(K,) float: empirical success rate; 0.5 for arms never pulled."""
+        n = self.pulls
+        succ = self.alpha - self.alpha0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(n > 0, succ / np.maximum(n, 1e-300), 0.5)
+
+    def interval(self, arms: np.ndarray | int | None = None, level: float = 0.95):
+        """Equal-tailed credible interval from Beta quantiles.
+
+        Parameters
+        ----------
+        arms : (m,) int, int or None
+            Which arms; all when None.
+        level : float
+            Credible level in (0, 1).
+
+        Returns
+        -------
+        low, high : (m,) float or float
+        """
+        if not 0.0 < level < 1.0:
+            raise ConfigError(f"level must be in (0, 1), got {level!r}")
+        a = self.alpha if arms is None else self.alpha[arms]
+        b = self.beta if arms is None else self.beta[arms]
+        tail = 0.5 * (1.0 - level)
+        return special.betaincinv(a, b, tail), special.betaincinv(a, b, 1.0 - tail)
+
+    def best(self, rng: np.random.Generator) -> int:
+        """The best-arm estimate: highest posterior mean, ties broken at random."""
+        return int(argmax_random_tie(self.mean(), rng)[0])
+
+    def copy(self) -> BetaPosterior:
+        return BetaPosterior.from_arrays(self.alpha, self.beta, self.alpha0, self.beta0)
+
+    def merge_counts(self, other: BetaPosterior) -> None:
+        """Add another posterior's observations (not its prior) to this one."""
+        if other.n_arms != self.n_arms:
+            raise ConfigError("posteriors to merge must have the same number of arms")
+        self.alpha += other.alpha - other.alpha0
+        self.beta += other.beta - other.beta0

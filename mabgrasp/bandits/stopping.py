@@ -1,0 +1,117 @@
+"""Stopping rules, composable with ``|`` (stop when any rule fires).
+
+* :class:`Budget`: the pull budget ``T_s``.
+* :class:`IntervalWidth`: Laskey et al., Eq. 5: stop when the 95% credible
+  interval of the current best arm, from Beta quantiles, is narrower than ε.
+* :class:`Separation`: stop when the best arm's lower bound exceeds every other
+  arm's upper bound minus ε, i.e. the best arm is ε-optimal with confidence set
+  by the interval level (an (ε, δ) rule in the style of LUCB; Kalyanakrishnan
+  et al., ICML 2012). The paper has no such rule.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import special
+
+from mabgrasp.bandits.posterior import BetaPosterior
+from mabgrasp.errors import ConfigError
+
+
+class StoppingRule:
+    """``should_stop(posterior, best, pulls) -> bool``; combine with ``|``."""
+
+    def should_stop(self, posterior: BetaPosterior, best: int, pulls: int) -> bool:
+        raise NotImplementedError
+
+    def __or__(self, other: StoppingRule) -> AnyOf:
+        return AnyOf((self, other))
+
+    def reason(self) -> str:
+        return type(self).__name__
+
+
+@dataclass(frozen=True)
+class AnyOf(StoppingRule):
+    """Stops when any of ``rules`` does; :attr:`fired` names the first that did."""
+
+    rules: tuple
+
+    def __or__(self, other):
+        return AnyOf(self.rules + (other,))
+
+    def should_stop(self, posterior, best, pulls):
+        return any(r.should_stop(posterior, best, pulls) for r in self.rules)
+
+    def which(self, posterior, best, pulls) -> str | None:
+        for r in self.rules:
+            if r.should_stop(posterior, best, pulls):
+                return r.reason()
+        return None
+
+
+@dataclass(frozen=True)
+class Budget(StoppingRule):
+    """Stop after ``max_pulls`` pulls (the paper's ``T_s``)."""
+
+    max_pulls: int
+
+    def __post_init__(self):
+        if isinstance(self.max_pulls, bool) or int(self.max_pulls) != self.max_pulls \
+                or self.max_pulls < 1:
+            raise ConfigError(f"max_pulls must be an integer >= 1, got {self.max_pulls!r}")
+
+    def should_stop(self, posterior, best, pulls):
+        return pulls >= self.max_pulls
+
+    def reason(self):
+        return "budget"
+
+
+@dataclass(frozen=True)
+class IntervalWidth(StoppingRule):
+    """Laskey et al., Eq. 5: the best arm's credible interval is narrower than ``epsilon``."""
+
+    epsilon: float
+    level: float = 0.95
+
+    def __post_init__(self):
+        if not 0.0 < self.epsilon < 1.0:
+            raise ConfigError(f"epsilon must be in (0, 1), got {self.epsilon!r}")
+        if not 0.0 < self.level < 1.0:
+            raise ConfigError(f"level must be in (0, 1), got {self.level!r}")
+
+    def should_stop(self, posterior, best, pulls):
+        lo, hi = posterior.interval(best, self.level)
+        return float(hi - lo) < self.epsilon
+
+    def reason(self):
+        return "interval"
+
+
+@dataclass(frozen=True)
+class Separation(StoppingRule):
+    """The best arm's lower bound beats every other upper bound minus ``epsilon``."""
+
+    epsilon: float
+    level: float = 0.95
+
+    def __post_init__(self):
+        if not 0.0 < self.epsilon < 1.0:
+            raise ConfigError(f"epsilon must be in (0, 1), got {self.epsilon!r}")
+        if not 0.0 < self.level < 1.0:
+            raise ConfigError(f"level must be in (0, 1), got {self.level!r}")
+
+    def should_stop(self, posterior, best, pulls):
+        if posterior.n_arms == 1:
+            return True
+        tail = 0.5 * (1.0 - self.level)
+        lo = special.betaincinv(posterior.alpha[best], posterior.beta[best], tail)
+        hi = special.betaincinv(posterior.alpha, posterior.beta, 1.0 - tail)
+        hi[best] = -np.inf
+        return bool(lo > hi.max() - self.epsilon)
+
+    def reason(self):
+        return "separation"

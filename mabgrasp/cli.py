@@ -1,0 +1,276 @@
+"""The ``mabgrasp`` command line.
+
+Errors from mabgrasp (bad shape file, bad parameter, unreachable cluster, ...)
+print one line ``mabgrasp: error: ...`` on stderr and exit with code 2, without a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from mabgrasp.errors import MabgraspError
+
+POLICIES = ("thompson", "gittins", "uniform", "pruning", "ttts", "bayes-ucb", "kl-lucb", "halving")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"mabgrasp: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _open_unit(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 < v < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {v}")
+    return v
+
+
+def add_plan_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``plan`` (shared with ``submit``)."""
+    p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
+    p.add_argument("--policy", choices=POLICIES, default="thompson")
+    p.add_argument("--grasps", type=_positive_int, default=1000, help="candidate grasps K")
+    p.add_argument("--max-pulls", type=_positive_int, default=10_000, help="pull budget T_s")
+    p.add_argument("--epsilon", type=_open_unit, default=None,
+                   help="also stop when the stopping rule at this width fires")
+    p.add_argument("--rule", choices=("interval", "separation"), default="interval",
+                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
+    p.add_argument("--gamma", type=_open_unit, default=0.98, help="Gittins discount")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grid", type=int, default=40, help="workspace size M")
+    p.add_argument("--independent", action="store_true",
+                   help="independent shape samples per pull instead of common random numbers")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="save the GPIS-Blur picture with the chosen grasp")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
+                   help="run on Ray: split the arms across actors, or M arms per round")
+    p.add_argument("--workers", type=_positive_int, default=2, help="Ray sample workers")
+    p.add_argument("--arms-per-round", type=_positive_int, default=8,
+                   help="arms per round (batch) or subsets (split)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address to join (default: start a local one)")
+
+
+def _policy_obj(args):
+    from mabgrasp.bandits.policies import make_policy
+
+    if args.policy == "gittins":
+        return make_policy("gittins", gamma=args.gamma)
+    return make_policy(args.policy)
+
+
+def _plan_one(args, shape_spec, progress: bool):
+    from mabgrasp.planner import Planner, as_problem, build_stopping
+
+    problem = as_problem(shape_spec, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
+    if args.parallel != "none":
+        from mabgrasp.distributed import plan_distributed
+
+        result = plan_distributed(
+            problem, args.policy, scheme=args.parallel, workers=args.workers,
+            arms_per_round=args.arms_per_round, max_pulls=args.max_pulls,
+            epsilon=args.epsilon, rule=args.rule, seed=args.seed, address=args.address,
+            crn=not args.independent, gamma=args.gamma, progress=progress,
+        )
+    else:
+        stop = build_stopping(args.max_pulls, args.epsilon, args.rule)
+        planner = Planner(problem.sampler(args.seed, crn=not args.independent), _policy_obj(args),
+                          stop, seed=args.seed, progress=progress)
+        result = planner.run()
+    return problem, result
+
+
+def cmd_plan(args) -> int:
+    from pathlib import Path
+
+    progress = not args.no_progress and not args.json and sys.stderr.isatty()
+    target = Path(args.shape)
+    if target.is_dir():
+        from mabgrasp.shapes import dataset_files
+
+        out = []
+        for f in dataset_files(target):
+            _, result = _plan_one(args, str(f), progress)
+            d = result.to_dict()
+            d["shape"] = f.name
+            out.append(d)
+            if not args.json:
+                print(f"{f.name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
+                      f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
+        if args.json:
+            print(json.dumps({"results": out}))
+        return 0
+    problem, result = _plan_one(args, args.shape, progress)
+    if args.plot:
+        from mabgrasp.plotting import plot_gpis_blur
+
+        plot_gpis_blur(problem.gpis, args.plot, grasps=[result.grasp] if result.grasp else None,
+                       labels=[f"{result.policy}: P_F {result.p_f:.2f}"],
+                       title=f"{problem.shape.name} ({result.pulls} pulls)")
+    if args.json:
+        d = result.to_dict()
+        d["shape"] = args.shape
+        print(json.dumps(d))
+    else:
+        g = result.grasp or {}
+        print(f"shape {problem.shape.name}: best grasp {result.best_arm} of {problem.n_arms}")
+        print(f"  P_F {result.p_f:.3f}  95% CI [{result.ci_low:.3f}, {result.ci_high:.3f}]")
+        print(f"  jaws {_fmt(g.get('j1'))} -> {_fmt(g.get('j2'))}  contacts "
+              f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
+        print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
+              f"(stopped by {result.stop_reason})")
+        if args.plot:
+            print(f"  picture: {args.plot}")
+    return 0
+
+
+def _fmt(p) -> str:
+    return "none" if p is None else f"({p[0]:.1f}, {p[1]:.1f})"
+
+
+def cmd_evaluate(args) -> int:
+    import time
+
+    import numpy as np
+
+    from mabgrasp.planner import as_problem
+
+    problem = as_problem(args.shape, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
+    t = time.perf_counter()
+    bf = problem.sampler(args.seed, crn=not args.independent).brute_force(args.samples)
+    dt = time.perf_counter() - t
+    order = np.argsort(-bf.p_f)[: args.top]
+    rows = [{"arm": int(k), "p_f": float(bf.p_f[k]), "std_err": float(bf.std_err[k])}
+            for k in order]
+    if args.json:
+        print(json.dumps({"shape": args.shape, "samples": args.samples, "seconds": dt,
+                          "top": rows}))
+    else:
+        print(f"{problem.n_arms} grasps x {args.samples} samples in {dt:.2f} s "
+              f"({problem.n_arms * args.samples / dt:,.0f} samples/s)")
+        for r in rows:
+            print(f"  arm {r['arm']:5d}  P_F {r['p_f']:.3f} +- {r['std_err']:.3f}")
+    return 0
+
+
+def cmd_shapes(args) -> int:
+    from mabgrasp.shapes import builtin_names
+
+    print("\n".join(builtin_names()))
+    return 0
+
+
+def cmd_blur(args) -> int:
+    from mabgrasp.planner import as_problem
+
+    problem = as_problem(args.shape, n_grasps=1, seed=args.seed, grid_size=args.grid)
+    problem.gpis.save_blur(args.out, title=problem.shape.name)
+    print(args.out)
+    return 0
+
+
+def cmd_gittins(args) -> int:
+    import time
+
+    from mabgrasp.bandits.gittins import load_table
+
+    for g in args.gamma:
+        t = time.perf_counter()
+        table = load_table(g, args.max_n, progress=not args.no_progress, cache_dir=args.cache_dir)
+        print(f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
+              f"{time.perf_counter() - t:.1f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mabgrasp", description="Bandit grasp planning under uncertainty.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("plan", help="plan a grasp for one shape (or a folder of shapes)")
+    add_plan_arguments(p)
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("evaluate", help="brute-force P_F of every candidate grasp")
+    p.add_argument("shape")
+    p.add_argument("--grasps", type=_positive_int, default=1000)
+    p.add_argument("--samples", type=_positive_int, default=100)
+    p.add_argument("--top", type=_positive_int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grid", type=int, default=40)
+    p.add_argument("--independent", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("shapes", help="list the built-in shapes")
+    p.set_defaults(func=cmd_shapes)
+
+    p = sub.add_parser("blur", help="save the GPIS-Blur picture of a shape")
+    p.add_argument("shape")
+    p.add_argument("out")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grid", type=int, default=40)
+    p.set_defaults(func=cmd_blur)
+
+    p = sub.add_parser("gittins", help="prebuild and cache Gittins-index tables")
+    p.add_argument("--gamma", type=_open_unit, nargs="+", default=[0.98])
+    p.add_argument("--max-n", type=_positive_int, default=None)
+    p.add_argument("--cache-dir", default=None)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_gittins)
+
+    _add_optional_commands(sub)
+    return parser
+
+
+def _add_optional_commands(sub) -> None:
+    """Commands of the experiment and job layers, registered when importable."""
+    try:
+        from mabgrasp.jobs.cli import register as register_jobs
+    except ImportError:
+        register_jobs = None
+    if register_jobs is not None:
+        register_jobs(sub)
+    try:
+        from mabgrasp.experiments_cli import register as register_experiments
+    except ImportError:
+        register_experiments = None
+    if register_experiments is not None:
+        register_experiments(sub)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mabgrasp`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (MabgraspError, ValueError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"mabgrasp: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mabgrasp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

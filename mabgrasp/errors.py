@@ -1,0 +1,65 @@
+"""mabgrasp's exception hierarchy.
+
+Every error that mabgrasp raises on purpose derives from :class:`MabgraspError`, so
+callers can catch one type. Configuration errors also derive from ``ValueError``,
+so ``except ValueError`` keeps working for parameter checks.
+"""
+
+from __future__ import annotations
+
+
+class MabgraspError(Exception):
+    """Base class of all mabgrasp errors."""
+
+
+class ConfigError(MabgraspError, ValueError):
+    """A parameter is out of range or of the wrong kind. The message names it."""
+
+
+class ShapeError(MabgraspError):
+    """A silhouette could not be read or is unusable (empty, fills the frame, ...)."""
+
+
+class DatasetError(ShapeError):
+    """A dataset folder is missing, empty or its file names do not parse."""
+
+
+class GittinsError(MabgraspError):
+    """A Gittins-index table could not be built, loaded or queried."""
+
+
+class ClusterError(MabgraspError):
+    """A Ray cluster could not be reached, started or stopped."""
+
+
+class JobError(MabgraspError):
+    """A submitted job is unknown, failed, or its result cannot be read."""
+
+
+class AuthError(ClusterError):
+    """The cluster refused the request: missing or wrong authentication token."""
+
+
+def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
+    """Raise :class:`ConfigError` naming ``name`` unless ``value`` is finite and > 0.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name used in the message.
+    value : float
+        The value to check.
+    allow_zero : bool
+        Accept 0 as well.
+    """
+    import math
+
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    if v < 0 or (v == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ConfigError(f"{name} must be {bound}, got {value!r}")

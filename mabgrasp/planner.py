@@ -1,0 +1,409 @@
+"""The anytime bandit grasp planner (one process, no Ray).
+
+The planner ties a reward source (a :class:`~mabgrasp.sampler.RewardSampler`, a
+replayed :class:`~mabgrasp.sampler.OutcomeTable` or synthetic Bernoulli arms) to
+a policy and stopping rules.
+
+Batch semantics: at each decision the planner asks the policy how many pulls it
+may take before it must see their rewards (``policy.max_batch``): 1 for the
+paper's sequential policies (Thompson, Gittins, Bayes-UCB, top-two Thompson),
+2 for KL-LUCB's leader and challenger, and up to a whole schedule for uniform
+allocation, pruning (until the next pruning point) and sequential halving (until
+the end of a round). These batches give the same law as pulling one at a time.
+Batches are also cut at every trace/check point, so stopping rules are checked
+every ``check_every`` pulls, and the planner can be stopped between any two
+decisions (it is anytime) and returns its current best.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from mabgrasp.bandits.policies import Policy, make_policy
+from mabgrasp.bandits.posterior import BetaPosterior
+from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
+from mabgrasp.errors import ConfigError
+
+
+def assign_pull_indices(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """Pull index ``j`` of each entry and advance ``counts`` in place.
+
+    The ``i``-th occurrence of arm ``k`` in ``arms`` gets ``counts[k] + i``, so an
+    arm pulled several times in one batch gets consecutive indices.
+
+    Parameters
+    ----------
+    counts : (K,) int64
+        Pulls so far per arm (updated).
+    arms : (n,) int64
+
+    Returns
+    -------
+    (n,) int64
+    """
+    arms = np.asarray(arms, dtype=np.int64)
+    if arms.size == 1:
+        k = int(arms[0])
+        j = counts[k]
+        counts[k] += 1
+        return np.array([j], dtype=np.int64)
+    order = np.argsort(arms, kind="stable")
+    sorted_arms = arms[order]
+    first = np.r_[True, sorted_arms[1:] != sorted_arms[:-1]]
+    group_start = np.maximum.accumulate(np.where(first, np.arange(arms.size), 0))
+    rank = np.arange(arms.size) - group_start
+    out = np.empty(arms.size, dtype=np.int64)
+    out[order] = counts[sorted_arms] + rank
+    np.add.at(counts, arms, 1)
+    return out
+
+
+@dataclass
+class Trace:
+    """Convergence trace, one row per check point.
+
+    Attributes
+    ----------
+    pulls : (T,) int64
+    best : (T,) int64
+        Best-arm estimate.
+    mean, ci_low, ci_high : (T,) float64
+        Its posterior mean and 95% interval.
+    wall_s : (T,) float64
+        Seconds since the start.
+    """
+
+    pulls: list = field(default_factory=list)
+    best: list = field(default_factory=list)
+    mean: list = field(default_factory=list)
+    ci_low: list = field(default_factory=list)
+    ci_high: list = field(default_factory=list)
+    wall_s: list = field(default_factory=list)
+
+    def arrays(self) -> dict:
+        return {
+            "pulls": np.asarray(self.pulls, dtype=np.int64),
+            "best": np.asarray(self.best, dtype=np.int64),
+            "mean": np.asarray(self.mean, dtype=np.float64),
+            "ci_low": np.asarray(self.ci_low, dtype=np.float64),
+            "ci_high": np.asarray(self.ci_high, dtype=np.float64),
+            "wall_s": np.asarray(self.wall_s, dtype=np.float64),
+        }
+
+
+@dataclass
+class PlanResult:
+    """What a plan returns.
+
+    Attributes
+    ----------
+    best_arm : int
+        Index of the chosen grasp.
+    p_f : float
+        Its posterior mean probability of force closure.
+    ci_low, ci_high : float
+        Its 95% credible interval.
+    pulls : int
+        Samples evaluated.
+    wall_s : float
+        Wall time of the planning loop.
+    decision_s, sampling_s : float
+        Time in the policy (and bookkeeping) versus in the reward sampler.
+    policy : str
+    seed : int
+    stop_reason : str
+    trace : dict of arrays
+        See :class:`Trace`.
+    grasp : dict or None
+        ``j1, j2`` (jaw start points) and ``contacts`` on the GPIS mean shape,
+        in grid units, when the source is a grasp problem.
+    extra : dict
+        Scheme-specific details (the distributed planner puts its own here).
+    """
+
+    best_arm: int
+    p_f: float
+    ci_low: float
+    ci_high: float
+    pulls: int
+    wall_s: float
+    decision_s: float
+    sampling_s: float
+    policy: str
+    seed: int
+    stop_reason: str
+    trace: dict = field(repr=False, default_factory=dict)
+    grasp: dict | None = None
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self, *, trace: bool = False) -> dict:
+        """Plain JSON-able dict (the CLI's ``--json`` object)."""
+        d = asdict(self)
+        d["trace"] = {k: np.asarray(v).tolist() for k, v in self.trace.items()} if trace else None
+        if not trace:
+            d.pop("trace")
+        g = d.pop("grasp") or {}
+        d.update({k: g.get(k) for k in ("j1", "j2", "contacts")})
+        return d
+
+    def to_json(self, **kwargs) -> str:
+        return json.dumps(self.to_dict(**kwargs))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PlanResult:
+        d = dict(d)
+        grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
+        trace = d.pop("trace", None) or {}
+        return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()},
+                   grasp=grasp if any(v is not None for v in grasp.values()) else None)
+
+
+def build_stopping(max_pulls: int, epsilon: float | None = None, rule: str = "interval",
+                   level: float = 0.95) -> StoppingRule:
+    """The budget, optionally combined with Eq. 5 (``rule="interval"``) or the
+    separation rule (``rule="separation"``) at width ``epsilon``."""
+    stop: StoppingRule = AnyOf((Budget(int(max_pulls)),))
+    if epsilon is not None:
+        if rule == "interval":
+            stop = stop | IntervalWidth(epsilon, level)
+        elif rule == "separation":
+            stop = stop | Separation(epsilon, level)
+        else:
+            raise ConfigError(f"rule must be 'interval' or 'separation', got {rule!r}")
+    return stop
+
+
+def _budget_of(stop: StoppingRule) -> int | None:
+    rules = stop.rules if isinstance(stop, AnyOf) else (stop,)
+    for r in rules:
+        if isinstance(r, Budget):
+            return r.max_pulls
+    return None
+
+
+class Planner:
+    """Anytime planner over a reward source.
+
+    Parameters
+    ----------
+    source : object
+        Has ``n_arms`` and ``pull(arms, pulls) -> (n,) rewards``.
+    policy : Policy or str
+    stopping : StoppingRule
+        Must include a :class:`Budget` (the loop needs an end).
+    seed : int
+        Seeds the policy's generator.
+    check_every : int, optional
+        Pulls between trace rows and stopping checks; default ``max(1, T/1000)``
+        capped at 100.
+    progress : bool
+        Show a tqdm progress bar.
+    alpha0, beta0 : float
+        Beta prior.
+    """
+
+    def __init__(self, source, policy: Policy | str, stopping: StoppingRule, *, seed: int = 0,
+                 check_every: int | None = None, progress: bool = False,
+                 alpha0: float = 1.0, beta0: float = 1.0) -> None:
+        self.source = source
+        self.policy = make_policy(policy) if isinstance(policy, str) else policy
+        self.stopping = stopping
+        budget = _budget_of(stopping)
+        if budget is None:
+            raise ConfigError("the stopping rules must include a Budget")
+        self.budget = budget
+        self.seed = int(seed)
+        n = int(source.n_arms)
+        self.posterior = BetaPosterior(n, alpha0, beta0)
+        self.counts = np.zeros(n, dtype=np.int64)
+        self.rng = np.random.default_rng([self.seed & 0xFFFFFFFF, 0x706C616E])
+        self.check_every = int(check_every or max(1, min(100, budget // 1000)))
+        if self.check_every < 1:
+            raise ConfigError(f"check_every must be >= 1, got {check_every!r}")
+        self.progress = progress
+        self.policy.reset(n, budget)
+        self.trace = Trace()
+        self.pulls = 0
+        self.stop_reason = "running"
+        self._t_decide = 0.0
+        self._t_sample = 0.0
+        self._t0 = None
+        self._elapsed = 0.0
+
+    def _record(self) -> bool:
+        best = self.policy.recommend(self.posterior, self.rng)
+        lo, hi = self.posterior.interval(best)
+        tr = self.trace
+        tr.pulls.append(self.pulls)
+        tr.best.append(best)
+        tr.mean.append(float(self.posterior.mean()[best]))
+        tr.ci_low.append(float(lo))
+        tr.ci_high.append(float(hi))
+        tr.wall_s.append(self._elapsed + (time.perf_counter() - self._t0))
+        fired = (self.stopping.which(self.posterior, best, self.pulls)
+                 if isinstance(self.stopping, AnyOf)
+                 else (self.stopping.reason() if self.stopping.should_stop(
+                     self.posterior, best, self.pulls) else None))
+        if fired:
+            self.stop_reason = fired
+            return True
+        return False
+
+    def run(self, max_steps: int | None = None) -> PlanResult:
+        """Pull until a stopping rule fires (or ``max_steps`` more pulls).
+
+        Returns
+        -------
+        PlanResult
+        """
+        self._t0 = time.perf_counter()
+        bar = None
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=self.budget, unit="pull", desc=self.policy.name, leave=False)
+            bar.update(self.pulls)
+        limit = self.pulls + max_steps if max_steps is not None else None
+        done = self.stop_reason not in ("running", "paused")
+        if not done and not self.trace.pulls:
+            done = self._record()
+        pc = time.perf_counter
+        next_check = (self.pulls // self.check_every + 1) * self.check_every
+        while not done:
+            t_a = pc()
+            room = min(next_check, self.budget) - self.pulls
+            if limit is not None:
+                room = min(room, limit - self.pulls)
+            if room <= 0:
+                self.stop_reason = "paused"
+                break
+            k = max(1, min(room, self.policy.max_batch(self.posterior)))
+            arms = self.policy.select(self.posterior, self.rng, k)
+            j = assign_pull_indices(self.counts, arms)
+            t_b = pc()
+            rewards = self.source.pull(arms, j)
+            t_c = pc()
+            self.posterior.update(arms, rewards)
+            self.policy.observe(arms, rewards, self.posterior)
+            self.pulls += int(arms.size)
+            self._t_decide += (t_b - t_a) + (pc() - t_c)
+            self._t_sample += t_c - t_b
+            if self.pulls >= next_check or self.pulls >= self.budget:
+                t_d = pc()
+                done = self._record()
+                self._t_decide += pc() - t_d
+                next_check = (self.pulls // self.check_every + 1) * self.check_every
+                if bar is not None:
+                    bar.update(self.pulls - bar.n)
+        if bar is not None:
+            bar.close()
+        self._elapsed += time.perf_counter() - self._t0
+        return self.result()
+
+    def result(self) -> PlanResult:
+        """The current best (anytime)."""
+        best = self.policy.recommend(self.posterior, np.random.default_rng(self.pulls))
+        lo, hi = self.posterior.interval(best)
+        grasp = None
+        problem = getattr(self.source, "problem", None)
+        if problem is not None:
+            grasp = grasp_geometry(problem, best)
+        return PlanResult(
+            best_arm=int(best), p_f=float(self.posterior.mean()[best]), ci_low=float(lo),
+            ci_high=float(hi), pulls=int(self.pulls), wall_s=float(self._elapsed),
+            decision_s=float(self._t_decide), sampling_s=float(self._t_sample),
+            policy=self.policy.name, seed=self.seed, stop_reason=self.stop_reason,
+            trace=self.trace.arrays(), grasp=grasp,
+        )
+
+
+def grasp_geometry(problem, arm: int) -> dict:
+    """Jaw start points and contacts of ``arm`` on the GPIS mean shape (grid units)."""
+    from mabgrasp.quality.contacts import MARCH_STEP, contacts_batch
+
+    cand = problem.candidates
+    j1, j2 = cand.jaws(np.array([arm]))
+    ok, c1, _, c2, _ = contacts_batch(
+        problem.gpis.mean[None].astype(np.float64), np.zeros(1, np.int64),
+        cand.centers[[arm]], cand.angles[[arm]], cand.start_radius, MARCH_STEP,
+    )
+    contacts = [c1[0].tolist(), c2[0].tolist()] if ok[0] else None
+    return {"j1": j1[0].tolist(), "j2": j2[0].tolist(), "contacts": contacts}
+
+
+def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int = 1000,
+         max_pulls: int = 10_000, epsilon: float | None = None, rule: str = "interval",
+         seed: int = 0, crn: bool = True, check_every: int | None = None,
+         progress: bool = False, **problem_kwargs) -> PlanResult:
+    """Plan a grasp in this process.
+
+    Parameters
+    ----------
+    shape_or_problem : str, Path, Shape or GraspProblem
+        A built-in shape name, an image path, a :class:`~mabgrasp.shapes.Shape`
+        or a ready :class:`~mabgrasp.problem.GraspProblem`.
+    policy : str or Policy
+        One of ``mabgrasp.bandits.POLICY_NAMES`` or a policy object.
+    n_grasps : int
+        Candidate grasps ``K`` (ignored for a ready problem).
+    max_pulls : int
+        Budget ``T_s``.
+    epsilon : float, optional
+        Also stop by Eq. 5 (or the separation rule) at this width.
+    rule : {"interval", "separation"}
+    seed : int
+        Seeds the problem, the sampler and the policy: same seed, same answer.
+    crn : bool
+        Common random numbers in the sampler.
+    progress : bool
+        tqdm progress bar.
+    **problem_kwargs
+        Passed to :func:`~mabgrasp.problem.build_problem`.
+
+    Returns
+    -------
+    PlanResult
+    """
+    problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
+    stop = build_stopping(max_pulls, epsilon, rule)
+    planner = Planner(problem.sampler(seed, crn=crn), policy, stop, seed=seed,
+                      check_every=check_every, progress=progress)
+    return planner.run()
+
+
+def as_problem(obj, *, n_grasps: int = 1000, seed: int = 0, grid_size: int = 40,
+               **problem_kwargs):
+    """Turn a shape spec, Shape or GraspProblem into a GraspProblem."""
+    from mabgrasp.problem import GraspProblem, build_problem
+    from mabgrasp.shapes import Shape, resolve_shape
+
+    if isinstance(obj, GraspProblem):
+        return obj
+    shape = obj if isinstance(obj, Shape) else resolve_shape(obj, grid_size=grid_size)
+    return build_problem(shape, n_grasps=n_grasps, seed=seed, **problem_kwargs)
+
+
+def pulls_to_within(trace_pulls: np.ndarray, trace_best: np.ndarray, true_pf: np.ndarray,
+                    tol: float = 0.03) -> float:
+    """First trace pull count after which the chosen grasp stays within ``tol``
+    (relative) of the best true P_F; ``inf`` if it never settles.
+
+    Parameters
+    ----------
+    trace_pulls : (T,) int
+    trace_best : (T,) int
+    true_pf : (K,) float
+        Ground-truth P_F (brute force).
+    """
+    best = float(np.max(true_pf))
+    ok = true_pf[np.asarray(trace_best)] >= (1.0 - tol) * best
+    if not ok[-1]:
+        return math.inf
+    bad = np.flatnonzero(~ok)
+    i = 0 if bad.size == 0 else bad[-1] + 1
+    return float(np.asarray(trace_pulls)[i])

@@ -1,0 +1,111 @@
+"""A grasp problem: one object, its GPIS, candidate grasps and uncertainty.
+
+``build_problem`` runs the front half of the pipeline (silhouette → observation →
+GPIS → candidates) so that ``problem.sampler(seed)`` can pull arms.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mabgrasp.errors import ConfigError
+from mabgrasp.gpis import GPIS, GPISConfig, fit_gpis
+from mabgrasp.grasps import CandidateGrasps, sample_candidates
+from mabgrasp.observation import Observation, ObservationConfig, observe
+from mabgrasp.sampler import RewardSampler
+from mabgrasp.shapes import Shape
+from mabgrasp.uncertainty import Uncertainty
+
+
+@dataclass(frozen=True)
+class GraspProblem:
+    """Everything the reward sampler needs about one object.
+
+    Attributes
+    ----------
+    shape : Shape
+        The true shape (used only to simulate the observation and for plots).
+    observation : Observation
+    gpis : GPIS
+    candidates : CandidateGrasps
+    uncertainty : Uncertainty
+    jaw_width : float
+        Gripper opening ``w_g`` in cells: contacts farther apart fail.
+    com : (2,) float
+        Centre of mass of the observed shape, about which poses rotate.
+    """
+
+    shape: Shape
+    observation: Observation = field(repr=False)
+    gpis: GPIS = field(repr=False)
+    candidates: CandidateGrasps = field(repr=False)
+    uncertainty: Uncertainty
+    jaw_width: float
+    com: np.ndarray = field(repr=False)
+
+    @property
+    def grid_size(self) -> int:
+        return self.gpis.grid_size
+
+    @property
+    def n_arms(self) -> int:
+        return len(self.candidates)
+
+    def sampler(self, seed: int = 0, *, crn: bool = True, **kwargs) -> RewardSampler:
+        """A :class:`~mabgrasp.sampler.RewardSampler` for this problem."""
+        return RewardSampler(self, seed, crn=crn, **kwargs)
+
+
+def build_problem(
+    shape: Shape,
+    *,
+    n_grasps: int = 1000,
+    seed: int = 0,
+    uncertainty: Uncertainty | None = None,
+    observation: ObservationConfig | None = None,
+    gpis: GPISConfig | None = None,
+    jaw_width: float | None = None,
+) -> GraspProblem:
+    """Observe ``shape``, fit its GPIS and draw ``n_grasps`` candidates.
+
+    Parameters
+    ----------
+    shape : Shape
+    n_grasps : int
+        ``K >= 1`` (the paper: 1000).
+    seed : int
+        Seeds the observation noise and the candidates.
+    uncertainty : Uncertainty, optional
+        The paper's defaults when omitted.
+    observation : ObservationConfig, optional
+    gpis : GPISConfig, optional
+    jaw_width : float, optional
+        ``w_g`` in cells; default ``M`` (the whole workspace side).
+
+    Returns
+    -------
+    GraspProblem
+    """
+    if isinstance(n_grasps, bool) or int(n_grasps) != n_grasps or n_grasps < 1:
+        raise ConfigError(f"n_grasps must be an integer >= 1, got {n_grasps!r}")
+    m = shape.grid_size
+    width = float(m) if jaw_width is None else float(jaw_width)
+    if not math.isfinite(width) or width <= 0:
+        raise ConfigError(f"jaw_width must be a finite number > 0, got {jaw_width!r}")
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x6D616267])
+    obs = observe(shape, observation or ObservationConfig(), rng)
+    model = fit_gpis(obs, gpis)
+    cands = sample_candidates(model.mean, int(n_grasps), rng)
+    inside = model.mean < 0
+    if inside.any():
+        ys, xs = np.nonzero(inside)
+        com = np.array([xs.mean(), ys.mean()], dtype=np.float64)
+    else:
+        com = shape.com.astype(np.float64)
+    return GraspProblem(
+        shape=shape, observation=obs, gpis=model, candidates=cands,
+        uncertainty=uncertainty or Uncertainty(), jaw_width=width, com=com,
+    )

@@ -1,0 +1,378 @@
+"""Silhouettes: loading, cleaning, placing in the workspace, signed distance fields.
+
+The first stage of the pipeline: an image of a planar object becomes a
+:class:`Shape` on an ``M x M`` grid (``M = 40`` by default, the paper's occupancy
+grid) with its true signed distance field (negative inside, positive outside, in
+grid cells) and centre of mass. Grid point ``(x, y)`` is ``sdf[y, x]``: ``x`` is
+the column, ``y`` the row.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from mabgrasp.errors import ConfigError, DatasetError, ShapeError
+
+#: Smallest grid on which a grasp problem makes sense.
+MIN_GRID = 8
+
+#: Fraction of the half-width that the object's farthest point from its centre of
+#: mass is scaled to, so that pose perturbations rarely push it off the grid.
+DEFAULT_FILL = 0.85
+
+#: Side, in pixels, of the canvas on which the built-in shapes are rasterised.
+_CANVAS = 512
+
+_IMAGE_SUFFIXES = {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpeg", ".tif", ".tiff"}
+
+
+@dataclass(frozen=True)
+class Shape:
+    """A silhouette placed in the ``M x M`` workspace.
+
+    Attributes
+    ----------
+    name : str
+        File stem or built-in name.
+    label : str
+        Class label (from the file name for datasets, the name for built-ins).
+    sdf : (M, M) float64
+        True signed distance, in cells, at each grid point; ``< 0`` inside.
+    com : (2,) float64
+        Centre of mass ``(x, y)`` in grid coordinates.
+    scale : float
+        Source pixels per grid cell.
+    """
+
+    name: str
+    label: str
+    sdf: np.ndarray = field(repr=False)
+    com: np.ndarray = field(repr=False)
+    scale: float = 1.0
+
+    @property
+    def grid_size(self) -> int:
+        return int(self.sdf.shape[0])
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(M, M) bool: grid points inside the object."""
+        return self.sdf < 0
+
+
+def _check_grid(grid_size: int) -> int:
+    if int(grid_size) != grid_size or grid_size < MIN_GRID:
+        raise ConfigError(f"grid_size must be an integer >= {MIN_GRID}, got {grid_size!r}")
+    return int(grid_size)
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """Read an image file as a 2-D grey-level array.
+
+    PNG, BMP, PGM/PBM/PPM, JPEG and TIFF go through OpenCV; GIF (the MPEG-7 set)
+    falls back to Pillow when the OpenCV build cannot decode it.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    (H, W) uint8 or uint16
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ShapeError(f"shape file not found: {p}")
+    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+    if img is None and p.suffix.lower() == ".gif":
+        try:
+            from PIL import Image
+
+            with Image.open(p) as im:
+                img = np.asarray(im.convert("L"))
+        except Exception:  # Pillow raises many types for a bad file
+            img = None
+    if img is None or img.ndim != 2 or img.size == 0:
+        raise ShapeError(f"cannot read an image from {p}")
+    return img
+
+
+def binarize(img: np.ndarray) -> np.ndarray:
+    """Foreground mask of a silhouette image, whatever its polarity.
+
+    The threshold is the midpoint of the grey range (Otsu for non-binary images).
+    The polarity is decided by the border: the colour that covers most of the
+    image border is background. Kimia-99 is white on black, MPEG-7 too, scans are
+    often the reverse.
+
+    Parameters
+    ----------
+    img : (H, W) array
+
+    Returns
+    -------
+    (H, W) bool
+        True on the object.
+    """
+    a = np.asarray(img)
+    if a.ndim != 2:
+        raise ShapeError(f"expected a 2-D image, got shape {a.shape}")
+    lo, hi = float(a.min()), float(a.max())
+    if hi == lo:
+        raise ShapeError("the silhouette is empty: the image has a single grey level")
+    a8 = ((a.astype(np.float64) - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+    _, th = cv2.threshold(a8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    fg = th > 0
+    border = np.concatenate([fg[0], fg[-1], fg[:, 0], fg[:, -1]])
+    if border.mean() > 0.5:
+        fg = ~fg
+    return fg
+
+
+def largest_component(mask: np.ndarray, name: str = "shape") -> np.ndarray:
+    """Keep the largest 8-connected component, warning when others are dropped.
+
+    Holes inside the kept component are kept as they are: they do not change
+    where the jaws meet the outer boundary.
+    """
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        raise ShapeError(f"{name}: the silhouette is empty (no foreground pixels)")
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = 1 + int(np.argmax(areas))
+    if n > 2:
+        dropped = int(areas.sum() - areas[keep - 1])
+        warnings.warn(
+            f"{name}: kept the largest of {n - 1} connected pieces, dropped {dropped} pixels",
+            stacklevel=3,
+        )
+    return labels == keep
+
+
+def _signed_distance_pixels(mask: np.ndarray) -> np.ndarray:
+    """Euclidean signed distance in pixels, the boundary halfway between pixels."""
+    inside = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    outside = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.where(mask, 0.5 - inside, outside - 0.5).astype(np.float64)
+
+
+def shape_from_mask(
+    mask: np.ndarray,
+    *,
+    grid_size: int = 40,
+    name: str = "shape",
+    label: str | None = None,
+    fill: float = DEFAULT_FILL,
+) -> Shape:
+    """Clean a foreground mask and place it in the ``M x M`` workspace.
+
+    The mask is padded (objects touching the border are common in Kimia-99),
+    reduced to its largest component, its signed distance computed at full
+    resolution and resampled so that the centre of mass sits at the grid centre
+    and the farthest object point lies ``fill * M / 2`` cells away.
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+    grid_size : int
+        ``M >= 8``.
+    name, label : str
+    fill : float
+        In (0, 1].
+
+    Returns
+    -------
+    Shape
+    """
+    m_grid = _check_grid(grid_size)
+    if not 0.0 < fill <= 1.0:
+        raise ConfigError(f"fill must be in (0, 1], got {fill!r}")
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ShapeError(f"{name}: expected a 2-D mask, got shape {mask.shape}")
+    frac = float(mask.mean())
+    if frac == 0.0:
+        raise ShapeError(f"{name}: the silhouette is empty (no foreground pixels)")
+    if frac > 0.98:
+        raise ShapeError(f"{name}: the silhouette fills the frame; no background to grasp from")
+    pad = max(4, int(0.05 * max(mask.shape)))
+    mask = np.pad(mask, pad, constant_values=False)
+    mask = largest_component(mask, name)
+    ys, xs = np.nonzero(mask)
+    cx, cy = float(xs.mean()), float(ys.mean())
+    r_max = float(np.sqrt((xs - cx) ** 2 + (ys - cy) ** 2).max()) + 0.5
+    if r_max < 2.0:
+        raise ShapeError(f"{name}: the silhouette is too small ({xs.size} pixels)")
+    sdf_px = _signed_distance_pixels(mask)
+    scale = r_max / (fill * m_grid / 2.0)
+    centre = (m_grid - 1) / 2.0
+    gx, gy = np.meshgrid(np.arange(m_grid, dtype=np.float64), np.arange(m_grid, dtype=np.float64))
+    map_x = (cx + (gx - centre) * scale).astype(np.float32)
+    map_y = (cy + (gy - centre) * scale).astype(np.float32)
+    # Points that map outside the padded image are background; extrapolate
+    # their distance from the nearest border value plus the offset.
+    sampled = cv2.remap(
+        sdf_px.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    ).astype(np.float64)
+    h, w = mask.shape
+    over = np.hypot(
+        np.maximum(0.0, np.maximum(-map_x, map_x - (w - 1))),
+        np.maximum(0.0, np.maximum(-map_y, map_y - (h - 1))),
+    )
+    sdf = (sampled + over) / scale
+    if not (sdf < 0).any():
+        raise ShapeError(f"{name}: the object vanished at grid size {m_grid}")
+    com = np.array([centre, centre])
+    return Shape(name=name, label=name if label is None else label, sdf=sdf, com=com, scale=scale)
+
+
+def load_shape(path: str | Path, *, grid_size: int = 40, label: str | None = None) -> Shape:
+    """Load a silhouette image file as a :class:`Shape`.
+
+    Parameters
+    ----------
+    path : str or Path
+        PNG, GIF, BMP, PGM, ... of a single object, either polarity.
+    grid_size : int
+        Workspace size ``M``.
+    label : str, optional
+        Class label; parsed from the file name when omitted.
+    """
+    p = Path(path)
+    mask = binarize(read_image(p))
+    if label is None:
+        label = parse_label(p.name) or p.stem
+    return shape_from_mask(mask, grid_size=grid_size, name=p.stem, label=label)
+
+
+_KIMIA = re.compile(r"^trainimage(\d+)_(\d+)\.\w+$", re.IGNORECASE)
+_MPEG7 = re.compile(r"^(.+)-(\d+)\.\w+$")
+
+
+def parse_label(filename: str) -> str | None:
+    """Class label from a dataset file name.
+
+    ``trainimage<class>_<n>.png`` (Brown/Kimia-99) gives ``<class>``;
+    ``<class>-<n>.gif`` (MPEG-7 CE-Shape-1) gives ``<class>``; otherwise None.
+    """
+    m = _KIMIA.match(filename)
+    if m:
+        return m.group(1)
+    m = _MPEG7.match(filename)
+    if m:
+        return m.group(1)
+    return None
+
+
+def dataset_files(folder: str | Path) -> list[Path]:
+    """Image files of a dataset folder, sorted by (label, number, name)."""
+    d = Path(folder)
+    if not d.is_dir():
+        raise DatasetError(f"dataset folder not found: {d}")
+    files = [p for p in d.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES]
+    if not files:
+        raise DatasetError(f"no image files in {d}")
+
+    def key(p: Path):
+        nums = [int(t) for t in re.findall(r"\d+", p.stem)]
+        return (parse_label(p.name) or "", nums, p.name)
+
+    return sorted(files, key=key)
+
+
+def load_dataset(folder: str | Path, *, grid_size: int = 40) -> list[Shape]:
+    """Load every silhouette in a folder, with class labels from the file names.
+
+    Understands the Brown/Kimia-99 naming (``trainimage<class>_<n>.png``) and the
+    MPEG-7 CE-Shape-1 naming (``<class>-<n>.gif``); other names get their stem as
+    label. Warnings about dropped pieces are emitted per file.
+    """
+    return [load_shape(p, grid_size=grid_size) for p in dataset_files(folder)]
+
+
+# --- built-in procedural shapes -------------------------------------------------
+
+
+def _polygon_mask(points: np.ndarray) -> np.ndarray:
+    canvas = np.zeros((_CANVAS, _CANVAS), np.uint8)
+    pts = np.round(points * _CANVAS).astype(np.int32).reshape(-1, 1, 2)
+    cv2.fillPoly(canvas, [pts], 1, lineType=cv2.LINE_8)
+    return canvas.astype(bool)
+
+
+def _implicit_mask(f) -> np.ndarray:
+    t = (np.arange(_CANVAS) + 0.5) / _CANVAS
+    x, y = np.meshgrid(t, t)
+    return f(x - 0.5, y - 0.5)
+
+
+def _star(n: int = 5, r_out: float = 0.4, r_in: float = 0.18) -> np.ndarray:
+    ang = np.pi / 2 + np.arange(2 * n) * np.pi / n
+    r = np.where(np.arange(2 * n) % 2 == 0, r_out, r_in)
+    return _polygon_mask(np.stack([0.5 + r * np.cos(ang), 0.5 - r * np.sin(ang)], axis=1))
+
+
+def _fish() -> np.ndarray:
+    body = _implicit_mask(lambda x, y: (x / 0.3) ** 2 + (y / 0.15) ** 2 < 1.0)
+    tail = _polygon_mask(np.array([[0.72, 0.5], [0.92, 0.32], [0.92, 0.68]]))
+    return body | tail
+
+
+def _builtin_masks() -> dict:
+    return {
+        "disc": lambda: _implicit_mask(lambda x, y: x**2 + y**2 < 0.3**2),
+        "ellipse": lambda: _implicit_mask(lambda x, y: (x / 0.38) ** 2 + (y / 0.2) ** 2 < 1.0),
+        "box": lambda: _polygon_mask(np.array([[0.2, 0.3], [0.8, 0.3], [0.8, 0.7], [0.2, 0.7]])),
+        "triangle": lambda: _polygon_mask(np.array([[0.5, 0.15], [0.85, 0.8], [0.15, 0.8]])),
+        "star": _star,
+        "ell": lambda: _polygon_mask(
+            np.array([[0.2, 0.15], [0.45, 0.15], [0.45, 0.6], [0.8, 0.6], [0.8, 0.85], [0.2, 0.85]])
+        ),
+        "cross": lambda: _polygon_mask(
+            np.array(
+                [[0.4, 0.1], [0.6, 0.1], [0.6, 0.4], [0.9, 0.4], [0.9, 0.6], [0.6, 0.6],
+                 [0.6, 0.9], [0.4, 0.9], [0.4, 0.6], [0.1, 0.6], [0.1, 0.4], [0.4, 0.4]]
+            )
+        ),
+        "fish": _fish,
+    }
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in procedural shapes (no image files needed)."""
+    return list(_builtin_masks())
+
+
+def builtin_shape(name: str, *, grid_size: int = 40) -> Shape:
+    """A built-in procedural shape, generated by code.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`builtin_names`.
+    grid_size : int
+        Workspace size ``M``.
+    """
+    makers = _builtin_masks()
+    if name not in makers:
+        raise ShapeError(f"unknown built-in shape {name!r}; choose from {', '.join(makers)}")
+    return shape_from_mask(makers[name](), grid_size=grid_size, name=name, label=name)
+
+
+def resolve_shape(spec: str | Path, *, grid_size: int = 40) -> Shape:
+    """A built-in name or an image path, as the CLI's SHAPE argument."""
+    s = str(spec)
+    if s in _builtin_masks():
+        return builtin_shape(s, grid_size=grid_size)
+    p = Path(s)
+    if not p.exists():
+        raise ShapeError(
+            f"{s!r} is neither a built-in shape ({', '.join(builtin_names())}) nor an existing file"
+        )
+    return load_shape(p, grid_size=grid_size)
