@@ -23,8 +23,8 @@ class Uncertainty:
     sigma_mu : float
         Std of the friction coefficient μ. Default 0.4.
     mu_mean : float
-        Mean friction coefficient. Default 0.5. Samples are truncated at 0
-        (negative draws become 0, a frictionless contact).
+        Mean friction coefficient. Default 0.5. The friction law is the normal
+        truncated at 0: negative draws are redrawn (the paper's "truncated").
     sigma_phi : float
         Std of the object rotation φ about its centre of mass (rad). Default 0.3.
     sigma_t : float

@@ -200,7 +200,17 @@ def evaluate_batch(
         pose_i = 0 if crn else k + 1
         z_phi, z_tx = normal_pair(key, STREAM_POSE, pose_i, j, 0)
         z_ty, _ = normal_pair(key, STREAM_POSE, pose_i, j, 1)
-        mu = max(mu0 + s_mu * z_mu, 0.0)
+        mu = mu0 + s_mu * z_mu
+        extra = 2
+        # Truncated normal by rejection: draws below 0 are redrawn from further
+        # counters of the same (arm, pull), so the law is N(mu0, s_mu) given mu >= 0.
+        while mu < 0.0 and extra < 64:
+            z_a, z_b = normal_pair(key, STREAM_APPROACH, k, j, extra)
+            mu = mu0 + s_mu * z_a
+            if mu < 0.0:
+                mu = mu0 + s_mu * z_b
+            extra += 1
+        mu = max(mu, 0.0)
         psi = angles[k] + s_psi * z_psi
         yx = centers[k, 0] + s_y * z_yx
         yy = centers[k, 1] + s_y * z_yy
