@@ -1,0 +1,311 @@
+"""Shared machinery of the paper's experiments (Laskey et al., Sec. VI).
+
+A *run* is one object drawn at random from a dataset, with ``K`` candidate
+grasps, brute-force ground truth, and every policy planning on it. Runs are
+independent and seeded by their index, so they are spread over processes and
+give the same numbers whatever the process count.
+
+Pulls are replayed from a precomputed outcome table for the first
+``play_samples`` pulls of every arm and drawn live from the reproducible sampler
+after that (:class:`HybridSource`): the law is the same as live sampling, and
+most pulls cost a table lookup. Ground truth comes from a separate block of
+pull indices, so the planner never sees the samples it is judged by.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from mabgrasp.errors import ConfigError
+
+#: Pull index at which the ground-truth block starts (far beyond any plan).
+TRUTH_START = 1 << 40
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A policy as the experiments name it: ``name`` plus keyword arguments."""
+
+    label: str
+    name: str
+    kwargs: tuple = ()
+
+    def make(self):
+        from mabgrasp.bandits.policies import make_policy
+
+        return make_policy(self.name, **dict(self.kwargs))
+
+
+def paper_policies(gammas=(0.98, 0.99)) -> tuple:
+    """The paper's four policies (Gittins at each ``gamma``) and the best-arm ones."""
+    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning"),
+             PolicySpec("thompson", "thompson")]
+    specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),)) for g in gammas]
+    specs += [PolicySpec("ttts", "ttts"), PolicySpec("bayes-ucb", "bayes-ucb"),
+              PolicySpec("kl-lucb", "kl-lucb")]
+    return tuple(specs)
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """One set of runs.
+
+    Parameters
+    ----------
+    runs : int
+        Objects (the paper: 100).
+    n_grasps : int
+        Candidates per object (the paper: 1000).
+    horizon : int
+        Pulls per policy run.
+    truth_samples : int
+        Brute-force samples per grasp for ground truth (the paper: 100).
+    play_samples : int
+        Replayed pulls per arm before live sampling takes over.
+    dataset : str or None
+        Folder of silhouettes; None uses the built-in shapes.
+    seed : int
+    uncertainty : tuple
+        Overrides of :class:`~mabgrasp.uncertainty.Uncertainty` fields.
+    policies : tuple of PolicySpec
+    order : {"natural", "misleading"}
+        Replay order of the table (``misleading`` is the paper's Fig. 6).
+    check_every : int
+        Pulls between trace points.
+    """
+
+    runs: int = 100
+    n_grasps: int = 1000
+    horizon: int = 40_000
+    truth_samples: int = 1000
+    play_samples: int = 300
+    dataset: str | None = None
+    seed: int = 0
+    uncertainty: tuple = ()
+    policies: tuple = field(default_factory=paper_policies)
+    order: str = "natural"
+    check_every: int = 100
+
+    def __post_init__(self):
+        for name in ("runs", "n_grasps", "horizon", "truth_samples", "play_samples",
+                     "check_every"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
+        if self.order not in ("natural", "misleading"):
+            raise ConfigError(f"order must be 'natural' or 'misleading', got {self.order!r}")
+
+    def key(self) -> str:
+        """Stable text of the configuration, used to reuse cached results."""
+        d = asdict(self)
+        d["policies"] = [(p.label, p.name, list(p.kwargs)) for p in self.policies]
+        return repr(sorted(d.items()))
+
+
+class HybridSource:
+    """Replay ``table`` for pull indices below its width, the live sampler beyond.
+
+    Parameters
+    ----------
+    table : OutcomeTable
+    sampler : RewardSampler
+    """
+
+    def __init__(self, table, sampler) -> None:
+        self.table = table
+        self.sampler = sampler
+        self.width = table.outcomes.shape[1]
+
+    @property
+    def n_arms(self) -> int:
+        return self.table.n_arms
+
+    def pull(self, arms, pulls):
+        arms = np.asarray(arms, dtype=np.int64)
+        pulls = np.asarray(pulls, dtype=np.int64)
+        inside = pulls < self.width
+        if inside.all():
+            return self.table.outcomes[arms, pulls].astype(np.uint8)
+        out = np.empty(arms.size, dtype=np.uint8)
+        out[inside] = self.table.outcomes[arms[inside], pulls[inside]]
+        out[~inside] = self.sampler.pull(arms[~inside], pulls[~inside])
+        return out
+
+
+def object_list(dataset: str | None) -> list:
+    """Shape specs to draw objects from: image paths, or built-in names."""
+    if dataset is None:
+        from mabgrasp.shapes import builtin_names
+
+        return builtin_names()
+    from mabgrasp.shapes import dataset_files
+
+    return [str(p) for p in dataset_files(dataset)]
+
+
+def run_seed(cfg: StudyConfig, i: int) -> int:
+    return int(cfg.seed) * 100_003 + int(i)
+
+
+def prepare_run(cfg: StudyConfig, i: int):
+    """Problem, ground truth and replay source of run ``i``.
+
+    Returns
+    -------
+    dict with ``spec``, ``problem``, ``truth`` (K,), ``truth_se`` (K,), ``source``.
+    """
+    import warnings
+
+    from mabgrasp.problem import build_problem
+    from mabgrasp.shapes import resolve_shape
+    from mabgrasp.uncertainty import Uncertainty
+
+    objects = object_list(cfg.dataset)
+    seed = run_seed(cfg, i)
+    rng = np.random.default_rng([seed, 17])
+    spec = objects[int(rng.integers(0, len(objects)))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        shape = resolve_shape(spec)
+    problem = build_problem(shape, n_grasps=cfg.n_grasps, seed=seed,
+                            uncertainty=Uncertainty(**dict(cfg.uncertainty)))
+    sampler = problem.sampler(seed)
+    truth = sampler.brute_force(cfg.truth_samples, start=TRUTH_START)
+    table = sampler.outcome_table(cfg.play_samples)
+    if cfg.order == "misleading":
+        table = table.misleading(top=cfg.n_grasps // 2)
+    return {"spec": spec, "problem": problem, "truth": truth.p_f, "truth_se": truth.std_err,
+            "source": HybridSource(table, sampler)}
+
+
+def checkpoints(cfg: StudyConfig) -> np.ndarray:
+    """The common pull grid of all curves: ``check_every, 2 check_every, ...``."""
+    return np.arange(cfg.check_every, cfg.horizon + 1, cfg.check_every, dtype=np.int64)
+
+
+def _run_one(args) -> dict:
+    cfg, i = args
+    from mabgrasp.planner import Planner, build_stopping
+
+    t0 = time.perf_counter()
+    run = prepare_run(cfg, i)
+    truth = run["truth"]
+    grid = checkpoints(cfg)
+    out = {"index": i, "spec": run["spec"], "truth_best": float(truth.max()),
+           "truth_se_best": float(run["truth_se"][int(np.argmax(truth))]), "policies": {}}
+    for spec in cfg.policies:
+        planner = Planner(run["source"], spec.make(), build_stopping(cfg.horizon),
+                          seed=run_seed(cfg, i), check_every=cfg.check_every)
+        res = planner.run()
+        tr = res.trace
+        # Trace rows are at multiples of check_every (row 0 is the prior).
+        idx = np.searchsorted(tr["pulls"], grid)
+        best = tr["best"][idx]
+        out["policies"][spec.label] = {
+            "norm_pf": truth[best] / max(truth.max(), 1e-12),
+            "ci_width": (tr["ci_high"] - tr["ci_low"])[idx],
+            "best": best,
+            "wall_s": tr["wall_s"][idx],
+            "decision_s": res.decision_s,
+            "sampling_s": res.sampling_s,
+        }
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _warm_gittins(cfg: StudyConfig) -> None:
+    """Build (or load) the Gittins tables once, before worker processes need them."""
+    from mabgrasp.bandits.gittins import load_table
+
+    for spec in cfg.policies:
+        if spec.name == "gittins":
+            load_table(dict(spec.kwargs).get("gamma", 0.98))
+
+
+def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool = True,
+              desc: str = "runs") -> list:
+    """All runs of a study, in run order.
+
+    Parameters
+    ----------
+    cfg : StudyConfig
+    processes : int, optional
+        Worker processes (default: the CPU count, at most the number of runs).
+    progress : bool
+        tqdm progress bar over runs.
+    """
+    from tqdm.auto import tqdm
+
+    _warm_gittins(cfg)
+    n_proc = processes or min(os.cpu_count() or 1, cfg.runs)
+    jobs = [(cfg, i) for i in range(cfg.runs)]
+    results = []
+    with tqdm(total=cfg.runs, desc=desc, unit="run", disable=not progress) as bar:
+        if n_proc <= 1:
+            for j in jobs:
+                results.append(_run_one(j))
+                bar.update()
+        else:
+            import multiprocessing as mp
+
+            with ProcessPoolExecutor(n_proc, mp_context=mp.get_context("spawn")) as pool:
+                for r in pool.map(_run_one, jobs):
+                    results.append(r)
+                    bar.update()
+    return results
+
+
+def stack(results: list, label: str, key: str) -> np.ndarray:
+    """``(runs, T)`` array of one per-checkpoint quantity of one policy."""
+    return np.stack([r["policies"][label][key] for r in results])
+
+
+def pulls_to_mean_within(grid: np.ndarray, curves: np.ndarray, tol: float = 0.03) -> float:
+    """First checkpoint from which the mean normalised P_F stays >= 1 - tol."""
+    mean = curves.mean(axis=0)
+    ok = mean >= 1.0 - tol
+    if not ok[-1]:
+        return math.inf
+    bad = np.flatnonzero(~ok)
+    return float(grid[0 if bad.size == 0 else bad[-1] + 1])
+
+
+def per_run_within(grid: np.ndarray, curves: np.ndarray, tol: float = 0.03) -> np.ndarray:
+    """Per run: first checkpoint after which that run stays within ``tol``."""
+    out = np.full(curves.shape[0], np.inf)
+    for r in range(curves.shape[0]):
+        ok = curves[r] >= 1.0 - tol
+        if ok[-1]:
+            bad = np.flatnonzero(~ok)
+            out[r] = grid[0 if bad.size == 0 else bad[-1] + 1]
+    return out
+
+
+def with_overrides(cfg: StudyConfig, **kw) -> StudyConfig:
+    return replace(cfg, **kw)
+
+
+def ensure_dir(path: str | Path) -> Path:
+    p = Path(path)
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write a text file through a temporary file and a rename."""
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+    return path
