@@ -83,8 +83,9 @@ def main() -> None:
     ind = problem.sampler(2, crn=False)
     t_i = best_of(lambda: ind.brute_force(5), repeat=2)
     print(f"independent sampling (a shape per sample): {1000 * 5 / t_i:,.0f} samples/s")
+    k_up, w_up = kps * PAPER_S_PER_SAMPLE, wps * PAPER_S_PER_SAMPLE
     print(f"paper (MATLAB): {1 / PAPER_S_PER_SAMPLE:.0f} samples/s -> speed-up "
-          f"kernel x{kps * PAPER_S_PER_SAMPLE:,.0f}, whole sampler x{wps * PAPER_S_PER_SAMPLE:,.0f}")
+          f"kernel x{k_up:,.0f}, whole sampler x{w_up:,.0f}")
 
 
 if __name__ == "__main__":

@@ -53,10 +53,10 @@ EXPERIMENTS = ("fig1", "fig4", "fig5", "fig6", "table1", "timing", "distributed"
 def settings(quick: bool, dataset: str | None, seed: int) -> dict:
     """Sizes of every experiment, full or ``--quick``."""
     if quick:
-        base = StudyConfig(runs=4, n_grasps=300, horizon=6000, truth_samples=300,
+        base = StudyConfig(runs=3, n_grasps=200, horizon=4000, truth_samples=200,
                            play_samples=100, dataset=dataset, seed=seed, check_every=100,
                            policies=paper_policies((0.98, 0.99)))
-        return {"study": base, "table1_runs": 2, "table1_horizon": 4000, "fig6_runs": 3,
+        return {"study": base, "table1_runs": 2, "table1_horizon": 3000, "fig6_runs": 2,
                 "timing_pulls": 1000, "dist_runs": 1}
     base = StudyConfig(runs=100, n_grasps=1000, horizon=40_000, truth_samples=1000,
                        play_samples=300, dataset=dataset, seed=seed, check_every=200,
@@ -172,16 +172,16 @@ def exp_fig4(ctx) -> str:
     curves = {p.label: stack(res, p.label, "ci_width") for p in cfg.policies}
     _curve_plot(grid, curves, "95% credible interval width", "Fig. 4: confidence of the choice",
                 out / "fig4_ci_width.png", logx=True)
-    rows = [[label, *[float(arr[:, np.searchsorted(grid, t)].mean()) if t <= grid[-1] else ""
-                      for t in (1000, 5000, 10000, 40000)]] for label, arr in curves.items()]
-    _write_csv(out / "fig4_ci_width.csv", ["policy", "t=1000", "t=5000", "t=10000", "t=40000"],
-               rows)
+    ts = sorted({t for t in (1000, 5000, 10_000, int(grid[-1])) if t <= grid[-1]})
+    rows = [[label, *[float(arr[:, np.searchsorted(grid, t)].mean()) for t in ts]]
+            for label, arr in curves.items()]
+    _write_csv(out / "fig4_ci_width.csv", ["policy", *[f"t={t}" for t in ts]], rows)
     lines = ["## Fig. 4: width of the chosen grasp's 95% interval", "",
-             "![Fig. 4](fig4_ci_width.png)", "", "| policy | t=1000 | t=5000 | t=10000 |",
-             "|---|---|---|---|"]
+             "![Fig. 4](fig4_ci_width.png)", "",
+             "| policy | " + " | ".join(f"t={t:,}" for t in ts) + " |",
+             "|---|" + "---|" * len(ts)]
     for r in rows:
-        lines.append("| " + " | ".join([r[0]] + [f"{v:.3f}" if v != "" else "—"
-                                                  for v in r[1:4]]) + " |")
+        lines.append("| " + " | ".join([r[0]] + [f"{v:.3f}" for v in r[1:]]) + " |")
     return "\n".join(lines + [""])
 
 
@@ -323,10 +323,7 @@ class _OnePerCall:
 
 def exp_distributed(ctx) -> str:
     """Convergence of the distributed schemes, in pulls and in wall-clock seconds."""
-    try:
-        from mabgrasp.distributed import plan_distributed
-    except ImportError as exc:
-        return f"## Distributed schemes\n\nSkipped: the distributed planner is unavailable ({exc}).\n"
+    from mabgrasp.distributed import plan_distributed
     from mabgrasp.planner import Planner, build_stopping
 
     base, out = ctx["study"], ctx["out"]

@@ -96,3 +96,17 @@ def test_policy_errors_name_their_parameter():
         make_policy("ttts", beta=0)
     with pytest.raises(ConfigError, match="k"):
         make_policy("thompson").select(BetaPosterior(3), np.random.default_rng(0), 0)
+
+
+def test_gittins_policy_finds_the_best_arm_with_a_small_table():
+    from mabgrasp.bandits.gittins import build_table
+
+    table = build_table(0.98, 200)
+    pol = make_policy("gittins", gamma=0.98, table=table)
+    res = Planner(_gap_arms(), pol, build_stopping(3000), seed=0).run()
+    assert res.best_arm == 17
+    # Batch (Gittins top-M): the M highest indices, distinct.
+    post = BetaPosterior(40)
+    pol.reset(40, 100)
+    arms = pol.select(post, np.random.default_rng(0), 5)
+    assert len(set(arms.tolist())) == 5
