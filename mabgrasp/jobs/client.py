@@ -1,0 +1,668 @@
+"""Plans as Ray jobs: submit ``mabgrasp plan`` to a cluster, follow it, read its result.
+
+A job runs ``mabgrasp plan SHAPE ... --json`` on the cluster. A shape given as a
+local file travels with the job: it is copied into a fresh directory that becomes
+the job's ``runtime_env`` working dir. A folder of shapes goes as one job with one
+result per shape. A built-in shape name (``mabgrasp shapes``) needs no file, and
+anything that is neither is passed as is, so it must name a file on the cluster.
+
+The result is read back from the JSON line the job prints and turned into the
+same :class:`~mabgrasp.planner.PlanResult` a local :func:`mabgrasp.plan` returns.
+
+Authentication: the token is, in this order, the ``token`` argument, the token of
+the cluster recorded in the state file when ``address`` is that cluster (see
+:mod:`mabgrasp.jobs.cluster`), or whatever Ray itself finds (``RAY_AUTH_TOKEN``,
+``RAY_AUTH_TOKEN_PATH``, ``~/.ray/auth_token``). As in every Ray job client,
+``RAY_API_SERVER_ADDRESS`` or ``RAY_ADDRESS`` in the environment override
+``address``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import re
+import shlex
+import shutil
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from mabgrasp.errors import AuthError, ClusterError, ConfigError, JobError, MabgraspError
+from mabgrasp.planner import PlanResult
+
+__all__ = [
+    "DEFAULT_ADDRESS", "TERMINAL_STATUSES", "Client", "Job", "JobRecord", "PlanRequest",
+    "parse_plan_argv",
+]
+
+#: Ray's default dashboard address, used when no cluster is recorded.
+DEFAULT_ADDRESS = "http://127.0.0.1:8265"
+TERMINAL_STATUSES = frozenset({"SUCCEEDED", "FAILED", "STOPPED"})
+# Metadata key under which a job remembers the shape it was submitted for.
+_SHAPE_KEY = "mabgrasp_shape"
+_MAX_MESSAGE = 300
+# Stands in for the shape while locating it among the plan arguments.
+_PROBE = "\0mabgrasp-shape\0"
+# How mabgrasp's command line reports an error (see mabgrasp.cli.main).
+_CLI_ERROR = "mabgrasp: error: "
+
+
+def _one_line(text: object, limit: int = _MAX_MESSAGE) -> str:
+    flat = " ".join(str(text).split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+# --------------------------------------------------------------------------- requests
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """The arguments of one ``mabgrasp plan`` run, as :meth:`Client.submit` takes them.
+
+    Attributes
+    ----------
+    shape : str
+        Image file, folder of images, built-in shape name, or a path on the cluster.
+    policy : str
+        One of ``mabgrasp.cli.POLICIES``.
+    grasps : int
+        Candidate grasps ``K``.
+    max_pulls : int
+        Pull budget ``T_s``.
+    epsilon : float, optional
+        Also stop by the stopping rule at this width, in (0, 1).
+    seed : int
+    extra_args : tuple of str
+        More ``mabgrasp plan`` options, e.g. ``("--grid", "50")``.
+    """
+
+    shape: str
+    policy: str = "thompson"
+    grasps: int = 1000
+    max_pulls: int = 10_000
+    epsilon: float | None = None
+    seed: int = 0
+    extra_args: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        from mabgrasp.cli import POLICIES
+
+        if not isinstance(self.shape, str) or not self.shape:
+            raise ConfigError(f"shape must be a non-empty string, got {self.shape!r}")
+        if self.policy not in POLICIES:
+            raise ConfigError(f"policy must be one of {', '.join(POLICIES)}, got {self.policy!r}")
+        for name in ("grasps", "max_pulls"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        if self.epsilon is not None:
+            e = self.epsilon
+            if isinstance(e, bool) or not isinstance(e, int | float) or not 0.0 < e < 1.0:
+                raise ConfigError(f"epsilon must be in (0, 1), got {e!r}")
+        if not all(isinstance(a, str) for a in self.extra_args):
+            raise ConfigError(f"extra_args must be strings, got {self.extra_args!r}")
+
+    def argv(self) -> list[str]:
+        """The ``mabgrasp plan`` arguments (without ``plan``)."""
+        out = [self.shape, "--policy", self.policy, "--grasps", str(self.grasps),
+               "--max-pulls", str(self.max_pulls), "--seed", str(self.seed)]
+        if self.epsilon is not None:
+            out += ["--epsilon", repr(float(self.epsilon))]
+        return out + list(self.extra_args)
+
+
+class _ArgvParser(argparse.ArgumentParser):
+    # Library code: report bad plan arguments as ConfigError instead of exiting.
+    def error(self, message):
+        raise ConfigError(f"plan arguments: {message}")
+
+
+def _plan_parser() -> argparse.ArgumentParser:
+    from mabgrasp.cli import add_plan_arguments
+
+    p = _ArgvParser(prog="mabgrasp plan", add_help=False)
+    add_plan_arguments(p)
+    return p
+
+
+def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
+    """Check ``mabgrasp plan`` arguments (SHAPE and options) as a job would get them.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        Without the leading ``plan``.
+
+    Returns
+    -------
+    argparse.Namespace
+        As ``mabgrasp plan`` parses them.
+
+    Raises
+    ------
+    ConfigError
+        Arguments ``plan`` would reject, or ``--plot`` (its picture would stay in
+        the job's discarded working dir).
+    """
+    args = _plan_parser().parse_args([str(a) for a in argv])
+    if args.plot is not None:
+        raise ConfigError("--plot is not supported for submitted jobs: the picture would "
+                          "stay in the job's working dir; plot the result locally")
+    return args
+
+
+def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
+    """Parse plan arguments and find the index of the SHAPE token among them.
+
+    The token equal to the parsed shape that argparse really reads as SHAPE is
+    found by swapping each candidate for a probe, so an option value that happens
+    to equal the shape is never mistaken for it.
+    """
+    parser = _plan_parser()
+    args = parser.parse_args(list(argv))
+    for i, tok in enumerate(argv):
+        if tok != args.shape:
+            continue
+        probe = list(argv)
+        probe[i] = _PROBE
+        with contextlib.suppress(ConfigError):
+            if parser.parse_args(probe).shape == _PROBE:
+                return args, i
+    raise ConfigError(f"cannot locate the shape {args.shape!r} among the plan arguments")
+
+
+@contextlib.contextmanager
+def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
+    """Yield ``(spec inside the job, working dir or None, display name)``.
+
+    A local file or folder is copied into a temporary directory that lives for
+    the duration of the submission (Ray uploads the working dir while submitting).
+    """
+    from mabgrasp.shapes import builtin_names, dataset_files
+
+    if spec in builtin_names():
+        yield spec, None, spec
+        return
+    path = Path(spec).expanduser()
+    if not (path.is_file() or path.is_dir()):
+        yield spec, None, spec
+        return
+    with tempfile.TemporaryDirectory(prefix="mabgrasp-job-") as tmp:
+        if path.is_dir():
+            files = dataset_files(path)  # raises DatasetError for an empty folder
+            name = path.resolve().name or "shapes"
+            if not re.fullmatch(r"[\w.-]+", name) or name.startswith("-"):
+                name = "shapes"
+            dest = Path(tmp) / name
+            dest.mkdir()
+            for f in files:
+                shutil.copy2(f, dest / f.name)
+        else:
+            name = path.name
+            if name.startswith("-") or name in builtin_names():
+                # Neither an option nor a built-in shape to the job's argparse.
+                name = "./" + name
+            shutil.copy2(path, Path(tmp) / path.name)
+        yield name, tmp, path.name
+        # The copy is uploaded by now; the temporary directory goes on exit.
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    """One submitted job, as :meth:`Client.jobs` lists it.
+
+    Attributes
+    ----------
+    id : str
+        Submission id (``raysubmit_...``).
+    status : str
+        PENDING, RUNNING, SUCCEEDED, FAILED or STOPPED.
+    entrypoint : str
+    shape : str
+        The shape it was submitted for ("" for jobs not submitted by mabgrasp).
+    submitted_at, ended_at : float or None
+        Unix times in seconds.
+    message : str
+        Ray's status message, first line.
+    """
+
+    id: str
+    status: str
+    entrypoint: str
+    shape: str
+    submitted_at: float | None
+    ended_at: float | None
+    message: str
+
+    @classmethod
+    def _from_ray(cls, d) -> JobRecord:
+        def secs(ms):
+            return None if not ms else ms / 1000.0
+
+        meta = d.metadata or {}
+        status = getattr(d.status, "value", d.status)
+        return cls(id=d.submission_id, status=str(status), entrypoint=d.entrypoint or "",
+                   shape=meta.get(_SHAPE_KEY, ""), submitted_at=secs(d.start_time),
+                   ended_at=secs(d.end_time), message=_one_line(d.message or ""))
+
+
+def _error_line(logs: str, message: str) -> str:
+    """The line that says why a job failed: mabgrasp's own error line, else the
+    last exception line of a traceback, else Ray's status message."""
+    lines = [ln.strip() for ln in logs.splitlines() if ln.strip()]
+    for ln in reversed(lines):
+        if ln.startswith(_CLI_ERROR):
+            return _one_line(ln[len(_CLI_ERROR):])
+    for ln in reversed(lines):
+        if re.match(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt)\b", ln):
+            return _one_line(ln)
+    first = next((ln for ln in message.splitlines() if ln.strip()), "")
+    if first:
+        return _one_line(first)
+    return _one_line(lines[-1]) if lines else "no output"
+
+
+def _result_json(logs: str) -> dict | None:
+    """The last JSON object ``mabgrasp plan --json`` printed in ``logs``."""
+    for ln in reversed(logs.splitlines()):
+        ln = ln.strip()
+        if not ln.startswith("{"):
+            continue
+        try:
+            d = json.loads(ln)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(d, dict) and ("best_arm" in d or "results" in d):
+            return d
+    return None
+
+
+def _plan_result(d: dict) -> PlanResult:
+    d = dict(d)
+    shape = d.pop("shape", None)
+    result = PlanResult.from_dict(d)
+    if shape is not None:
+        result.extra.setdefault("shape", shape)
+    return result
+
+
+class Job:
+    """A plan job on a cluster. Get one from :meth:`Client.submit` or :meth:`Client.job`.
+
+    Parameters
+    ----------
+    client : Client
+    job_id : str
+        Submission id.
+    """
+
+    def __init__(self, client: Client, job_id: str):
+        self._client = client
+        self._id = job_id
+
+    def __repr__(self) -> str:
+        return f"Job({self._id!r}, address={self._client.address!r})"
+
+    @property
+    def id(self) -> str:
+        """Submission id (``raysubmit_...``)."""
+        return self._id
+
+    def info(self) -> JobRecord:
+        """Status, entrypoint, times and Ray's message."""
+        with self._client._errors(self._id):
+            return JobRecord._from_ray(self._client._sdk.get_job_info(self._id))
+
+    def status(self) -> str:
+        """PENDING, RUNNING, SUCCEEDED, FAILED or STOPPED.
+
+        Raises
+        ------
+        JobError
+            No such job on the cluster.
+        """
+        with self._client._errors(self._id):
+            s = self._client._sdk.get_job_status(self._id)
+        return str(getattr(s, "value", s))
+
+    def logs(self) -> str:
+        """Everything the job printed so far."""
+        with self._client._errors(self._id):
+            return self._client._sdk.get_job_logs(self._id)
+
+    def follow_logs(self) -> Iterator[str]:
+        """Yield the job's output as it comes, until the job ends."""
+        import asyncio
+
+        import aiohttp
+
+        self.status()  # a clear JobError for an unknown id, before the websocket
+        stream = self._client._sdk.tail_job_logs(self._id)
+        loop = asyncio.new_event_loop()
+        try:
+            while True:
+                try:
+                    with self._client._errors(self._id):
+                        chunk = loop.run_until_complete(stream.__anext__())
+                except StopAsyncIteration:
+                    return
+                except aiohttp.ClientError as exc:
+                    raise ClusterError(f"lost the log stream of job {self._id}: "
+                                       f"{_one_line(exc)}") from None
+                yield chunk
+        finally:
+            with contextlib.suppress(Exception):
+                loop.run_until_complete(stream.aclose())
+            loop.close()
+
+    def wait(self, timeout: float | None = None) -> str:
+        """Block until the job has ended; return its final status.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            Seconds; wait for ever when omitted.
+
+        Raises
+        ------
+        JobError
+            Still not ended after ``timeout`` seconds, or unknown job.
+        """
+        if timeout is not None and (not math.isfinite(timeout) or timeout < 0):
+            raise ConfigError(f"timeout must be a number >= 0, got {timeout!r}")
+        deadline = None if timeout is None else time.monotonic() + timeout
+        pause = 0.2
+        while True:
+            status = self.status()
+            if status in TERMINAL_STATUSES:
+                return status
+            if deadline is not None and time.monotonic() >= deadline:
+                raise JobError(f"job {self._id} is still {status} after {timeout:g} s")
+            time.sleep(pause if deadline is None else
+                       max(0.0, min(pause, deadline - time.monotonic())))
+            pause = min(1.0, pause * 1.5)
+
+    def cancel(self) -> bool:
+        """Ask the cluster to stop the job. False if it had already ended."""
+        with self._client._errors(self._id):
+            return bool(self._client._sdk.stop_job(self._id))
+
+    def error(self) -> str:
+        """Why the job failed: the last error line of its logs (or Ray's message)."""
+        return _error_line(self.logs(), self.info().message)
+
+    def result_json(self, timeout: float | None = None) -> dict:
+        """Wait for the job and return the JSON object ``mabgrasp plan --json`` printed.
+
+        Raises
+        ------
+        JobError
+            The job failed (the message has the last error line of its logs), was
+            stopped, did not end within ``timeout``, or printed no plan JSON.
+        """
+        status = self.wait(timeout)
+        if status == "FAILED":
+            raise JobError(f"job {self._id} failed: {self.error()}")
+        if status == "STOPPED":
+            raise JobError(f"job {self._id} was stopped before it finished")
+        d = _result_json(self.logs())
+        if d is None:
+            raise JobError(f"job {self._id} succeeded but its logs hold no plan JSON")
+        return d
+
+    def result(self, timeout: float | None = None) -> PlanResult | list[PlanResult]:
+        """Wait for the job and return its plan, as a local :func:`mabgrasp.plan` does.
+
+        Returns
+        -------
+        PlanResult, or list of PlanResult for a folder (in the job's file order,
+        each with its file name in ``extra["shape"]``).
+
+        Raises
+        ------
+        JobError
+            As :meth:`result_json`, or the JSON is not a plan result.
+        """
+        d = self.result_json(timeout)
+        try:
+            if "results" in d:
+                return [_plan_result(item) for item in d["results"]]
+            d = dict(d)
+            d.pop("shape", None)
+            return PlanResult.from_dict(d)
+        except (TypeError, ValueError, KeyError) as exc:
+            raise JobError(f"job {self._id} printed an unreadable result: "
+                           f"{_one_line(exc)}") from None
+
+
+# --------------------------------------------------------------------------- client
+
+
+def _normalize(address: str) -> str:
+    a = address.strip().rstrip("/")
+    if not a:
+        raise ConfigError("address must not be empty")
+    return a if "://" in a else f"http://{a}"
+
+
+class Client:
+    """Submit plans to a Ray cluster's job server and read their results.
+
+    Parameters
+    ----------
+    address : str, optional
+        Dashboard URL ``http://host:port``. Default: the cluster recorded in
+        ``state_file``, else ``http://127.0.0.1:8265``. The recorded cluster's GCS
+        address is accepted too.
+    token : str, optional
+        Authentication token; see the module docstring for the default.
+    state_file : path-like, optional
+        Cluster state file (default :func:`mabgrasp.jobs.cluster.default_state_file`).
+    timeout : float
+        Seconds for the initial connection check.
+
+    Raises
+    ------
+    ClusterError
+        Nothing answers at the address, or it is not a Ray job server.
+    AuthError
+        The cluster rejected the token, or none was found.
+
+    Examples
+    --------
+    >>> from mabgrasp.jobs import Client          # doctest: +SKIP
+    >>> job = Client().submit("fish", grasps=200, max_pulls=2000, seed=0)
+    >>> job.result(timeout=300).best_arm
+    """
+
+    def __init__(self, address: str | None = None, *, token: str | None = None,
+                 state_file: str | os.PathLike[str] | None = None, timeout: float = 10.0):
+        from mabgrasp.jobs.cluster import load_cluster
+
+        if isinstance(timeout, bool) or not isinstance(timeout, int | float) \
+                or not math.isfinite(timeout) or timeout <= 0:
+            raise ConfigError(f"timeout must be a number > 0, got {timeout!r}")
+        if token is not None and (not isinstance(token, str) or not token.strip()):
+            raise ConfigError("token must be a non-empty string")
+        try:
+            recorded = load_cluster(state_file)
+        except ClusterError:
+            if address is None:
+                raise
+            recorded = None  # an explicit address does not need the record
+        if address is None:
+            url = recorded.dashboard_url if recorded is not None else DEFAULT_ADDRESS
+        else:
+            url = _normalize(address)
+            if recorded is not None and url == f"http://{recorded.address}":
+                url = recorded.dashboard_url
+        if token is None and recorded is not None and url == recorded.dashboard_url:
+            token = recorded.token()
+        self._address = url
+        self._timeout = float(timeout)
+        self._headers = {"Authorization": f"Bearer {token.strip()}"} if token else None
+        self._sdk = self._connect()
+
+    @property
+    def address(self) -> str:
+        """The job server's URL."""
+        return self._address
+
+    def __repr__(self) -> str:
+        return f"Client({self._address!r})"
+
+    def _connect(self):
+        import requests
+
+        # Ray's job client sends its requests without a timeout; check first that
+        # something answers, so an unreachable address fails fast.
+        try:
+            requests.get(f"{self._address}/api/version", timeout=self._timeout)
+        except requests.RequestException as exc:
+            raise ClusterError(
+                f"cannot reach a Ray job server at {self._address} ({type(exc).__name__}); "
+                "is the cluster running? (mabgrasp cluster status)"
+            ) from None
+        from ray.job_submission import JobSubmissionClient
+
+        with self._errors():
+            return JobSubmissionClient(self._address, headers=self._headers)
+
+    @contextlib.contextmanager
+    def _errors(self, job_id: str | None = None) -> Iterator[None]:
+        """Turn Ray SDK exceptions into mabgrasp's one-line errors."""
+        import requests
+        from ray.exceptions import AuthenticationError
+
+        try:
+            yield
+        except MabgraspError:
+            raise
+        except AuthenticationError as exc:
+            if "invalid" in str(exc).lower() or "forbidden" in str(exc).lower():
+                msg = f"the cluster at {self._address} rejected the authentication token"
+            else:
+                msg = (f"the cluster at {self._address} needs an authentication token and none "
+                       "was found (pass token=, set RAY_AUTH_TOKEN_PATH, or use the cluster's "
+                       "state file); or it has token auth disabled and this client sent one")
+            raise AuthError(msg) from None
+        except (ConnectionError, requests.RequestException) as exc:
+            raise ClusterError(f"lost the connection to {self._address} "
+                               f"({type(exc).__name__})") from None
+        except RuntimeError as exc:
+            text = str(exc)
+            if job_id is not None and ("404" in text or "does not exist" in text):
+                raise JobError(f"no job {job_id!r} on the cluster at {self._address}") from None
+            if job_id is None and "404" in text:
+                raise ClusterError(f"{self._address} is not a Ray job server") from None
+            raise JobError(_one_line(text)) from None
+
+    # -- submitting
+
+    def submit(self, shape: str | os.PathLike[str], policy: str = "thompson", *,
+               grasps: int = 1000, max_pulls: int = 10_000, epsilon: float | None = None,
+               seed: int = 0, extra_args: Sequence[str] = (), wait: bool = False,
+               timeout: float | None = None, num_cpus: float = 1.0) -> Job:
+        """Submit one plan as a Ray job.
+
+        Parameters
+        ----------
+        shape : str or path-like
+            Built-in shape name, image file or folder of images (shipped with the
+            job), or a path that exists on the cluster.
+        policy, grasps, max_pulls, epsilon, seed
+            As ``mabgrasp plan`` (``--policy``, ``--grasps``, ``--max-pulls``,
+            ``--epsilon``, ``--seed``).
+        extra_args : sequence of str
+            More ``mabgrasp plan`` options, e.g. ``["--grid", "50"]``.
+        wait : bool
+            Return only once the job has ended (read the outcome with
+            :meth:`Job.result`).
+        timeout : float, optional
+            With ``wait``: seconds before :class:`JobError`.
+        num_cpus : float
+            CPUs the job reserves on the cluster; jobs beyond the free CPUs queue
+            as PENDING. Use 0 for ``--parallel`` plans, whose Ray workers need the
+            CPUs themselves.
+
+        Returns
+        -------
+        Job
+        """
+        req = PlanRequest(shape=os.fspath(shape), policy=policy, grasps=grasps,
+                          max_pulls=max_pulls, epsilon=epsilon, seed=seed,
+                          extra_args=tuple(extra_args))
+        return self.submit_argv(req.argv(), wait=wait, timeout=timeout, num_cpus=num_cpus)
+
+    def submit_argv(self, argv: Sequence[str], *, wait: bool = False,
+                    timeout: float | None = None, num_cpus: float = 1.0) -> Job:
+        """Submit ``mabgrasp plan ARGV... --json`` as a Ray job.
+
+        ``argv`` are ``mabgrasp plan``'s arguments (SHAPE and options), checked
+        here with :func:`parse_plan_argv`; a local SHAPE file or folder is shipped
+        with the job. See :meth:`submit` for the rest.
+
+        Raises
+        ------
+        ConfigError
+            Bad plan arguments or ``num_cpus``.
+        DatasetError
+            SHAPE is a local folder without images.
+        """
+        argv = [str(a) for a in argv]
+        if isinstance(num_cpus, bool) or not isinstance(num_cpus, int | float) \
+                or not math.isfinite(num_cpus) or num_cpus < 0:
+            raise ConfigError(f"num_cpus must be a number >= 0, got {num_cpus!r}")
+        parse_plan_argv(argv)
+        args, at = _locate_shape(argv)
+        with _staged(args.shape) as (spec, working_dir, name):
+            job_argv = list(argv)
+            job_argv[at] = spec
+            # In front: after a "--" among the user's arguments they would be positional.
+            entrypoint = shlex.join(["mabgrasp", "plan", "--json", "--no-progress", *job_argv])
+            kwargs = {}
+            if working_dir is not None:
+                kwargs["runtime_env"] = {"working_dir": working_dir}
+            with self._errors():
+                job_id = self._sdk.submit_job(
+                    entrypoint=entrypoint, entrypoint_num_cpus=num_cpus,
+                    metadata={_SHAPE_KEY: name}, **kwargs,
+                )
+        job = Job(self, job_id)
+        if wait:
+            job.wait(timeout)
+        return job
+
+    # -- finding jobs
+
+    def job(self, job_id: str) -> Job:
+        """The job with this submission id.
+
+        Raises
+        ------
+        JobError
+            No such job on the cluster.
+        """
+        if not isinstance(job_id, str) or not job_id.strip():
+            raise ConfigError(f"job id must be a non-empty string, got {job_id!r}")
+        job = Job(self, job_id.strip())
+        job.status()
+        return job
+
+    def jobs(self) -> list[JobRecord]:
+        """All submitted jobs the cluster knows of, oldest first."""
+        with self._errors():
+            details = self._sdk.list_jobs()
+        records = [JobRecord._from_ray(d) for d in details if d.submission_id]
+        return sorted(records, key=lambda r: (r.submitted_at or 0.0, r.id))

@@ -1,0 +1,259 @@
+"""End to end: plans submitted as Ray jobs to a local cluster, by CLI and client.
+
+Every job's chosen grasp must equal that of an in-process plan with the same
+seed; failures must be clear one-line errors, and must not take the cluster down.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+import mabgrasp
+from mabgrasp.errors import AuthError, ClusterError, ConfigError, JobError
+from mabgrasp.jobs import Client
+from mabgrasp.jobs.cluster import cluster_status
+
+pytestmark = pytest.mark.ray
+
+#: Small budgets keep every job at a few seconds.
+GRASPS = 200
+PULLS = 2000
+#: Generous: jobs queue for the two CPUs, and the machine may be busy.
+JOB_TIMEOUT = 180.0
+
+
+def _local(shape, seed: int, policy: str = "thompson"):
+    return mabgrasp.plan(str(shape), policy=policy, n_grasps=GRASPS, max_pulls=PULLS, seed=seed)
+
+
+def _same_choice(remote, local) -> None:
+    assert remote.best_arm == local.best_arm
+    assert remote.p_f == pytest.approx(local.p_f, abs=1e-12)
+    assert (remote.ci_low, remote.ci_high) == pytest.approx((local.ci_low, local.ci_high),
+                                                            abs=1e-12)
+    assert remote.pulls == local.pulls
+    assert remote.policy == local.policy and remote.seed == local.seed
+
+
+def _submitted_id(stderr: str) -> str:
+    ids = [w for ln in stderr.splitlines() if ln.startswith("submitted ") for w in ln.split()[1:]]
+    assert ids, f"no job id on stderr: {stderr!r}"
+    return ids[0]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _listening_addresses(pids: set[int]) -> set[str]:
+    """Local addresses (hex, as in /proc/net/tcp*) of TCP sockets that ``pids`` listen on."""
+    inodes = set()
+    for pid in pids:
+        fd_dir = Path(f"/proc/{pid}/fd")
+        try:
+            links = [os.readlink(fd_dir / fd) for fd in os.listdir(fd_dir)]
+        except OSError:
+            continue
+        inodes |= {ln[8:-1] for ln in links if ln.startswith("socket:[")}
+    out = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for row in Path(table).read_text().splitlines()[1:]:
+            f = row.split()
+            if f[3] == "0A" and f[9] in inodes:  # 0A: LISTEN
+                out.add(f[1].rsplit(":", 1)[0])
+    return out
+
+
+def test_cluster_is_up_on_loopback(cluster, cli_state, run_cli):
+    st = cluster_status(cluster)
+    assert st.reachable, st.error
+    assert (st.nodes, st.cpus) == (1, 2.0)
+    assert cluster.address.startswith("127.0.0.1:")
+    assert cluster.dashboard_url.startswith("http://127.0.0.1:")
+    # Every listening socket of the cluster is on 127.0.0.1 (IPv4, or IPv4-mapped IPv6).
+    addresses = _listening_addresses({r.pid for r in cluster.processes})
+    assert addresses, "found no listening sockets of the cluster"
+    assert addresses <= {"0100007F", "0000000000000000FFFF00000100007F"}, addresses
+    r = run_cli("cluster", "status", *cli_state)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("up: ") and "2 CPUs" in r.stdout
+
+
+def test_cli_submit_ships_a_kimia_file(cluster, cli_state, kimia, run_cli):
+    shape = kimia / "trainimage9_3.png"
+    r = run_cli("submit", *cli_state, "--wait", "--timeout", JOB_TIMEOUT, "--",
+                "plan", shape, "--policy", "thompson", "--grasps", GRASPS,
+                "--max-pulls", PULLS, "--seed", 3)
+    assert r.returncode == 0, r.stderr
+    job_id = _submitted_id(r.stderr)
+    remote = json.loads(r.stdout.strip().splitlines()[-1])
+    assert remote["shape"] == shape.name
+    local = _local(shape, seed=3)
+    assert remote["best_arm"] == local.best_arm
+    assert remote["p_f"] == pytest.approx(local.p_f, abs=1e-12)
+
+    # The same job through the other commands.
+    r = run_cli("result", job_id, *cli_state)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == remote
+    r = run_cli("jobs", *cli_state)
+    assert r.returncode == 0, r.stderr
+    row = next(ln for ln in r.stdout.splitlines() if ln.startswith(job_id))
+    assert "SUCCEEDED" in row and shape.name in row
+
+
+# Ray's log-tailing websocket passes aiohttp an ssl=None that aiohttp deprecates.
+@pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
+def test_client_builtin_shape_matches_local_plan(client):
+    job = client.submit("fish", policy="thompson", grasps=GRASPS, max_pulls=PULLS, seed=1)
+    assert job.id.startswith("raysubmit_")
+    remote = job.result(timeout=JOB_TIMEOUT)
+    assert isinstance(remote, mabgrasp.PlanResult)
+    _same_choice(remote, _local("fish", seed=1))
+    assert job.status() == "SUCCEEDED"
+    assert any(r.id == job.id and r.shape == "fish" for r in client.jobs())
+    streamed = "".join(job.follow_logs())  # an ended job: the whole log, then the end
+    assert json.dumps(remote.to_dict() | {"shape": "fish"})[:40] in streamed
+    assert job.logs() in streamed
+
+
+def test_eight_jobs_at_once(client, kimia):
+    specs = [("fish", 0, "thompson"), ("star", 1, "thompson"), ("cross", 2, "uniform"),
+             ("box", 3, "bayes-ucb"), ("ell", 4, "thompson"), ("triangle", 5, "gittins"),
+             (str(kimia / "trainimage1_1.png"), 6, "thompson"),
+             (str(kimia / "trainimage5_2.png"), 7, "ttts")]
+    jobs = [client.submit(s, policy=p, grasps=GRASPS, max_pulls=PULLS, seed=seed)
+            for s, seed, p in specs]
+    assert len({j.id for j in jobs}) == 8
+    # The reference plans run here while the cluster works through its queue.
+    local = [_local(shape, seed=seed, policy=policy) for shape, seed, policy in specs]
+    deadline = time.monotonic() + 4 * JOB_TIMEOUT
+    for job, expected in zip(jobs, local, strict=True):
+        _same_choice(job.result(timeout=max(1.0, deadline - time.monotonic())), expected)
+    assert [j.status() for j in jobs] == ["SUCCEEDED"] * 8
+
+
+def test_cancel_a_long_job(client):
+    job = client.submit("fish", grasps=1000, max_pulls=10**9, seed=0)
+    deadline = time.monotonic() + JOB_TIMEOUT
+    while job.status() != "RUNNING":
+        assert time.monotonic() < deadline, f"job never started: {job.status()}"
+        time.sleep(0.5)
+    assert job.cancel() is True
+    assert job.wait(timeout=60) == "STOPPED"
+    with pytest.raises(JobError, match="stopped"):
+        job.result(timeout=5)
+    assert job.cancel() is False  # already ended
+
+
+def test_batch_folder_is_one_job_with_a_result_per_shape(client, kimia, tmp_path):
+    names = ["trainimage2_1.png", "trainimage3_4.png", "trainimage7_2.png"]
+    folder = tmp_path / "three"
+    folder.mkdir()
+    for n in names:
+        shutil.copy(kimia / n, folder / n)
+    (folder / "notes.txt").write_text("not an image, not shipped")
+    before = {r.id for r in client.jobs()}
+    job = client.submit(folder, grasps=GRASPS, max_pulls=PULLS, seed=4)
+    results = job.result(timeout=JOB_TIMEOUT)
+    assert {r.id for r in client.jobs()} - before == {job.id}
+    assert isinstance(results, list) and len(results) == 3
+    assert [r.extra["shape"] for r in results] == names
+    for name, remote in zip(names, results, strict=True):
+        _same_choice(remote, _local(folder / name, seed=4))
+
+
+def test_bad_shape_fails_the_job_not_the_cluster(client, cluster, cli_state, tmp_path, run_cli,
+                                                 error_lines):
+    # A path that exists nowhere goes to the job as is, and fails there.
+    r = run_cli("submit", *cli_state, "--wait", "--timeout", JOB_TIMEOUT, "--",
+                "plan", "/no/such/shape.png", "--grasps", GRASPS, "--max-pulls", PULLS)
+    assert r.returncode == 2
+    assert "neither a built-in shape" in r.stderr and "Traceback" not in r.stderr
+    assert len(error_lines(r.stderr)) == 1
+    job_id = _submitted_id(r.stderr)
+    job = client.job(job_id)
+    assert job.status() == "FAILED"
+    assert "neither a built-in shape" in job.logs()
+    with pytest.raises(JobError, match="neither a built-in shape"):
+        job.result(timeout=5)
+    r = run_cli("status", job_id, *cli_state)
+    assert r.returncode == 0 and r.stdout.startswith("FAILED")
+    assert "neither a built-in shape" in r.stdout
+
+    # A shipped file that is not an image.
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(b"definitely not a PNG")
+    job = client.submit(bad, grasps=GRASPS, max_pulls=PULLS)
+    with pytest.raises(JobError, match="cannot read an image") as err:
+        job.result(timeout=JOB_TIMEOUT)
+    assert "\n" not in str(err.value) and job.id in str(err.value)
+    assert job.status() == "FAILED"
+
+    # The cluster is still there and still plans.
+    st = cluster_status(cluster)
+    assert st.reachable and st.nodes == 1 and st.jobs >= 2
+    remote = client.submit("disc", grasps=GRASPS, max_pulls=PULLS, seed=5).result(
+        timeout=JOB_TIMEOUT)
+    _same_choice(remote, _local("disc", seed=5))
+
+
+def test_unknown_job_id(client, cli_state, run_cli, error_lines):
+    with pytest.raises(JobError, match="no job 'raysubmit_doesnotexist'"):
+        client.job("raysubmit_doesnotexist")
+    expected = [f"mabgrasp: error: no job 'raysubmit_doesnotexist' on the cluster at "
+                f"{client.address}"]
+    for cmd in ("status", "cancel"):
+        r = run_cli(cmd, "raysubmit_doesnotexist", *cli_state)
+        assert r.returncode == 2, (cmd, r.stderr)
+        assert error_lines(r.stderr) == expected, (cmd, r.stderr)
+
+
+def test_unreachable_address(cluster, run_cli, error_lines):
+    url = f"http://127.0.0.1:{_free_port()}"
+    with pytest.raises(ClusterError, match="cannot reach a Ray job server"):
+        Client(url, timeout=5)
+    r = run_cli("jobs", "--address", url, "--state-file", cluster.state_file)
+    assert r.returncode == 2
+    assert len(error_lines(r.stderr)) == 1 and "cannot reach" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_token_auth_is_enforced(cluster, tmp_path, run_cli, error_lines, clean_env):
+    url = cluster.dashboard_url
+    with pytest.raises(AuthError, match="rejected the authentication token"):
+        Client(url, token="0" * 64)
+    assert Client(url, token=cluster.token()).jobs() is not None
+
+    # Without the state file the CLI falls back to Ray's own token sources.
+    nowhere = tmp_path / "no-state.json"
+    r = run_cli("jobs", "--address", url, "--state-file", nowhere,
+                env=clean_env(RAY_AUTH_TOKEN="f" * 64))
+    assert r.returncode == 2 and "rejected the authentication token" in r.stderr
+    assert len(error_lines(r.stderr)) == 1
+    # No token anywhere (a HOME without ~/.ray/auth_token): refused as well.
+    r = run_cli("jobs", "--address", url, "--state-file", nowhere,
+                env=clean_env(HOME=str(tmp_path)))
+    assert r.returncode == 2 and "needs an authentication token" in r.stderr
+    # Ray's own token variable with the right token works.
+    r = run_cli("jobs", "--address", url, "--state-file", nowhere,
+                env=clean_env(RAY_AUTH_TOKEN_PATH=cluster.token_file))
+    assert r.returncode == 0, r.stderr
+
+
+def test_client_refuses_bad_plan_arguments(client):
+    with pytest.raises(ConfigError, match="--plot"):
+        client.submit("fish", extra_args=["--plot", "out.png"])
+    with pytest.raises(ConfigError, match="plan arguments"):
+        client.submit_argv(["fish", "--policy", "nope"])
+    with pytest.raises(ConfigError, match="num_cpus"):
+        client.submit("fish", num_cpus=-1)
