@@ -402,21 +402,28 @@ def _calib_block(gamma, lams, lo, hi, K, R, W, TP, Draw, Traw, lb2, kL, DL, kR, 
 # --------------------------------------------------------------------------- approximations
 
 
-def _bl_psi(s: np.ndarray) -> np.ndarray:
-    s = np.asarray(s, dtype=np.float64)
-    out = np.empty_like(s)
-    m1 = s <= 0.2
-    m2 = (s > 0.2) & (s <= 1.0)
-    m3 = (s > 1.0) & (s <= 5.0)
-    m4 = (s > 5.0) & (s <= 15.0)
-    m5 = s > 15.0
-    out[m1] = np.sqrt(s[m1] / 2.0)
-    out[m2] = 0.49 - 0.11 / np.sqrt(s[m2])
-    out[m3] = 0.63 - 0.26 / np.sqrt(s[m3])
-    out[m4] = 0.77 - 0.58 / np.sqrt(s[m4])
-    s5 = s[m5]
-    out[m5] = np.sqrt(2.0 * np.log(s5) - np.log(np.log(s5)) - np.log(16.0 * np.pi))
-    return out
+@nb.njit(inline="always", cache=True)
+def _bl_psi(s):
+    """Brezzi & Lai's piecewise fit to the Brownian optimal-stopping boundary."""
+    if s <= 0.2:
+        return math.sqrt(s / 2.0)
+    if s <= 1.0:
+        return 0.49 - 0.11 / math.sqrt(s)
+    if s <= 5.0:
+        return 0.63 - 0.26 / math.sqrt(s)
+    if s <= 15.0:
+        return 0.77 - 0.58 / math.sqrt(s)
+    return math.sqrt(2.0 * math.log(s) - math.log(math.log(s)) - math.log(16.0 * math.pi))
+
+
+@nb.vectorize(["f8(f8, f8, f8)"], cache=True)
+def _bl_index(a, b, gamma):
+    """Unchecked Brezzi–Lai index of one state (see :func:`brezzi_lai_index`)."""
+    n = a + b
+    mu = a / n
+    v = mu * (1.0 - mu) / (n + 1.0)
+    s = 1.0 / ((n + 1.0) * -math.log(gamma))
+    return min(max(mu + math.sqrt(v) * _bl_psi(s), mu), 1.0)
 
 
 def brezzi_lai_index(
@@ -449,11 +456,7 @@ def brezzi_lai_index(
     a = _check_params("alpha", alpha)
     b = _check_params("beta", beta)
     a, b = np.broadcast_arrays(a, b)
-    n = a + b
-    mu = a / n
-    v = mu * (1.0 - mu) / (n + 1.0)
-    s = 1.0 / ((n + 1.0) * -math.log(g))
-    return np.clip(mu + np.sqrt(v) * _bl_psi(s), mu, 1.0)
+    return np.asarray(_bl_index(a, b, g), dtype=np.float64)
 
 
 # --------------------------------------------------------------------------- exact indices
@@ -590,8 +593,14 @@ class GittinsTable:
         if np.any(exact):
             out[exact] = self.table[a[exact].astype(np.int64), b[exact].astype(np.int64)]
         if not np.all(exact):
-            out[~exact] = brezzi_lai_index(a[~exact], b[~exact], self.gamma)
+            out[~exact] = _bl_index(a[~exact], b[~exact], self.gamma)
         return out
+
+    def index_one(self, alpha: float, beta: float) -> float:
+        """Index of one state, without argument checks (the policies' hot path)."""
+        if alpha.is_integer() and beta.is_integer() and alpha + beta <= self.max_n:
+            return float(self.table[int(alpha), int(beta)])
+        return float(_bl_index(alpha, beta, self.gamma))
 
     def in_table(self, alpha: np.ndarray | float, beta: np.ndarray | float) -> np.ndarray:
         """Boolean mask (broadcast shape) of the states :meth:`index` looks up."""

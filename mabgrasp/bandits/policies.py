@@ -451,9 +451,16 @@ class GittinsIndexPolicy(Policy):
         return argmax_random_tie(self._index, rng, k)
 
     def observe(self, arms, rewards, posterior):
-        if self._index is not None:
-            u = np.unique(arms)
-            self._index[u] = self.table.index(posterior.alpha[u], posterior.beta[u])
+        if self._index is None:
+            return
+        if len(arms) == 1:
+            # The sequential case: one unchecked read, not a vectorised lookup.
+            k = int(arms[0])
+            self._index[k] = self.table.index_one(float(posterior.alpha[k]),
+                                                  float(posterior.beta[k]))
+            return
+        u = np.unique(arms)
+        self._index[u] = self.table.index(posterior.alpha[u], posterior.beta[u])
 
 
 def make_policy(name: str, **kwargs) -> Policy:

@@ -99,6 +99,11 @@ class BetaPosterior:
         rewards : (n,) bool or {0, 1}
             Observed rewards.
         """
+        if len(arms) == 1 and len(rewards) == 1:
+            k, r = int(arms[0]), float(rewards[0])
+            self.alpha[k] += r
+            self.beta[k] += 1.0 - r
+            return
         arms = np.asarray(arms, dtype=np.int64).ravel()
         r = np.asarray(rewards, dtype=np.float64).ravel()
         if arms.shape != r.shape:
