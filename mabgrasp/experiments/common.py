@@ -36,6 +36,7 @@ class PolicySpec:
     label: str
     name: str
     kwargs: tuple = ()
+    horizon: int | None = None
 
     def make(self):
         from mabgrasp.bandits.policies import make_policy
@@ -43,13 +44,18 @@ class PolicySpec:
         return make_policy(self.name, **dict(self.kwargs))
 
 
-def paper_policies(gammas=(0.98, 0.99)) -> tuple:
-    """The paper's four policies (Gittins at each ``gamma``) and the best-arm ones."""
+def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None) -> tuple:
+    """The paper's four policies (Gittins at each ``gamma``) and the best-arm ones.
+
+    ``adaptive_horizon`` caps the runs of the adaptive policies (everything but
+    uniform allocation and pruning, which need the longest runs and cost least
+    per pull); their curves end there.
+    """
+    h = adaptive_horizon
     specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning"),
-             PolicySpec("thompson", "thompson")]
-    specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),)) for g in gammas]
-    specs += [PolicySpec("ttts", "ttts"), PolicySpec("bayes-ucb", "bayes-ucb"),
-              PolicySpec("kl-lucb", "kl-lucb")]
+             PolicySpec("thompson", "thompson", horizon=h)]
+    specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),), horizon=h) for g in gammas]
+    specs += [PolicySpec(n, n, horizon=h) for n in ("ttts", "bayes-ucb", "kl-lucb")]
     return tuple(specs)
 
 
@@ -201,20 +207,26 @@ def _run_one(args) -> dict:
     out = {"index": i, "spec": run["spec"], "truth_best": float(truth.max()),
            "truth_se_best": float(run["truth_se"][int(np.argmax(truth))]), "policies": {}}
     for spec in cfg.policies:
-        planner = Planner(run["source"], spec.make(), build_stopping(cfg.horizon),
+        horizon = min(spec.horizon or cfg.horizon, cfg.horizon)
+        planner = Planner(run["source"], spec.make(), build_stopping(horizon),
                           seed=run_seed(cfg, i), check_every=cfg.check_every)
         res = planner.run()
         tr = res.trace
-        # Trace rows are at multiples of check_every (row 0 is the prior).
-        idx = np.searchsorted(tr["pulls"], grid)
-        best = tr["best"][idx]
+        # Trace rows are at multiples of check_every (row 0 is the prior); past a
+        # policy's own horizon its curves are NaN.
+        valid = grid <= horizon
+        idx = np.searchsorted(tr["pulls"], grid[valid])
+        best = np.full(grid.size, -1, dtype=np.int64)
+        best[valid] = tr["best"][idx]
+        norm = np.full(grid.size, np.nan)
+        norm[valid] = truth[best[valid]] / max(truth.max(), 1e-12)
+        width = np.full(grid.size, np.nan)
+        width[valid] = (tr["ci_high"] - tr["ci_low"])[idx]
+        wall = np.full(grid.size, np.nan)
+        wall[valid] = tr["wall_s"][idx]
         out["policies"][spec.label] = {
-            "norm_pf": truth[best] / max(truth.max(), 1e-12),
-            "ci_width": (tr["ci_high"] - tr["ci_low"])[idx],
-            "best": best,
-            "wall_s": tr["wall_s"][idx],
-            "decision_s": res.decision_s,
-            "sampling_s": res.sampling_s,
+            "norm_pf": norm, "ci_width": width, "best": best, "wall_s": wall,
+            "decision_s": res.decision_s, "sampling_s": res.sampling_s,
         }
     out["seconds"] = time.perf_counter() - t0
     return out
@@ -268,7 +280,10 @@ def stack(results: list, label: str, key: str) -> np.ndarray:
 
 
 def pulls_to_mean_within(grid: np.ndarray, curves: np.ndarray, tol: float = 0.03) -> float:
-    """First checkpoint from which the mean normalised P_F stays >= 1 - tol."""
+    """First checkpoint from which the mean normalised P_F stays >= 1 - tol
+    (up to the last checkpoint the curves reach)."""
+    keep = ~np.isnan(curves).any(axis=0)
+    grid, curves = grid[keep], curves[:, keep]
     mean = curves.mean(axis=0)
     ok = mean >= 1.0 - tol
     if not ok[-1]:
@@ -279,6 +294,8 @@ def pulls_to_mean_within(grid: np.ndarray, curves: np.ndarray, tol: float = 0.03
 
 def per_run_within(grid: np.ndarray, curves: np.ndarray, tol: float = 0.03) -> np.ndarray:
     """Per run: first checkpoint after which that run stays within ``tol``."""
+    keep = ~np.isnan(curves).any(axis=0)
+    grid, curves = grid[keep], curves[:, keep]
     out = np.full(curves.shape[0], np.inf)
     for r in range(curves.shape[0]):
         ok = curves[r] >= 1.0 - tol

@@ -60,9 +60,9 @@ def settings(quick: bool, dataset: str | None, seed: int) -> dict:
                 "timing_pulls": 1000, "dist_runs": 1}
     base = StudyConfig(runs=100, n_grasps=1000, horizon=40_000, truth_samples=1000,
                        play_samples=300, dataset=dataset, seed=seed, check_every=200,
-                       policies=paper_policies((0.98, 0.99)))
-    return {"study": base, "table1_runs": 12, "table1_horizon": 20_000, "fig6_runs": 30,
-            "timing_pulls": 5000, "dist_runs": 5}
+                       policies=paper_policies((0.98, 0.99), adaptive_horizon=15_000))
+    return {"study": base, "table1_runs": 10, "table1_horizon": 15_000, "fig6_runs": 20,
+            "timing_pulls": 5000, "dist_runs": 3}
 
 
 def _cached_study(cfg: StudyConfig, out: Path, name: str, progress: bool,
@@ -89,10 +89,12 @@ def _curve_plot(grid, curves: dict, ylabel: str, title: str, path: Path, *, ref=
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for label, arr in curves.items():
-        mean = arr.mean(axis=0)
-        se = arr.std(axis=0, ddof=1) / math.sqrt(arr.shape[0]) if arr.shape[0] > 1 else 0 * mean
-        ax.plot(grid, mean, label=label, lw=1.4)
-        ax.fill_between(grid, mean - se, mean + se, alpha=0.2)
+        keep = ~np.isnan(arr).any(axis=0)
+        g, a = grid[keep], arr[:, keep]
+        mean = a.mean(axis=0)
+        se = a.std(axis=0, ddof=1) / math.sqrt(a.shape[0]) if a.shape[0] > 1 else 0 * mean
+        ax.plot(g, mean, label=label, lw=1.4)
+        ax.fill_between(g, mean - se, mean + se, alpha=0.2)
     if ref is not None:
         ax.axhline(ref, color="k", lw=0.8, ls=":")
     if logx:
@@ -103,6 +105,12 @@ def _curve_plot(grid, curves: dict, ylabel: str, title: str, path: Path, *, ref=
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     return save_figure(fig, path)
+
+
+def _final(arr: np.ndarray) -> tuple[int, float]:
+    """Last checkpoint every run reaches, and the mean there."""
+    last = int(np.flatnonzero(~np.isnan(arr).any(axis=0))[-1])
+    return last, float(arr[:, last].mean())
 
 
 def _fmt_pulls(x: float) -> str:
@@ -131,14 +139,15 @@ def exp_fig1(ctx) -> str:
         per = per_run_within(grid, arr)
         fin = per[np.isfinite(per)]
         paper = PAPER_PULLS_3PCT.get(label.split()[0], "")
+        last, final = _final(arr)
         rows.append([label, mean_t, float(np.median(per)) if fin.size else math.inf,
-                     int(fin.size), arr.shape[0], float(arr[:, -1].mean()), paper])
+                     int(fin.size), arr.shape[0], int(grid[last]), final, paper])
         table.append(f"| {label} | {_fmt_pulls(mean_t)} | "
                      f"{_fmt_pulls(float(np.median(per)))} | {fin.size}/{arr.shape[0]} | "
-                     f"{arr[:, -1].mean():.3f} | {paper if paper else '—'} |")
+                     f"{int(grid[last]):,} | {final:.3f} | {paper if paper else '—'} |")
     _write_csv(out / "fig1_pulls_to_3pct.csv",
                ["policy", "mean_curve_pulls", "median_run_pulls", "runs_settled", "runs",
-                "final_norm_pf", "paper"], rows)
+                "horizon", "final_norm_pf", "paper"], rows)
     np.savez_compressed(out / "fig1_curves.npz", grid=grid,
                         **{k.replace(" ", "_"): v for k, v in curves.items()})
     truth_se = float(np.mean([r["truth_se_best"] for r in res]))
@@ -157,8 +166,8 @@ def exp_fig1(ctx) -> str:
         "mean normalised P_F stays >= 0.97 (how the paper reads Fig. 1); *median run* is the "
         "median over runs of the t after which that run stays within 3%.",
         "",
-        "| policy | mean curve | median run | runs settled | final norm. P_F | paper |",
-        "|---|---|---|---|---|---|",
+        "| policy | mean curve | median run | runs settled | horizon | final norm. P_F | paper |",
+        "|---|---|---|---|---|---|---|",
         *table,
         "",
     ])
@@ -173,7 +182,7 @@ def exp_fig4(ctx) -> str:
     _curve_plot(grid, curves, "95% credible interval width", "Fig. 4: confidence of the choice",
                 out / "fig4_ci_width.png", logx=True)
     ts = sorted({t for t in (1000, 5000, 10_000, int(grid[-1])) if t <= grid[-1]})
-    rows = [[label, *[float(arr[:, np.searchsorted(grid, t)].mean()) for t in ts]]
+    rows = [[label, *[float(np.nanmean(arr[:, np.searchsorted(grid, t)])) for t in ts]]
             for label, arr in curves.items()]
     _write_csv(out / "fig4_ci_width.csv", ["policy", *[f"t={t}" for t in ts]], rows)
     lines = ["## Fig. 4: width of the chosen grasp's 95% interval", "",
@@ -181,7 +190,8 @@ def exp_fig4(ctx) -> str:
              "| policy | " + " | ".join(f"t={t:,}" for t in ts) + " |",
              "|---|" + "---|" * len(ts)]
     for r in rows:
-        lines.append("| " + " | ".join([r[0]] + [f"{v:.3f}" for v in r[1:]]) + " |")
+        lines.append("| " + " | ".join([r[0]] + [f"{v:.3f}" if v == v else "—"
+                                                  for v in r[1:]]) + " |")
     return "\n".join(lines + [""])
 
 
@@ -232,7 +242,7 @@ def exp_fig6(ctx) -> str:
     _curve_plot(grid, curves, "P_F(chosen) / P_F(best)",
                 f"Fig. 6: misleading sample order ({cfg.runs} runs)", out / "fig6_worst_case.png",
                 ref=0.97)
-    rows = [[k, pulls_to_mean_within(grid, v), float(v[:, -1].mean())] for k, v in curves.items()]
+    rows = [[k, pulls_to_mean_within(grid, v), _final(v)[1]] for k, v in curves.items()]
     _write_csv(out / "fig6_worst_case.csv", ["policy", "mean_curve_pulls", "final_norm_pf"], rows)
     lines = ["## Fig. 6: worst case", "",
              f"The first {cfg.play_samples} samples of each of the top {cfg.n_grasps // 2} "

@@ -1,0 +1,38 @@
+"""Distributed planning on Ray: a sample-worker pool, a coordinator actor, and
+two parallel schemes (``split`` arm subsets and ``batch`` rounds).
+
+Importing this package imports Ray; the serial planner does not need it.
+"""
+
+from mabgrasp.distributed.coordinator import (
+    Coordinator,
+    CoordinatorActor,
+    StaleStateError,
+    SubsetActor,
+    SubsetActorActor,
+)
+from mabgrasp.distributed.planner import (
+    DistributedBruteForce,
+    DistributedConfig,
+    DistributedPlan,
+    WarmActors,
+    brute_force_distributed,
+    plan_distributed,
+    resolve_source,
+)
+from mabgrasp.distributed.session import RaySession, connect, probe_address, ray_session
+from mabgrasp.distributed.workers import (
+    SamplePool,
+    SampleWorker,
+    SampleWorkerActor,
+    StaleSourceError,
+    start_workers,
+)
+
+__all__ = [
+    "Coordinator", "CoordinatorActor", "StaleStateError", "SubsetActor", "SubsetActorActor",
+    "DistributedBruteForce", "DistributedConfig", "DistributedPlan", "brute_force_distributed",
+    "plan_distributed", "resolve_source", "RaySession", "connect", "probe_address",
+    "ray_session", "SamplePool", "SampleWorker", "SampleWorkerActor", "StaleSourceError",
+    "start_workers", "WarmActors",
+]

@@ -1,0 +1,401 @@
+"""The coordinator actor and the arm-subset actors.
+
+:class:`Coordinator` (``num_cpus=0``) holds the authoritative global posterior.
+Updates arrive as ``(key, arms, rewards)`` with a unique key per batch (``(round,
+batch)`` or ``(round, subset)``); a key seen before is ignored, so a retried call
+can never count a sample twice, and ``sum(alpha + beta - 2)`` is exactly the
+number of samples applied. After each sync it picks the global best arm (the
+best posterior mean, over all arms or over the subset leaders), its credible
+interval, and checks the stopping rules (budget, Eq. 5 interval width,
+separation) on the global posterior. :meth:`Coordinator.progress` answers while a
+plan runs.
+
+:class:`SubsetActor` runs one policy on one disjoint subset of the arms (the
+Glazebrook–Wilkinson split), sampling through its share of the worker pool. It
+works in numbered rounds. Everything a round draws comes from a generator seeded
+by ``(seed, subset, round)``, and the actor refuses a round unless it holds the
+state that round starts from, so a restarted actor is re-sent its checkpoint
+(posterior slice from the coordinator, policy state from the driver) and re-runs
+the round with identical arms, pull indices and rewards.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Hashable, Sequence
+
+import numpy as np
+import ray
+
+from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
+from mabgrasp.bandits.stopping import AnyOf, StoppingRule
+from mabgrasp.distributed.workers import SamplePool
+from mabgrasp.errors import ConfigError, MabgraspError
+from mabgrasp.planner import Trace, assign_pull_indices
+
+__all__ = ["Coordinator", "CoordinatorActor", "SubsetActor", "SubsetActorActor",
+           "StaleStateError", "assign_pulls", "policy_state", "update_posterior"]
+
+_M32 = 0xFFFFFFFF
+# Stream tags, so the coordinator, the subsets and the driver never share draws.
+_TAG_COORD = 0x636F6F72
+_TAG_SUBSET = 0x73756273
+_TAG_LEADER = 0x6C656164
+#: Batches at least this big are counted with ``bincount`` (see update_posterior).
+_BINCOUNT_MIN = 512
+#: Policy attributes shared read-only between copies (large, never mutated).
+_SHARED_ATTRS = ("table", "cache_dir")
+
+
+class StaleStateError(MabgraspError):
+    """An arm-subset actor was asked for a round its state does not start from
+    (it was restarted); the driver re-sends the checkpoint and asks again."""
+
+
+def update_posterior(post: BetaPosterior, arms: np.ndarray, rewards: np.ndarray) -> None:
+    """``post.update(arms, rewards)``, with ``bincount`` for big batches.
+
+    ``BetaPosterior.update`` uses ``np.add.at``, which costs milliseconds for a
+    round of 20,000 pulls; the counts are small integers, so summing them
+    first gives bit-identical parameters.
+    """
+    arms = np.asarray(arms, dtype=np.int64)
+    if arms.size < _BINCOUNT_MIN:
+        post.update(arms, rewards)
+        return
+    r = np.asarray(rewards, dtype=np.float64)
+    if arms.shape != r.shape:
+        raise ConfigError("arms and rewards must have the same length")
+    k = post.n_arms
+    wins = np.bincount(arms, weights=r, minlength=k)
+    pulls = np.bincount(arms, minlength=k).astype(np.float64)
+    post.alpha += wins
+    post.beta += pulls - wins
+
+
+def assign_pulls(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """:func:`mabgrasp.planner.assign_pull_indices`, faster for big batches.
+
+    Same result (the ``i``-th occurrence of arm ``k`` gets ``counts[k] + i``,
+    ``counts`` advanced in place). Arm indices must be below ``2**62 / n``.
+
+    Parameters
+    ----------
+    counts : (K,) int64
+    arms : (n,) int64
+
+    Returns
+    -------
+    (n,) int64
+    """
+    arms = np.asarray(arms, dtype=np.int64)
+    n = arms.size
+    if n < _BINCOUNT_MIN:
+        return assign_pull_indices(counts, arms)
+    # A stable argsort of int64 runs about 4x slower here than the default sort
+    # of keys made unique by the position, which gives the same order.
+    order = np.argsort(arms * n + np.arange(n, dtype=np.int64))
+    sorted_arms = arms[order]
+    starts = np.flatnonzero(np.r_[True, sorted_arms[1:] != sorted_arms[:-1]])
+    group_start = np.repeat(starts, np.diff(np.r_[starts, n]))
+    out = np.empty(n, dtype=np.int64)
+    out[order] = counts[sorted_arms] + (np.arange(n) - group_start)
+    counts += np.bincount(arms, minlength=counts.shape[0])
+    return out
+
+
+def _cat(parts: list, dtype) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
+def policy_state(policy: Policy) -> dict:
+    """A policy's mutable run state (its ``__dict__`` without shared tables)."""
+    return {k: copy.deepcopy(v) for k, v in vars(policy).items() if k not in _SHARED_ATTRS}
+
+
+class Coordinator:
+    """Global posterior, best arm, stopping rules, trace and progress.
+
+    Parameters
+    ----------
+    n_arms : int
+        ``K``.
+    stopping : StoppingRule
+        Checked on the global posterior after every sync (with ``check``).
+    seed : int
+        Seeds the tie-breaks of the best-arm choice, one stream per round.
+    level : float
+        Level of the reported credible interval.
+    alpha0, beta0 : float
+        Beta prior.
+    """
+
+    def __init__(self, n_arms: int, stopping: StoppingRule, seed: int = 0, *,
+                 level: float = 0.95, alpha0: float = 1.0, beta0: float = 1.0) -> None:
+        self.posterior = BetaPosterior(n_arms, alpha0, beta0)
+        self.stopping = stopping
+        self.seed = int(seed)
+        self.level = float(level)
+        self.applied: set = set()
+        self.duplicates = 0
+        self.pulls = 0
+        self.round = -1
+        self.best: int | None = None
+        self.interval = (float("nan"), float("nan"))
+        self.stop_reason: str | None = None
+        self.stop_round: int | None = None
+        self.trace = Trace()
+        self.busy_s = 0.0
+        self.syncs = 0
+        self._t0 = time.perf_counter()
+
+    def reset(self, n_arms: int, stopping: StoppingRule, seed: int = 0, **kwargs) -> None:
+        """Start over for a new plan (a reused actor); same arguments as the constructor."""
+        self.__init__(n_arms, stopping, seed, **kwargs)
+
+    def start(self) -> None:
+        """Start the plan clock (trace times are seconds since this call)."""
+        self._t0 = time.perf_counter()
+
+    def _pick_best(self, leaders, round_index: int) -> int:
+        rng = np.random.default_rng([self.seed & _M32, _TAG_COORD, int(round_index) & _M32])
+        mean = self.posterior.mean()
+        if leaders is None:
+            return int(argmax_random_tie(mean, rng)[0])
+        leaders = np.asarray(leaders, dtype=np.int64)
+        return int(leaders[argmax_random_tie(mean[leaders], rng)[0]])
+
+    def sync(self, round_index: int, updates: Sequence[tuple[Hashable, np.ndarray, np.ndarray]],
+             leaders: np.ndarray | None = None, check: bool = True) -> dict:
+        """Apply batches (each key once), then re-pick the best arm and check stopping.
+
+        Parameters
+        ----------
+        round_index : int
+            The last round included.
+        updates : sequence of (key, (n,) int64 arms, (n,) uint8 rewards)
+        leaders : (m,) int64, optional
+            Candidates for the best arm (subset leaders); all arms when None.
+        check : bool
+            Apply the stopping rules (off for the final contest).
+
+        Returns
+        -------
+        dict
+            ``round, pulls, best, mean, ci_low, ci_high, stop`` (the reason of the
+            first rule that fired, or None) and ``applied``/``duplicates`` counts.
+        """
+        t0 = time.perf_counter()
+        applied = 0
+        for key, arms, rewards in updates:
+            if key in self.applied:
+                self.duplicates += 1
+                continue
+            arms = np.asarray(arms, dtype=np.int64)
+            update_posterior(self.posterior, arms, rewards)
+            self.pulls += int(arms.size)
+            self.applied.add(key)
+            applied += int(arms.size)
+        self.round = max(self.round, int(round_index))
+        best = self._pick_best(leaders, round_index)
+        lo, hi = self.posterior.interval(best, self.level)
+        self.best, self.interval = best, (float(lo), float(hi))
+        if check and self.stop_reason is None:
+            st = self.stopping
+            fired = (st.which(self.posterior, best, self.pulls) if isinstance(st, AnyOf)
+                     else (st.reason() if st.should_stop(self.posterior, best, self.pulls)
+                           else None))
+            if fired:
+                self.stop_reason, self.stop_round = fired, int(round_index)
+        tr = self.trace
+        tr.pulls.append(self.pulls)
+        tr.best.append(best)
+        tr.mean.append(float(self.posterior.mean()[best]))
+        tr.ci_low.append(float(lo))
+        tr.ci_high.append(float(hi))
+        tr.wall_s.append(time.perf_counter() - self._t0)
+        self.syncs += 1
+        self.busy_s += time.perf_counter() - t0
+        return {"round": self.round, "pulls": self.pulls, "best": best,
+                "mean": tr.mean[-1], "ci_low": float(lo), "ci_high": float(hi),
+                "stop": self.stop_reason, "applied": applied, "duplicates": self.duplicates}
+
+    def progress(self) -> dict:
+        """Pulls so far, current best arm and its interval, and the stop reason."""
+        mean = float(self.posterior.mean()[self.best]) if self.best is not None else float("nan")
+        return {"round": self.round, "pulls": self.pulls, "best": self.best, "mean": mean,
+                "ci_low": self.interval[0], "ci_high": self.interval[1],
+                "stop": self.stop_reason, "syncs": self.syncs,
+                "elapsed_s": time.perf_counter() - self._t0}
+
+    def slice(self, arms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(alpha[arms], beta[arms])``: the checkpoint of one subset."""
+        arms = np.asarray(arms, dtype=np.int64)
+        return self.posterior.alpha[arms].copy(), self.posterior.beta[arms].copy()
+
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the global ``(alpha, beta)``, each ``(K,)``."""
+        return self.posterior.alpha.copy(), self.posterior.beta.copy()
+
+    def result(self) -> dict:
+        """Final state: best arm, interval, pulls, stop reason, trace and timings."""
+        out = self.progress()
+        best_pulls = int(round(float(self.posterior.pulls[self.best]))) \
+            if self.best is not None else 0
+        out.update(trace=self.trace.arrays(), busy_s=self.busy_s, duplicates=self.duplicates,
+                   best_pulls=best_pulls,
+                   stop_round=self.stop_round, counted=float(self.posterior.pulls.sum()),
+                   batches=len(self.applied))
+        return out
+
+    def node_id(self) -> str:
+        return ray.get_runtime_context().get_node_id()
+
+
+#: The coordinator actor class (``num_cpus=0``).
+CoordinatorActor = ray.remote(num_cpus=0)(Coordinator)
+
+
+class SubsetActor:
+    """Runs one policy on one subset of the arms, round by round.
+
+    The actor is created empty and configured by :meth:`restore`, which carries
+    everything a round needs, so a restarted actor (or one reused by a later
+    plan) is brought up to date by the same call.
+    """
+
+    def __init__(self) -> None:
+        self.config: dict | None = None
+        self.version: int | None = None
+        self.posterior: BetaPosterior | None = None
+        self.counts: np.ndarray | None = None
+        self.policy: Policy | None = None
+        self.pool: SamplePool | None = None
+
+    def restore(self, version: int, config: dict, policy: Policy,
+                state: tuple[np.ndarray, np.ndarray], policy_state: dict | None) -> int:
+        """Load a configuration and a checkpoint: the state after rounds ``< version``.
+
+        Parameters
+        ----------
+        version : int
+            The next round this state starts.
+        config : dict
+            ``subset_id, arms`` (global ids, ``(n_s,)``), ``seed, budget``,
+            ``workers`` (the whole pool, for fail-over), ``preferred`` (this
+            subset's share), ``source`` (ObjectRef) and ``source_version``,
+            ``sub_batch`` (arms per decision, one pool call each), ``min_batch_s``
+            (a decision is split across the share only into batches that run
+            at least this long),
+            ``max_in_flight_per_worker``, ``recovery_timeout_s``, ``alpha0, beta0``.
+        policy : Policy
+            A fresh policy; the actor works on a shallow copy.
+        state : ((n_s,) alpha, (n_s,) beta)
+            This subset's posterior slice (from the coordinator).
+        policy_state : dict or None
+            :func:`policy_state` after round ``version - 1``; None for a fresh start.
+        """
+        cfg = dict(config)
+        if int(cfg["sub_batch"]) < 1:
+            raise ConfigError(f"sub_batch must be >= 1, got {cfg['sub_batch']!r}")
+        cfg["arms"] = np.asarray(cfg["arms"], dtype=np.int64)
+        if self.config is None or self.pool is None or cfg["plan"] != self.config["plan"]:
+            self.pool = SamplePool(cfg["workers"], cfg["source"], cfg["source_version"],
+                                   preferred=cfg["preferred"],
+                                   max_in_flight_per_worker=cfg["max_in_flight_per_worker"],
+                                   recovery_timeout_s=cfg["recovery_timeout_s"])
+        self.config = cfg
+        alpha, beta = state
+        self.posterior = BetaPosterior.from_arrays(alpha, beta, cfg["alpha0"], cfg["beta0"])
+        # Pull indices continue where the counted samples end, so a re-run of a
+        # round asks for exactly the (arm, pull) pairs of the lost attempt.
+        self.counts = np.rint(self.posterior.pulls).astype(np.int64)
+        # A shallow copy shares the read-only Gittins table; reset() rebuilds
+        # every piece of run state.
+        pol = copy.copy(policy)
+        pol.reset(cfg["arms"].size, int(cfg["budget"]))
+        if policy_state:
+            vars(pol).update(copy.deepcopy(policy_state))
+        self.policy = pol
+        self.version = int(version)
+        return self.version
+
+    def run_round(self, round_index: int, n_pulls: int) -> dict:
+        """Pull ``n_pulls`` times on this subset.
+
+        Returns
+        -------
+        dict
+            ``subset, round, arms`` (global, int64), ``pulls`` (pull indices),
+            ``rewards`` (uint8), ``leader`` (global best-arm estimate of the
+            subset), ``leader_mean``, ``policy_state`` (the checkpoint) and
+            timings ``decide_s, wait_s, steps``.
+
+        Raises
+        ------
+        StaleStateError
+            The actor does not hold the state this round starts from.
+        """
+        cfg = self.config
+        if cfg is None or self.version != round_index:
+            raise StaleStateError(
+                f"arm-subset actor holds the state before round {self.version}, "
+                f"asked for round {round_index}")
+        sid, seed, arms_s = int(cfg["subset_id"]), int(cfg["seed"]), cfg["arms"]
+        sub_batch, min_batch_s = int(cfg["sub_batch"]), float(cfg["min_batch_s"])
+        share = len(cfg["preferred"])
+        rng = np.random.default_rng([seed & _M32, _TAG_SUBSET, sid, int(round_index) & _M32])
+        post, policy, n_s = self.posterior, self.policy, arms_s.size
+        arms_out, pulls_out, rewards_out = [], [], []
+        done = steps = 0
+        decide = wait = 0.0
+        pc = time.perf_counter
+        while done < n_pulls:
+            t0 = pc()
+            k = min(sub_batch, int(n_pulls) - done, n_s)
+            mb = policy.max_batch(post)
+            if mb > 1:
+                k = min(k, mb)
+            local = np.asarray(policy.select(post, rng, max(1, k)), dtype=np.int64)
+            j = assign_pulls(self.counts, local)
+            glob = arms_s[local]
+            n_chunks = self.pool.parts_for(local.size, share, min_batch_s)
+            bounds = np.linspace(0, local.size, n_chunks + 1).astype(np.int64)
+            batches = [((round_index, steps, c), glob[a:b], j[a:b])
+                       for c, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))]
+            t1 = pc()
+            parts = self.pool.map(batches)
+            t2 = pc()
+            rewards = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            update_posterior(post, local, rewards)
+            policy.observe(local, rewards, post)
+            arms_out.append(glob)
+            pulls_out.append(j)
+            rewards_out.append(rewards)
+            done += int(local.size)
+            steps += 1
+            decide += (t1 - t0) + (pc() - t2)
+            wait += t2 - t1
+        lrng = np.random.default_rng([seed & _M32, _TAG_LEADER, sid, int(round_index) & _M32])
+        leader = int(policy.recommend(post, lrng))
+        self.version = int(round_index) + 1
+        return {
+            "subset": sid, "round": int(round_index),
+            "arms": _cat(arms_out, np.int64), "pulls": _cat(pulls_out, np.int64),
+            "rewards": _cat(rewards_out, np.uint8),
+            "leader": int(arms_s[leader]), "leader_mean": float(post.mean()[leader]),
+            "policy_state": policy_state(policy), "decide_s": decide, "wait_s": wait,
+            "steps": steps, "resubmitted": self.pool.stats.resubmitted,
+        }
+
+    def node_id(self) -> str:
+        return ray.get_runtime_context().get_node_id()
+
+    def ping(self) -> int:
+        return -1 if self.config is None else int(self.config["subset_id"])
+
+
+#: The arm-subset actor class (``num_cpus=0``: it decides, the pool samples).
+SubsetActorActor = ray.remote(num_cpus=0)(SubsetActor)

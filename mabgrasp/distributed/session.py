@@ -1,0 +1,238 @@
+"""Connecting to Ray: start a local instance in this process, or join a cluster.
+
+:func:`connect` returns a :class:`RaySession` that knows whether it started Ray,
+so :meth:`RaySession.shutdown` stops only what this process started and never
+touches a cluster it merely joined (and never runs ``ray stop``, which would take
+down every Ray instance on the machine).
+
+An address is probed with a plain TCP connection before :func:`ray.init` is
+called: ``ray.init`` on an address where nothing listens retries for a long time,
+while the probe fails within ``connect_timeout_s`` with a one-line
+:class:`~mabgrasp.errors.ClusterError` and leaves nothing running.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import socket
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from mabgrasp.errors import AuthError, ClusterError, ConfigError
+
+__all__ = ["RaySession", "connect", "parse_address", "probe_address", "ray_session"]
+
+#: Addresses that ``ray.init`` resolves itself (no host:port to probe).
+_SPECIAL = ("auto", "local")
+_MAX_MESSAGE = 200
+
+
+def _one_line(text: object, limit: int = _MAX_MESSAGE) -> str:
+    flat = " ".join(str(text).split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+@dataclass(frozen=True)
+class RaySession:
+    """A Ray connection made by :func:`connect`.
+
+    Attributes
+    ----------
+    started : bool
+        True when this call started Ray (a local in-process instance, or a
+        ``ray.init`` that joined ``address``); only then does :meth:`shutdown`
+        call ``ray.shutdown()``.
+    address : str or None
+        The address joined, None for a local instance or a reused connection.
+    startup_s : float
+        Seconds spent in ``ray.init`` (0 when an existing connection was reused).
+    reused : bool
+        Ray was already initialised in this process and was left as it was.
+    """
+
+    started: bool
+    address: str | None
+    startup_s: float
+    reused: bool = False
+
+    def shutdown(self) -> None:
+        """Disconnect if this session connected; a reused connection is kept."""
+        import ray
+
+        if self.started and ray.is_initialized():
+            ray.shutdown()
+
+    def cluster_cpus(self) -> float:
+        """Total CPUs the cluster reports."""
+        import ray
+
+        return float(ray.cluster_resources().get("CPU", 0.0))
+
+
+def parse_address(address: str) -> tuple[str, int] | None:
+    """``(host, port)`` of a ``host:port`` or ``ray://host:port`` address.
+
+    Returns None for ``"auto"`` and ``"local"``, which Ray resolves itself.
+
+    Raises
+    ------
+    ConfigError
+        The address is empty or has no valid port.
+    """
+    if not isinstance(address, str) or not address.strip():
+        raise ConfigError(f"address must be a non-empty string, got {address!r}")
+    text = address.strip()
+    if text in _SPECIAL:
+        return None
+    for scheme in ("ray://", "http://", "https://"):
+        if text.startswith(scheme):
+            text = text[len(scheme):]
+            break
+    text = text.rstrip("/")
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host:
+        raise ConfigError(f"address must look like host:port, got {address!r}")
+    host = host.strip("[]")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ConfigError(f"address must look like host:port, got {address!r}") from None
+    if not 0 < port < 65536:
+        raise ConfigError(f"address port must be in 1..65535, got {address!r}")
+    return host, port
+
+
+def probe_address(address: str, timeout_s: float = 3.0) -> None:
+    """Raise :class:`ClusterError` unless something accepts TCP at ``address``.
+
+    Parameters
+    ----------
+    address : str
+        ``host:port`` or ``ray://host:port``; ``auto``/``local`` are not probed.
+    timeout_s : float
+        Connect timeout.
+    """
+    hp = parse_address(address)
+    if hp is None:
+        return
+    host, port = hp
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ClusterError(
+            f"cannot reach a Ray cluster at {address}: {_one_line(reason)}"
+        ) from None
+
+
+def _check_same_cluster(address: str) -> None:
+    """Raise ClusterError if this process is connected to a different cluster."""
+    import ray
+
+    hp = parse_address(address)
+    if hp is None or address.startswith("ray://"):
+        return
+    try:
+        current = ray.get_runtime_context().gcs_address
+    except Exception:
+        return
+    host, port = hp
+    cur_host, _, cur_port = str(current).rpartition(":")
+    try:
+        same_host = socket.gethostbyname(host) == socket.gethostbyname(cur_host)
+    except OSError:
+        same_host = host == cur_host
+    if not (same_host and str(port) == cur_port):
+        raise ClusterError(f"this process is already connected to the Ray cluster at {current}; "
+                           f"cannot also join {address}")
+
+
+def connect(address: str | None = None, *, num_cpus: int | None = None,
+            connect_timeout_s: float = 3.0, log_to_driver: bool = False) -> RaySession:
+    """Start a local Ray instance in this process, or join ``address``.
+
+    When Ray is already initialised in this process (a caller's own ``ray.init``
+    or an enclosing :func:`ray_session`), that connection is reused and left
+    running; an ``address`` must then name the same cluster.
+
+    Parameters
+    ----------
+    address : str, optional
+        A cluster to join (``host:port``, ``ray://host:port`` or ``auto``). None
+        (or ``"local"``) starts a new local instance with ``address="local"``,
+        which never attaches to another user's cluster on this machine.
+    num_cpus : int, optional
+        CPUs of a local instance (default: this machine's).
+    connect_timeout_s : float
+        TCP probe timeout for ``address``.
+    log_to_driver : bool
+        Forward the actors' stdout/stderr to this process.
+
+    Returns
+    -------
+    RaySession
+
+    Raises
+    ------
+    ClusterError
+        ``address`` is unreachable or ``ray.init`` failed; nothing is left running.
+    AuthError
+        The cluster refused our authentication token.
+    """
+    import ray
+
+    if num_cpus is not None and (int(num_cpus) != num_cpus or num_cpus < 1):
+        raise ConfigError(f"num_cpus must be an integer >= 1, got {num_cpus!r}")
+    if not (math.isfinite(connect_timeout_s) and connect_timeout_s > 0):
+        raise ConfigError(f"connect_timeout_s must be > 0, got {connect_timeout_s!r}")
+    local = address is None or str(address).strip() == "local"
+    if not local:
+        probe_address(address, connect_timeout_s)
+    if ray.is_initialized():
+        if not local:
+            _check_same_cluster(str(address).strip())
+        return RaySession(started=False, address=None, startup_s=0.0, reused=True)
+    kwargs: dict = {"include_dashboard": False, "log_to_driver": log_to_driver}
+    if local:
+        kwargs.update(address="local", num_cpus=int(num_cpus or os.cpu_count() or 1))
+    else:
+        kwargs.update(address=str(address).strip())
+    t0 = time.perf_counter()
+    try:
+        ray.init(**kwargs)
+    except Exception as exc:
+        # Whatever Ray raised (timeouts, version or auth mismatch, ...) becomes
+        # one ClusterError line, with Ray torn down again.
+        with contextlib.suppress(Exception):
+            if ray.is_initialized():
+                ray.shutdown()
+        where = "start a local Ray instance" if local else f"join the Ray cluster at {address}"
+        msg = f"cannot {where}: {type(exc).__name__}: {_one_line(exc)}"
+        auth = getattr(ray.exceptions, "AuthenticationError", None)
+        if auth is not None and isinstance(exc, auth):
+            raise AuthError(msg) from None
+        raise ClusterError(msg) from None
+    return RaySession(started=True, address=None if local else str(address).strip(),
+                      startup_s=time.perf_counter() - t0)
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None = None, **kwargs) -> Iterator[RaySession]:
+    """Context manager around :func:`connect`; shuts down only what it started.
+
+    Planner calls inside the block reuse the connection, so a loop over many
+    shapes pays Ray's start-up once::
+
+        with ray_session() as s:
+            for shape in shapes:
+                plan_distributed(shape, ...)
+    """
+    session = connect(address, **kwargs)
+    try:
+        yield session
+    finally:
+        session.shutdown()

@@ -1,0 +1,484 @@
+"""Sample-worker actors and the pool that streams batches of pulls to them.
+
+A :class:`SampleWorker` holds one reward source (a
+:class:`~mabgrasp.sampler.RewardSampler` with its grasp problem, or synthetic
+arms). The source is put in the object store once and loaded into each worker
+with one call (tagged with a version number), so every batch carries only
+``(arms, pulls)``; workers can be reused by the next plan with a new version.
+Rewards are a pure function of ``(seed, arm, pull index)``, so any worker, or a
+retry on another node, returns exactly the rewards a serial run would see.
+
+:class:`SamplePool` is the client side, used by the driver and by the arm-subset
+actors: it keeps at most ``max_in_flight_per_worker`` batches queued per worker,
+collects results with ``ray.wait`` as they finish, and when a worker (or its
+node) dies it re-submits the lost batch, with the same ``(arm, pull)`` indices,
+to a healthy worker. A restarted worker has lost its source; the pool re-sends
+it. Callers receive each batch's rewards exactly once.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections import deque
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import ray
+
+from mabgrasp.errors import ClusterError, ConfigError, MabgraspError
+
+__all__ = ["SampleWorker", "SampleWorkerActor", "SamplePool", "StaleSourceError", "start_workers",
+           "SYSTEM_FAILURES"]
+
+#: Errors that mean "the worker or its node went away", as opposed to an error
+#: raised by the sampler itself (a ``RayTaskError``), which is re-raised.
+#: Per-sample cost assumed before a pool has measured one (the CRN grasp sampler).
+_DEFAULT_SAMPLE_S = 2e-6
+#: Source re-sends for one batch before the pool gives up.
+_MAX_RELOADS = 5
+
+SYSTEM_FAILURES: tuple[type[BaseException], ...] = (
+    ray.exceptions.RayActorError,
+    ray.exceptions.ObjectLostError,
+    ray.exceptions.WorkerCrashedError,
+    ray.exceptions.NodeDiedError,
+    ray.exceptions.LocalRayletDiedError,
+)
+
+
+def _writable(a) -> np.ndarray:
+    # Read-only arrays (see SampleWorker) would make numba compile again; a
+    # copy of a batch's indices costs microseconds.
+    return np.array(a, dtype=np.int64, copy=True)
+
+
+class StaleSourceError(MabgraspError):
+    """A worker does not hold the source version a batch was cut for (it was
+    restarted, or reused by a new plan); the pool re-sends the source."""
+
+
+class SampleWorker:
+    """Evaluates batches of ``(arm, pull index)`` pairs on one reward source.
+
+    Parameters
+    ----------
+    worker_id : int
+        Index in the pool (for reports).
+    source : object, optional
+        Has ``n_arms`` and ``pull(arms, pulls) -> (n,) uint8``; usually passed
+        later with :meth:`load`.
+    version : int
+        Version number of ``source``.
+
+    Notes
+    -----
+    The source arrives from the object store, whose numpy arrays are read-only,
+    and numba compiles separate (seconds long, on first use) specialisations for
+    read-only arrays; the worker therefore keeps a private copy.
+    """
+
+    def __init__(self, worker_id: int = 0, source=None, version: int | None = None) -> None:
+        self.worker_id = int(worker_id)
+        self.source = None
+        self.version: int | None = None
+        self._reset_stats()
+        if source is not None:
+            self.load(source, version)
+
+    def _reset_stats(self) -> None:
+        self.compute_s = 0.0
+        self.samples = 0
+        self.calls = 0
+
+    def load(self, source, version: int | None) -> int | None:
+        """Hold ``source`` (a private copy) as version ``version``; resets the stats."""
+        self.source = copy.deepcopy(source)
+        self.version = version
+        self._reset_stats()
+        return version
+
+    def _check(self, version: int | None) -> None:
+        if self.source is None or version != self.version:
+            raise StaleSourceError(f"worker {self.worker_id} holds source version "
+                                   f"{self.version}, batch needs {version}")
+
+    def evaluate(self, arms: np.ndarray, pulls: np.ndarray,
+                 version: int | None = None) -> tuple[np.ndarray, float]:
+        """Rewards of the pairs ``(arms[i], pulls[i])``.
+
+        Parameters
+        ----------
+        arms, pulls : (n,) int64
+        version : int or None
+            Source version the batch was cut for.
+
+        Returns
+        -------
+        rewards : (n,) uint8
+        seconds : float
+            Time spent in the sampler.
+
+        Raises
+        ------
+        StaleSourceError
+            This worker holds another source version.
+        """
+        self._check(version)
+        arms, pulls = _writable(arms), _writable(pulls)
+        t0 = time.perf_counter()
+        rewards = self.source.pull(arms, pulls)
+        dt = time.perf_counter() - t0
+        self._count(rewards.size, dt)
+        return rewards, dt
+
+    def evaluate_grid(self, arms: np.ndarray, pulls: np.ndarray,
+                      version: int | None = None) -> tuple[np.ndarray, float]:
+        """Rewards of every pair of ``arms`` x ``pulls`` (brute force).
+
+        Parameters
+        ----------
+        arms : (m,) int64
+        pulls : (n,) int64
+        version : int or None
+
+        Returns
+        -------
+        rewards : (m, n) uint8
+        seconds : float
+        """
+        self._check(version)
+        arms, pulls = _writable(arms), _writable(pulls)
+        t0 = time.perf_counter()
+        rewards = self.source.pull(np.repeat(arms, pulls.size), np.tile(pulls, arms.size))
+        dt = time.perf_counter() - t0
+        self._count(rewards.size, dt)
+        return rewards.reshape(arms.size, pulls.size), dt
+
+    def _count(self, n: int, dt: float) -> None:
+        self.compute_s += dt
+        self.samples += int(n)
+        self.calls += 1
+
+    def warmup(self, n: int = 8) -> float:
+        """Load the JIT-compiled kernels (and first shape samples); returns seconds."""
+        if self.source is None:
+            return 0.0
+        t0 = time.perf_counter()
+        k = int(self.source.n_arms)
+        arms = np.arange(min(n, k), dtype=np.int64)
+        self.source.pull(arms, np.zeros(arms.size, dtype=np.int64))
+        return time.perf_counter() - t0
+
+    def stats(self) -> dict:
+        """``{"worker", "samples", "calls", "compute_s", "version", "node"}`` since the
+        last :meth:`load` (or restart)."""
+        return {"worker": self.worker_id, "samples": self.samples, "calls": self.calls,
+                "compute_s": self.compute_s, "version": self.version, "node": self.node_id()}
+
+    def node_id(self) -> str:
+        return ray.get_runtime_context().get_node_id()
+
+    def ping(self) -> int:
+        return self.worker_id
+
+
+#: The actor class; created with :func:`start_workers`.
+SampleWorkerActor = ray.remote(num_cpus=1)(SampleWorker)
+
+
+def start_workers(n: int, *, first_id: int = 0, max_restarts: int = -1,
+                  options: dict | None = None) -> list:
+    """Create ``n`` empty sample-worker actors (``num_cpus=1`` each).
+
+    Load a source with ``ray.get([w.load.remote(ref, version) for w in workers])``
+    (or let a :class:`SamplePool` do it).
+
+    Parameters
+    ----------
+    n : int
+        Number of workers.
+    first_id : int
+        Worker id of the first one.
+    max_restarts : int
+        Ray restarts a dead worker up to this often (-1: always); the pool then
+        re-sends the source. Calls are not retried by Ray
+        (``max_task_retries=0``): :class:`SamplePool` re-submits them to a
+        healthy worker instead of waiting for the restart.
+    options : dict, optional
+        Extra ``.options()`` (for example ``resources`` or a scheduling strategy).
+
+    Returns
+    -------
+    list of ActorHandle
+    """
+    if int(n) != n or n < 1:
+        raise ConfigError(f"workers must be an integer >= 1, got {n!r}")
+    opts = {"max_restarts": int(max_restarts), "max_task_retries": 0,
+            "scheduling_strategy": "SPREAD"}
+    opts.update(options or {})
+    return [SampleWorkerActor.options(**opts).remote(first_id + i) for i in range(int(n))]
+
+
+@dataclass
+class _Batch:
+    key: Hashable
+    arms: np.ndarray
+    pulls: np.ndarray
+    grid: bool
+    attempts: int = 0
+    reloads: int = 0
+
+
+@dataclass
+class PoolStats:
+    """What a :class:`SamplePool` did.
+
+    Attributes
+    ----------
+    batches : int
+        Batches whose rewards were delivered (each once).
+    samples : int
+        Rewards delivered.
+    resubmitted : int
+        Batches sent again after their worker failed.
+    reloads : int
+        Times the source was re-sent to a worker that had lost it.
+    compute_s : float
+        Sampler time reported by the workers for delivered batches.
+    failures : list of str
+        One line per worker failure seen.
+    """
+
+    batches: int = 0
+    samples: int = 0
+    resubmitted: int = 0
+    reloads: int = 0
+    compute_s: float = 0.0
+    failures: list = field(default_factory=list)
+
+
+class SamplePool:
+    """Streams batches to worker actors, a bounded number in flight per worker.
+
+    Parameters
+    ----------
+    workers : sequence of ActorHandle
+        Sample workers (see :func:`start_workers`).
+    source : ObjectRef
+        The reward source in the object store (re-sent to restarted workers).
+    version : int
+        Its version number; batches are cut for this version.
+    load : bool
+        Send the source to every worker now (the caller may have done it).
+    preferred : sequence of int, optional
+        Indices of the workers to use while any of them is healthy (an arm-subset
+        actor's share); the others take over only when all of these have failed.
+    max_in_flight_per_worker : int
+        Batches queued at one worker: 2 keeps a worker busy while the next
+        batch travels, and bounds what is lost when it dies.
+    recovery_timeout_s : float
+        How long to wait for any worker to come back when all have failed
+        before raising :class:`~mabgrasp.errors.ClusterError`.
+    """
+
+    def __init__(self, workers: Sequence, source: ray.ObjectRef, version: int = 0, *,
+                 load: bool = False, preferred: Sequence[int] | None = None,
+                 max_in_flight_per_worker: int = 2, recovery_timeout_s: float = 120.0) -> None:
+        if not workers:
+            raise ConfigError("a sample pool needs at least one worker")
+        if int(max_in_flight_per_worker) != max_in_flight_per_worker \
+                or max_in_flight_per_worker < 1:
+            raise ConfigError("max_in_flight_per_worker must be an integer >= 1, "
+                              f"got {max_in_flight_per_worker!r}")
+        self.workers = list(workers)
+        n = len(self.workers)
+        pref = list(range(n)) if preferred is None else [int(w) for w in preferred]
+        if not pref or any(not 0 <= w < n for w in pref):
+            raise ConfigError(f"preferred workers must be indices in [0, {n})")
+        self._preferred = pref
+        self._others = [w for w in range(n) if w not in pref]
+        self._cap = int(max_in_flight_per_worker)
+        self._recovery_timeout_s = float(recovery_timeout_s)
+        self._healthy = [True] * n
+        self._load = [0] * n
+        self._turn = 0
+        self._queue: deque[_Batch] = deque()
+        self._inflight: dict = {}
+        self._pings: dict = {}
+        self._next_ping = [0.0] * n
+        self._done: dict = {}
+        self._pending: set = set()
+        self._compute: dict = {}
+        self.stats = PoolStats()
+        self.source = source
+        self.version = int(version)
+        if load:
+            ray.get([w.load.remote(source, self.version) for w in self.workers])
+
+    # -- submission ---------------------------------------------------------
+    def submit(self, key: Hashable, arms: np.ndarray, pulls: np.ndarray, *,
+               grid: bool = False) -> None:
+        """Queue one batch; its rewards are collected with :meth:`gather`.
+
+        Parameters
+        ----------
+        key : hashable
+            Unique among batches not yet gathered, e.g. ``(round, batch)``.
+        arms, pulls : (n,) int64
+            The pairs to evaluate (with ``grid``: ``(m,)`` arms and ``(n,)``
+            pull indices, every combination).
+        grid : bool
+            Evaluate the product ``arms x pulls`` (brute force).
+        """
+        if key in self._pending:
+            raise ConfigError(f"batch key {key!r} is already pending")
+        self._pending.add(key)
+        self._queue.append(_Batch(key, np.ascontiguousarray(arms, dtype=np.int64),
+                                  np.ascontiguousarray(pulls, dtype=np.int64), bool(grid)))
+        self._pump()
+
+    def _pick(self) -> int | None:
+        for group in (self._preferred, self._others):
+            live = [w for w in group if self._healthy[w]]
+            if not live:
+                continue
+            free = [w for w in live if self._load[w] < self._cap]
+            if not free:
+                # A healthy preferred worker is only busy: wait for it rather
+                # than spilling onto another subset's share.
+                return None
+            low = min(self._load[w] for w in free)
+            ties = [w for w in free if self._load[w] == low]
+            self._turn += 1
+            return ties[self._turn % len(ties)]
+        return None
+
+    def _pump(self) -> None:
+        while self._queue:
+            w = self._pick()
+            if w is None:
+                return
+            b = self._queue.popleft()
+            b.attempts += 1
+            actor = self.workers[w]
+            ref = (actor.evaluate_grid if b.grid else actor.evaluate).remote(
+                b.arms, b.pulls, self.version)
+            self._inflight[ref] = (b, w)
+            self._load[w] += 1
+
+    # -- failures -----------------------------------------------------------
+    def _fail(self, w: int, exc: BaseException) -> None:
+        if self._healthy[w]:
+            self.stats.failures.append(f"worker {w}: {type(exc).__name__}")
+        self._healthy[w] = False
+        self._next_ping[w] = time.monotonic()
+
+    def _send_pings(self) -> None:
+        now = time.monotonic()
+        pinging = set(self._pings.values())
+        for w, ok in enumerate(self._healthy):
+            if not ok and w not in pinging and now >= self._next_ping[w]:
+                self._pings[self.workers[w].ping.remote()] = w
+
+    # -- collection ---------------------------------------------------------
+    def _step(self, timeout: float) -> None:
+        self._send_pings()
+        self._pump()
+        refs = list(self._inflight) + list(self._pings)
+        if not refs:
+            time.sleep(min(timeout, 0.05))
+            return
+        ready, _ = ray.wait(refs, num_returns=1, timeout=timeout)
+        for ref in ready:
+            if ref in self._pings:
+                w = self._pings.pop(ref)
+                try:
+                    ray.get(ref)
+                except SYSTEM_FAILURES:
+                    # Still restarting (or gone): ask again a little later.
+                    self._next_ping[w] = time.monotonic() + 0.2
+                else:
+                    self._healthy[w] = True
+                continue
+            b, w = self._inflight.pop(ref)
+            self._load[w] -= 1
+            try:
+                rewards, dt = ray.get(ref)
+            except StaleSourceError as exc:
+                b.reloads += 1
+                if b.reloads > _MAX_RELOADS:
+                    raise ClusterError(f"worker {w} keeps losing its source: {exc}") from None
+                # A restarted (or reused) worker: send the source, then the
+                # batch again; calls to one actor run in order.
+                self.workers[w].load.remote(self.source, self.version)
+                self.stats.reloads += 1
+                self._queue.appendleft(b)
+                continue
+            except SYSTEM_FAILURES as exc:
+                self._fail(w, exc)
+                self.stats.resubmitted += 1
+                self._queue.appendleft(b)
+                continue
+            self._done[b.key] = rewards
+            self._compute[b.key] = float(dt)
+        self._pump()
+
+    def gather(self, keys: Sequence[Hashable]) -> list[np.ndarray]:
+        """Block until the batches ``keys`` are evaluated; their rewards, in order.
+
+        Each batch is delivered once and then forgotten by the pool.
+
+        Raises
+        ------
+        ClusterError
+            No worker was reachable for ``recovery_timeout_s``.
+        """
+        keys = list(keys)
+        last_progress = time.monotonic()
+        while True:
+            missing = [k for k in keys if k not in self._done]
+            if not missing:
+                break
+            n_before = len(self._done)
+            self._step(0.25)
+            if len(self._done) > n_before or any(self._healthy):
+                last_progress = time.monotonic()
+            elif time.monotonic() - last_progress > self._recovery_timeout_s:
+                raise ClusterError(
+                    f"no sample worker reachable for {self._recovery_timeout_s:.0f} s "
+                    f"({len(self.stats.failures)} failures)")
+        out = []
+        for k in keys:
+            r = self._done.pop(k)
+            self._pending.discard(k)
+            self.stats.batches += 1
+            self.stats.samples += int(r.size)
+            self.stats.compute_s += self._compute.pop(k)
+            out.append(r)
+        return out
+
+    def map(self, batches: Sequence[tuple[Hashable, np.ndarray, np.ndarray]], *,
+            grid: bool = False) -> list[np.ndarray]:
+        """Submit ``(key, arms, pulls)`` batches and gather them, in order."""
+        for key, arms, pulls in batches:
+            self.submit(key, arms, pulls, grid=grid)
+        return self.gather([b[0] for b in batches])
+
+    def parts_for(self, n: int, max_parts: int, min_batch_s: float) -> int:
+        """How many batches to cut ``n`` pulls into: as many as ``max_parts``
+        while each still runs for ``min_batch_s`` at the per-sample cost
+        measured so far (about 2 us before any measurement)."""
+        per = (self.stats.compute_s / self.stats.samples if self.stats.samples
+               else _DEFAULT_SAMPLE_S)
+        return int(max(1, min(max_parts, int(n * per / min_batch_s))))
+
+    @property
+    def in_flight(self) -> int:
+        return len(self._inflight) + len(self._queue)
+
+    @property
+    def healthy(self) -> list[bool]:
+        return list(self._healthy)
+

@@ -1,0 +1,171 @@
+"""Fault tolerance on a simulated multi-node cluster (``ray.cluster_utils.Cluster``).
+
+A head node (no CPUs: the driver and the coordinator) and three 1-CPU nodes on
+this machine, with fast health checks so a killed node is declared dead in well
+under a second. In the middle of a plan the node of a sample worker (batch
+scheme), or of an arm-subset actor (split scheme), is killed without warning.
+The plan must finish with the answer of the same plan without faults, and the
+coordinator must have counted every evaluated sample exactly once.
+
+This module cannot share the session's local Ray instance: it disconnects it
+for its own cluster and reconnects it afterwards.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ray, pytest.mark.slow]
+
+BEST_ARM = 37
+#: Health-check keys of Ray 2.61 (checked against the GCS binary's flag names).
+FAST_HEALTH_CHECKS = {
+    "health_check_initial_delay_ms": 0,
+    "health_check_period_ms": 200,
+    "health_check_failure_threshold": 3,
+}
+
+
+def _slow_arms(delay_s: float):
+    """Bernoulli arms with a clear winner whose pulls take ``delay_s`` a call.
+
+    Defined in a function so that cloudpickle ships the class by value to the
+    actors (this test module is not importable there).
+    """
+    from mabgrasp.bandits import BernoulliArms
+
+    means = np.linspace(0.1, 0.6, 200)
+    means[BEST_ARM] = 0.85
+
+    class SlowArms:
+        def __init__(self):
+            self.inner = BernoulliArms(means, seed=11)
+
+        @property
+        def n_arms(self):
+            return self.inner.n_arms
+
+        def pull(self, arms, pulls):
+            time.sleep(delay_s)
+            return self.inner.pull(arms, pulls)
+
+    return SlowArms()
+
+
+def _session_processes(session_name: str) -> list[int]:
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmd = f.read()
+        except OSError:
+            continue
+        if session_name.encode() in cmd:
+            pids.append(int(entry))
+    return pids
+
+
+@pytest.fixture(scope="module")
+def cluster(local_ray_init):
+    import ray
+    from ray.cluster_utils import Cluster
+
+    was_connected = ray.is_initialized()
+    if was_connected:
+        ray.shutdown()
+    c = Cluster(initialize_head=True, head_node_args={
+        "num_cpus": 0, "include_dashboard": False, "_system_config": FAST_HEALTH_CHECKS})
+    session = c.head_node.session_name
+    try:
+        for _ in range(3):
+            c.add_node(num_cpus=1, resources={"arms": 1})
+        ray.init(address=c.address, log_to_driver=False)
+        c.wait_for_nodes()
+        yield c
+    finally:
+        ray.shutdown()
+        c.shutdown()
+        deadline = time.monotonic() + 20
+        while _session_processes(session) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        left = _session_processes(session)
+        if was_connected:
+            local_ray_init()
+    assert not left, f"cluster processes left behind: {left}"
+
+
+def _node(cluster, node_id: str):
+    [node] = [n for n in cluster.list_all_nodes() if n.node_id == node_id]
+    assert node is not cluster.head_node
+    return node
+
+
+def _run_with_kill(cluster, role: str, kill_at: int, **kw):
+    """A reference plan, then the same plan with the node of ``role`` 0 killed."""
+    import ray
+
+    from mabgrasp.distributed import WarmActors, plan_distributed
+
+    killed = []
+
+    def kill(plan, r):
+        if r == kill_at and not killed:
+            nodes = plan.actor_nodes()
+            assert nodes["coordinator"] == cluster.head_node.node_id
+            target = nodes[role][0]
+            killed.append((target, nodes))
+            cluster.remove_node(_node(cluster, target), allow_graceful=False)
+
+    source = _slow_arms(0.02)
+    args = {"workers": 2, "max_pulls": 1600, "seed": 3,
+            "actor_options": {"subset": {"resources": {"arms": 0.01}}}}
+    args.update(kw)
+    with WarmActors() as warm:
+        reference = plan_distributed(source, "thompson", actors=warm, **args)
+        faulty = plan_distributed(source, "thompson", actors=warm, on_round=kill, **args)
+    assert killed, "the hook never ran"
+    # Give the cluster back its third node for the next test.
+    cluster.add_node(num_cpus=1, resources={"arms": 1})
+    cluster.wait_for_nodes()
+    assert ray.is_initialized()
+    return reference, faulty, killed[0]
+
+
+def _check(reference, faulty):
+    assert faulty.best_arm == reference.best_arm == BEST_ARM
+    # Lost batches were re-sent with the same (arm, pull) indices: the same
+    # rewards, so the same posterior, trace and answer.
+    assert faulty.pulls == reference.pulls == 1600
+    assert (faulty.p_f, faulty.ci_low, faulty.ci_high) == \
+        (reference.p_f, reference.ci_low, reference.ci_high)
+    np.testing.assert_array_equal(faulty.trace["best"], reference.trace["best"])
+    np.testing.assert_array_equal(faulty.trace["mean"], reference.trace["mean"])
+    # sum(alpha + beta - 2) at the coordinator is the number of samples
+    # evaluated: nothing lost, nothing counted twice.
+    assert faulty.extra["samples_evaluated"] == faulty.pulls
+    assert faulty.extra["duplicates_ignored"] == 0
+
+
+def test_plan_survives_losing_a_sample_worker_node(cluster):
+    reference, faulty, (target, nodes) = _run_with_kill(
+        cluster, "workers", kill_at=20, scheme="batch", arms_per_round=8)
+    _check(reference, faulty)
+    assert reference.extra["resubmitted_batches"] == 0
+    assert faulty.extra["resubmitted_batches"] >= 1
+    assert any("worker 0" in f for f in faulty.extra["worker_failures"])
+
+
+def test_plan_survives_losing_an_arm_subset_actor_node(cluster):
+    reference, faulty, (target, nodes) = _run_with_kill(
+        cluster, "subsets", kill_at=4, scheme="split", arms_per_round=2, round_pulls=64)
+    _check(reference, faulty)
+    assert reference.extra["subset_restores"] == 0
+    assert faulty.extra["subset_restores"] >= 1
+    assert any(f.startswith("subset 0") for f in faulty.extra["worker_failures"])
+    assert BEST_ARM in faulty.extra["leaders"]

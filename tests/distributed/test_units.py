@@ -1,0 +1,95 @@
+"""Pieces of the distributed planner that need no Ray cluster."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mabgrasp.bandits import BetaPosterior
+from mabgrasp.distributed.coordinator import (
+    Coordinator,
+    assign_pulls,
+    policy_state,
+    update_posterior,
+)
+from mabgrasp.distributed.planner import DistributedConfig, resolve_source
+from mabgrasp.errors import ConfigError
+from mabgrasp.planner import assign_pull_indices, build_stopping
+
+
+@pytest.mark.parametrize("n", [1, 7, 600, 30_000])
+def test_assign_pulls_matches_the_serial_planner(n):
+    rng = np.random.default_rng(n)
+    counts = rng.integers(0, 50, size=1000)
+    arms = rng.integers(0, 1000, size=n)
+    c1, c2 = counts.copy(), counts.copy()
+    np.testing.assert_array_equal(assign_pulls(c2, arms), assign_pull_indices(c1, arms))
+    np.testing.assert_array_equal(c1, c2)
+
+
+@pytest.mark.parametrize("n", [5, 5000])
+def test_update_posterior_matches_beta_posterior_update(n):
+    rng = np.random.default_rng(n)
+    arms = rng.integers(0, 300, size=n)
+    rewards = rng.integers(0, 2, size=n).astype(np.uint8)
+    a, b = BetaPosterior(300), BetaPosterior(300)
+    a.update(arms, rewards)
+    update_posterior(b, arms, rewards)
+    np.testing.assert_array_equal(a.alpha, b.alpha)
+    np.testing.assert_array_equal(a.beta, b.beta)
+
+
+def test_coordinator_applies_each_batch_once_and_stops_globally():
+    coord = Coordinator(4, build_stopping(1000, 0.2, "interval"), seed=1)
+    arms = np.array([2, 2, 2, 2, 2, 2, 2, 2, 1, 0])
+    rewards = np.array([1, 1, 1, 1, 1, 1, 1, 1, 0, 0], dtype=np.uint8)
+    v = coord.sync(0, [((0, 0), arms, rewards)])
+    assert v["applied"] == 10 and v["best"] == 2 and v["pulls"] == 10
+    assert v["stop"] is None
+    # A retried sync with the same key changes nothing.
+    v = coord.sync(0, [((0, 0), arms, rewards)])
+    assert v["applied"] == 0 and v["duplicates"] == 1 and v["pulls"] == 10
+    assert float(coord.posterior.pulls.sum()) == 10
+    # Eq. 5 fires once the best arm's interval is narrow enough.
+    many = np.full(40, 2)
+    v = coord.sync(1, [((1, 0), many, np.ones(40, dtype=np.uint8))])
+    assert v["stop"] == "interval" and coord.stop_round == 1
+    # With leaders, the best is chosen among them only.
+    v = coord.sync(2, [], leaders=np.array([0, 1]), check=False)
+    assert v["best"] in (0, 1)
+    res = coord.result()
+    assert res["counted"] == 50 and res["batches"] == 2
+    assert list(res["trace"]["pulls"]) == [10, 10, 50, 50]
+
+
+def test_policy_state_leaves_out_the_shared_gittins_table():
+    from mabgrasp.bandits.policies import GittinsIndexPolicy
+
+    pol = GittinsIndexPolicy(0.9, table=object())
+    pol.reset(5, 100)
+    state = policy_state(pol)
+    assert "table" not in state and state["n_arms"] == 5
+
+
+@pytest.mark.parametrize("kw", [
+    {"workers": 0}, {"workers": 1.5}, {"arms_per_round": 0}, {"scheme": "tree"},
+    {"rounds_in_flight": 0}, {"sub_batch": 0}, {"contest_fraction": 0.9},
+    {"recovery_timeout_s": float("nan")}, {"rule": "nope", "epsilon": 0.1},
+    {"workers": True},
+])
+def test_config_rejects_bad_values(kw):
+    with pytest.raises(ConfigError) as info:
+        DistributedConfig(**kw)
+    assert "\n" not in str(info.value)
+
+
+def test_config_checks_arms_per_round_against_k():
+    DistributedConfig(arms_per_round=10).check_arms(10)
+    with pytest.raises(ConfigError, match=r"\[1, 10\]"):
+        DistributedConfig(scheme="split", arms_per_round=11).check_arms(10)
+
+
+def test_resolve_source_accepts_problems_and_reward_sources(clear_arms):
+    assert resolve_source(clear_arms) is clear_arms
+    with pytest.raises(ConfigError, match="reward source"):
+        resolve_source(object())
