@@ -64,8 +64,8 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
                    help="run on Ray: split the arms across actors, or M arms per round")
     p.add_argument("--workers", type=_positive_int, default=2, help="Ray sample workers")
-    p.add_argument("--arms-per-round", type=_positive_int, default=8,
-                   help="arms per round (batch) or subsets (split)")
+    p.add_argument("--arms-per-round", type=_positive_int, default=None,
+                   help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
     p.add_argument("--address", default=None,
                    help="Ray cluster address to join (default: start a local one)")
 
@@ -87,7 +87,8 @@ def _plan_one(args, shape_spec, progress: bool):
 
         result = plan_distributed(
             problem, args.policy, scheme=args.parallel, workers=args.workers,
-            arms_per_round=args.arms_per_round, max_pulls=args.max_pulls,
+            arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
+            max_pulls=args.max_pulls,
             epsilon=args.epsilon, rule=args.rule, seed=args.seed, address=args.address,
             crn=not args.independent, gamma=args.gamma, progress=progress,
         )

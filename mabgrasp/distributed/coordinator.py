@@ -314,6 +314,12 @@ class SubsetActor:
         self.counts = np.rint(self.posterior.pulls).astype(np.int64)
         # A shallow copy shares the read-only Gittins table; reset() rebuilds
         # every piece of run state.
+        if self.policy is None:
+            # The first draw in this process loads the numba kernels (seconds);
+            # take it here, on a throw-away copy, not inside the first round.
+            spare = copy.copy(policy)
+            spare.reset(1, 10)
+            spare.select(BetaPosterior(1), np.random.default_rng(0), 1)
         pol = copy.copy(policy)
         pol.reset(cfg["arms"].size, int(cfg["budget"]))
         if policy_state:

@@ -38,6 +38,7 @@ round.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections import deque
@@ -58,7 +59,12 @@ from mabgrasp.distributed.coordinator import (
     update_posterior,
 )
 from mabgrasp.distributed.session import connect
-from mabgrasp.distributed.workers import SYSTEM_FAILURES, SamplePool, start_workers
+from mabgrasp.distributed.workers import (
+    SYSTEM_FAILURES,
+    SamplePool,
+    compact_indices,
+    start_workers,
+)
 from mabgrasp.errors import ClusterError, ConfigError
 from mabgrasp.planner import PlanResult, assign_pull_indices, build_stopping, grasp_geometry
 from mabgrasp.sampler import BruteForce
@@ -393,10 +399,20 @@ class DistributedPlan:
         warmups = [w.warmup.remote() for w in self.workers]
         if cfg.scheme == "split":
             self._start_subsets()
+        else:
+            self._warm_policy()
         got = self._wait_ready(loads + ready + warmups + [self.coordinator.start.remote()],
                                "actors to start")
         self.warmup_s = [float(x) for x in got[len(loads) + len(ready):][: len(warmups)]]
         self.setup_s = time.perf_counter() - t0
+
+    def _warm_policy(self) -> None:
+        # The first draw loads the policy's numba kernels (seconds in a fresh
+        # process); do it on a throw-away copy so it is not charged to the plan.
+        pol = copy.copy(self.policy)
+        n = min(2, self.n_arms)
+        pol.reset(n, 10)
+        pol.select(BetaPosterior(n), np.random.default_rng(0), 1)
 
     def _wait_ready(self, refs: list, what: str) -> list:
         _, pending = ray.wait(refs, num_returns=len(refs), timeout=self.cfg.setup_timeout_s)
@@ -541,7 +557,7 @@ class DistributedPlan:
             update_posterior(post, arms, rewards)
             policy.observe(arms, rewards, post)
             for (key, lo, hi), rw in zip(keys, parts, strict=True):
-                unsynced.append((key, arms[lo:hi], rw))
+                unsynced.append((key, compact_indices(arms[lo:hi]), rw))
             done_rounds += 1
             last = not inflight and (stopping or assigned >= budget)
             if done_rounds % sync_every and not last:
@@ -653,7 +669,7 @@ class DistributedPlan:
                 self.timing.subset_decide_s += res["decide_s"]
                 self.timing.subset_steps += res["steps"]
                 self._subset_resubmitted[s] = int(res["resubmitted"])
-                updates.append(((r, s), res["arms"], res["rewards"]))
+                updates.append(((r, s), compact_indices(res["arms"]), res["rewards"]))
             self.timing.decide_s += pc() - t0
             vref = self._sync(r, updates, leaders.copy())
             self.timing.rounds += 1

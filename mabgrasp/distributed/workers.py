@@ -30,7 +30,7 @@ import ray
 from mabgrasp.errors import ClusterError, ConfigError, MabgraspError
 
 __all__ = ["SampleWorker", "SampleWorkerActor", "SamplePool", "StaleSourceError", "start_workers",
-           "SYSTEM_FAILURES"]
+           "SYSTEM_FAILURES", "compact_indices"]
 
 #: Errors that mean "the worker or its node went away", as opposed to an error
 #: raised by the sampler itself (a ``RayTaskError``), which is re-raised.
@@ -46,6 +46,18 @@ SYSTEM_FAILURES: tuple[type[BaseException], ...] = (
     ray.exceptions.NodeDiedError,
     ray.exceptions.LocalRayletDiedError,
 )
+
+
+def compact_indices(a) -> np.ndarray:
+    """Indices as int32 when they fit, for the wire (int64 otherwise).
+
+    Half the bytes, and a 20,000-pull batch then stays under Ray's 100 KB
+    limit for arguments sent inline instead of through the object store.
+    """
+    a = np.asarray(a)
+    if a.size and (a.min() < np.iinfo(np.int32).min or a.max() > np.iinfo(np.int32).max):
+        return np.ascontiguousarray(a, dtype=np.int64)
+    return np.ascontiguousarray(a, dtype=np.int32)
 
 
 def _writable(a) -> np.ndarray:
@@ -335,8 +347,8 @@ class SamplePool:
         if key in self._pending:
             raise ConfigError(f"batch key {key!r} is already pending")
         self._pending.add(key)
-        self._queue.append(_Batch(key, np.ascontiguousarray(arms, dtype=np.int64),
-                                  np.ascontiguousarray(pulls, dtype=np.int64), bool(grid)))
+        self._queue.append(_Batch(key, compact_indices(arms), compact_indices(pulls),
+                                  bool(grid)))
         self._pump()
 
     def _pick(self) -> int | None:

@@ -235,16 +235,21 @@ def test_unreachable_address_is_a_one_line_cluster_error(ray_session, clear_arms
     assert ray_session.available_resources().get("CPU", 0) == before
 
 
-def test_cli_unreachable_address_exits_with_one_line(tmp_path):
+def test_cli_unreachable_address_exits_with_one_line():
     import subprocess
     import sys
+    from pathlib import Path
 
+    import mabgrasp
+
+    # Run from the checkout, so the subprocess imports this mabgrasp.
+    repo = Path(mabgrasp.__file__).resolve().parents[1]
     port = _free_port()
     proc = subprocess.run(
         [sys.executable, "-m", "mabgrasp.cli", "plan", "disc", "--grasps", "20",
          "--max-pulls", "50", "--parallel", "batch", "--address", f"127.0.0.1:{port}",
          "--no-progress"],
-        capture_output=True, text=True, timeout=120, cwd=tmp_path,
+        capture_output=True, text=True, timeout=120, cwd=repo,
         env={**__import__("os").environ, "RAY_USAGE_STATS_ENABLED": "0"},
     )
     assert proc.returncode == 2, proc.stderr
