@@ -12,6 +12,8 @@ import json
 import sys
 from collections.abc import Sequence
 
+from mabgrasp.argtypes import open_unit as _open_unit
+from mabgrasp.argtypes import positive_int as _positive_int
 from mabgrasp.errors import MabgraspError
 
 POLICIES = ("thompson", "gittins", "uniform", "pruning", "ttts", "bayes-ucb", "kl-lucb", "halving")
@@ -20,26 +22,6 @@ POLICIES = ("thompson", "gittins", "uniform", "pruning", "ttts", "bayes-ucb", "k
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"mabgrasp: error: {message}\n")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
-
-
-def _open_unit(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0.0 < v < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {v}")
-    return v
 
 
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:

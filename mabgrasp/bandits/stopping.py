@@ -20,6 +20,13 @@ from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.errors import ConfigError
 
 
+def _check_width_and_level(epsilon: float, level: float) -> None:
+    if not 0.0 < epsilon < 1.0:
+        raise ConfigError(f"epsilon must be in (0, 1), got {epsilon!r}")
+    if not 0.0 < level < 1.0:
+        raise ConfigError(f"level must be in (0, 1), got {level!r}")
+
+
 class StoppingRule:
     """``should_stop(posterior, best, pulls) -> bool``; combine with ``|``."""
 
@@ -78,10 +85,7 @@ class IntervalWidth(StoppingRule):
     level: float = 0.95
 
     def __post_init__(self):
-        if not 0.0 < self.epsilon < 1.0:
-            raise ConfigError(f"epsilon must be in (0, 1), got {self.epsilon!r}")
-        if not 0.0 < self.level < 1.0:
-            raise ConfigError(f"level must be in (0, 1), got {self.level!r}")
+        _check_width_and_level(self.epsilon, self.level)
 
     def should_stop(self, posterior, best, pulls):
         lo, hi = posterior.interval(best, self.level)
@@ -99,10 +103,7 @@ class Separation(StoppingRule):
     level: float = 0.95
 
     def __post_init__(self):
-        if not 0.0 < self.epsilon < 1.0:
-            raise ConfigError(f"epsilon must be in (0, 1), got {self.epsilon!r}")
-        if not 0.0 < self.level < 1.0:
-            raise ConfigError(f"level must be in (0, 1), got {self.level!r}")
+        _check_width_and_level(self.epsilon, self.level)
 
     def should_stop(self, posterior, best, pulls):
         if posterior.n_arms == 1:

@@ -17,6 +17,7 @@ import json
 import sys
 from dataclasses import asdict
 
+from mabgrasp.argtypes import positive_int as _count
 from mabgrasp.errors import ConfigError
 
 # Ray's job SDK logs every package upload at INFO on stderr.
@@ -34,16 +35,6 @@ def _port(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
     if not 1024 <= v <= 65535:
         raise argparse.ArgumentTypeError(f"must be in 1024..65535, got {v}")
-    return v
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
     return v
 
 
