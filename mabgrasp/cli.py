@@ -220,24 +220,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_gittins)
 
-    _add_optional_commands(sub)
+    _add_layer_commands(sub)
     return parser
 
 
-def _add_optional_commands(sub) -> None:
-    """Commands of the experiment and job layers, registered when importable."""
-    try:
-        from mabgrasp.jobs.cli import register as register_jobs
-    except ImportError:
-        register_jobs = None
-    if register_jobs is not None:
-        register_jobs(sub)
-    try:
-        from mabgrasp.experiments_cli import register as register_experiments
-    except ImportError:
-        register_experiments = None
-    if register_experiments is not None:
-        register_experiments(sub)
+def _add_layer_commands(sub) -> None:
+    """Commands of the job and experiment layers (they import their heavy parts lazily)."""
+    from mabgrasp.experiments_cli import register as register_experiments
+    from mabgrasp.jobs.cli import register as register_jobs
+
+    register_jobs(sub)
+    register_experiments(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -245,10 +245,7 @@ class Planner:
         tr.ci_low.append(float(lo))
         tr.ci_high.append(float(hi))
         tr.wall_s.append(self._elapsed + (time.perf_counter() - self._t0))
-        fired = (self.stopping.which(self.posterior, best, self.pulls)
-                 if isinstance(self.stopping, AnyOf)
-                 else (self.stopping.reason() if self.stopping.should_stop(
-                     self.posterior, best, self.pulls) else None))
+        fired = self.stopping.which(self.posterior, best, self.pulls)
         if fired:
             self.stop_reason = fired
             return True

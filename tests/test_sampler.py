@@ -74,7 +74,6 @@ def test_zero_uncertainty_top_grasps_are_certain():
                       uncertainty=Uncertainty(0, 0, 0, 0.5, 0, 0))
     bf = p.sampler(0).brute_force(50)
     assert bf.p_f.max() == 1.0
-    assert set(np.unique(bf.p_f)) - {0.0, 1.0} == set() or bf.p_f.mean() > 0
 
 
 def test_kimia_shapes_mostly_have_a_grasp_above_half(kimia_dir):

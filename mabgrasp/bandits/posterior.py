@@ -158,10 +158,3 @@ class BetaPosterior:
 
     def copy(self) -> BetaPosterior:
         return BetaPosterior.from_arrays(self.alpha, self.beta, self.alpha0, self.beta0)
-
-    def merge_counts(self, other: BetaPosterior) -> None:
-        """Add another posterior's observations (not its prior) to this one."""
-        if other.n_arms != self.n_arms:
-            raise ConfigError("posteriors to merge must have the same number of arms")
-        self.alpha += other.alpha - other.alpha0
-        self.beta += other.beta - other.beta0

@@ -39,6 +39,10 @@ class StoppingRule:
     def reason(self) -> str:
         return type(self).__name__
 
+    def which(self, posterior: BetaPosterior, best: int, pulls: int) -> str | None:
+        """The reason of the rule that fires now, or None."""
+        return self.reason() if self.should_stop(posterior, best, pulls) else None
+
 
 @dataclass(frozen=True)
 class AnyOf(StoppingRule):

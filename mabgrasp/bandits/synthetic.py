@@ -6,15 +6,13 @@ import numba
 import numpy as np
 
 from mabgrasp.errors import ConfigError
-from mabgrasp.rng import hash_counter, seed_key, to_unit
-
-_STREAM_SYNTHETIC = 6
+from mabgrasp.rng import STREAM_SYNTHETIC, hash_counter, seed_key, to_unit
 
 
 @numba.njit(cache=True)
 def _bernoulli(key, means, arms, pulls, out):
     for e in range(arms.shape[0]):
-        u = to_unit(hash_counter(key, _STREAM_SYNTHETIC, arms[e], pulls[e], 0))
+        u = to_unit(hash_counter(key, STREAM_SYNTHETIC, arms[e], pulls[e], 0))
         out[e] = 1 if u < means[arms[e]] else 0
 
 

@@ -30,7 +30,7 @@ import ray
 
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
-from mabgrasp.bandits.stopping import AnyOf, StoppingRule
+from mabgrasp.bandits.stopping import StoppingRule
 from mabgrasp.distributed.workers import SamplePool
 from mabgrasp.errors import ConfigError, MabgraspError
 from mabgrasp.planner import Trace, assign_pull_indices
@@ -203,10 +203,7 @@ class Coordinator:
         lo, hi = self.posterior.interval(best, self.level)
         self.best, self.interval = best, (float(lo), float(hi))
         if check and self.stop_reason is None:
-            st = self.stopping
-            fired = (st.which(self.posterior, best, self.pulls) if isinstance(st, AnyOf)
-                     else (st.reason() if st.should_stop(self.posterior, best, self.pulls)
-                           else None))
+            fired = self.stopping.which(self.posterior, best, self.pulls)
             if fired:
                 self.stop_reason, self.stop_round = fired, int(round_index)
         tr = self.trace
