@@ -13,6 +13,15 @@ the end of a round). These batches give the same law as pulling one at a time.
 Batches are also cut at every trace/check point, so stopping rules are checked
 every ``check_every`` pulls, and the planner can be stopped between any two
 decisions (it is anytime) and returns its current best.
+
+Fused path: when the policy can run decisions inside numba (``run_block``:
+Thompson and top-two Thompson) and the source can look rewards up cheaply
+ahead of time (``rewards_ahead``: outcome tables, their replay part in the
+experiments, synthetic arms), the planner keeps a per-arm cache of the next
+``W`` rewards and lets the policy run whole stretches between check points
+without returning to Python. Rewards are pure functions of (arm, pull index),
+so the result is the one the Python loop gives; the live grasp sampler is never
+asked ahead (that would evaluate samples nobody uses).
 """
 
 from __future__ import annotations
@@ -234,6 +243,61 @@ class Planner:
         self._t_sample = 0.0
         self._t0 = None
         self._elapsed = 0.0
+        self._fused = hasattr(self.policy, "run_block") and hasattr(source, "rewards_ahead")
+        self._cache = None
+
+    #: Rewards cached ahead per arm on the fused path.
+    cache_width = 64
+
+    def _python_step(self, room: int, t_a: float) -> None:
+        """One decision (a batch of up to ``room`` pulls where the policy allows)."""
+        pc = time.perf_counter
+        k = max(1, min(room, self.policy.max_batch(self.posterior)))
+        arms = self.policy.select(self.posterior, self.rng, k)
+        j = assign_pull_indices(self.counts, arms)
+        t_b = pc()
+        rewards = self.source.pull(arms, j)
+        t_c = pc()
+        self.posterior.update(arms, rewards)
+        self.policy.observe(arms, rewards, self.posterior)
+        self.pulls += int(arms.size)
+        self._t_decide += (t_b - t_a) + (pc() - t_c)
+        self._t_sample += t_c - t_b
+
+    def _fused_step(self, room: int) -> tuple[int, float, float]:
+        """Up to ``room`` pulls on the fused path; returns (pulls, decide s, sample s)."""
+        pc = time.perf_counter
+        t_a = pc()
+        n = self.posterior.n_arms
+        if self._cache is None:
+            rewards, lengths = self.source.rewards_ahead(
+                np.arange(n), np.zeros(n, np.int64), self.cache_width)
+            self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8),
+                           np.zeros(n, np.int64), np.asarray(lengths, dtype=np.int64).copy())
+            self._buf = (np.empty(self.check_every, np.int64),
+                         np.empty(self.check_every, np.uint8))
+        t_b = pc()
+        done, pending = self.policy.run_block(self.posterior, self.rng, self.counts, self._cache,
+                                              self._buf[0][:room], self._buf[1][:room])
+        t_c = pc()
+        sample = t_b - t_a
+        if pending >= 0:
+            arm = np.array([pending], dtype=np.int64)
+            j = self.counts[arm]
+            rewards, lengths = self.source.rewards_ahead(arm, j, self.cache_width)
+            if lengths[0] > 0:
+                cache, base, avail = self._cache
+                cache[pending, : lengths[0]] = rewards[0, : lengths[0]]
+                base[pending] = j[0]
+                avail[pending] = lengths[0]
+                r = rewards[0, :1]
+            else:
+                r = self.source.pull(arm, j)
+            self.counts[pending] += 1
+            self.posterior.update(arm, r)
+            done += 1
+            sample += pc() - t_c
+        return int(done), t_c - t_b, sample
 
     def _record(self) -> bool:
         best = self.policy.recommend(self.posterior, self.rng)
@@ -241,7 +305,8 @@ class Planner:
         tr = self.trace
         tr.pulls.append(self.pulls)
         tr.best.append(best)
-        tr.mean.append(float(self.posterior.mean()[best]))
+        a, b = self.posterior.alpha[best], self.posterior.beta[best]
+        tr.mean.append(float(a / (a + b)))
         tr.ci_low.append(float(lo))
         tr.ci_high.append(float(hi))
         tr.wall_s.append(self._elapsed + (time.perf_counter() - self._t0))
@@ -279,17 +344,13 @@ class Planner:
             if room <= 0:
                 self.stop_reason = "paused"
                 break
-            k = max(1, min(room, self.policy.max_batch(self.posterior)))
-            arms = self.policy.select(self.posterior, self.rng, k)
-            j = assign_pull_indices(self.counts, arms)
-            t_b = pc()
-            rewards = self.source.pull(arms, j)
-            t_c = pc()
-            self.posterior.update(arms, rewards)
-            self.policy.observe(arms, rewards, self.posterior)
-            self.pulls += int(arms.size)
-            self._t_decide += (t_b - t_a) + (pc() - t_c)
-            self._t_sample += t_c - t_b
+            if self._fused:
+                done_n, t_dec, t_smp = self._fused_step(room)
+                self.pulls += done_n
+                self._t_decide += t_dec
+                self._t_sample += t_smp
+            else:
+                self._python_step(room, t_a)
             if self.pulls >= next_check or self.pulls >= self.budget:
                 t_d = pc()
                 done = self._record()

@@ -278,6 +278,15 @@ class OutcomeTable:
         pulls = np.asarray(pulls, dtype=np.int64)
         return self.outcomes[arms, pulls % self.outcomes.shape[1]].astype(np.uint8)
 
+    def rewards_ahead(self, arms, starts, width: int):
+        """Rewards of pull indices ``starts[i] ... starts[i] + width - 1`` of
+        ``arms[i]``: ``(n, width) uint8`` and the valid lengths ``(n,)``."""
+        arms = np.asarray(arms, dtype=np.int64).ravel()
+        starts = np.asarray(starts, dtype=np.int64).ravel()
+        j = (starts[:, None] + np.arange(width)[None, :]) % self.outcomes.shape[1]
+        return (self.outcomes[arms[:, None], j].astype(np.uint8),
+                np.full(arms.size, width, np.int64))
+
     def p_f(self) -> np.ndarray:
         return self.outcomes.mean(axis=1)
 

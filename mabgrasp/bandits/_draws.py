@@ -1,8 +1,7 @@
 """Fast Beta draws for Thompson-style policies (numba, counter-based stream).
 
-Thompson sampling draws one Beta variate per arm per decision, so at K = 1000
-the draw is the policy's whole cost. numpy's ``Generator.beta`` takes about
-100 ns a draw here; these kernels use exact special cases instead: Beta(1, 1)
+numpy's ``Generator.beta`` takes about 100 ns a draw here; these kernels use
+exact special cases instead: Beta(1, 1)
 is uniform; for integers with ``a + b - 1 <= 12``, the ``a``-th smallest of
 ``a + b - 1`` uniforms (order statistics); Beta(1, b) is ``1 - U^(1/b)`` and
 Beta(a, 1) is ``U^(1/a)``; otherwise ``G_a / (G_a + G_b)`` with
@@ -139,73 +138,3 @@ def beta_samples(key, alpha, beta, mask):
         else:
             out[i] = -np.inf
     return out
-
-
-@numba.njit(cache=True)
-def thompson_argmax(key, alpha, beta, mask, n_draws):
-    """Arms chosen by ``n_draws`` independent Thompson draws.
-
-    Each draw samples every allowed arm's Beta posterior and takes the argmax
-    (continuous draws, so ties have probability 0).
-
-    Parameters
-    ----------
-    key : uint64
-    alpha, beta : (K,) float64
-    mask : (K,) bool
-        Arms that may be chosen.
-    n_draws : int
-
-    Returns
-    -------
-    (n_draws,) int64
-    """
-    seed = _seed(key)
-    n = 0
-    out = np.empty(n_draws, dtype=np.int64)
-    for d in range(n_draws):
-        best = -1.0
-        arg = -1
-        for i in range(alpha.shape[0]):
-            if not mask[i]:
-                continue
-            x, n = beta_draw(seed, n, alpha[i], beta[i])
-            if x > best:
-                best = x
-                arg = i
-        out[d] = arg
-    return out
-
-
-@numba.njit(cache=True)
-def top_two_argmax(key, alpha, beta, mask, exclude, max_tries):
-    """Re-draw Thompson samples until the argmax differs from ``exclude``.
-
-    Returns the first differing argmax, or after ``max_tries`` draws the best
-    arm other than ``exclude`` in the last draw (Russo 2016, Sec. 3 re-samples
-    until it differs; the cap bounds the cost when one arm dominates).
-    """
-    seed = _seed(key)
-    n = 0
-    second = -1
-    for _ in range(max_tries):
-        best = -1.0
-        arg = -1
-        best2 = -1.0
-        second = -1
-        for i in range(alpha.shape[0]):
-            if not mask[i]:
-                continue
-            x, n = beta_draw(seed, n, alpha[i], beta[i])
-            if x > best:
-                if arg != exclude and arg >= 0:
-                    best2 = best
-                    second = arg
-                best = x
-                arg = i
-            elif i != exclude and x > best2:
-                best2 = x
-                second = i
-        if arg != exclude:
-            return arg
-    return second

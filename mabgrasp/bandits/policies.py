@@ -22,10 +22,9 @@ import numba
 import numpy as np
 from scipy import special
 
-from mabgrasp.bandits._draws import thompson_argmax, top_two_argmax
+from mabgrasp.bandits._thompson import new_state, ts_choose, ts_run
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.errors import ConfigError
-from mabgrasp.rng import generator_key
 
 _UNBOUNDED = 1 << 62
 
@@ -140,27 +139,78 @@ class IterativePruning(Policy):
         return int(argmax_random_tie(mean, rng)[0])
 
 
-class ThompsonSampling(Policy):
+class _IndexedThompson(Policy):
+    """Shared machinery: exact Thompson argmaxes from the grouped index of
+    :mod:`mabgrasp.bandits._thompson` (no Beta draw per arm per decision)."""
+
+    #: Tail mass behind each single arm's skip bound (see the module).
+    delta = 1e-3
+    #: Leader probability; 1 is plain Thompson sampling.
+    leader_prob = 1.0
+    max_tries = 1
+
+    def reset(self, n_arms, budget=None):
+        super().reset(n_arms, budget)
+        self._index = new_state(self.n_arms)
+
+    def _state(self, posterior):
+        index = getattr(self, "_index", None)
+        if index is None or index[0].shape[1] != posterior.n_arms:
+            self.reset(posterior.n_arms, getattr(self, "budget", None))
+        return self._index
+
+    def select(self, posterior, rng, k=1):
+        k = _check_k(k, posterior.n_arms)
+        index = self._state(posterior)
+        # One raw 64-bit word keys the call (rng.integers costs ten times more).
+        key = np.uint64(rng.bit_generator.random_raw())
+        return ts_choose(key, posterior.alpha, posterior.beta, k, -1, *index, self.delta,
+                         self.leader_prob, self.max_tries)
+
+    def run_block(self, posterior, rng, counts, cache, out_arms, out_rewards):
+        """Sequential decisions inside numba, rewards from a cache.
+
+        Parameters
+        ----------
+        counts : (K,) int64
+            Pulls so far per arm (updated, as is the posterior).
+        cache : tuple
+            ``(rewards (K, W) uint8, base (K,) int64, avail (K,) int64)``: arm
+            ``k``'s rewards for pull indices ``base[k] ... base[k] + avail[k] - 1``.
+        out_arms, out_rewards : (n,) int64, (n,) uint8
+
+        Returns
+        -------
+        done : int
+            Pulls made (their arms and rewards are in the outputs).
+        pending : int
+            The next arm decided, whose reward was not cached; -1 if none.
+        """
+        index = self._state(posterior)
+        key = np.uint64(rng.bit_generator.random_raw())
+        return ts_run(key, posterior.alpha, posterior.beta, counts, *cache, out_arms,
+                      out_rewards, *index, self.delta, self.leader_prob, self.max_tries)
+
+
+class ThompsonSampling(_IndexedThompson):
     """Thompson sampling (Thompson 1933; Laskey et al., Algorithm 1).
 
     Draw ``p_k ~ Beta(alpha_k, beta_k)`` for every arm and pull the argmax. With
-    ``k > 1`` (batch Thompson), ``k`` independent draws give ``k`` arms.
+    ``k > 1`` (batch Thompson), ``k`` independent draws give ``k`` arms. The
+    argmax is found without drawing every arm, with exactly the same law (see
+    :mod:`mabgrasp.bandits._thompson`).
     """
 
     name = "thompson"
 
-    def select(self, posterior, rng, k=1):
-        k = _check_k(k, posterior.n_arms)
-        mask = np.ones(posterior.n_arms, dtype=bool)
-        return thompson_argmax(generator_key(rng), posterior.alpha, posterior.beta, mask, k)
 
-
-class TopTwoThompson(Policy):
+class TopTwoThompson(_IndexedThompson):
     """Top-two Thompson sampling (Russo, "Simple Bayesian algorithms for best-arm
     identification", COLT 2016).
 
     With probability ``beta`` pull the Thompson leader; otherwise re-draw until
-    a different arm leads and pull that challenger.
+    a different arm leads and pull that challenger. After ``max_tries``
+    re-draws the challenger is the argmax of one more draw over the other arms.
 
     Parameters
     ----------
@@ -175,20 +225,11 @@ class TopTwoThompson(Policy):
     def __init__(self, beta: float = 0.5, max_tries: int = 100) -> None:
         if not 0.0 < beta < 1.0:
             raise ConfigError(f"beta must be in (0, 1), got {beta!r}")
+        if int(max_tries) != max_tries or max_tries < 1:
+            raise ConfigError(f"max_tries must be an integer >= 1, got {max_tries!r}")
         self.beta = float(beta)
+        self.leader_prob = self.beta
         self.max_tries = int(max_tries)
-
-    def select(self, posterior, rng, k=1):
-        k = _check_k(k, posterior.n_arms)
-        mask = np.ones(posterior.n_arms, dtype=bool)
-        a, b = posterior.alpha, posterior.beta
-        leaders = thompson_argmax(generator_key(rng), a, b, mask, k)
-        out = leaders.copy()
-        if posterior.n_arms == 1:
-            return out
-        for i in np.flatnonzero(rng.random(k) >= self.beta):
-            out[i] = top_two_argmax(generator_key(rng), a, b, mask, leaders[i], self.max_tries)
-        return out
 
 
 class BayesUCB(Policy):

@@ -2,10 +2,45 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy import special
 
 from mabgrasp.errors import ConfigError, check_positive
+
+
+@numba.njit(cache=True)
+def _top_ties(values):
+    """Index of the first maximum and how many entries tie with it (NaN ignored)."""
+    best = -np.inf
+    first = -1
+    ties = 0
+    for i in range(values.shape[0]):
+        v = values[i]
+        if v > best:
+            best = v
+            first = i
+            ties = 1
+        elif v == best:
+            if first < 0:
+                first = i
+            ties += 1
+    return first, ties
+
+
+@numba.njit(cache=True)
+def _nth_top(values, r):
+    """Index of the ``r``-th entry (from 0) equal to the maximum."""
+    best = -np.inf
+    for i in range(values.shape[0]):
+        if values[i] > best:
+            best = values[i]
+    for i in range(values.shape[0]):
+        if values[i] == best:
+            if r == 0:
+                return i
+            r -= 1
+    return -1
 
 
 def argmax_random_tie(values: np.ndarray, rng: np.random.Generator, k: int = 1) -> np.ndarray:
@@ -29,16 +64,18 @@ def argmax_random_tie(values: np.ndarray, rng: np.random.Generator, k: int = 1) 
     (k,) int64
         Distinct arm indices, best first.
     """
-    values = np.asarray(values, dtype=np.float64)
+    values = np.ascontiguousarray(values, dtype=np.float64)
     n = values.shape[0]
     if not 1 <= k <= n:
         raise ConfigError(f"k must be in [1, {n}], got {k}")
     if k == 1:
-        top = np.flatnonzero(values == values.max())
-        if top.size == 0:  # all NaN
-            top = np.arange(n)
-        pick = top[0] if top.size == 1 else top[rng.integers(0, top.size)]
-        return np.array([pick], dtype=np.int64)
+        first, ties = _top_ties(values)
+        if first < 0:  # all NaN
+            first, ties = 0, n
+            values = np.zeros(n)
+        if ties == 1:
+            return np.array([first], dtype=np.int64)
+        return np.array([_nth_top(values, int(rng.integers(0, ties)))], dtype=np.int64)
     # A random permutation followed by a stable sort breaks ties uniformly.
     perm = rng.permutation(n)
     order = np.argsort(-values[perm], kind="stable")[:k]

@@ -48,3 +48,12 @@ class BernoulliArms:
         out = np.empty(arms.size, dtype=np.uint8)
         _bernoulli(self._key, self.means, arms, pulls, out)
         return out
+
+    def rewards_ahead(self, arms, starts, width: int):
+        """Rewards of pull indices ``starts[i] ... starts[i] + width - 1`` of
+        ``arms[i]``: ``(n, width) uint8`` and the valid lengths ``(n,)``."""
+        arms = np.asarray(arms, dtype=np.int64).ravel()
+        starts = np.asarray(starts, dtype=np.int64).ravel()
+        a = np.repeat(arms, width)
+        j = (starts[:, None] + np.arange(width)[None, :]).ravel()
+        return self.pull(a, j).reshape(arms.size, width), np.full(arms.size, width, np.int64)

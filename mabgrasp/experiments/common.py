@@ -144,6 +144,15 @@ class HybridSource:
         out[~inside] = self.sampler.pull(arms[~inside], pulls[~inside])
         return out
 
+    def rewards_ahead(self, arms, starts, width: int):
+        """The replayed part ahead: ``(n, width) uint8`` rewards and valid
+        lengths ``(n,)`` (0 where the live sampler takes over)."""
+        arms = np.asarray(arms, dtype=np.int64).ravel()
+        starts = np.asarray(starts, dtype=np.int64).ravel()
+        lengths = np.clip(self.width - starts, 0, width)
+        j = np.minimum(starts[:, None] + np.arange(width)[None, :], self.width - 1)
+        return self.table.outcomes[arms[:, None], j].astype(np.uint8), lengths
+
 
 def object_list(dataset: str | None) -> list:
     """Shape specs to draw objects from: image paths, or built-in names."""

@@ -76,15 +76,6 @@ def test_batch_thompson_returns_k_arms():
     assert len(set(arms.tolist())) > 4
 
 
-def test_top_two_challenger_differs_from_leader():
-    from mabgrasp.bandits._draws import top_two_argmax
-
-    a = np.array([90.0, 2.0, 2.0])
-    b = np.array([10.0, 2.0, 2.0])
-    for s in range(50):
-        assert top_two_argmax(np.uint64(s), a, b, np.ones(3, bool), 0, 100) in (1, 2)
-
-
 def test_policy_errors_name_their_parameter():
     with pytest.raises(ConfigError, match="unknown policy"):
         make_policy("softmax")

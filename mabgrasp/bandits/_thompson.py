@@ -1,0 +1,527 @@
+"""Exact Thompson argmax without one Beta draw per arm (numba).
+
+Thompson sampling (Laskey et al., Algorithm 1) needs only the *argmax* of one
+independent draw ``p_k ~ Beta(alpha_k, beta_k)`` per arm, not the draws. At
+K = 1000 even a 30 ns draw makes 30 us a decision, so this module finds the
+argmax with the same law and far less work. Start from one arm's draw
+``x*``; every other unit (a group of arms or a single arm) then either beats
+the running maximum ``x*`` or is known not to, by *thinning*: with ``P(unit >
+x*) <= B`` known cheaply, one uniform ``u`` settles it when ``u >= B``; only
+when ``u < B`` is the exact probability computed, and when ``u`` falls below
+it the unit's draw is its exact conditional law above ``x*``, by inversion
+with the same ``u``.
+
+* **Arms that share a state.** Arms with the same small integer state
+  ``(a, b)`` (``a + b <= 64``: early in a run almost every arm) form a group of
+  ``m`` i.i.d. Beta(a, b) variates whose maximum exceeds ``x*`` with
+  probability ``1 - (1 - g)^m``, ``g = P(p > x*)`` a binomial tail. The bound
+  ``B = m 2^-j`` comes from a lazily built per-state ladder of quantiles at
+  tails ``2^-j``. A winning group's maximum goes to a uniformly random member.
+* **Arms with a state of their own** keep ``q_k``, an upper bound on their
+  ``1 - delta`` quantile, refreshed when they change: an arm with ``q_k >= x*``
+  is drawn in full, otherwise ``B = delta``.
+
+Every unit's draw is therefore either made or known to lie below the running
+maximum, which only grows, so the argmax has exactly the Thompson law. The
+index is re-synchronised with the posterior arrays at every call (a compare of
+``(K,)`` arrays), so it never goes stale whoever updates the posterior.
+
+The Beta tail is the regularised incomplete beta function, evaluated by the
+binomial sum for small integer states and by the continued fraction of
+Numerical Recipes (Press et al., 3rd ed., Sec. 6.4) otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from mabgrasp.bandits._draws import _seed, _u, beta_draw
+
+#: States ``(a, b)`` with integer ``a, b >= 1`` and ``a + b <= _S`` are grouped.
+_S = 64
+_NONE, _GROUP, _SOLO = 0, 1, 2
+#: Rungs of the per-state ladder: quantile bounds at tails 2^-1 ... 2^-47.
+_LADDER = 48
+# Rows of the packed state arrays.
+_CA, _CB, _Q = 0, 1, 2
+_KIND, _GNEXT, _GPREV, _SOLO, _SPOS, _SCRATCH = 0, 1, 2, 3, 4, 5
+_GHEAD, _GSIZE, _ACTIVE, _APOS, _RUNG, _META = 0, 1, 2, 3, 4, 5
+# Slots of the meta row.
+_NACT, _NSOLO, _LAST = 0, 1, 2
+
+
+def new_state(n_arms: int) -> tuple:
+    """Fresh packed arrays for :func:`ts_choose` (nothing indexed yet).
+
+    Returns
+    -------
+    fs : (3, K) float64
+        Indexed alpha, beta and each solo arm's bound ``q``.
+    ist : (6, K) int64
+        Kind, group links (next, previous), solo list and positions, scratch.
+    gs : (6, S*S) int64
+        Group heads and sizes, active groups and positions, each state's last
+        ladder rung, and a meta row.
+    ladder : (S*S, 48) float64
+        Per state, upper bounds on the quantiles at tails ``2^-j`` (NaN until
+        needed; rung 0 is 0).
+    """
+    k = int(n_arms)
+    fs = np.zeros((3, k))
+    fs[:2] = np.nan
+    ist = np.full((6, k), -1, np.int64)
+    ist[_KIND] = _NONE
+    gs = np.full((6, _S * _S), -1, np.int64)
+    gs[_GSIZE] = 0
+    gs[_RUNG] = 0
+    gs[_META, :3] = 0
+    ladder = np.full((_S * _S, _LADDER), np.nan)
+    ladder[:, 0] = 0.0
+    return fs, ist, gs, ladder
+
+
+@numba.njit(cache=True)
+def _lbeta(a, b):
+    return math.lgamma(a) + math.lgamma(b) - math.lgamma(a + b)
+
+
+@numba.njit(cache=True)
+def _betacf(a, b, x):
+    """Continued fraction of the incomplete beta (modified Lentz)."""
+    tiny = 1e-300
+    qab = a + b
+    qap = a + 1.0
+    qam = a - 1.0
+    c = 1.0
+    d = 1.0 - qab * x / qap
+    if abs(d) < tiny:
+        d = tiny
+    d = 1.0 / d
+    h = d
+    for m in range(1, 100_000):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        if abs(d) < tiny:
+            d = tiny
+        c = 1.0 + aa / c
+        if abs(c) < tiny:
+            c = tiny
+        d = 1.0 / d
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        if abs(d) < tiny:
+            d = tiny
+        c = 1.0 + aa / c
+        if abs(c) < tiny:
+            c = tiny
+        d = 1.0 / d
+        de = d * c
+        h *= de
+        if abs(de - 1.0) < 1e-15:
+            break
+    return h
+
+
+@numba.njit(cache=True)
+def _reg_inc_beta(a, b, x, lb):
+    """``I_x(a, b)`` for real ``a, b > 0`` (``lb = log B(a, b)``), accurate in
+    the lower tail."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    lbt = a * math.log(x) + b * math.log1p(-x) - lb
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(lbt) * _betacf(a, b, x) / a
+    return 1.0 - math.exp(lbt) * _betacf(b, a, 1.0 - x) / b
+
+
+@numba.njit(cache=True)
+def _binom_lower(n, r, x):
+    """``P(Bin(n, x) <= r)`` for small integers.
+
+    A sum of positive terms (no cancellation however small the result), kept
+    in range by rescaling: ``x / (1 - x)`` can be huge near ``x = 1``.
+    """
+    if r >= n or x <= 0.0:
+        return 1.0
+    if x >= 1.0:
+        return 0.0
+    log_scale = n * math.log1p(-x)
+    ratio = x / (1.0 - x)
+    t = 1.0
+    s = 1.0
+    for j in range(r):
+        t *= (n - j) / (j + 1.0) * ratio
+        s += t
+        if t > 1e200:
+            t *= 1e-200
+            s *= 1e-200
+            log_scale += 460.51701859880916
+    return s * math.exp(log_scale)
+
+
+@numba.njit(cache=True)
+def _tail(a, b, x, lb):
+    if a == math.floor(a) and b == math.floor(b) and a + b <= _S:
+        # p > x  <=>  fewer than a of a + b - 1 uniforms fall below x.
+        return _binom_lower(int(a + b - 1.0), int(a) - 1, x)
+    return _reg_inc_beta(b, a, 1.0 - x, lb)
+
+
+@numba.njit(cache=True)
+def upper_tail(a, b, x):
+    """``P(p > x)`` for ``p ~ Beta(a, b)``."""
+    if a == math.floor(a) and b == math.floor(b) and a + b <= _S:
+        return _binom_lower(int(a + b - 1.0), int(a) - 1, x)
+    return _reg_inc_beta(b, a, 1.0 - x, _lbeta(a, b))
+
+
+@numba.njit(cache=True)
+def _quantile(a, b, g, lo, hi, x0):
+    """``(x, P(p > x))`` with ``x`` in ``(lo, hi)`` the root of ``P(p > x) = g``.
+
+    Safeguarded Newton on ``log P(p > x)`` from ``x0`` (a bisection step
+    whenever Newton leaves the bracket); the bracket must contain the root.
+    """
+    if a == 1.0:
+        # Closed forms: P(p > x) = (1 - x)^b for Beta(1, b), 1 - x^a for Beta(a, 1).
+        x = -math.expm1(math.log(g) / b)
+        return x, g
+    if b == 1.0:
+        x = math.exp(math.log1p(-g) / a)
+        return x, g
+    lb = _lbeta(a, b)
+    lg = math.log(g)
+    x = x0
+    if not lo < x < hi:
+        x = 0.5 * (lo + hi)
+    t = 1.0
+    for _ in range(200):
+        t = _tail(a, b, x, lb)
+        if t <= 0.0:
+            hi = x
+            x = 0.5 * (lo + hi)
+            continue
+        h = math.log(t) - lg
+        if h > 0.0:
+            lo = x
+        else:
+            hi = x
+        # log-tails carry ~1e-12 relative error for large states (lgamma).
+        if abs(h) < 1e-11 or hi - lo < 1e-15:
+            break
+        dh = -math.exp((a - 1.0) * math.log(x) + (b - 1.0) * math.log1p(-x) - lb) / t
+        nx = x - h / dh if dh < 0.0 else 0.5 * (lo + hi)
+        if not lo < nx < hi:
+            nx = 0.5 * (lo + hi)
+        if abs(nx - x) < 1e-15:
+            break
+        x = nx
+    return x, t
+
+
+@numba.njit(cache=True)
+def upper_quantile(a, b, g, lo, hi):
+    """``x`` in ``(lo, hi)`` with ``P(p > x) = g`` for ``p ~ Beta(a, b)``."""
+    return _quantile(a, b, g, lo, hi, a / (a + b))[0]
+
+
+@numba.njit(cache=True)
+def _solo_bound(a, b, delta, x0):
+    """An upper bound on the ``1 - delta`` quantile of Beta(a, b), by Newton
+    from ``x0`` (the arm's previous bound is a close start)."""
+    # Aim a little beyond the quantile (1e-6 relative in probability, far above
+    # the tail's rounding error), then certify it.
+    x, t = _quantile(a, b, delta * (1.0 - 1e-6), 0.0, 1.0, x0)
+    step = 1e-9
+    while x < 1.0 and t > delta:
+        x = min(1.0, x + step)
+        step *= 4.0
+        t = upper_tail(a, b, x)
+    return x
+
+
+@numba.njit(cache=True)
+def _is_group_state(a, b):
+    return a == math.floor(a) and b == math.floor(b) and a >= 1.0 and b >= 1.0 and a + b <= _S
+
+
+@numba.njit(cache=True)
+def _unindex(i, fs, ist, gs):
+    kind = ist[_KIND]
+    if kind[i] == _GROUP:
+        s = int(fs[_CA, i] - 1.0) * _S + int(fs[_CB, i] - 1.0)
+        nx, pv = ist[_GNEXT, i], ist[_GPREV, i]
+        if pv >= 0:
+            ist[_GNEXT, pv] = nx
+        else:
+            gs[_GHEAD, s] = nx
+        if nx >= 0:
+            ist[_GPREV, nx] = pv
+        gs[_GSIZE, s] -= 1
+        if gs[_GSIZE, s] == 0:
+            p = gs[_APOS, s]
+            last = gs[_ACTIVE, gs[_META, _NACT] - 1]
+            gs[_ACTIVE, p] = last
+            gs[_APOS, last] = p
+            gs[_APOS, s] = -1
+            gs[_META, _NACT] -= 1
+    elif kind[i] == _SOLO:
+        p = ist[_SPOS, i]
+        last = ist[_SOLO, gs[_META, _NSOLO] - 1]
+        ist[_SOLO, p] = last
+        ist[_SPOS, last] = p
+        ist[_SPOS, i] = -1
+        gs[_META, _NSOLO] -= 1
+    kind[i] = _NONE
+
+
+@numba.njit(cache=True)
+def _index_arm(i, a, b, fs, ist, gs, delta):
+    """(Re-)index arm ``i`` at state ``(a, b)``."""
+    _unindex(i, fs, ist, gs)
+    fs[_CA, i] = a
+    fs[_CB, i] = b
+    if _is_group_state(a, b):
+        s = int(a - 1.0) * _S + int(b - 1.0)
+        h = gs[_GHEAD, s]
+        ist[_GNEXT, i] = h
+        ist[_GPREV, i] = -1
+        if h >= 0:
+            ist[_GPREV, h] = i
+        gs[_GHEAD, s] = i
+        if gs[_GSIZE, s] == 0:
+            gs[_ACTIVE, gs[_META, _NACT]] = s
+            gs[_APOS, s] = gs[_META, _NACT]
+            gs[_META, _NACT] += 1
+        gs[_GSIZE, s] += 1
+        ist[_KIND, i] = _GROUP
+    else:
+        x0 = fs[_Q, i] if fs[_Q, i] > 0.0 else a / (a + b)
+        fs[_Q, i] = _solo_bound(a, b, delta, x0)
+        ist[_SOLO, gs[_META, _NSOLO]] = i
+        ist[_SPOS, i] = gs[_META, _NSOLO]
+        gs[_META, _NSOLO] += 1
+        ist[_KIND, i] = _SOLO
+
+
+@numba.njit(cache=True)
+def _sync(alpha, beta, fs, ist, gs, delta):
+    ca = fs[_CA]
+    cb = fs[_CB]
+    changed = ist[_SCRATCH]
+    n_changed = 0
+    k_arms = alpha.shape[0]
+    # Usually one arm or none has changed since the last call: test blocks with
+    # a vectorisable reduction and look inside only the blocks that differ.
+    for lo in range(0, k_arms, 64):
+        hi = min(lo + 64, k_arms)
+        diff = False
+        for i in range(lo, hi):
+            diff |= (alpha[i] != ca[i]) | (beta[i] != cb[i])
+        if diff:
+            for i in range(lo, hi):
+                if alpha[i] != ca[i] or beta[i] != cb[i]:
+                    changed[n_changed] = i
+                    n_changed += 1
+    for c in range(n_changed):
+        i = changed[c]
+        _index_arm(i, alpha[i], beta[i], fs, ist, gs, delta)
+
+
+@numba.njit(cache=True)
+def _rung(ladder, s, a, b, j):
+    """Rung ``j`` of state ``s``: an upper bound on the quantile at tail 2^-j."""
+    x = ladder[s, j]
+    if x != x:
+        below = ladder[s, j - 1]
+        x = _solo_bound(a, b, 0.5 ** j, below if below > 0.0 else a / (a + b))
+        ladder[s, j] = x
+    return x
+
+
+@numba.njit(cache=True)
+def _pick_member(gs, ist, s, r, start, exclude):
+    """The ``r``-th member of group ``s``, not counting ``start`` or ``exclude``."""
+    i = gs[_GHEAD, s]
+    while True:
+        if i != start and i != exclude:
+            if r == 0:
+                return i
+            r -= 1
+        i = ist[_GNEXT, i]
+
+
+@numba.njit(cache=True)
+def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
+    k_arms = alpha.shape[0]
+    meta = gs[_META]
+    kind = ist[_KIND]
+    q = fs[_Q]
+    start = meta[_LAST]
+    if start == exclude or start < 0 or start >= k_arms:
+        start = (exclude + 1) % k_arms
+    best, n = beta_draw(seed, n, alpha[start], beta[start])
+    arg = start
+    for t in range(meta[_NSOLO]):
+        i = ist[_SOLO, t]
+        if i == start or i == exclude:
+            continue
+        if q[i] >= best:
+            x, n = beta_draw(seed, n, alpha[i], beta[i])
+            if x > best:
+                best = x
+                arg = i
+            continue
+        u = _u(seed, n)
+        n += 1
+        # P(p_i > best) <= delta; below that, only the exact tail decides.
+        if u >= delta or u >= upper_tail(alpha[i], beta[i], best):
+            continue
+        # Given p_i > best, P(p_i > x) = u is the conditional law by inversion.
+        best = _quantile(alpha[i], beta[i], u, best, 1.0, q[i])[0]
+        arg = i
+    for t in range(meta[_NACT]):
+        s = gs[_ACTIVE, t]
+        a = float(s // _S + 1)
+        b = float(s % _S + 1)
+        m = gs[_GSIZE, s]
+        if kind[start] == _GROUP and alpha[start] == a and beta[start] == b:
+            m -= 1
+        if exclude >= 0 and kind[exclude] == _GROUP and alpha[exclude] == a and beta[exclude] == b:
+            m -= 1
+        if m <= 0:
+            continue
+        # Highest rung j at or below best: P(p > best) <= 2^-j for one member.
+        j = gs[_RUNG, s]
+        while j + 1 < _LADDER and _rung(ladder, s, a, b, j + 1) <= best:
+            j += 1
+        while j > 0 and ladder[s, j] > best:
+            j -= 1
+        gs[_RUNG, s] = j
+        u = _u(seed, n)
+        n += 1
+        if u >= math.ldexp(m, -j):
+            continue
+        g = upper_tail(a, b, best)
+        # The group's maximum beats best with probability 1 - (1 - g)^m.
+        if g <= 0.0 or u >= -math.expm1(m * math.log1p(-g)):
+            continue
+        # Its value x has P(max > x) = u: one member's tail is 1 - (1 - u)^(1/m).
+        best = upper_quantile(a, b, min(-math.expm1(math.log1p(-u) / m), g), best, 1.0)
+        arg = _pick_member(gs, ist, s, int(_u(seed, n) * m), start, exclude)
+        n += 1
+    return arg, n
+
+
+@numba.njit(cache=True)
+def _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob, max_tries):
+    """One Thompson decision (``leader_prob >= 1``) or one top-two Thompson
+    decision (Russo 2016): the leader with probability ``leader_prob``, else
+    the first re-draw whose argmax differs (after ``max_tries`` re-draws, the
+    argmax of one more draw over the other arms)."""
+    arg, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, -1)
+    gs[_META, _LAST] = arg
+    if leader_prob >= 1.0 or alpha.shape[0] == 1:
+        return arg, n
+    u = _u(seed, n)
+    n += 1
+    if u < leader_prob:
+        return arg, n
+    for _ in range(max_tries):
+        c, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, -1)
+        if c != arg:
+            return c, n
+    return _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, arg)
+
+
+@numba.njit(cache=True)
+def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, leader_prob=1.0,
+              max_tries=100):
+    """Arms chosen by ``n_draws`` independent Thompson (or top-two) decisions.
+
+    Parameters
+    ----------
+    key : uint64
+        Stream key of this call.
+    alpha, beta : (K,) float64
+        Posterior parameters.
+    n_draws : int
+    exclude : int
+        An arm that may not be chosen (``-1`` for none; needs ``K >= 2``);
+        plain Thompson only.
+    fs, ist, gs, ladder : arrays from :func:`new_state`
+        The grouped index, updated in place.
+    delta : float
+        Tail mass behind each single arm's bound ``q``.
+    leader_prob : float
+        Below 1, top-two Thompson with this leader probability.
+    max_tries : int
+
+    Returns
+    -------
+    (n_draws,) int64
+    """
+    _sync(alpha, beta, fs, ist, gs, delta)
+    seed = _seed(key)
+    n = 0
+    out = np.empty(n_draws, dtype=np.int64)
+    for d in range(n_draws):
+        if exclude >= 0:
+            arg, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude)
+            gs[_META, _LAST] = arg
+        else:
+            arg, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
+                             max_tries)
+        out[d] = arg
+    return out
+
+
+@numba.njit(cache=True)
+def ts_run(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, fs, ist, gs,
+           ladder, delta, leader_prob, max_tries):
+    """Sequential decisions with their rewards looked up in ``cache``, updating
+    the posterior after each, until ``out_arms`` is full or an arm's next reward
+    is not cached.
+
+    Parameters
+    ----------
+    counts : (K,) int64
+        Pulls so far per arm (updated).
+    cache : (K, W) uint8
+        ``cache[k, j]`` is arm ``k``'s reward at pull index ``base[k] + j``.
+    base, avail : (K,) int64
+        Where each row starts, and how many entries are valid.
+    out_arms, out_rewards : (n,) int64, (n,) uint8
+        Filled with the pulls made.
+
+    Returns
+    -------
+    done : int
+        Pulls made.
+    pending : int
+        The arm decided next whose reward is not cached, or -1.
+    """
+    _sync(alpha, beta, fs, ist, gs, delta)
+    seed = _seed(key)
+    n = 0
+    for step in range(out_arms.shape[0]):
+        arm, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
+                         max_tries)
+        j = counts[arm] - base[arm]
+        if j >= avail[arm]:
+            return step, arm
+        r = cache[arm, j]
+        alpha[arm] += r
+        beta[arm] += 1 - r
+        counts[arm] += 1
+        out_arms[step] = arm
+        out_rewards[step] = r
+        _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs, delta)
+    return out_arms.shape[0], -1

@@ -1,0 +1,120 @@
+"""The grouped Thompson index: exact law, tails, and the planner's fused path."""
+
+import numpy as np
+import pytest
+from scipy import special, stats
+
+from mabgrasp.bandits import BernoulliArms, make_policy
+from mabgrasp.bandits._thompson import new_state, ts_choose, upper_quantile, upper_tail
+from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.sampler import OutcomeTable
+
+
+def _mixed_posterior():
+    """Groups at small states, single arms with large states, non-integer states."""
+    rng = np.random.default_rng(3)
+    k = 60
+    alpha, beta = np.ones(k), np.ones(k)
+    alpha[:20], beta[:20] = 1, 2
+    alpha[20:30], beta[20:30] = 3, 2
+    alpha[30:40] = rng.integers(30, 80, 10)
+    beta[30:40] = rng.integers(20, 60, 10)
+    alpha[40:45], beta[40:45] = 2.5, 1.7
+    return alpha, beta
+
+
+@pytest.mark.parametrize("delta", [1e-3, 0.2])
+def test_argmax_has_the_thompson_law(delta):
+    alpha, beta = _mixed_posterior()
+    k = alpha.size
+    n = 100_000
+    got = np.bincount(ts_choose(np.uint64(7), alpha, beta, n, -1, *new_state(k), delta),
+                      minlength=k)
+    # Exact argmax probabilities by numerical integration:
+    # P(argmax = i) = int f_i(x) prod_{j != i} F_j(x) dx.
+    x = np.linspace(0.0, 1.0, 20_001)[1:-1]
+    cdf = special.betainc(alpha[:, None], beta[:, None], x[None, :])
+    log_all = np.log(np.clip(cdf, 1e-300, None)).sum(axis=0)
+    pdf = stats.beta.pdf(x[None, :], alpha[:, None], beta[:, None])
+    others = np.exp(log_all[None, :] - np.log(np.clip(cdf, 1e-300, None)))
+    p = np.trapezoid(pdf * others, x, axis=1)
+    p /= p.sum()
+    expected = n * p
+    big = expected > 20
+    chi2 = float(((got[big] - expected[big]) ** 2 / expected[big]).sum())
+    # Fixed seed; a p-value above 1e-3 means the frequencies match the law.
+    assert stats.chi2.sf(chi2, big.sum() - 1) > 1e-3
+    assert got[~big].sum() <= max(60, 3 * expected[~big].sum())
+
+
+def test_excluded_arm_is_never_chosen():
+    alpha, beta = _mixed_posterior()
+    alpha[35], beta[35] = 500.0, 1.0  # the arm that would always win
+    arms = ts_choose(np.uint64(9), alpha, beta, 2000, 35, *new_state(alpha.size), 1e-3)
+    assert not np.any(arms == 35)
+
+
+def test_top_two_challenger_differs_from_leader():
+    # Arm 0 leads almost surely; half the decisions must go to challengers.
+    a = np.array([90.0, 2.0, 2.0])
+    b = np.array([10.0, 2.0, 2.0])
+    arms = ts_choose(np.uint64(4), a, b, 4000, -1, *new_state(3), 1e-3, 0.5, 100)
+    share = np.mean(arms != 0)
+    assert 0.45 < share < 0.55
+
+
+def test_tails_and_quantiles_match_scipy():
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        if rng.random() < 0.5:
+            a, b = (float(v) for v in rng.integers(1, 40, 2))
+        else:
+            a, b = (float(v) for v in rng.uniform(0.3, 3000, 2))
+        x = float(rng.uniform(0.001, 0.999))
+        ref = special.betaincc(a, b, x)
+        if ref > 1e-250:
+            assert abs(upper_tail(a, b, x) - ref) <= 1e-9 * ref + 1e-300
+        g = float(10 ** rng.uniform(-12, -0.1))
+        assert abs(upper_quantile(a, b, g, 0.0, 1.0) - special.betainccinv(a, b, g)) < 1e-9
+
+
+def test_fused_path_replays_the_table_exactly():
+    # Tiny cache rows force many refills; the posterior must still equal the
+    # table's first counts[k] outcomes of every arm, wrapping past its width.
+    rng = np.random.default_rng(1)
+    table = OutcomeTable(rng.random((30, 50)) < rng.random(30)[:, None])
+    planner = Planner(table, "thompson", build_stopping(3000), seed=2)
+    planner.cache_width = 3
+    res = planner.run()
+    counts = planner.counts
+    assert counts.sum() == res.pulls == 3000
+    succ = np.array([table.outcomes[k, np.arange(c) % 50].sum() for k, c in enumerate(counts)])
+    np.testing.assert_array_equal(planner.posterior.alpha - 1.0, succ)
+    np.testing.assert_array_equal(planner.posterior.beta - 1.0, counts - succ)
+
+
+@pytest.mark.parametrize("policy", ["thompson", "ttts"])
+def test_fused_and_python_paths_give_the_same_run(policy):
+    # With one pull per block both paths draw one stream key per decision from
+    # the same generator, so the runs must be identical pull for pull.
+    means = np.linspace(0.2, 0.7, 40)
+
+    class PullOnly:
+        def __init__(self, arms):
+            self.arms = arms
+            self.n_arms = arms.n_arms
+
+        def pull(self, arms, pulls):
+            return self.arms.pull(arms, pulls)
+
+    runs = {}
+    for fused in (True, False):
+        arms = BernoulliArms(means, seed=3)
+        src = arms if fused else PullOnly(arms)
+        p = Planner(src, make_policy(policy), build_stopping(2000), seed=4, check_every=1)
+        assert p._fused is fused
+        res = p.run()
+        runs[fused] = (p.counts.copy(), p.posterior.alpha.copy(), res.best_arm)
+    np.testing.assert_array_equal(runs[True][0], runs[False][0])
+    np.testing.assert_array_equal(runs[True][1], runs[False][1])
+    assert runs[True][2] == runs[False][2]
