@@ -208,7 +208,7 @@ class Planner:
     seed : int
         Seeds the policy's generator.
     check_every : int, optional
-        Pulls between trace rows and stopping checks; default ``max(1, T/1000)``
+        Pulls between trace rows and stopping checks; default ``max(1, T/500)``
         capped at 100.
     progress : bool
         Show a tqdm progress bar.
@@ -231,7 +231,7 @@ class Planner:
         self.posterior = BetaPosterior(n, alpha0, beta0)
         self.counts = np.zeros(n, dtype=np.int64)
         self.rng = np.random.default_rng([self.seed & 0xFFFFFFFF, 0x706C616E])
-        self.check_every = int(check_every or max(1, min(100, budget // 1000)))
+        self.check_every = int(check_every or max(1, min(100, budget // 500)))
         if self.check_every < 1:
             raise ConfigError(f"check_every must be >= 1, got {check_every!r}")
         self.progress = progress
@@ -268,36 +268,43 @@ class Planner:
         """Up to ``room`` pulls on the fused path; returns (pulls, decide s, sample s)."""
         pc = time.perf_counter
         t_a = pc()
-        n = self.posterior.n_arms
         if self._cache is None:
+            n = self.posterior.n_arms
             rewards, lengths = self.source.rewards_ahead(
                 np.arange(n), np.zeros(n, np.int64), self.cache_width)
             self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8),
                            np.zeros(n, np.int64), np.asarray(lengths, dtype=np.int64).copy())
             self._buf = (np.empty(self.check_every, np.int64),
                          np.empty(self.check_every, np.uint8))
+        arms_buf, rewards_buf = self._buf
+        if room < arms_buf.shape[0]:
+            arms_buf, rewards_buf = arms_buf[:room], rewards_buf[:room]
         t_b = pc()
         done, pending = self.policy.run_block(self.posterior, self.rng, self.counts, self._cache,
-                                              self._buf[0][:room], self._buf[1][:room])
+                                              arms_buf, rewards_buf)
         t_c = pc()
         sample = t_b - t_a
         if pending >= 0:
-            arm = np.array([pending], dtype=np.int64)
-            j = self.counts[arm]
-            rewards, lengths = self.source.rewards_ahead(arm, j, self.cache_width)
-            if lengths[0] > 0:
-                cache, base, avail = self._cache
-                cache[pending, : lengths[0]] = rewards[0, : lengths[0]]
-                base[pending] = j[0]
-                avail[pending] = lengths[0]
-                r = rewards[0, :1]
-            else:
-                r = self.source.pull(arm, j)
-            self.counts[pending] += 1
-            self.posterior.update(arm, r)
+            self._pull_pending(pending)
             done += 1
             sample += pc() - t_c
-        return int(done), t_c - t_b, sample
+        return done, t_c - t_b, sample
+
+    def _pull_pending(self, arm: int) -> None:
+        """Refill ``arm``'s cache row (or pull it live) and apply its next pull."""
+        arms = np.array([arm], dtype=np.int64)
+        j = self.counts[arms]
+        rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
+        if lengths[0] > 0:
+            cache, base, avail = self._cache
+            cache[arm, : lengths[0]] = rewards[0, : lengths[0]]
+            base[arm] = j[0]
+            avail[arm] = lengths[0]
+            r = rewards[0, :1]
+        else:
+            r = self.source.pull(arms, j)
+        self.counts[arm] += 1
+        self.posterior.update(arms, r)
 
     def _record(self) -> bool:
         best = self.policy.recommend(self.posterior, self.rng)

@@ -40,17 +40,36 @@ import numpy as np
 
 from mabgrasp.bandits._draws import _seed, _u, beta_draw
 
+#: A called (not IR-inlined) copy of the draw: inlining it at every call site
+#: multiplies the compile time.
+_draw = numba.njit(cache=True)(beta_draw.py_func)
+
 #: States ``(a, b)`` with integer ``a, b >= 1`` and ``a + b <= _S`` are grouped.
 _S = 64
 _NONE, _GROUP, _SOLO = 0, 1, 2
 #: Rungs of the per-state ladder: quantile bounds at tails 2^-1 ... 2^-47.
 _LADDER = 48
 # Rows of the packed state arrays.
-_CA, _CB, _Q = 0, 1, 2
-_KIND, _GNEXT, _GPREV, _SOLO, _SPOS, _SCRATCH = 0, 1, 2, 3, 4, 5
+_CA, _CB, _Q, _Q0 = 0, 1, 2, 3
+_KIND, _GNEXT, _GPREV, _SOLO, _SPOS, _SCRATCH, _TOUCH = 0, 1, 2, 3, 4, 5, 6
 _GHEAD, _GSIZE, _ACTIVE, _APOS, _RUNG, _META = 0, 1, 2, 3, 4, 5
 # Slots of the meta row.
-_NACT, _NSOLO, _LAST = 0, 1, 2
+_NACT, _NSOLO, _LAST, _DECISIONS = 0, 1, 2, 3
+#: Decisions an arm must go unchanged before its bound is computed: arms
+#: pulled often (the leaders) are simply drawn in full.
+_SETTLE = 16
+
+
+# Explicit signatures: call sites pass literal 0 and -1, and each literal would
+# otherwise compile its own copy of these (large) functions.
+_F1 = numba.float64[::1]
+_F2 = numba.float64[:, ::1]
+_I2 = numba.int64[:, ::1]
+_ONE_SIG = numba.types.UniTuple(numba.int64, 2)(
+    numba.uint64, numba.int64, _F1, _F1, _F2, _I2, _I2, _F2, numba.float64, numba.int64)
+_DECIDE_SIG = numba.types.UniTuple(numba.int64, 2)(
+    numba.uint64, numba.int64, _F1, _F1, _F2, _I2, _I2, _F2, numba.float64, numba.float64,
+    numba.int64)
 
 
 def new_state(n_arms: int) -> tuple:
@@ -58,10 +77,12 @@ def new_state(n_arms: int) -> tuple:
 
     Returns
     -------
-    fs : (3, K) float64
-        Indexed alpha, beta and each solo arm's bound ``q``.
-    ist : (6, K) int64
-        Kind, group links (next, previous), solo list and positions, scratch.
+    fs : (4, K) float64
+        Indexed alpha, beta, each solo arm's bound ``q`` (``inf`` until it has
+        settled) and its last finite bound (a start for the next).
+    ist : (7, K) int64
+        Kind, group links (next, previous), solo list and positions, scratch,
+        and the decision count at the arm's last change.
     gs : (6, S*S) int64
         Group heads and sizes, active groups and positions, each state's last
         ladder rung, and a meta row.
@@ -70,14 +91,14 @@ def new_state(n_arms: int) -> tuple:
         needed; rung 0 is 0).
     """
     k = int(n_arms)
-    fs = np.zeros((3, k))
+    fs = np.zeros((4, k))
     fs[:2] = np.nan
-    ist = np.full((6, k), -1, np.int64)
+    ist = np.full((7, k), -1, np.int64)
     ist[_KIND] = _NONE
     gs = np.full((6, _S * _S), -1, np.int64)
     gs[_GSIZE] = 0
     gs[_RUNG] = 0
-    gs[_META, :3] = 0
+    gs[_META, :4] = 0
     ladder = np.full((_S * _S, _LADDER), np.nan)
     ladder[:, 0] = 0.0
     return fs, ist, gs, ladder
@@ -253,10 +274,15 @@ def _is_group_state(a, b):
 
 
 @numba.njit(cache=True)
+def _state_id(a, b):
+    return int(a - 1.0) * _S + int(b - 1.0)
+
+
+@numba.njit(cache=True)
 def _unindex(i, fs, ist, gs):
     kind = ist[_KIND]
     if kind[i] == _GROUP:
-        s = int(fs[_CA, i] - 1.0) * _S + int(fs[_CB, i] - 1.0)
+        s = _state_id(fs[_CA, i], fs[_CB, i])
         nx, pv = ist[_GNEXT, i], ist[_GPREV, i]
         if pv >= 0:
             ist[_GNEXT, pv] = nx
@@ -289,7 +315,7 @@ def _index_arm(i, a, b, fs, ist, gs, delta):
     fs[_CA, i] = a
     fs[_CB, i] = b
     if _is_group_state(a, b):
-        s = int(a - 1.0) * _S + int(b - 1.0)
+        s = _state_id(a, b)
         h = gs[_GHEAD, s]
         ist[_GNEXT, i] = h
         ist[_GPREV, i] = -1
@@ -303,8 +329,9 @@ def _index_arm(i, a, b, fs, ist, gs, delta):
         gs[_GSIZE, s] += 1
         ist[_KIND, i] = _GROUP
     else:
-        x0 = fs[_Q, i] if fs[_Q, i] > 0.0 else a / (a + b)
-        fs[_Q, i] = _solo_bound(a, b, delta, x0)
+        # The bound waits until the arm settles (see _SETTLE).
+        fs[_Q, i] = np.inf
+        ist[_TOUCH, i] = gs[_META, _DECISIONS]
         ist[_SOLO, gs[_META, _NSOLO]] = i
         ist[_SPOS, i] = gs[_META, _NSOLO]
         gs[_META, _NSOLO] += 1
@@ -346,7 +373,8 @@ def _rung(ladder, s, a, b, j):
     return x
 
 
-@numba.njit(cache=True)
+@numba.njit(numba.int64(_I2, _I2, numba.int64, numba.int64, numba.int64, numba.int64),
+            cache=True)
 def _pick_member(gs, ist, s, r, start, exclude):
     """The ``r``-th member of group ``s``, not counting ``start`` or ``exclude``."""
     i = gs[_GHEAD, s]
@@ -358,26 +386,31 @@ def _pick_member(gs, ist, s, r, start, exclude):
         i = ist[_GNEXT, i]
 
 
-@numba.njit(cache=True)
+@numba.njit(_ONE_SIG, cache=True)
 def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
     k_arms = alpha.shape[0]
     meta = gs[_META]
+    meta[_DECISIONS] += 1
     kind = ist[_KIND]
     q = fs[_Q]
     start = meta[_LAST]
     if start == exclude or start < 0 or start >= k_arms:
         start = (exclude + 1) % k_arms
-    best, n = beta_draw(seed, n, alpha[start], beta[start])
+    best, n = _draw(seed, n, alpha[start], beta[start])
     arg = start
     for t in range(meta[_NSOLO]):
         i = ist[_SOLO, t]
         if i == start or i == exclude:
             continue
         if q[i] >= best:
-            x, n = beta_draw(seed, n, alpha[i], beta[i])
+            x, n = _draw(seed, n, alpha[i], beta[i])
             if x > best:
                 best = x
                 arg = i
+            if q[i] == np.inf and meta[_DECISIONS] - ist[_TOUCH, i] > _SETTLE:
+                x0 = fs[_Q0, i] if fs[_Q0, i] > 0.0 else alpha[i] / (alpha[i] + beta[i])
+                q[i] = _solo_bound(alpha[i], beta[i], delta, x0)
+                fs[_Q0, i] = q[i]
             continue
         u = _u(seed, n)
         n += 1
@@ -385,22 +418,28 @@ def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
         if u >= delta or u >= upper_tail(alpha[i], beta[i], best):
             continue
         # Given p_i > best, P(p_i > x) = u is the conditional law by inversion.
-        best = _quantile(alpha[i], beta[i], u, best, 1.0, q[i])[0]
+        best = _quantile(alpha[i], beta[i], u, best, 1.0, 0.5 * (best + 1.0))[0]
         arg = i
+    # The groups of start and exclude have one member fewer to consider.
+    s_start = _state_id(alpha[start], beta[start]) if kind[start] == _GROUP else -1
+    s_excl = -1
+    if exclude >= 0 and kind[exclude] == _GROUP:
+        s_excl = _state_id(alpha[exclude], beta[exclude])
     for t in range(meta[_NACT]):
         s = gs[_ACTIVE, t]
-        a = float(s // _S + 1)
-        b = float(s % _S + 1)
-        m = gs[_GSIZE, s]
-        if kind[start] == _GROUP and alpha[start] == a and beta[start] == b:
-            m -= 1
-        if exclude >= 0 and kind[exclude] == _GROUP and alpha[exclude] == a and beta[exclude] == b:
-            m -= 1
+        m = gs[_GSIZE, s] - (s == s_start) - (s == s_excl)
         if m <= 0:
             continue
+        a = float(s // _S + 1)
+        b = float(s % _S + 1)
         # Highest rung j at or below best: P(p > best) <= 2^-j for one member.
         j = gs[_RUNG, s]
-        while j + 1 < _LADDER and _rung(ladder, s, a, b, j + 1) <= best:
+        while j + 1 < _LADDER:
+            x = ladder[s, j + 1]
+            if x != x:
+                x = _rung(ladder, s, a, b, j + 1)
+            if x > best:
+                break
             j += 1
         while j > 0 and ladder[s, j] > best:
             j -= 1
@@ -420,7 +459,7 @@ def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
     return arg, n
 
 
-@numba.njit(cache=True)
+@numba.njit(_DECIDE_SIG, cache=True)
 def _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob, max_tries):
     """One Thompson decision (``leader_prob >= 1``) or one top-two Thompson
     decision (Russo 2016): the leader with probability ``leader_prob``, else
