@@ -26,9 +26,7 @@ maximum, which only grows, so the argmax has exactly the Thompson law. The
 index is re-synchronised with the posterior arrays at every call (a compare of
 ``(K,)`` arrays), so it never goes stale whoever updates the posterior.
 
-The Beta tail is the regularised incomplete beta function, evaluated by the
-binomial sum for small integer states and by the continued fraction of
-Numerical Recipes (Press et al., 3rd ed., Sec. 6.4) otherwise.
+Tails and quantiles come from :mod:`mabgrasp.bandits._beta`.
 """
 
 from __future__ import annotations
@@ -38,6 +36,7 @@ import math
 import numba
 import numpy as np
 
+from mabgrasp.bandits._beta import _quantile, upper_quantile, upper_tail
 from mabgrasp.bandits._draws import _seed, _u, beta_draw
 
 #: A called (not IR-inlined) copy of the draw: inlining it at every call site
@@ -60,16 +59,9 @@ _NACT, _NSOLO, _LAST, _DECISIONS = 0, 1, 2, 3
 _SETTLE = 16
 
 
-# Explicit signatures: call sites pass literal 0 and -1, and each literal would
-# otherwise compile its own copy of these (large) functions.
-_F1 = numba.float64[::1]
-_F2 = numba.float64[:, ::1]
-_I2 = numba.int64[:, ::1]
-_ONE_SIG = numba.types.UniTuple(numba.int64, 2)(
-    numba.uint64, numba.int64, _F1, _F1, _F2, _I2, _I2, _F2, numba.float64, numba.int64)
-_DECIDE_SIG = numba.types.UniTuple(numba.int64, 2)(
-    numba.uint64, numba.int64, _F1, _F1, _F2, _I2, _I2, _F2, numba.float64, numba.float64,
-    numba.int64)
+#: "No arm", typed like an arm index: a literal -1 (or a literal 0 counter)
+#: at a call site would compile its own copy of the large functions below.
+_NO_ARM = np.int64(-1)
 
 
 def new_state(n_arms: int) -> tuple:
@@ -102,155 +94,6 @@ def new_state(n_arms: int) -> tuple:
     ladder = np.full((_S * _S, _LADDER), np.nan)
     ladder[:, 0] = 0.0
     return fs, ist, gs, ladder
-
-
-@numba.njit(cache=True)
-def _lbeta(a, b):
-    return math.lgamma(a) + math.lgamma(b) - math.lgamma(a + b)
-
-
-@numba.njit(cache=True)
-def _betacf(a, b, x):
-    """Continued fraction of the incomplete beta (modified Lentz)."""
-    tiny = 1e-300
-    qab = a + b
-    qap = a + 1.0
-    qam = a - 1.0
-    c = 1.0
-    d = 1.0 - qab * x / qap
-    if abs(d) < tiny:
-        d = tiny
-    d = 1.0 / d
-    h = d
-    for m in range(1, 100_000):
-        m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        if abs(d) < tiny:
-            d = tiny
-        c = 1.0 + aa / c
-        if abs(c) < tiny:
-            c = tiny
-        d = 1.0 / d
-        h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        if abs(d) < tiny:
-            d = tiny
-        c = 1.0 + aa / c
-        if abs(c) < tiny:
-            c = tiny
-        d = 1.0 / d
-        de = d * c
-        h *= de
-        if abs(de - 1.0) < 1e-15:
-            break
-    return h
-
-
-@numba.njit(cache=True)
-def _reg_inc_beta(a, b, x, lb):
-    """``I_x(a, b)`` for real ``a, b > 0`` (``lb = log B(a, b)``), accurate in
-    the lower tail."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    lbt = a * math.log(x) + b * math.log1p(-x) - lb
-    if x < (a + 1.0) / (a + b + 2.0):
-        return math.exp(lbt) * _betacf(a, b, x) / a
-    return 1.0 - math.exp(lbt) * _betacf(b, a, 1.0 - x) / b
-
-
-@numba.njit(cache=True)
-def _binom_lower(n, r, x):
-    """``P(Bin(n, x) <= r)`` for small integers.
-
-    A sum of positive terms (no cancellation however small the result), kept
-    in range by rescaling: ``x / (1 - x)`` can be huge near ``x = 1``.
-    """
-    if r >= n or x <= 0.0:
-        return 1.0
-    if x >= 1.0:
-        return 0.0
-    log_scale = n * math.log1p(-x)
-    ratio = x / (1.0 - x)
-    t = 1.0
-    s = 1.0
-    for j in range(r):
-        t *= (n - j) / (j + 1.0) * ratio
-        s += t
-        if t > 1e200:
-            t *= 1e-200
-            s *= 1e-200
-            log_scale += 460.51701859880916
-    return s * math.exp(log_scale)
-
-
-@numba.njit(cache=True)
-def _tail(a, b, x, lb):
-    if a == math.floor(a) and b == math.floor(b) and a + b <= _S:
-        # p > x  <=>  fewer than a of a + b - 1 uniforms fall below x.
-        return _binom_lower(int(a + b - 1.0), int(a) - 1, x)
-    return _reg_inc_beta(b, a, 1.0 - x, lb)
-
-
-@numba.njit(cache=True)
-def upper_tail(a, b, x):
-    """``P(p > x)`` for ``p ~ Beta(a, b)``."""
-    if a == math.floor(a) and b == math.floor(b) and a + b <= _S:
-        return _binom_lower(int(a + b - 1.0), int(a) - 1, x)
-    return _reg_inc_beta(b, a, 1.0 - x, _lbeta(a, b))
-
-
-@numba.njit(cache=True)
-def _quantile(a, b, g, lo, hi, x0):
-    """``(x, P(p > x))`` with ``x`` in ``(lo, hi)`` the root of ``P(p > x) = g``.
-
-    Safeguarded Newton on ``log P(p > x)`` from ``x0`` (a bisection step
-    whenever Newton leaves the bracket); the bracket must contain the root.
-    """
-    if a == 1.0:
-        # Closed forms: P(p > x) = (1 - x)^b for Beta(1, b), 1 - x^a for Beta(a, 1).
-        x = -math.expm1(math.log(g) / b)
-        return x, g
-    if b == 1.0:
-        x = math.exp(math.log1p(-g) / a)
-        return x, g
-    lb = _lbeta(a, b)
-    lg = math.log(g)
-    x = x0
-    if not lo < x < hi:
-        x = 0.5 * (lo + hi)
-    t = 1.0
-    for _ in range(200):
-        t = _tail(a, b, x, lb)
-        if t <= 0.0:
-            hi = x
-            x = 0.5 * (lo + hi)
-            continue
-        h = math.log(t) - lg
-        if h > 0.0:
-            lo = x
-        else:
-            hi = x
-        # log-tails carry ~1e-12 relative error for large states (lgamma).
-        if abs(h) < 1e-11 or hi - lo < 1e-15:
-            break
-        dh = -math.exp((a - 1.0) * math.log(x) + (b - 1.0) * math.log1p(-x) - lb) / t
-        nx = x - h / dh if dh < 0.0 else 0.5 * (lo + hi)
-        if not lo < nx < hi:
-            nx = 0.5 * (lo + hi)
-        if abs(nx - x) < 1e-15:
-            break
-        x = nx
-    return x, t
-
-
-@numba.njit(cache=True)
-def upper_quantile(a, b, g, lo, hi):
-    """``x`` in ``(lo, hi)`` with ``P(p > x) = g`` for ``p ~ Beta(a, b)``."""
-    return _quantile(a, b, g, lo, hi, a / (a + b))[0]
 
 
 @numba.njit(cache=True)
@@ -373,8 +216,7 @@ def _rung(ladder, s, a, b, j):
     return x
 
 
-@numba.njit(numba.int64(_I2, _I2, numba.int64, numba.int64, numba.int64, numba.int64),
-            cache=True)
+@numba.njit(cache=True)
 def _pick_member(gs, ist, s, r, start, exclude):
     """The ``r``-th member of group ``s``, not counting ``start`` or ``exclude``."""
     i = gs[_GHEAD, s]
@@ -386,7 +228,7 @@ def _pick_member(gs, ist, s, r, start, exclude):
         i = ist[_GNEXT, i]
 
 
-@numba.njit(_ONE_SIG, cache=True)
+@numba.njit(cache=True)
 def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
     k_arms = alpha.shape[0]
     meta = gs[_META]
@@ -459,13 +301,13 @@ def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
     return arg, n
 
 
-@numba.njit(_DECIDE_SIG, cache=True)
+@numba.njit(cache=True)
 def _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob, max_tries):
     """One Thompson decision (``leader_prob >= 1``) or one top-two Thompson
     decision (Russo 2016): the leader with probability ``leader_prob``, else
     the first re-draw whose argmax differs (after ``max_tries`` re-draws, the
     argmax of one more draw over the other arms)."""
-    arg, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, -1)
+    arg, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, _NO_ARM)
     gs[_META, _LAST] = arg
     if leader_prob >= 1.0 or alpha.shape[0] == 1:
         return arg, n
@@ -474,7 +316,7 @@ def _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob, max_t
     if u < leader_prob:
         return arg, n
     for _ in range(max_tries):
-        c, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, -1)
+        c, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, _NO_ARM)
         if c != arg:
             return c, n
     return _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, arg)
@@ -509,7 +351,7 @@ def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, le
     """
     _sync(alpha, beta, fs, ist, gs, delta)
     seed = _seed(key)
-    n = 0
+    n = np.int64(0)
     out = np.empty(n_draws, dtype=np.int64)
     for d in range(n_draws):
         if exclude >= 0:
@@ -549,7 +391,7 @@ def ts_run(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, 
     """
     _sync(alpha, beta, fs, ist, gs, delta)
     seed = _seed(key)
-    n = 0
+    n = np.int64(0)
     for step in range(out_arms.shape[0]):
         arm, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
                          max_tries)

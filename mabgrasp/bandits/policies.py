@@ -20,8 +20,8 @@ import math
 
 import numba
 import numpy as np
-from scipy import special
 
+from mabgrasp.bandits._beta import upper_quantile, upper_quantiles
 from mabgrasp.bandits._thompson import new_state, ts_choose, ts_run
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.errors import ConfigError
@@ -270,14 +270,14 @@ class BayesUCB(Policy):
         t = posterior.total_pulls + 1
         if self._q is None or t > self._level_t * (1.0 + self.refresh):
             self._level_t = float(t)
-            self._q = special.betaincinv(posterior.alpha, posterior.beta, 1.0 - self._tail(t))
+            self._q = upper_quantiles(posterior.alpha, posterior.beta, self._tail(t))
         return argmax_random_tie(self._q, rng, 1)
 
     def observe(self, arms, rewards, posterior):
         if self._q is not None:
-            u = np.unique(arms)
             tail = self._tail(self._level_t)
-            self._q[u] = special.betaincinv(posterior.alpha[u], posterior.beta[u], 1.0 - tail)
+            for k in {int(a) for a in arms}:
+                self._q[k] = upper_quantile(posterior.alpha[k], posterior.beta[k], tail, 0.0, 1.0)
 
 
 @numba.njit(inline="always", cache=True)

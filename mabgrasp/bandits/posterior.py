@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from scipy import special
 
+from mabgrasp.bandits._beta import beta_interval
 from mabgrasp.errors import ConfigError, check_positive
 
 
@@ -187,7 +187,12 @@ class BetaPosterior:
         a = self.alpha if arms is None else self.alpha[arms]
         b = self.beta if arms is None else self.beta[arms]
         tail = 0.5 * (1.0 - level)
-        return special.betaincinv(a, b, tail), special.betaincinv(a, b, 1.0 - tail)
+        if np.ndim(a) == 0:
+            lo, hi = beta_interval(np.array([a], dtype=np.float64),
+                                   np.array([b], dtype=np.float64), tail)
+            return float(lo[0]), float(hi[0])
+        return beta_interval(np.ascontiguousarray(a, dtype=np.float64),
+                             np.ascontiguousarray(b, dtype=np.float64), tail)
 
     def best(self, rng: np.random.Generator) -> int:
         """The best-arm estimate: highest posterior mean, ties broken at random."""

@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import special
 
+from mabgrasp.bandits._beta import upper_quantile
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.errors import ConfigError
 
@@ -99,6 +99,27 @@ class IntervalWidth(StoppingRule):
         return "interval"
 
 
+def _max_upper(alpha: np.ndarray, beta: np.ndarray, skip: int, tail: float) -> float:
+    """Largest upper-``tail`` quantile over the arms other than ``skip``.
+
+    Exact quantiles are computed only while they can matter: Cantelli's
+    inequality bounds each by ``mean + sd * sqrt(1/tail - 1)``, and arms are
+    visited in decreasing order of that bound until it falls below the running
+    maximum.
+    """
+    n = alpha + beta
+    mean = alpha / n
+    sd = np.sqrt(alpha * beta / (n * n * (n + 1.0)))
+    bound = mean + sd * np.sqrt(1.0 / tail - 1.0)
+    bound[skip] = -np.inf
+    best = -np.inf
+    for k in np.argsort(-bound):
+        if bound[k] <= best or not np.isfinite(bound[k]):
+            break
+        best = max(best, upper_quantile(alpha[k], beta[k], tail, 0.0, 1.0))
+    return float(best)
+
+
 @dataclass(frozen=True)
 class Separation(StoppingRule):
     """The best arm's lower bound beats every other upper bound minus ``epsilon``."""
@@ -112,11 +133,9 @@ class Separation(StoppingRule):
     def should_stop(self, posterior, best, pulls):
         if posterior.n_arms == 1:
             return True
+        lo, _ = posterior.interval(best, self.level)
         tail = 0.5 * (1.0 - self.level)
-        lo = special.betaincinv(posterior.alpha[best], posterior.beta[best], tail)
-        hi = special.betaincinv(posterior.alpha, posterior.beta, 1.0 - tail)
-        hi[best] = -np.inf
-        return bool(lo > hi.max() - self.epsilon)
+        return bool(lo > _max_upper(posterior.alpha, posterior.beta, best, tail) - self.epsilon)
 
     def reason(self):
         return "separation"

@@ -18,6 +18,7 @@ sampler) and broadcast over arrays by ``numba.vectorize``.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -91,9 +92,13 @@ def fc_antipodal_scalar(c1x, c1y, n1x, n1y, c2x, c2y, n2x, n2y, mu) -> bool:
     return squeeze or expand
 
 
-_SIG = ["b1(f8, f8, f8, f8, f8, f8, f8, f8, f8)"]
-_fc_wrench_ufunc = numba.vectorize(_SIG, cache=True)(fc_wrench_scalar.py_func)
-_fc_antipodal_ufunc = numba.vectorize(_SIG, cache=True)(fc_antipodal_scalar.py_func)
+@functools.cache
+def _ufunc(kind: str):
+    """The broadcasting ufunc of one test, built on first use: building it
+    compiles (or loads) eagerly, which would cost every import ~0.3 s."""
+    scalar = fc_wrench_scalar if kind == "wrench" else fc_antipodal_scalar
+    return numba.vectorize(["b1(f8, f8, f8, f8, f8, f8, f8, f8, f8)"], cache=True)(
+        scalar.py_func)
 
 
 def _split(c1, n1, c2, n2, mu):
@@ -127,7 +132,7 @@ def force_closure(c1, n1, c2, n2, mu) -> np.ndarray:
         friction-cone edge wrenches.
     """
     (a, b, c, d, e, f, g, h), mu = _split(c1, n1, c2, n2, mu)
-    return _fc_wrench_ufunc(a, b, c, d, e, f, g, h, mu)
+    return _ufunc("wrench")(a, b, c, d, e, f, g, h, mu)
 
 
 def antipodal(c1, n1, c2, n2, mu) -> np.ndarray:
@@ -137,4 +142,4 @@ def antipodal(c1, n1, c2, n2, mu) -> np.ndarray:
     ``c1 c2`` lies strictly inside both friction cones, squeezing or expanding.
     """
     (a, b, c, d, e, f, g, h), mu = _split(c1, n1, c2, n2, mu)
-    return _fc_antipodal_ufunc(a, b, c, d, e, f, g, h, mu)
+    return _ufunc("antipodal")(a, b, c, d, e, f, g, h, mu)

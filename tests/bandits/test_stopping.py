@@ -52,3 +52,19 @@ def test_bad_rules():
         IntervalWidth(1.2)
     with pytest.raises(ConfigError, match="epsilon"):
         Separation(0)
+
+
+def test_pruned_max_upper_bound_equals_the_full_maximum():
+    from scipy import special
+
+    from mabgrasp.bandits.stopping import _max_upper
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        k = 300
+        a = 1.0 + rng.integers(0, 400, k).astype(float)
+        b = 1.0 + rng.integers(0, 400, k).astype(float)
+        skip = int(rng.integers(0, k))
+        full = special.betaincinv(a, b, 0.975)
+        full[skip] = -np.inf
+        assert abs(_max_upper(a, b, skip, 0.025) - full.max()) < 1e-9
