@@ -80,6 +80,18 @@ def se_kernel(a: np.ndarray, b: np.ndarray, length_scale: float, signal_var: flo
     return signal_var * np.exp(-0.5 * d2 / length_scale**2)
 
 
+def grid_se_kernel(m: int, length_scale: float, signal_var: float) -> np.ndarray:
+    """:func:`se_kernel` over all cells of an ``M x M`` grid, row-major.
+
+    The SE kernel factorises over the axes, so the ``(M^2, M^2)`` matrix is the
+    Kronecker product of one ``(M, M)`` axis kernel with itself (no ``M^4``
+    exponentials).
+    """
+    ax = np.arange(m, dtype=np.float64)
+    k1 = np.exp(-0.5 * (ax[:, None] - ax[None, :]) ** 2 / length_scale**2)
+    return signal_var * np.kron(k1, k1)
+
+
 @dataclass(frozen=True)
 class GPIS:
     """A fitted GPIS over the ``M x M`` grid.
@@ -167,21 +179,21 @@ def fit_gpis(obs: Observation, config: GPISConfig | None = None) -> GPIS:
     occ = obs.occupancy.ravel()
     if not occ.any():
         raise MabgraspError("the observation has no observed cells; a GPIS needs data")
-    obs_pts = pts[occ]
     y = obs.sdf_obs.ravel()[occ]
     mu_all, mu_obs = _prior_mean(pts, obs, cfg.prior)
     noise = np.maximum(obs.noise_var.ravel()[occ], cfg.noise_floor)
-    k_oo = se_kernel(obs_pts, obs_pts, cfg.length_scale, cfg.signal_var)
+    # One grid kernel; the observed cells are a subset of the grid.
+    cov = grid_se_kernel(m, cfg.length_scale, cfg.signal_var)
+    k_ao = cov[:, occ]
+    k_oo = k_ao[occ]
     k_oo[np.diag_indices_from(k_oo)] += noise
-    c_oo = linalg.cho_factor(k_oo, lower=True, check_finite=False)
-    k_ao = se_kernel(pts, obs_pts, cfg.length_scale, cfg.signal_var)
+    c_oo = linalg.cho_factor(k_oo, lower=True, overwrite_a=True, check_finite=False)
     weights = linalg.cho_solve(c_oo, y - mu_obs, check_finite=False)
     mean = mu_all + k_ao @ weights
-    # cov = K_aa - V^T V with V = L^{-1} K_oa keeps the result symmetric.
+    # cov = K_aa - V^T V with V = L^{-1} K_oa. Only its lower triangle is
+    # formed (a rank-k update, half a GEMM) and read: Cholesky uses no more.
     v = linalg.solve_triangular(c_oo[0], k_ao.T, lower=True, check_finite=False)
-    cov = se_kernel(pts, pts, cfg.length_scale, cfg.signal_var)
-    cov -= v.T @ v
-    cov = 0.5 * (cov + cov.T)
+    cov -= linalg.blas.dsyrk(1.0, v, trans=1, lower=1)
     var = np.clip(np.diag(cov).copy(), 0.0, None)
     jitter = cfg.jitter * cfg.signal_var
     for _ in range(12):

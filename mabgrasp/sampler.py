@@ -161,15 +161,23 @@ class RewardSampler:
             raise ConfigError("arms and pulls must have the same length")
         if arms.size == 0:
             return np.zeros(0, dtype=np.uint8)
-        if arms.min() < 0 or arms.max() >= self.n_arms:
+        if arms.size == 1:
+            # Sequential policies pull one at a time: plain scalar checks.
+            a_lo = a_hi = int(arms[0])
+            j_lo = j_hi = int(pulls[0])
+        else:
+            a_lo, a_hi = int(arms.min()), int(arms.max())
+            j_lo, j_hi = int(pulls.min()), int(pulls.max())
+        if a_lo < 0 or a_hi >= self.n_arms:
             raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
-        if pulls.min() < 0:
+        if j_lo < 0:
             raise ConfigError("pull indices must be >= 0")
         cand = self.problem.candidates
         out = np.empty(arms.size, dtype=np.uint8)
-        if self.crn and int(pulls.max()) < self.max_cached_shapes:
+        if self.crn and j_hi < self.max_cached_shapes:
             # Evaluate straight from the cache: slot of pull j is j.
-            self._ensure_cached(pulls)
+            if arms.size > 1 or j_hi >= self._have.shape[0] or not self._have[j_hi]:
+                self._ensure_cached(pulls)
             grids, slots = self._cache, pulls
         elif self.crn:
             j_unique, slots = np.unique(pulls, return_inverse=True)
