@@ -31,6 +31,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 
+import numba
 import numpy as np
 
 from mabgrasp.bandits.policies import Policy, make_policy
@@ -55,20 +56,22 @@ def assign_pull_indices(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
     -------
     (n,) int64
     """
-    arms = np.asarray(arms, dtype=np.int64)
+    arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
     if arms.size == 1:
         k = int(arms[0])
         j = counts[k]
         counts[k] += 1
         return np.array([j], dtype=np.int64)
-    order = np.argsort(arms, kind="stable")
-    sorted_arms = arms[order]
-    first = np.r_[True, sorted_arms[1:] != sorted_arms[:-1]]
-    group_start = np.maximum.accumulate(np.where(first, np.arange(arms.size), 0))
-    rank = np.arange(arms.size) - group_start
-    out = np.empty(arms.size, dtype=np.int64)
-    out[order] = counts[sorted_arms] + rank
-    np.add.at(counts, arms, 1)
+    return _assign(counts, arms)
+
+
+@numba.njit(cache=True)
+def _assign(counts, arms):
+    out = np.empty(arms.shape[0], dtype=np.int64)
+    for i in range(arms.shape[0]):
+        k = arms[i]
+        out[i] = counts[k]
+        counts[k] += 1
     return out
 
 

@@ -70,3 +70,17 @@ def test_cli_bad_input_exit_2(argv, needle, capsys):
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("n", [1, 7, 600, 30_000])
+def test_assign_pull_indices_numbers_each_arms_occurrences_in_order(n):
+    rng = np.random.default_rng(n)
+    counts = rng.integers(0, 50, size=1000)
+    arms = rng.integers(0, 1000, size=n)
+    expect, c_ref = [], counts.copy()
+    for k in arms:
+        expect.append(c_ref[k])
+        c_ref[k] += 1
+    got = assign_pull_indices(counts, arms)
+    np.testing.assert_array_equal(got, expect)
+    np.testing.assert_array_equal(counts, c_ref)

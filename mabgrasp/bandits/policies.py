@@ -361,37 +361,51 @@ class KLLUCB(Policy):
         super().reset(n_arms, budget)
         self._ub = None
         self._rate = 0.0
+        # Pull counts only grow during a run: once every arm has one, stop looking.
+        self._all_pulled = False
+
+    def _unpulled(self, posterior):
+        if self._all_pulled:
+            return np.zeros(0, dtype=np.int64)
+        idx = np.flatnonzero(posterior.pulls == 0)
+        self._all_pulled = idx.size == 0
+        return idx
 
     def _rate_at(self, t):
         return math.log(self.k1 * self.n_arms * max(t, 1) ** self.alpha / self.delta)
 
     def max_batch(self, posterior):
-        unpulled = int((posterior.pulls == 0).sum())
+        unpulled = self._unpulled(posterior).size
         return unpulled if unpulled else 2
 
     def select(self, posterior, rng, k=1):
         k = _check_k(k, posterior.n_arms)
-        n = posterior.pulls
-        unpulled = np.flatnonzero(n == 0)
+        unpulled = self._unpulled(posterior)
         if unpulled.size:
             return rng.permutation(unpulled)[:k]
         if posterior.n_arms == 1:
             return np.zeros(min(k, 1), dtype=np.int64)
-        rate = self._rate_at(posterior.total_pulls)
+        if self._ub is None:
+            self._t = posterior.total_pulls
+        rate = self._rate_at(self._t)
         mean = posterior.sample_mean()
         if self._ub is None or rate > self._rate * (1.0 + self.refresh):
             self._rate = rate
-            _, self._ub = kl_bounds(mean, n, rate)
+            _, self._ub = kl_bounds(mean, posterior.pulls, rate)
         leader = int(argmax_random_tie(mean, rng)[0])
-        ub = self._ub.copy()
-        ub[leader] = -np.inf
+        ub = self._ub
+        saved, ub[leader] = ub[leader], -np.inf
         challenger = int(argmax_random_tie(ub, rng)[0])
+        ub[leader] = saved
         return np.array([leader, challenger][:k], dtype=np.int64)
 
     def observe(self, arms, rewards, posterior):
         if self._ub is not None:
+            self._t += len(arms)
             u = np.unique(arms)
-            _, self._ub[u] = kl_bounds(posterior.sample_mean()[u], posterior.pulls[u], self._rate)
+            a, b = posterior.alpha[u], posterior.beta[u]
+            n = a + b - posterior.alpha0 - posterior.beta0
+            _, self._ub[u] = kl_bounds((a - posterior.alpha0) / n, n, self._rate)
 
 
 class SequentialHalving(Policy):

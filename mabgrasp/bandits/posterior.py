@@ -43,6 +43,14 @@ def _nth_top(values, r):
     return -1
 
 
+@numba.njit(cache=True)
+def _add_counts(alpha, beta, arms, rewards):
+    # One pass, any batch size (np.add.at costs milliseconds for 20,000 pulls).
+    for i in range(arms.shape[0]):
+        alpha[arms[i]] += rewards[i]
+        beta[arms[i]] += 1.0 - rewards[i]
+
+
 def argmax_random_tie(values: np.ndarray, rng: np.random.Generator, k: int = 1) -> np.ndarray:
     """Indices of the ``k`` largest entries, ties broken uniformly at random.
 
@@ -141,12 +149,13 @@ class BetaPosterior:
             self.alpha[k] += r
             self.beta[k] += 1.0 - r
             return
-        arms = np.asarray(arms, dtype=np.int64).ravel()
-        r = np.asarray(rewards, dtype=np.float64).ravel()
+        arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
+        r = np.ascontiguousarray(rewards, dtype=np.float64).ravel()
         if arms.shape != r.shape:
             raise ConfigError("arms and rewards must have the same length")
-        np.add.at(self.alpha, arms, r)
-        np.add.at(self.beta, arms, 1.0 - r)
+        if arms.size and (arms.min() < 0 or arms.max() >= self.n_arms):
+            raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
+        _add_counts(self.alpha, self.beta, arms, r)
 
     @property
     def pulls(self) -> np.ndarray:

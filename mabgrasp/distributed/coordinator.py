@@ -36,15 +36,13 @@ from mabgrasp.errors import ConfigError, MabgraspError
 from mabgrasp.planner import Trace, assign_pull_indices
 
 __all__ = ["Coordinator", "CoordinatorActor", "SubsetActor", "SubsetActorActor",
-           "StaleStateError", "assign_pulls", "policy_state", "update_posterior"]
+           "StaleStateError", "policy_state"]
 
 _M32 = 0xFFFFFFFF
 # Stream tags, so the coordinator, the subsets and the driver never share draws.
 _TAG_COORD = 0x636F6F72
 _TAG_SUBSET = 0x73756273
 _TAG_LEADER = 0x6C656164
-#: Batches at least this big are counted with ``bincount`` (see update_posterior).
-_BINCOUNT_MIN = 512
 #: Policy attributes shared read-only between copies (large, never mutated).
 _SHARED_ATTRS = ("table", "cache_dir")
 
@@ -52,58 +50,6 @@ _SHARED_ATTRS = ("table", "cache_dir")
 class StaleStateError(MabgraspError):
     """An arm-subset actor was asked for a round its state does not start from
     (it was restarted); the driver re-sends the checkpoint and asks again."""
-
-
-def update_posterior(post: BetaPosterior, arms: np.ndarray, rewards: np.ndarray) -> None:
-    """``post.update(arms, rewards)``, with ``bincount`` for big batches.
-
-    ``BetaPosterior.update`` uses ``np.add.at``, which costs milliseconds for a
-    round of 20,000 pulls; the counts are small integers, so summing them
-    first gives bit-identical parameters.
-    """
-    arms = np.asarray(arms, dtype=np.int64)
-    if arms.size < _BINCOUNT_MIN:
-        post.update(arms, rewards)
-        return
-    r = np.asarray(rewards, dtype=np.float64)
-    if arms.shape != r.shape:
-        raise ConfigError("arms and rewards must have the same length")
-    k = post.n_arms
-    wins = np.bincount(arms, weights=r, minlength=k)
-    pulls = np.bincount(arms, minlength=k).astype(np.float64)
-    post.alpha += wins
-    post.beta += pulls - wins
-
-
-def assign_pulls(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
-    """:func:`mabgrasp.planner.assign_pull_indices`, faster for big batches.
-
-    Same result (the ``i``-th occurrence of arm ``k`` gets ``counts[k] + i``,
-    ``counts`` advanced in place). Arm indices must be below ``2**62 / n``.
-
-    Parameters
-    ----------
-    counts : (K,) int64
-    arms : (n,) int64
-
-    Returns
-    -------
-    (n,) int64
-    """
-    arms = np.asarray(arms, dtype=np.int64)
-    n = arms.size
-    if n < _BINCOUNT_MIN:
-        return assign_pull_indices(counts, arms)
-    # A stable argsort of int64 runs about 4x slower here than the default sort
-    # of keys made unique by the position, which gives the same order.
-    order = np.argsort(arms * n + np.arange(n, dtype=np.int64))
-    sorted_arms = arms[order]
-    starts = np.flatnonzero(np.r_[True, sorted_arms[1:] != sorted_arms[:-1]])
-    group_start = np.repeat(starts, np.diff(np.r_[starts, n]))
-    out = np.empty(n, dtype=np.int64)
-    out[order] = counts[sorted_arms] + (np.arange(n) - group_start)
-    counts += np.bincount(arms, minlength=counts.shape[0])
-    return out
 
 
 def _cat(parts: list, dtype) -> np.ndarray:
@@ -194,7 +140,7 @@ class Coordinator:
                 self.duplicates += 1
                 continue
             arms = np.asarray(arms, dtype=np.int64)
-            update_posterior(self.posterior, arms, rewards)
+            self.posterior.update(arms, rewards)
             self.pulls += int(arms.size)
             self.applied.add(key)
             applied += int(arms.size)
@@ -362,7 +308,7 @@ class SubsetActor:
             if mb > 1:
                 k = min(k, mb)
             local = np.asarray(policy.select(post, rng, max(1, k)), dtype=np.int64)
-            j = assign_pulls(self.counts, local)
+            j = assign_pull_indices(self.counts, local)
             glob = arms_s[local]
             n_chunks = self.pool.parts_for(local.size, share, min_batch_s)
             bounds = np.linspace(0, local.size, n_chunks + 1).astype(np.int64)
@@ -372,7 +318,7 @@ class SubsetActor:
             parts = self.pool.map(batches)
             t2 = pc()
             rewards = parts[0] if len(parts) == 1 else np.concatenate(parts)
-            update_posterior(post, local, rewards)
+            post.update(local, rewards)
             policy.observe(local, rewards, post)
             arms_out.append(glob)
             pulls_out.append(j)

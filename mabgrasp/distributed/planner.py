@@ -55,8 +55,6 @@ from mabgrasp.distributed.coordinator import (
     CoordinatorActor,
     StaleStateError,
     SubsetActorActor,
-    assign_pulls,
-    update_posterior,
 )
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.workers import (
@@ -537,7 +535,7 @@ class DistributedPlan:
                 if mb > 1:
                     k = min(k, mb)
                 arms = np.asarray(policy.select(post, rng, k), dtype=np.int64)
-                j = assign_pulls(counts, arms)
+                j = assign_pull_indices(counts, arms)
                 parts = self.pool.parts_for(arms.size, n_w, cfg.min_batch_s)
                 keys = []
                 for b, (lo, hi) in enumerate(_chunks(arms.size, parts)):
@@ -554,7 +552,7 @@ class DistributedPlan:
             parts = self.pool.gather([key for key, _, _ in keys])
             t0 = pc()
             rewards = parts[0] if len(parts) == 1 else np.concatenate(parts)
-            update_posterior(post, arms, rewards)
+            post.update(arms, rewards)
             policy.observe(arms, rewards, post)
             for (key, lo, hi), rw in zip(keys, parts, strict=True):
                 unsynced.append((key, compact_indices(arms[lo:hi]), rw))

@@ -73,6 +73,13 @@ class StudyConfig:
         Pulls per policy run.
     truth_samples : int
         Brute-force samples per grasp for ground truth (the paper: 100).
+    refine_arms, refine_samples : int
+        The ``refine_arms`` grasps that lead on those samples get
+        ``refine_samples`` more. The maximum of K noisy estimates overstates
+        the best P_F (the winner's curse: with 1000 samples per grasp by about
+        two standard errors, some 5% at P_F = 0.5), and it is the
+        denominator of every normalised P_F; refining the leaders brings the
+        bias down to a fraction of a percent. 0 turns it off.
     play_samples : int
         Replayed pulls per arm before live sampling takes over.
     dataset : str or None
@@ -91,6 +98,8 @@ class StudyConfig:
     n_grasps: int = 1000
     horizon: int = 40_000
     truth_samples: int = 1000
+    refine_arms: int = 24
+    refine_samples: int = 8000
     play_samples: int = 300
     dataset: str | None = None
     seed: int = 0
@@ -105,6 +114,10 @@ class StudyConfig:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
+        for name in ("refine_arms", "refine_samples"):
+            v = getattr(self, name)
+            if int(v) != v or v < 0:
+                raise ConfigError(f"{name} must be an integer >= 0, got {v!r}")
         if self.order not in ("natural", "misleading"):
             raise ConfigError(f"order must be 'natural' or 'misleading', got {self.order!r}")
 
@@ -192,12 +205,35 @@ def prepare_run(cfg: StudyConfig, i: int):
     problem = build_problem(shape, n_grasps=cfg.n_grasps, seed=seed,
                             uncertainty=Uncertainty(**dict(cfg.uncertainty)))
     sampler = problem.sampler(seed)
-    truth = sampler.brute_force(cfg.truth_samples, start=TRUTH_START)
+    p_f, std_err = ground_truth(sampler, cfg.truth_samples, cfg.refine_arms, cfg.refine_samples)
     table = sampler.outcome_table(cfg.play_samples)
     if cfg.order == "misleading":
         table = table.misleading(top=cfg.n_grasps // 2)
-    return {"spec": spec, "problem": problem, "truth": truth.p_f, "truth_se": truth.std_err,
+    return {"spec": spec, "problem": problem, "truth": p_f, "truth_se": std_err,
             "source": HybridSource(table, sampler)}
+
+
+def ground_truth(sampler, n_samples: int, refine_arms: int, refine_samples: int):
+    """Brute-force P_F of every grasp, with the leaders refined.
+
+    ``n_samples`` pulls of every arm from the truth block; then the
+    ``refine_arms`` arms with the highest estimates get ``refine_samples`` more
+    (the next indices of the block), pooled with the first.
+
+    Returns
+    -------
+    p_f, std_err : (K,) float64
+    """
+    first = sampler.brute_force(n_samples, start=TRUTH_START)
+    p_f, std_err = first.p_f.copy(), first.std_err.copy()
+    k = min(int(refine_arms), p_f.size)
+    if k and refine_samples:
+        top = np.argsort(-p_f, kind="stable")[:k]
+        more = sampler.brute_force(refine_samples, arms=top, start=TRUTH_START + n_samples)
+        n = n_samples + refine_samples
+        p_f[top] = (p_f[top] * n_samples + more.p_f * refine_samples) / n
+        std_err[top] = np.sqrt(p_f[top] * (1.0 - p_f[top]) / n)
+    return p_f, std_err
 
 
 def checkpoints(cfg: StudyConfig) -> np.ndarray:

@@ -54,7 +54,8 @@ def settings(quick: bool, dataset: str | None, seed: int) -> dict:
     """Sizes of every experiment, full or ``--quick``."""
     if quick:
         base = StudyConfig(runs=3, n_grasps=200, horizon=4000, truth_samples=200,
-                           play_samples=100, dataset=dataset, seed=seed, check_every=100,
+                           refine_arms=8, refine_samples=800, play_samples=100,
+                           dataset=dataset, seed=seed, check_every=100,
                            policies=paper_policies((0.98, 0.99)))
         return {"study": base, "table1_runs": 2, "table1_horizon": 3000, "fig6_runs": 2,
                 "timing_pulls": 1000, "dist_runs": 1}
@@ -157,8 +158,10 @@ def exp_fig1(ctx) -> str:
         "",
         f"{cfg.runs} runs, each on an object drawn at random from "
         f"{'the built-in shapes' if cfg.dataset is None else cfg.dataset}; K = {cfg.n_grasps}; "
-        f"ground truth from {cfg.truth_samples} brute-force samples per grasp "
-        f"(mean best P_F {best:.3f}, its standard error {truth_se:.4f}).",
+        f"ground truth from {cfg.truth_samples} brute-force samples per grasp, and "
+        f"{cfg.refine_samples} more for the {cfg.refine_arms} leading grasps (mean best P_F "
+        f"{best:.3f}, its standard error {truth_se:.4f}; without the refinement the maximum "
+        "of the noisy estimates overstates the best P_F, see the notes below).",
         "",
         "![Fig. 1](fig1_normalized_pf.png)",
         "",
@@ -291,7 +294,7 @@ def exp_timing(ctx) -> str:
 
     base = ctx["study"]
     n = ctx["timing_pulls"]
-    run = prepare_run(replace(base, truth_samples=1, play_samples=1), 0)
+    run = prepare_run(replace(base, truth_samples=1, refine_arms=0, play_samples=1), 0)
     problem = run["problem"]
     rows, md = [], []
     for spec in [p for p in base.policies if p.name in ("uniform", "pruning", "thompson",

@@ -50,3 +50,18 @@ def test_bad_parameters_name_themselves():
         BetaPosterior(3, beta0=0)
     with pytest.raises(ValueError, match="level"):
         BetaPosterior(3).interval(level=1.5)
+
+
+@pytest.mark.parametrize("n", [1, 5, 5000])
+def test_batch_update_counts_every_observation(n):
+    rng = np.random.default_rng(n)
+    arms = rng.integers(0, 300, size=n)
+    rewards = rng.integers(0, 2, size=n).astype(np.uint8)
+    post = BetaPosterior(300)
+    post.update(arms, rewards)
+    wins = np.bincount(arms, weights=rewards, minlength=300)
+    pulls = np.bincount(arms, minlength=300)
+    np.testing.assert_array_equal(post.alpha, 1.0 + wins)
+    np.testing.assert_array_equal(post.beta, 1.0 + pulls - wins)
+    with pytest.raises(ConfigError, match="arm indices"):
+        post.update(np.array([300, 1]), np.array([1, 0]))

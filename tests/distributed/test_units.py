@@ -5,38 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mabgrasp.bandits import BetaPosterior
-from mabgrasp.distributed.coordinator import (
-    Coordinator,
-    assign_pulls,
-    policy_state,
-    update_posterior,
-)
+from mabgrasp.distributed.coordinator import Coordinator, policy_state
 from mabgrasp.distributed.planner import DistributedConfig, resolve_source
 from mabgrasp.errors import ConfigError
-from mabgrasp.planner import assign_pull_indices, build_stopping
-
-
-@pytest.mark.parametrize("n", [1, 7, 600, 30_000])
-def test_assign_pulls_matches_the_serial_planner(n):
-    rng = np.random.default_rng(n)
-    counts = rng.integers(0, 50, size=1000)
-    arms = rng.integers(0, 1000, size=n)
-    c1, c2 = counts.copy(), counts.copy()
-    np.testing.assert_array_equal(assign_pulls(c2, arms), assign_pull_indices(c1, arms))
-    np.testing.assert_array_equal(c1, c2)
-
-
-@pytest.mark.parametrize("n", [5, 5000])
-def test_update_posterior_matches_beta_posterior_update(n):
-    rng = np.random.default_rng(n)
-    arms = rng.integers(0, 300, size=n)
-    rewards = rng.integers(0, 2, size=n).astype(np.uint8)
-    a, b = BetaPosterior(300), BetaPosterior(300)
-    a.update(arms, rewards)
-    update_posterior(b, arms, rewards)
-    np.testing.assert_array_equal(a.alpha, b.alpha)
-    np.testing.assert_array_equal(a.beta, b.beta)
+from mabgrasp.planner import build_stopping
 
 
 def test_coordinator_applies_each_batch_once_and_stops_globally():
