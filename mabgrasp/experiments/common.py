@@ -286,36 +286,77 @@ def _warm_gittins(cfg: StudyConfig) -> None:
             load_table(dict(spec.kwargs).get("gamma", 0.98))
 
 
+class StudyPool:
+    """Worker processes shared by every study of one invocation.
+
+    Spawning a process costs seconds here (imports, numba's cache load), so the
+    pool is created on first use and reused; use it as a context manager.
+
+    Parameters
+    ----------
+    processes : int, optional
+        Worker processes (default: the CPU count); 1 runs in this process.
+    """
+
+    def __init__(self, processes: int | None = None) -> None:
+        self.processes = int(processes or os.cpu_count() or 1)
+        if self.processes < 1:
+            raise ConfigError(f"processes must be >= 1, got {processes!r}")
+        self._pool = None
+
+    def map(self, fn, jobs: list):
+        """``fn`` over ``jobs``, results in order, yielded as they complete in order."""
+        if self.processes <= 1 or len(jobs) <= 1:
+            return map(fn, jobs)
+        if self._pool is None:
+            import multiprocessing as mp
+
+            self._pool = ProcessPoolExecutor(self.processes, mp_context=mp.get_context("spawn"))
+        return self._pool.map(fn, jobs)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def __enter__(self) -> StudyPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool = True,
-              desc: str = "runs") -> list:
+              desc: str = "runs", pool: StudyPool | None = None) -> list:
     """All runs of a study, in run order.
 
     Parameters
     ----------
     cfg : StudyConfig
     processes : int, optional
-        Worker processes (default: the CPU count, at most the number of runs).
+        Worker processes when no ``pool`` is given (default: the CPU count, at
+        most the number of runs).
     progress : bool
         tqdm progress bar over runs.
+    pool : StudyPool, optional
+        Reuse these worker processes.
     """
     from tqdm.auto import tqdm
 
     _warm_gittins(cfg)
-    n_proc = processes or min(os.cpu_count() or 1, cfg.runs)
     jobs = [(cfg, i) for i in range(cfg.runs)]
+    own = pool is None
+    if own:
+        pool = StudyPool(min(processes or os.cpu_count() or 1, cfg.runs))
     results = []
-    with tqdm(total=cfg.runs, desc=desc, unit="run", disable=not progress) as bar:
-        if n_proc <= 1:
-            for j in jobs:
-                results.append(_run_one(j))
+    try:
+        with tqdm(total=cfg.runs, desc=desc, unit="run", disable=not progress) as bar:
+            for r in pool.map(_run_one, jobs):
+                results.append(r)
                 bar.update()
-        else:
-            import multiprocessing as mp
-
-            with ProcessPoolExecutor(n_proc, mp_context=mp.get_context("spawn")) as pool:
-                for r in pool.map(_run_one, jobs):
-                    results.append(r)
-                    bar.update()
+    finally:
+        if own:
+            pool.close()
     return results
 
 

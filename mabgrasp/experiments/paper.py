@@ -21,6 +21,7 @@ import numpy as np
 from mabgrasp.experiments.common import (
     PolicySpec,
     StudyConfig,
+    StudyPool,
     atomic_write_text,
     checkpoints,
     ensure_dir,
@@ -66,9 +67,9 @@ def settings(quick: bool, dataset: str | None, seed: int) -> dict:
             "timing_pulls": 5000, "dist_runs": 3}
 
 
-def _cached_study(cfg: StudyConfig, out: Path, name: str, progress: bool,
-                  processes: int | None) -> list:
-    path = out / f".{name}.pkl"
+def _cached_study(cfg: StudyConfig, ctx: dict, name: str) -> list:
+    """The study's results from ``out/.name.pkl`` if made with this config, else run."""
+    path = ctx["out"] / f".{name}.pkl"
     if path.exists():
         try:
             with open(path, "rb") as f:
@@ -77,7 +78,7 @@ def _cached_study(cfg: StudyConfig, out: Path, name: str, progress: bool,
                 return results
         except (OSError, pickle.UnpicklingError, EOFError, ValueError):
             pass
-    results = run_study(cfg, processes=processes, progress=progress, desc=name)
+    results = run_study(cfg, progress=ctx["progress"], desc=name, pool=ctx["pool"])
     tmp = path.with_suffix(".tmp")
     with open(tmp, "wb") as f:
         pickle.dump((cfg.key(), results), f)
@@ -126,7 +127,7 @@ def _write_csv(path: Path, header: list, rows: list) -> Path:
 def exp_fig1(ctx) -> str:
     """Fig. 1: normalised P_F of the chosen grasp against pulls, and pulls to 3%."""
     cfg, out = ctx["study"], ctx["out"]
-    res = _cached_study(cfg, out, "study", ctx["progress"], ctx["processes"])
+    res = _cached_study(cfg, ctx, "study")
     grid = checkpoints(cfg)
     curves = {p.label: stack(res, p.label, "norm_pf") for p in cfg.policies}
     _curve_plot(grid, curves, "P_F(chosen) / P_F(best)",
@@ -179,7 +180,7 @@ def exp_fig1(ctx) -> str:
 def exp_fig4(ctx) -> str:
     """Fig. 4: width of the chosen grasp's 95% interval against pulls."""
     cfg, out = ctx["study"], ctx["out"]
-    res = _cached_study(cfg, out, "study", ctx["progress"], ctx["processes"])
+    res = _cached_study(cfg, ctx, "study")
     grid = checkpoints(cfg)
     curves = {p.label: stack(res, p.label, "ci_width") for p in cfg.policies}
     _curve_plot(grid, curves, "95% credible interval width", "Fig. 4: confidence of the choice",
@@ -204,7 +205,7 @@ def exp_fig5(ctx) -> str:
     from mabgrasp.plotting import draw_blur, draw_grasp
 
     cfg, out = ctx["study"], ctx["out"]
-    res = _cached_study(cfg, out, "study", ctx["progress"], ctx["processes"])
+    res = _cached_study(cfg, ctx, "study")
     grid = checkpoints(cfg)
     t_at = min(10_000, int(grid[-1]))
     col = int(np.searchsorted(grid, t_at))
@@ -239,7 +240,7 @@ def exp_fig6(ctx) -> str:
     keep = ("uniform", "pruning", "thompson", "gittins 0.98", "ttts")
     cfg = replace(base, runs=ctx["fig6_runs"], order="misleading",
                   policies=tuple(p for p in base.policies if p.label in keep))
-    res = _cached_study(cfg, out, "fig6", ctx["progress"], ctx["processes"])
+    res = _cached_study(cfg, ctx, "fig6")
     grid = checkpoints(cfg)
     curves = {p.label: stack(res, p.label, "norm_pf") for p in cfg.policies}
     _curve_plot(grid, curves, "P_F(chosen) / P_F(best)",
@@ -267,8 +268,7 @@ def exp_table1(ctx) -> str:
         for lvl, value in zip(("low", "medium", "high"), levels, strict=True):
             cfg = replace(base, runs=ctx["table1_runs"], horizon=ctx["table1_horizon"],
                           policies=ts, uncertainty=((param, value),))
-            res = _cached_study(cfg, out, f"table1_{param}_{lvl}", ctx["progress"],
-                                ctx["processes"])
+            res = _cached_study(cfg, ctx, f"table1_{param}_{lvl}")
             curve = stack(res, "thompson", "norm_pf")
             t = pulls_to_mean_within(checkpoints(cfg), curve)
             found.append(t)
@@ -336,7 +336,7 @@ class _OnePerCall:
 
 def exp_distributed(ctx) -> str:
     """Convergence of the distributed schemes, in pulls and in wall-clock seconds."""
-    from mabgrasp.distributed import plan_distributed
+    from mabgrasp.distributed import plan_distributed, ray_session
     from mabgrasp.planner import Planner, build_stopping
 
     base, out = ctx["study"], ctx["out"]
@@ -345,18 +345,20 @@ def exp_distributed(ctx) -> str:
     curves = {"serial thompson": [], "split M=2": [], "batch M=8": []}
     walls = {k: [] for k in curves}
     grid = np.arange(base.check_every, horizon + 1, base.check_every)
-    for i in range(runs):
-        run = prepare_run(base, i)
-        truth = run["truth"]
-        r = Planner(run["source"], "thompson", build_stopping(horizon), seed=i,
-                    check_every=base.check_every).run()
-        results = {"serial thompson": r}
-        results["split M=2"] = plan_distributed(run["source"], "thompson", scheme="split",
-                                                workers=2, arms_per_round=2, max_pulls=horizon,
-                                                seed=i)
-        results["batch M=8"] = plan_distributed(run["source"], "thompson", scheme="batch",
-                                                workers=2, arms_per_round=8, max_pulls=horizon,
-                                                seed=i)
+    all_results = []
+    # One Ray start-up for every plan (it costs 5-11 s here).
+    with ray_session(num_cpus=2):
+        for i in range(runs):
+            run = prepare_run(base, i)
+            r = Planner(run["source"], "thompson", build_stopping(horizon), seed=i,
+                        check_every=base.check_every).run()
+            results = {"serial thompson": r}
+            for label, scheme, m in (("split M=2", "split", 2), ("batch M=8", "batch", 8)):
+                results[label] = plan_distributed(run["source"], "thompson", scheme=scheme,
+                                                  workers=2, arms_per_round=m,
+                                                  max_pulls=horizon, seed=i)
+            all_results.append((run["truth"], results))
+    for truth, results in all_results:
         for k, res in results.items():
             tr = res.trace
             idx = np.minimum(np.searchsorted(tr["pulls"], grid), len(tr["pulls"]) - 1)
@@ -393,14 +395,15 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
                     processes: int | None = None) -> Path:
     """Run the named experiments and write their report; returns the report path."""
     out_dir = ensure_dir(out or ("experiments/quick" if quick else "experiments/out"))
-    ctx = {"out": out_dir, "progress": progress, "processes": processes,
-           **settings(quick, dataset, seed)}
     names = list(_RUNNERS) if "all" in names else list(names)
     sections, timings = [], {}
-    for name in names:
-        t = time.perf_counter()
-        sections.append(_RUNNERS[name](ctx))
-        timings[name] = round(time.perf_counter() - t, 1)
+    with StudyPool(processes) as pool:
+        ctx = {"out": out_dir, "progress": progress, "pool": pool,
+               **settings(quick, dataset, seed)}
+        for name in names:
+            t = time.perf_counter()
+            sections.append(_RUNNERS[name](ctx))
+            timings[name] = round(time.perf_counter() - t, 1)
     cfg = ctx["study"]
     header = [
         f"# mabgrasp reproduction of Laskey et al. ({'quick' if quick else 'full'} mode)", "",
