@@ -35,9 +35,13 @@ class RewardSampler:
     crn : bool
         Common random numbers across arms (see module docstring).
     max_cached_shapes : int
-        How many sampled SDF grids (float32) to keep; a grid beyond the cache is
-        re-sampled when needed, which is correct but slower.
+        How many sampled SDF grids (float32) to keep for pull indices from 0.
+        Grids beyond are sampled a block at a time, and the last few blocks are
+        kept (a leader pulled thousands of times asks for j, j + 1, ... next).
     """
+
+    #: Blocks of grids kept for pull indices beyond ``max_cached_shapes``.
+    far_blocks = 4
 
     def __init__(
         self, problem, seed: int = 0, *, crn: bool = True, max_cached_shapes: int = 8192
@@ -61,11 +65,12 @@ class RewardSampler:
         m = self.problem.grid_size
         self._cache = np.empty((0, m, m), dtype=np.float32)
         self._have = np.zeros(0, dtype=bool)
+        self._far: dict = {}
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state.pop("_cache")
-        state.pop("_have")
+        for k in ("_cache", "_have", "_far"):
+            state.pop(k)
         return state
 
     def __setstate__(self, state):
@@ -136,9 +141,20 @@ class RewardSampler:
             self._ensure_cached(need_cache)
         grids = np.empty((j_unique.shape[0],) + self._cache.shape[1:], dtype=np.float32)
         grids[inside] = self._cache[j_unique[inside]]
-        if (~inside).any():
-            grids[~inside] = self.shape_samples(j_unique[~inside])
+        for i in np.flatnonzero(~inside):
+            grids[i] = self._far_grid(int(j_unique[i]))
         return grids
+
+    def _far_grid(self, j: int) -> np.ndarray:
+        """Grid of pull index ``j`` beyond the cache, through the recent blocks."""
+        b = j // _BLOCK
+        block = self._far.pop(b, None)
+        if block is None:
+            block = self.shape_samples(b * _BLOCK + np.arange(_BLOCK)).astype(np.float32)
+            if len(self._far) >= self.far_blocks:
+                self._far.pop(next(iter(self._far)))
+        self._far[b] = block  # most recently used last
+        return block[j - b * _BLOCK]
 
     def pull(self, arms, pulls) -> np.ndarray:
         """Rewards of the given (arm, pull index) pairs.

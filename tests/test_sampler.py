@@ -117,3 +117,14 @@ def test_jaw_width_limit_fails_wide_grasps():
     assert wide.max() > 0.3
     # Only grasps across a corner fit in 5 cells, and those need mu > 1.
     assert narrow.brute_force(50).p_f.max() < 0.1
+
+
+def test_pulls_beyond_the_shape_cache_give_the_same_rewards(fish_problem):
+    # A sampler with a tiny cache serves indices past it from recent blocks;
+    # rewards must equal those of a sampler that caches everything.
+    small = fish_problem.sampler(0, max_cached_shapes=64)
+    big = fish_problem.sampler(0)
+    js = np.arange(40, 300)
+    one_by_one = np.array([small.pull([3], [j])[0] for j in js])
+    np.testing.assert_array_equal(one_by_one, big.pull(np.full(js.size, 3), js))
+    assert len(small._far) <= small.far_blocks
