@@ -84,9 +84,13 @@ def argmax_random_tie(values: np.ndarray, rng: np.random.Generator, k: int = 1) 
         if ties == 1:
             return np.array([first], dtype=np.int64)
         return np.array([_nth_top(values, int(rng.integers(0, ties)))], dtype=np.int64)
-    # A random permutation followed by a stable sort breaks ties uniformly.
+    # After a random permutation every rule that looks only at positions picks
+    # among tied entries uniformly: a partial selection, then a stable sort of
+    # the k chosen (O(n), not a full sort of 20,000 values).
     perm = rng.permutation(n)
-    order = np.argsort(-values[perm], kind="stable")[:k]
+    v = -values[perm]
+    top = np.argpartition(v, k - 1)[:k] if k < n else np.arange(n)
+    order = top[np.argsort(v[top], kind="stable")]
     return perm[order].astype(np.int64)
 
 

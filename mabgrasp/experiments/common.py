@@ -286,6 +286,14 @@ def _warm_gittins(cfg: StudyConfig) -> None:
             load_table(dict(spec.kwargs).get("gamma", 0.98))
 
 
+def _one_blas_thread() -> None:
+    """Worker initializer: one BLAS thread per process. The workers already
+    fill the cores; a multi-threaded GEMM in each would oversubscribe them."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 class StudyPool:
     """Worker processes shared by every study of one invocation.
 
@@ -311,7 +319,8 @@ class StudyPool:
         if self._pool is None:
             import multiprocessing as mp
 
-            self._pool = ProcessPoolExecutor(self.processes, mp_context=mp.get_context("spawn"))
+            self._pool = ProcessPoolExecutor(self.processes, mp_context=mp.get_context("spawn"),
+                                             initializer=_one_blas_thread)
         return self._pool.map(fn, jobs)
 
     def close(self) -> None:
