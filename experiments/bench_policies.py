@@ -1,7 +1,8 @@
 """Benchmark of the bandit layer (issue: bandits). Prints figures.
 
-* policy overhead per pull at K = 1000 (decision time only: the arms are
-  synthetic, so sampling costs next to nothing);
+* policy overhead per pull at K = 1000 (decision time and bookkeeping: the arms
+  are synthetic, so sampling costs next to nothing; Thompson and top-two
+  Thompson run on the planner's fused path there);
 * the whole ``mabgrasp plan`` on one Kimia-99 shape, 1000 grasps, T_s = 10,000,
   as a fresh process (start-up included), against the paper's ~31 ms/iteration.
 
@@ -10,6 +11,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import subprocess
@@ -46,14 +48,20 @@ def main() -> None:
         cmd = [sys.executable, "-m", "mabgrasp.cli", "plan", str(SHAPE), "--grasps", "1000",
                "--max-pulls", "10000", "--json"]
         subprocess.run(cmd, check=True, capture_output=True)  # warm the numba cache
-        walls = []
+        walls, loops = [], []
         for _ in range(3):
             t = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
+            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
             walls.append(time.perf_counter() - t)
+            loops.append(json.loads(out))
+        best = loops[int(np.argmin(walls))]
         print(f"mabgrasp plan {SHAPE.name} --grasps 1000 --max-pulls 10000: "
               f"{min(walls):.2f} s wall, start-up included (target <= 2 s; paper: "
               f"~31 ms x 10,000 = 310 s)")
+        print(f"  its planning loop: {best['wall_s']:.2f} s = decision and bookkeeping "
+              f"{1e6 * best['decision_s'] / best['pulls']:.1f} us/pull + live sampling "
+              f"{1e6 * best['sampling_s'] / best['pulls']:.1f} us/pull (Python loop: the live "
+              "sampler is never asked ahead)")
 
 
 if __name__ == "__main__":
