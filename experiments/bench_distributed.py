@@ -113,7 +113,8 @@ def _speedup_runs(ctx: dict, label: str, run_one) -> float:
         res[w] = r
         x = r.extra
         print(f"{label}, {w} worker(s): {wall:.2f} s, {x['rounds']} rounds, "
-              f"{r.pulls / wall:,.0f} pulls/s, coordinator "
+              f"{r.pulls / wall:,.0f} pulls/s, {1e6 * r.sampling_s / r.pulls:.2f} us "
+              f"of worker time a sample, coordinator "
               f"{x['coordinator_overhead_ms_per_round']:.2f} ms/round, best arm {r.best_arm} "
               f"p_f {r.p_f:.3f}  [{load()}]")
     sp = res[1].wall_s / res[2].wall_s
@@ -123,7 +124,7 @@ def _speedup_runs(ctx: dict, label: str, run_one) -> float:
 
 
 def bench_plan20k(ctx: dict, quick: bool) -> None:
-    from mabgrasp.bandits.policies import IterativePruning
+    from mabgrasp.bandits.policies import IterativePruning, UniformAllocation
     from mabgrasp.distributed import plan_distributed
     from mabgrasp.planner import Planner, build_stopping
     from mabgrasp.problem import build_problem
@@ -136,19 +137,24 @@ def bench_plan20k(ctx: dict, quick: bool) -> None:
     problem = build_problem(builtin_shape("fish"), n_grasps=k, seed=0)
     print(f"problem built in {time.perf_counter() - t0:.1f} s")
 
-    # (a) Common random numbers (2 us a sample): iterative pruning, one
-    # 20,000-pull sweep per round, 10% of the survivors dropped per sweep.
-    budget = 100_000 if quick else 200_000
-    print(f"-- (a) CRN sampler, pruning (period {k}), {k} pulls per round, {budget} pulls")
-    r0 = Planner(problem.sampler(0), IterativePruning(period=k), build_stopping(budget),
-                 seed=0).run()
-    print(f"serial planner: {r0.wall_s:.2f} s (sampling {r0.sampling_s:.2f} s)  [{load()}]")
-    plan_distributed(problem, IterativePruning(period=k), scheme="batch", workers=2,
-                     arms_per_round=k, max_pulls=2 * k, actors=warm)  # warm the caches
-    sp_a = _speedup_runs(ctx, "batch", lambda w: plan_distributed(
-        problem, IterativePruning(period=k), scheme="batch", workers=w, arms_per_round=k,
-        max_pulls=budget, seed=0, actors=warm))
-    ctx["summary"]["20k-grasp plan, CRN, 2 vs 1 workers"] = f"{sp_a:.2f}x"
+    # (a) Common random numbers (2 us a sample), 20,000-pull rounds (30 of them, so
+    # the per-plan set-up is a small part): iterative pruning, one sweep per round
+    # with 10% of the survivors dropped after each (rounds strictly in sequence),
+    # and uniform allocation (rounds may overlap).
+    budget = 200_000 if quick else 600_000
+    for name in ("pruning", "uniform"):
+        def make(name=name):
+            return IterativePruning(period=k) if name == "pruning" else UniformAllocation()
+
+        print(f"-- (a) CRN sampler, {name}, {k} pulls per round, {budget} pulls")
+        r0 = Planner(problem.sampler(0), make(), build_stopping(budget), seed=0).run()
+        print(f"serial planner: {r0.wall_s:.2f} s (sampling {r0.sampling_s:.2f} s)  [{load()}]")
+        plan_distributed(problem, make(), scheme="batch", workers=2, arms_per_round=k,
+                         max_pulls=2 * k, actors=warm)  # warm the caches
+        sp_a = _speedup_runs(ctx, "batch", lambda w, make=make: plan_distributed(
+            problem, make(), scheme="batch", workers=w, arms_per_round=k,
+            max_pulls=budget, seed=0, actors=warm))
+        ctx["summary"][f"20k-grasp plan, CRN, {name}, 2 vs 1 workers"] = f"{sp_a:.2f}x"
 
     # (b) Independent shape samples per pull (--independent, ~200 us a sample).
     m, budget_b = 2000, (8000 if quick else 16_000)

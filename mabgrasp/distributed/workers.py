@@ -49,15 +49,21 @@ SYSTEM_FAILURES: tuple[type[BaseException], ...] = (
 
 
 def compact_indices(a) -> np.ndarray:
-    """Indices as int32 when they fit, for the wire (int64 otherwise).
+    """Indices in the narrowest of uint16, int32 and int64 that holds them, for the wire.
 
-    Half the bytes, and a 20,000-pull batch then stays under Ray's 100 KB
-    limit for arguments sent inline instead of through the object store.
+    Arm indices of up to 65,536 grasps fit 2 bytes: a 20,000-pull batch is then
+    40 KB and travels inline (Ray sends arguments under 100 KB without the
+    object store). Receivers widen them again (see ``_writable``).
     """
     a = np.asarray(a)
-    if a.size and (a.min() < np.iinfo(np.int32).min or a.max() > np.iinfo(np.int32).max):
-        return np.ascontiguousarray(a, dtype=np.int64)
-    return np.ascontiguousarray(a, dtype=np.int32)
+    if a.size == 0:
+        return np.ascontiguousarray(a, dtype=np.uint16)
+    lo, hi = int(a.min()), int(a.max())
+    if lo >= 0 and hi <= np.iinfo(np.uint16).max:
+        return np.ascontiguousarray(a, dtype=np.uint16)
+    if lo >= np.iinfo(np.int32).min and hi <= np.iinfo(np.int32).max:
+        return np.ascontiguousarray(a, dtype=np.int32)
+    return np.ascontiguousarray(a, dtype=np.int64)
 
 
 def _writable(a) -> np.ndarray:
