@@ -14,14 +14,16 @@ Batches are also cut at every trace/check point, so stopping rules are checked
 every ``check_every`` pulls, and the planner can be stopped between any two
 decisions (it is anytime) and returns its current best.
 
-Fused path: when the policy can run decisions inside numba (``run_block``:
-Thompson and top-two Thompson) and the source can look rewards up cheaply
-ahead of time (``rewards_ahead``: outcome tables, their replay part in the
-experiments, synthetic arms), the planner keeps a per-arm cache of the next
-``W`` rewards and lets the policy run whole stretches between check points
-without returning to Python. Rewards are pure functions of (arm, pull index),
-so the result is the one the Python loop gives; the live grasp sampler is never
-asked ahead (that would evaluate samples nobody uses).
+Fused paths (:mod:`mabgrasp._fused`): when the policy can decide inside numba
+(Thompson and top-two Thompson expose ``fused_state``), the planner runs whole
+stretches between check points in one numba loop, with rewards either looked up
+in a per-arm cache filled ahead of time (sources with ``rewards_ahead``: outcome
+tables, the experiments' replay, synthetic arms) or evaluated for exactly the
+decided (arm, pull) on the live sampler's cached shape grids (``live_arrays``,
+common random numbers). Rewards are pure functions of (arm, pull index), so the
+result is the Python loop's; the live sampler is never asked ahead. On these
+paths ``decision_s`` covers the whole fused loop, rewards evaluated inside it
+included, and ``sampling_s`` what ran in Python (new shape grids, refills).
 """
 
 from __future__ import annotations
@@ -217,11 +219,14 @@ class Planner:
         Show a tqdm progress bar.
     alpha0, beta0 : float
         Beta prior.
+    fused : bool
+        Allow the fused paths (see the module docstring); off, every pull goes
+        through the Python loop, which splits decision and sampling time exactly.
     """
 
     def __init__(self, source, policy: Policy | str, stopping: StoppingRule, *, seed: int = 0,
                  check_every: int | None = None, progress: bool = False,
-                 alpha0: float = 1.0, beta0: float = 1.0) -> None:
+                 alpha0: float = 1.0, beta0: float = 1.0, fused: bool = True) -> None:
         self.source = source
         self.policy = make_policy(policy) if isinstance(policy, str) else policy
         self.stopping = stopping
@@ -246,8 +251,14 @@ class Planner:
         self._t_sample = 0.0
         self._t0 = None
         self._elapsed = 0.0
-        self._fused = hasattr(self.policy, "run_block") and hasattr(source, "rewards_ahead")
+        self._fused = None
+        if fused and hasattr(self.policy, "fused_state"):
+            if hasattr(source, "rewards_ahead"):
+                self._fused = "cached"
+            elif getattr(source, "live_arrays", lambda: None)() is not None:
+                self._fused = "live"
         self._cache = None
+        self._buf = None
 
     #: Rewards cached ahead per arm on the fused path.
     cache_width = 64
@@ -268,43 +279,55 @@ class Planner:
         self._t_sample += t_c - t_b
 
     def _fused_step(self, room: int) -> tuple[int, float, float]:
-        """Up to ``room`` pulls on the fused path; returns (pulls, decide s, sample s)."""
+        """Up to ``room`` pulls on a fused path; returns (pulls, decide s, sample s)."""
+        from mabgrasp._fused import run_cached, run_live
+
         pc = time.perf_counter
         t_a = pc()
-        if self._cache is None:
+        if self._buf is None:
+            self._buf = (np.empty(self.check_every, np.int64),
+                         np.empty(self.check_every, np.uint8))
+        if self._fused == "cached" and self._cache is None:
             n = self.posterior.n_arms
             rewards, lengths = self.source.rewards_ahead(
                 np.arange(n), np.zeros(n, np.int64), self.cache_width)
             self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8),
                            np.zeros(n, np.int64), np.asarray(lengths, dtype=np.int64).copy())
-            self._buf = (np.empty(self.check_every, np.int64),
-                         np.empty(self.check_every, np.uint8))
         arms_buf, rewards_buf = self._buf
         if room < arms_buf.shape[0]:
             arms_buf, rewards_buf = arms_buf[:room], rewards_buf[:room]
+        post = self.posterior
+        key = np.uint64(self.rng.bit_generator.random_raw())
+        state = self.policy.fused_state(post)
         t_b = pc()
-        done, pending = self.policy.run_block(self.posterior, self.rng, self.counts, self._cache,
-                                              arms_buf, rewards_buf)
+        if self._fused == "cached":
+            done, pending = run_cached(key, post.alpha, post.beta, self.counts, *self._cache,
+                                       arms_buf, rewards_buf, *state)
+        else:
+            done, pending = run_live(key, post.alpha, post.beta, self.counts,
+                                     *self.source.live_arrays(), arms_buf, rewards_buf, *state)
         t_c = pc()
         sample = t_b - t_a
         if pending >= 0:
-            self._pull_pending(pending)
+            self._pull_pending(int(pending))
             done += 1
             sample += pc() - t_c
-        return done, t_c - t_b, sample
+        return int(done), t_c - t_b, sample
 
     def _pull_pending(self, arm: int) -> None:
-        """Refill ``arm``'s cache row (or pull it live) and apply its next pull."""
+        """Pull ``arm`` in Python (refilling its cache row where there is one)."""
         arms = np.array([arm], dtype=np.int64)
         j = self.counts[arms]
-        rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
-        if lengths[0] > 0:
-            cache, base, avail = self._cache
-            cache[arm, : lengths[0]] = rewards[0, : lengths[0]]
-            base[arm] = j[0]
-            avail[arm] = lengths[0]
-            r = rewards[0, :1]
-        else:
+        r = None
+        if self._fused == "cached":
+            rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
+            if lengths[0] > 0:
+                cache, base, avail = self._cache
+                cache[arm, : lengths[0]] = rewards[0, : lengths[0]]
+                base[arm] = j[0]
+                avail[arm] = lengths[0]
+                r = rewards[0, :1]
+        if r is None:
             r = self.source.pull(arms, j)
         self.counts[arm] += 1
         self.posterior.update(arms, r)

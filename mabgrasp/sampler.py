@@ -208,6 +208,18 @@ class RewardSampler:
         )
         return out
 
+    def live_arrays(self) -> tuple | None:
+        """What :func:`mabgrasp._fused.run_live` needs to evaluate rewards of
+        cached shape grids inside numba: ``(grids, have, centers, angles,
+        radius, key, crn, params, com)``; None without common random numbers
+        (every pull then has a shape sample of its own). The arrays are the
+        live cache: call again after a pull that may have grown it."""
+        if not self.crn:
+            return None
+        cand = self.problem.candidates
+        return (self._cache, self._have, cand.centers, cand.angles, float(cand.start_radius),
+                self._key, True, self._params, self.problem.com)
+
     def brute_force(self, n_samples: int, *, arms=None, start: int = 0, chunk: int = 64):
         """Monte-Carlo P_F of every arm from ``n_samples`` pulls each.
 

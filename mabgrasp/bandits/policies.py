@@ -22,7 +22,7 @@ import numba
 import numpy as np
 
 from mabgrasp.bandits._beta import upper_quantile, upper_quantiles
-from mabgrasp.bandits._thompson import new_state, ts_choose, ts_run
+from mabgrasp.bandits._thompson import new_state, ts_choose
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.errors import ConfigError
 
@@ -167,29 +167,10 @@ class _IndexedThompson(Policy):
         return ts_choose(key, posterior.alpha, posterior.beta, k, -1, *index, self.delta,
                          self.leader_prob, self.max_tries)
 
-    def run_block(self, posterior, rng, counts, cache, out_arms, out_rewards):
-        """Sequential decisions inside numba, rewards from a cache.
-
-        Parameters
-        ----------
-        counts : (K,) int64
-            Pulls so far per arm (updated, as is the posterior).
-        cache : tuple
-            ``(rewards (K, W) uint8, base (K,) int64, avail (K,) int64)``: arm
-            ``k``'s rewards for pull indices ``base[k] ... base[k] + avail[k] - 1``.
-        out_arms, out_rewards : (n,) int64, (n,) uint8
-
-        Returns
-        -------
-        done : int
-            Pulls made (their arms and rewards are in the outputs).
-        pending : int
-            The next arm decided, whose reward was not cached; -1 if none.
-        """
-        index = self._state(posterior)
-        key = np.uint64(rng.bit_generator.random_raw())
-        return ts_run(key, posterior.alpha, posterior.beta, counts, *cache, out_arms,
-                      out_rewards, *index, self.delta, self.leader_prob, self.max_tries)
+    def fused_state(self, posterior) -> tuple:
+        """What a fused planning loop needs (:mod:`mabgrasp._fused`): the index
+        arrays, then ``delta``, ``leader_prob`` and ``max_tries``."""
+        return (*self._state(posterior), self.delta, self.leader_prob, self.max_tries)
 
 
 class ThompsonSampling(_IndexedThompson):

@@ -113,9 +113,36 @@ def test_fused_and_python_paths_give_the_same_run(policy):
         arms = BernoulliArms(means, seed=3)
         src = arms if fused else PullOnly(arms)
         p = Planner(src, make_policy(policy), build_stopping(2000), seed=4, check_every=1)
-        assert p._fused is fused
+        assert p._fused == ("cached" if fused else None)
         res = p.run()
         runs[fused] = (p.counts.copy(), p.posterior.alpha.copy(), res.best_arm)
     np.testing.assert_array_equal(runs[True][0], runs[False][0])
     np.testing.assert_array_equal(runs[True][1], runs[False][1])
     assert runs[True][2] == runs[False][2]
+
+
+def test_live_fused_path_gives_the_python_loops_run(fish_problem):
+    # The live sampler's fused loop evaluates exactly the decided pulls in
+    # numba; pull for pull it must match the Python loop, and stretches of 50
+    # decisions must give the same law of counts (same sampler, same seed).
+    runs = {}
+    for fused in (True, False):
+        p = Planner(fish_problem.sampler(0), "thompson", build_stopping(1500), seed=6,
+                    check_every=1, fused=fused)
+        assert p._fused == ("live" if fused else None)
+        res = p.run()
+        runs[fused] = (p.counts.copy(), p.posterior.alpha.copy(), res.best_arm)
+    np.testing.assert_array_equal(runs[True][0], runs[False][0])
+    np.testing.assert_array_equal(runs[True][1], runs[False][1])
+    assert runs[True][2] == runs[False][2]
+    # Long stretches: every arm's successes are exactly the sampler's rewards
+    # of its first counts[k] pulls.
+    sampler = fish_problem.sampler(0)
+    p = Planner(sampler, "thompson", build_stopping(1500), seed=6, check_every=50)
+    p.run()
+    assert p.counts.sum() == 1500
+    arms = np.repeat(np.arange(p.counts.size), p.counts)
+    pulls = np.concatenate([np.arange(c) for c in p.counts])
+    wins = np.bincount(arms, weights=fish_problem.sampler(0).pull(arms, pulls),
+                       minlength=p.counts.size)
+    np.testing.assert_array_equal(p.posterior.alpha - 1.0, wins)
