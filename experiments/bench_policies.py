@@ -58,10 +58,10 @@ def main() -> None:
         print(f"mabgrasp plan {SHAPE.name} --grasps 1000 --max-pulls 10000: "
               f"{min(walls):.2f} s wall, start-up included (target <= 2 s; paper: "
               f"~31 ms x 10,000 = 310 s)")
-        print(f"  its planning loop: {best['wall_s']:.2f} s = decision and bookkeeping "
-              f"{1e6 * best['decision_s'] / best['pulls']:.1f} us/pull + live sampling "
-              f"{1e6 * best['sampling_s'] / best['pulls']:.1f} us/pull (Python loop: the live "
-              "sampler is never asked ahead)")
+        print(f"  its planning loop: {best['wall_s']:.2f} s = fused numba loop (decisions and "
+              f"the rewards evaluated in it) {1e6 * best['decision_s'] / best['pulls']:.1f} "
+              f"us/pull + Python-side sampling (new shape grids) "
+              f"{1e6 * best['sampling_s'] / best['pulls']:.1f} us/pull")
 
 
 if __name__ == "__main__":
