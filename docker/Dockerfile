@@ -48,7 +48,10 @@ COPY --chown=1000:100 mabgrasp ./mabgrasp
 RUN pip install --no-cache-dir --no-deps . \
     && cd /home/ray \
     && rm -rf /home/ray/mabgrasp-src \
-    && python -c "import ray, mabgrasp; assert ray.__version__ == '${RAY_VERSION}', ray.__version__"
+    && python -c "import ray, mabgrasp; assert ray.__version__ == '${RAY_VERSION}', ray.__version__" \
+    && mabgrasp plan fish --grasps 100 --max-pulls 500 --json > /dev/null
+# (The small plan above compiles the numba kernels into the image's cache, ~35 s
+# once, so that no container pays it on its first plan.)
 
 # Run from HOME so that `import mabgrasp` resolves to the installed package.
 WORKDIR /home/ray
