@@ -55,7 +55,7 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
     pending : int
         The arm decided next whose reward is not cached, or -1.
     """
-    _sync(alpha, beta, fs, ist, gs, delta)
+    _sync(alpha, beta, fs, ist, gs)
     seed = _seed(key)
     n = 0
     for step in range(out_arms.shape[0]):
@@ -70,7 +70,7 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
         counts[arm] += 1
         out_arms[step] = arm
         out_rewards[step] = r
-        _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs, delta)
+        _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs)
     return out_arms.shape[0], -1
 
 
@@ -96,7 +96,7 @@ def run_live(key, alpha, beta, counts, grids, have, centers, angles, radius, ske
         As in :func:`run_cached`; ``pending`` is an arm whose next shape grid is
         not sampled yet.
     """
-    _sync(alpha, beta, fs, ist, gs, delta)
+    _sync(alpha, beta, fs, ist, gs)
     seed = _seed(key)
     n = 0
     for step in range(out_arms.shape[0]):
@@ -111,5 +111,5 @@ def run_live(key, alpha, beta, counts, grids, have, centers, angles, radius, ske
         counts[arm] += 1
         out_arms[step] = arm
         out_rewards[step] = r
-        _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs, delta)
+        _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs)
     return out_arms.shape[0], -1

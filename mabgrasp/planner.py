@@ -40,6 +40,7 @@ from mabgrasp.bandits.policies import Policy, make_policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError
+from mabgrasp.rng import generator_key
 
 
 def assign_pull_indices(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
@@ -297,7 +298,7 @@ class Planner:
         if room < arms_buf.shape[0]:
             arms_buf, rewards_buf = arms_buf[:room], rewards_buf[:room]
         post = self.posterior
-        key = np.uint64(self.rng.bit_generator.random_raw())
+        key = generator_key(self.rng)
         state = self.policy.fused_state(post)
         t_b = pc()
         if self._fused == "cached":

@@ -103,8 +103,13 @@ def _binom_lower(n, r, x):
 
 
 @numba.njit(cache=True)
+def _binomial(a, b):
+    return a == math.floor(a) and b == math.floor(b) and a + b <= _BINOMIAL
+
+
+@numba.njit(cache=True)
 def _tail(a, b, x, lb):
-    if a == math.floor(a) and b == math.floor(b) and a + b <= _BINOMIAL:
+    if _binomial(a, b):
         # p > x  <=>  fewer than a of a + b - 1 uniforms fall below x.
         return _binom_lower(int(a + b - 1.0), int(a) - 1, x)
     return _reg_inc_beta(b, a, 1.0 - x, lb)
@@ -113,9 +118,8 @@ def _tail(a, b, x, lb):
 @numba.njit(cache=True)
 def upper_tail(a, b, x):
     """``P(p > x)`` for ``p ~ Beta(a, b)``."""
-    if a == math.floor(a) and b == math.floor(b) and a + b <= _BINOMIAL:
-        return _binom_lower(int(a + b - 1.0), int(a) - 1, x)
-    return _reg_inc_beta(b, a, 1.0 - x, _lbeta(a, b))
+    # The binomial sum needs no log B(a, b); skip its three lgammas.
+    return _tail(a, b, x, 0.0 if _binomial(a, b) else _lbeta(a, b))
 
 
 @numba.njit(cache=True)
@@ -138,6 +142,7 @@ def _quantile(a, b, g, lo, hi, x0):
     if not lo < x < hi:
         x = 0.5 * (lo + hi)
     t = 1.0
+    converged = False
     for _ in range(200):
         t = _tail(a, b, x, lb)
         if t <= 0.0:
@@ -151,14 +156,19 @@ def _quantile(a, b, g, lo, hi, x0):
             hi = x
         # log-tails carry ~1e-12 relative error for large states (lgamma).
         if abs(h) < 1e-11 or hi - lo < 1e-15:
+            converged = True
             break
         dh = -math.exp((a - 1.0) * math.log(x) + (b - 1.0) * math.log1p(-x) - lb) / t
         nx = x - h / dh if dh < 0.0 else 0.5 * (lo + hi)
         if not lo < nx < hi:
             nx = 0.5 * (lo + hi)
         if abs(nx - x) < 1e-15:
+            converged = True
             break
         x = nx
+    if not converged:
+        # The last t belongs to an earlier x; callers certify bounds with it.
+        t = _tail(a, b, x, lb)
     return x, t
 
 

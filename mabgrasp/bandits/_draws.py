@@ -34,7 +34,8 @@ _INV53 = 1.0 / 9007199254740992.0
 
 @numba.njit(inline="always", cache=True)
 def _u(seed, n):
-    """The n-th uniform in (0, 1) of the stream ``seed``."""
+    """The n-th uniform of the stream ``seed``, in (0, 1]: the top value rounds to
+    1.0 (probability 2^-53), which callers that index with it must clamp."""
     h = mix64(seed + np.uint64(n) * _G)
     # Through int64: a signed conversion is one instruction, unsigned is not.
     return float(np.int64(h >> _S11)) * _INV53 + 0.5 * _INV53

@@ -36,7 +36,13 @@ import math
 import numba
 import numpy as np
 
-from mabgrasp.bandits._beta import _quantile, upper_quantile, upper_tail
+from mabgrasp.bandits._beta import (
+    _BINOMIAL,
+    _normal_start,
+    _quantile,
+    upper_quantile,
+    upper_tail,
+)
 from mabgrasp.bandits._draws import _seed, _u, beta_draw
 
 #: A called (not IR-inlined) copy of the draw: inlining it at every call site
@@ -44,13 +50,13 @@ from mabgrasp.bandits._draws import _seed, _u, beta_draw
 _draw = numba.njit(cache=True)(beta_draw.py_func)
 
 #: States ``(a, b)`` with integer ``a, b >= 1`` and ``a + b <= _S`` are grouped.
-_S = 64
+_S = _BINOMIAL
 _NONE, _GROUP, _SOLO = 0, 1, 2
 #: Rungs of the per-state ladder: quantile bounds at tails 2^-1 ... 2^-47.
 _LADDER = 48
 # Rows of the packed state arrays.
 _CA, _CB, _Q, _Q0 = 0, 1, 2, 3
-_KIND, _GNEXT, _GPREV, _SOLO, _SPOS, _SCRATCH, _TOUCH = 0, 1, 2, 3, 4, 5, 6
+_KIND, _GNEXT, _GPREV, _SLIST, _SPOS, _SCRATCH, _TOUCH = 0, 1, 2, 3, 4, 5, 6
 _GHEAD, _GSIZE, _ACTIVE, _APOS, _RUNG, _META = 0, 1, 2, 3, 4, 5
 # Slots of the meta row.
 _NACT, _NSOLO, _LAST, _DECISIONS = 0, 1, 2, 3
@@ -143,8 +149,8 @@ def _unindex(i, fs, ist, gs):
             gs[_META, _NACT] -= 1
     elif kind[i] == _SOLO:
         p = ist[_SPOS, i]
-        last = ist[_SOLO, gs[_META, _NSOLO] - 1]
-        ist[_SOLO, p] = last
+        last = ist[_SLIST, gs[_META, _NSOLO] - 1]
+        ist[_SLIST, p] = last
         ist[_SPOS, last] = p
         ist[_SPOS, i] = -1
         gs[_META, _NSOLO] -= 1
@@ -152,7 +158,7 @@ def _unindex(i, fs, ist, gs):
 
 
 @numba.njit(cache=True)
-def _index_arm(i, a, b, fs, ist, gs, delta):
+def _index_arm(i, a, b, fs, ist, gs):
     """(Re-)index arm ``i`` at state ``(a, b)``."""
     _unindex(i, fs, ist, gs)
     fs[_CA, i] = a
@@ -175,14 +181,14 @@ def _index_arm(i, a, b, fs, ist, gs, delta):
         # The bound waits until the arm settles (see _SETTLE).
         fs[_Q, i] = np.inf
         ist[_TOUCH, i] = gs[_META, _DECISIONS]
-        ist[_SOLO, gs[_META, _NSOLO]] = i
+        ist[_SLIST, gs[_META, _NSOLO]] = i
         ist[_SPOS, i] = gs[_META, _NSOLO]
         gs[_META, _NSOLO] += 1
         ist[_KIND, i] = _SOLO
 
 
 @numba.njit(cache=True)
-def _sync(alpha, beta, fs, ist, gs, delta):
+def _sync(alpha, beta, fs, ist, gs):
     ca = fs[_CA]
     cb = fs[_CB]
     changed = ist[_SCRATCH]
@@ -202,16 +208,21 @@ def _sync(alpha, beta, fs, ist, gs, delta):
                     n_changed += 1
     for c in range(n_changed):
         i = changed[c]
-        _index_arm(i, alpha[i], beta[i], fs, ist, gs, delta)
+        _index_arm(i, alpha[i], beta[i], fs, ist, gs)
 
 
 @numba.njit(cache=True)
 def _rung(ladder, s, a, b, j):
-    """Rung ``j`` of state ``s``: an upper bound on the quantile at tail 2^-j."""
+    """Rung ``j`` of state ``s``: an upper bound on the quantile at tail 2^-j.
+
+    A pure function of ``(a, b, j)`` (the Newton start depends on nothing
+    else), so a ladder rebuilt from scratch, as after a checkpoint restore,
+    holds the same values.
+    """
     x = ladder[s, j]
     if x != x:
-        below = ladder[s, j - 1]
-        x = _solo_bound(a, b, 0.5 ** j, below if below > 0.0 else a / (a + b))
+        g = 0.5 ** j
+        x = _solo_bound(a, b, g, _normal_start(a, b, g))
         ladder[s, j] = x
     return x
 
@@ -241,7 +252,7 @@ def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
     best, n = _draw(seed, n, alpha[start], beta[start])
     arg = start
     for t in range(meta[_NSOLO]):
-        i = ist[_SOLO, t]
+        i = ist[_SLIST, t]
         if i == start or i == exclude:
             continue
         if q[i] >= best:
@@ -283,7 +294,7 @@ def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
             if x > best:
                 break
             j += 1
-        while j > 0 and ladder[s, j] > best:
+        while j > 0 and _rung(ladder, s, a, b, j) > best:
             j -= 1
         gs[_RUNG, s] = j
         u = _u(seed, n)
@@ -296,7 +307,8 @@ def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
             continue
         # Its value x has P(max > x) = u: one member's tail is 1 - (1 - u)^(1/m).
         best = upper_quantile(a, b, min(-math.expm1(math.log1p(-u) / m), g), best, 1.0)
-        arg = _pick_member(gs, ist, s, int(_u(seed, n) * m), start, exclude)
+        # min(): the stream's uniforms can round to 1.0 (probability 2^-53).
+        arg = _pick_member(gs, ist, s, min(int(_u(seed, n) * m), m - 1), start, exclude)
         n += 1
     return arg, n
 
@@ -349,7 +361,7 @@ def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, le
     -------
     (n_draws,) int64
     """
-    _sync(alpha, beta, fs, ist, gs, delta)
+    _sync(alpha, beta, fs, ist, gs)
     seed = _seed(key)
     n = np.int64(0)
     out = np.empty(n_draws, dtype=np.int64)

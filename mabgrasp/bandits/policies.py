@@ -25,6 +25,7 @@ from mabgrasp.bandits._beta import upper_quantile, upper_quantiles
 from mabgrasp.bandits._thompson import new_state, ts_choose
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.errors import ConfigError
+from mabgrasp.rng import generator_key
 
 _UNBOUNDED = 1 << 62
 
@@ -151,25 +152,29 @@ class _IndexedThompson(Policy):
 
     def reset(self, n_arms, budget=None):
         super().reset(n_arms, budget)
-        self._index = new_state(self.n_arms)
+        fs, ist, gs, ladder = new_state(self.n_arms)
+        self._index, self._index_delta = (fs, ist, gs), self.delta
+        # The ladder is a pure function of each state, filled lazily: a cache
+        # that checkpoints may leave out (see distributed.coordinator).
+        self._ladder = ladder
 
     def _state(self, posterior):
         index = getattr(self, "_index", None)
-        if index is None or index[0].shape[1] != posterior.n_arms:
+        if (index is None or index[0].shape[1] != posterior.n_arms
+                or self._index_delta != self.delta):
             self.reset(posterior.n_arms, getattr(self, "budget", None))
-        return self._index
+        elif getattr(self, "_ladder", None) is None:
+            self._ladder = new_state(1)[3]
+        return (*self._index, self._ladder)
 
     def select(self, posterior, rng, k=1):
         k = _check_k(k, posterior.n_arms)
-        index = self._state(posterior)
-        # One raw 64-bit word keys the call (rng.integers costs ten times more).
-        key = np.uint64(rng.bit_generator.random_raw())
-        return ts_choose(key, posterior.alpha, posterior.beta, k, -1, *index, self.delta,
-                         self.leader_prob, self.max_tries)
+        return ts_choose(generator_key(rng), posterior.alpha, posterior.beta, k, -1,
+                         *self._state(posterior), self.delta, self.leader_prob, self.max_tries)
 
     def fused_state(self, posterior) -> tuple:
         """What a fused planning loop needs (:mod:`mabgrasp._fused`): the index
-        arrays, then ``delta``, ``leader_prob`` and ``max_tries``."""
+        arrays and ladder, then ``delta``, ``leader_prob`` and ``max_tries``."""
         return (*self._state(posterior), self.delta, self.leader_prob, self.max_tries)
 
 

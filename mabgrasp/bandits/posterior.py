@@ -150,6 +150,8 @@ class BetaPosterior:
         """
         if len(arms) == 1 and len(rewards) == 1:
             k, r = int(arms[0]), float(rewards[0])
+            if not 0 <= k < self.alpha.shape[0]:
+                raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
             self.alpha[k] += r
             self.beta[k] += 1.0 - r
             return

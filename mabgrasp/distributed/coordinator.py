@@ -43,8 +43,10 @@ _M32 = 0xFFFFFFFF
 _TAG_COORD = 0x636F6F72
 _TAG_SUBSET = 0x73756273
 _TAG_LEADER = 0x6C656164
-#: Policy attributes shared read-only between copies (large, never mutated).
-_SHARED_ATTRS = ("table", "cache_dir")
+#: Policy attributes shared read-only between copies (large, never mutated),
+#: and pure caches a restored policy rebuilds on demand (the Thompson ladder:
+#: a function of each state alone, 1.5 MB that would otherwise ship every round).
+_SHARED_ATTRS = ("table", "cache_dir", "_ladder")
 
 
 class StaleStateError(MabgraspError):
@@ -121,7 +123,8 @@ class Coordinator:
         ----------
         round_index : int
             The last round included.
-        updates : sequence of (key, (n,) int64 arms, (n,) uint8 rewards)
+        updates : sequence of (key, (n,) int arms, (n,) uint8 rewards)
+            Arms in any integer type (they travel as uint16 when they fit).
         leaders : (m,) int64, optional
             Candidates for the best arm (subset leaders); all arms when None.
         check : bool

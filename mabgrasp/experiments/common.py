@@ -74,12 +74,12 @@ class StudyConfig:
     truth_samples : int
         Brute-force samples per grasp for ground truth (the paper: 100).
     refine_arms, refine_samples : int
-        The ``refine_arms`` grasps that lead on those samples get
-        ``refine_samples`` more. The maximum of K noisy estimates overstates
-        the best P_F (the winner's curse: with 1000 samples per grasp by about
-        two standard errors, some 5% at P_F = 0.5), and it is the
-        denominator of every normalised P_F; refining the leaders brings the
-        bias down to a fraction of a percent. 0 turns it off.
+        The ``refine_arms`` grasps that lead on those samples are estimated
+        afresh from ``refine_samples`` more (see :func:`ground_truth`). The
+        maximum of K noisy estimates overstates the best P_F (the winner's
+        curse: with 1000 samples per grasp by about two standard errors, some
+        5% at P_F = 0.5), and it is the denominator of every normalised P_F.
+        0 turns it off.
     play_samples : int
         Replayed pulls per arm before live sampling takes over.
     dataset : str or None
@@ -213,12 +213,16 @@ def prepare_run(cfg: StudyConfig, i: int):
             "source": HybridSource(table, sampler)}
 
 
-def ground_truth(sampler, n_samples: int, refine_arms: int, refine_samples: int):
-    """Brute-force P_F of every grasp, with the leaders refined.
+def ground_truth(sampler, n_samples: int, refine_arms: int, refine_samples: int,
+                 max_rounds: int = 4):
+    """Brute-force P_F of every grasp, with the leaders re-estimated.
 
-    ``n_samples`` pulls of every arm from the truth block; then the
-    ``refine_arms`` arms with the highest estimates get ``refine_samples`` more
-    (the next indices of the block), pooled with the first.
+    ``n_samples`` pulls of every arm from the truth block rank the arms; the
+    ``refine_arms`` leaders are then estimated afresh from ``refine_samples``
+    further pulls (the next indices of the block) alone, so that being chosen
+    for leading on the first samples biases nothing. When a not yet refined
+    arm then leads, the next ``refine_arms`` get the same, up to ``max_rounds``
+    times.
 
     Returns
     -------
@@ -227,12 +231,19 @@ def ground_truth(sampler, n_samples: int, refine_arms: int, refine_samples: int)
     first = sampler.brute_force(n_samples, start=TRUTH_START)
     p_f, std_err = first.p_f.copy(), first.std_err.copy()
     k = min(int(refine_arms), p_f.size)
-    if k and refine_samples:
-        top = np.argsort(-p_f, kind="stable")[:k]
+    if not (k and refine_samples):
+        return p_f, std_err
+    refined = np.zeros(p_f.size, dtype=bool)
+    ranked = np.argsort(-first.p_f, kind="stable")
+    for r in range(max_rounds):
+        top = ranked[r * k:(r + 1) * k]
+        if top.size == 0:
+            break
         more = sampler.brute_force(refine_samples, arms=top, start=TRUTH_START + n_samples)
-        n = n_samples + refine_samples
-        p_f[top] = (p_f[top] * n_samples + more.p_f * refine_samples) / n
-        std_err[top] = np.sqrt(p_f[top] * (1.0 - p_f[top]) / n)
+        p_f[top], std_err[top] = more.p_f, more.std_err
+        refined[top] = True
+        if refined[int(np.argmax(p_f))]:
+            break
     return p_f, std_err
 
 

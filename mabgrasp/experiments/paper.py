@@ -159,8 +159,9 @@ def exp_fig1(ctx) -> str:
         "",
         f"{cfg.runs} runs, each on an object drawn at random from "
         f"{'the built-in shapes' if cfg.dataset is None else cfg.dataset}; K = {cfg.n_grasps}; "
-        f"ground truth from {cfg.truth_samples} brute-force samples per grasp, and "
-        f"{cfg.refine_samples} more for the {cfg.refine_arms} leading grasps (mean best P_F "
+        f"ground truth from {cfg.truth_samples} brute-force samples per grasp, the "
+        f"{cfg.refine_arms} leading grasps re-estimated from {cfg.refine_samples} fresh ones "
+        f"(mean best P_F "
         f"{best:.3f}, its standard error {truth_se:.4f}; without the refinement the maximum "
         "of the noisy estimates overstates the best P_F, see the notes below).",
         "",

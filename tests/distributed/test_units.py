@@ -65,3 +65,16 @@ def test_resolve_source_accepts_problems_and_reward_sources(clear_arms):
     assert resolve_source(clear_arms) is clear_arms
     with pytest.raises(ConfigError, match="reward source"):
         resolve_source(object())
+
+
+def test_compact_indices_round_trip_at_every_width():
+    from mabgrasp.distributed.workers import compact_indices
+
+    for arr, dtype in ((np.array([0, 7, 65_535]), np.uint16),
+                       (np.array([-1, 5]), np.int32),
+                       (np.array([70_000, 3]), np.int32),
+                       (np.array([1 << 40, 2]), np.int64),
+                       (np.zeros(0, dtype=np.int64), np.uint16)):
+        out = compact_indices(arr)
+        assert out.dtype == dtype
+        np.testing.assert_array_equal(out.astype(np.int64), arr)
