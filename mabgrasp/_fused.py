@@ -28,6 +28,17 @@ from mabgrasp.quality.contacts import evaluate_one
 
 
 @numba.njit(cache=True)
+def _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, fs, ist, gs):
+    """Count pull ``step`` (arm ``arm``, reward ``r``) and re-index the arm."""
+    alpha[arm] += r
+    beta[arm] += 1 - r
+    counts[arm] += 1
+    out_arms[step] = arm
+    out_rewards[step] = r
+    _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs)
+
+
+@numba.njit(cache=True)
 def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, fs, ist, gs,
                ladder, delta, leader_prob, max_tries):
     """Decisions with rewards from ``cache``, updating the posterior after each.
@@ -65,12 +76,7 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
         if j >= avail[arm]:
             return step, arm
         r = cache[arm, j]
-        alpha[arm] += r
-        beta[arm] += 1 - r
-        counts[arm] += 1
-        out_arms[step] = arm
-        out_rewards[step] = r
-        _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs)
+        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, fs, ist, gs)
     return out_arms.shape[0], -1
 
 
@@ -106,10 +112,5 @@ def run_live(key, alpha, beta, counts, grids, have, centers, angles, radius, ske
         if j >= have.shape[0] or not have[j]:
             return step, arm
         r = evaluate_one(grids[j], arm, j, centers, angles, radius, skey, crn, params, com)
-        alpha[arm] += r
-        beta[arm] += 1 - r
-        counts[arm] += 1
-        out_arms[step] = arm
-        out_rewards[step] = r
-        _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs)
+        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, fs, ist, gs)
     return out_arms.shape[0], -1

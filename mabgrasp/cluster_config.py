@@ -28,7 +28,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, one_line
 
 __all__ = [
     "dockerfile_versions",
@@ -61,10 +61,8 @@ _IMAGE_KEYS = ("image", "head_image", "worker_image")
 _MAX_MESSAGE = 300
 
 
-def _one_line(text: str, limit: int = _MAX_MESSAGE) -> str:
-    """Collapse whitespace in ``text`` and cut it to at most ``limit`` characters."""
-    flat = " ".join(str(text).split())
-    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+def _one_line(text: object) -> str:
+    return one_line(text, _MAX_MESSAGE)
 
 
 def _format_path(path: Iterable[Any]) -> str:

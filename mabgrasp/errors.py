@@ -63,3 +63,10 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
     if v < 0 or (v == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ConfigError(f"{name} must be {bound}, got {value!r}")
+
+
+def one_line(text: object, limit: int) -> str:
+    """``text`` with its whitespace collapsed, cut to at most ``limit`` characters
+    (error messages from Ray and the Jobs API can span pages)."""
+    flat = " ".join(str(text).split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."

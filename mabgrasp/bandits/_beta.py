@@ -25,37 +25,37 @@ def _lbeta(a, b):
 
 
 @numba.njit(cache=True)
+def _lentz(aa, c, d):
+    """One modified-Lentz step with coefficient ``aa``: the new ``(c, d)``
+    (``d`` already inverted); their product multiplies the fraction."""
+    tiny = 1e-300
+    d = 1.0 + aa * d
+    if abs(d) < tiny:
+        d = tiny
+    c = 1.0 + aa / c
+    if abs(c) < tiny:
+        c = tiny
+    return c, 1.0 / d
+
+
+@numba.njit(cache=True)
 def _betacf(a, b, x):
     """Continued fraction of the incomplete beta (modified Lentz)."""
-    tiny = 1e-300
     qab = a + b
     qap = a + 1.0
     qam = a - 1.0
     c = 1.0
     d = 1.0 - qab * x / qap
-    if abs(d) < tiny:
-        d = tiny
+    if abs(d) < 1e-300:
+        d = 1e-300
     d = 1.0 / d
     h = d
     for m in range(1, 100_000):
         m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        if abs(d) < tiny:
-            d = tiny
-        c = 1.0 + aa / c
-        if abs(c) < tiny:
-            c = tiny
-        d = 1.0 / d
+        # The even and the odd coefficient of the fraction.
+        c, d = _lentz(m * (b - m) * x / ((qam + m2) * (a + m2)), c, d)
         h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        if abs(d) < tiny:
-            d = tiny
-        c = 1.0 + aa / c
-        if abs(c) < tiny:
-            c = tiny
-        d = 1.0 / d
+        c, d = _lentz(-(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)), c, d)
         de = d * c
         h *= de
         if abs(de - 1.0) < 1e-15:

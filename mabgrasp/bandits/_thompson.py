@@ -38,6 +38,7 @@ import numpy as np
 
 from mabgrasp.bandits._beta import (
     _BINOMIAL,
+    _binomial,
     _normal_start,
     _quantile,
     upper_quantile,
@@ -119,12 +120,32 @@ def _solo_bound(a, b, delta, x0):
 
 @numba.njit(cache=True)
 def _is_group_state(a, b):
-    return a == math.floor(a) and b == math.floor(b) and a >= 1.0 and b >= 1.0 and a + b <= _S
+    # Groups use the binomial-sum tail, so they are the binomial states.
+    return a >= 1.0 and b >= 1.0 and _binomial(a, b)
 
 
 @numba.njit(cache=True)
 def _state_id(a, b):
     return int(a - 1.0) * _S + int(b - 1.0)
+
+
+@numba.njit(cache=True)
+def _push(items, pos, item, meta, slot):
+    """Append ``item`` to the position-indexed list ``items`` (length ``meta[slot]``)."""
+    items[meta[slot]] = item
+    pos[item] = meta[slot]
+    meta[slot] += 1
+
+
+@numba.njit(cache=True)
+def _swap_remove(items, pos, item, meta, slot):
+    """Remove ``item`` from that list in O(1): the last item takes its place."""
+    p = pos[item]
+    last = items[meta[slot] - 1]
+    items[p] = last
+    pos[last] = p
+    pos[item] = -1
+    meta[slot] -= 1
 
 
 @numba.njit(cache=True)
@@ -141,19 +162,9 @@ def _unindex(i, fs, ist, gs):
             ist[_GPREV, nx] = pv
         gs[_GSIZE, s] -= 1
         if gs[_GSIZE, s] == 0:
-            p = gs[_APOS, s]
-            last = gs[_ACTIVE, gs[_META, _NACT] - 1]
-            gs[_ACTIVE, p] = last
-            gs[_APOS, last] = p
-            gs[_APOS, s] = -1
-            gs[_META, _NACT] -= 1
+            _swap_remove(gs[_ACTIVE], gs[_APOS], s, gs[_META], _NACT)
     elif kind[i] == _SOLO:
-        p = ist[_SPOS, i]
-        last = ist[_SLIST, gs[_META, _NSOLO] - 1]
-        ist[_SLIST, p] = last
-        ist[_SPOS, last] = p
-        ist[_SPOS, i] = -1
-        gs[_META, _NSOLO] -= 1
+        _swap_remove(ist[_SLIST], ist[_SPOS], i, gs[_META], _NSOLO)
     kind[i] = _NONE
 
 
@@ -172,18 +183,14 @@ def _index_arm(i, a, b, fs, ist, gs):
             ist[_GPREV, h] = i
         gs[_GHEAD, s] = i
         if gs[_GSIZE, s] == 0:
-            gs[_ACTIVE, gs[_META, _NACT]] = s
-            gs[_APOS, s] = gs[_META, _NACT]
-            gs[_META, _NACT] += 1
+            _push(gs[_ACTIVE], gs[_APOS], s, gs[_META], _NACT)
         gs[_GSIZE, s] += 1
         ist[_KIND, i] = _GROUP
     else:
         # The bound waits until the arm settles (see _SETTLE).
         fs[_Q, i] = np.inf
         ist[_TOUCH, i] = gs[_META, _DECISIONS]
-        ist[_SLIST, gs[_META, _NSOLO]] = i
-        ist[_SPOS, i] = gs[_META, _NSOLO]
-        gs[_META, _NSOLO] += 1
+        _push(ist[_SLIST], ist[_SPOS], i, gs[_META], _NSOLO)
         ist[_KIND, i] = _SOLO
 
 

@@ -181,10 +181,6 @@ class Coordinator:
         arms = np.asarray(arms, dtype=np.int64)
         return self.posterior.alpha[arms].copy(), self.posterior.beta[arms].copy()
 
-    def snapshot(self) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the global ``(alpha, beta)``, each ``(K,)``."""
-        return self.posterior.alpha.copy(), self.posterior.beta.copy()
-
     def result(self) -> dict:
         """Final state: best arm, interval, pulls, stop reason, trace and timings."""
         out = self.progress()

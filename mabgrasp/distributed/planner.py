@@ -359,7 +359,6 @@ class DistributedPlan:
         self._policy_ref = None
         self.timing = _Timing()
         self.setup_s = 0.0
-        self.warmup_s: list = []
         self._bar = None
         self._policy_states: list = []
         self._subset_resubmitted: list = []
@@ -399,9 +398,8 @@ class DistributedPlan:
             self._start_subsets()
         else:
             self._warm_policy()
-        got = self._wait_ready(loads + ready + warmups + [self.coordinator.start.remote()],
-                               "actors to start")
-        self.warmup_s = [float(x) for x in got[len(loads) + len(ready):][: len(warmups)]]
+        self._wait_ready(loads + ready + warmups + [self.coordinator.start.remote()],
+                         "actors to start")
         self.setup_s = time.perf_counter() - t0
 
     def _warm_policy(self) -> None:

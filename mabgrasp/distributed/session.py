@@ -21,7 +21,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from mabgrasp.errors import AuthError, ClusterError, ConfigError
+from mabgrasp.errors import AuthError, ClusterError, ConfigError, one_line
 
 __all__ = ["RaySession", "connect", "parse_address", "probe_address", "ray_session"]
 
@@ -30,9 +30,8 @@ _SPECIAL = ("auto", "local")
 _MAX_MESSAGE = 200
 
 
-def _one_line(text: object, limit: int = _MAX_MESSAGE) -> str:
-    flat = " ".join(str(text).split())
-    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+def _one_line(text: object) -> str:
+    return one_line(text, _MAX_MESSAGE)
 
 
 @dataclass(frozen=True)
@@ -64,12 +63,6 @@ class RaySession:
 
         if self.started and ray.is_initialized():
             ray.shutdown()
-
-    def cluster_cpus(self) -> float:
-        """Total CPUs the cluster reports."""
-        import ray
-
-        return float(ray.cluster_resources().get("CPU", 0.0))
 
 
 def parse_address(address: str) -> tuple[str, int] | None:

@@ -245,7 +245,6 @@ class _Batch:
     arms: np.ndarray
     pulls: np.ndarray
     grid: bool
-    attempts: int = 0
     reloads: int = 0
 
 
@@ -379,7 +378,6 @@ class SamplePool:
             if w is None:
                 return
             b = self._queue.popleft()
-            b.attempts += 1
             actor = self.workers[w]
             ref = (actor.evaluate_grid if b.grid else actor.evaluate).remote(
                 b.arms, b.pulls, self.version)
@@ -491,12 +489,4 @@ class SamplePool:
         per = (self.stats.compute_s / self.stats.samples if self.stats.samples
                else _DEFAULT_SAMPLE_S)
         return int(max(1, min(max_parts, int(n * per / min_batch_s))))
-
-    @property
-    def in_flight(self) -> int:
-        return len(self._inflight) + len(self._queue)
-
-    @property
-    def healthy(self) -> list[bool]:
-        return list(self._healthy)
 

@@ -33,7 +33,14 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from mabgrasp.errors import AuthError, ClusterError, ConfigError, JobError, MabgraspError
+from mabgrasp.errors import (
+    AuthError,
+    ClusterError,
+    ConfigError,
+    JobError,
+    MabgraspError,
+    one_line,
+)
 from mabgrasp.planner import PlanResult
 
 __all__ = [
@@ -53,9 +60,8 @@ _PROBE = "\0mabgrasp-shape\0"
 _CLI_ERROR = "mabgrasp: error: "
 
 
-def _one_line(text: object, limit: int = _MAX_MESSAGE) -> str:
-    flat = " ".join(str(text).split())
-    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+def _one_line(text: object) -> str:
+    return one_line(text, _MAX_MESSAGE)
 
 
 # --------------------------------------------------------------------------- requests
