@@ -22,6 +22,7 @@ the round with identical arms, pull indices and rewards.
 from __future__ import annotations
 
 import copy
+import hashlib
 import time
 from collections.abc import Hashable, Sequence
 
@@ -58,9 +59,14 @@ def _cat(parts: list, dtype) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
 
 
-def policy_state(policy: Policy) -> dict:
-    """A policy's mutable run state (its ``__dict__`` without shared tables)."""
-    return {k: copy.deepcopy(v) for k, v in vars(policy).items() if k not in _SHARED_ATTRS}
+def policy_state(policy: Policy, *, copy_values: bool = True) -> dict:
+    """A policy's mutable run state (its ``__dict__`` without shared tables).
+
+    ``copy_values=False`` returns the live values, for a caller that
+    serialises them at once (an actor method's return value).
+    """
+    state = {k: v for k, v in vars(policy).items() if k not in _SHARED_ATTRS}
+    return copy.deepcopy(state) if copy_values else state
 
 
 class Coordinator:
@@ -189,8 +195,15 @@ class Coordinator:
         out.update(trace=self.trace.arrays(), busy_s=self.busy_s, duplicates=self.duplicates,
                    best_pulls=best_pulls,
                    stop_round=self.stop_round, counted=float(self.posterior.pulls.sum()),
-                   batches=len(self.applied))
+                   updates=len(self.applied), posterior_sha256=self.posterior_digest())
         return out
+
+    def posterior_digest(self) -> str:
+        """SHA-256 of the posterior's ``alpha`` and ``beta`` arrays: two runs
+        that applied the same rewards to the same arms have the same digest."""
+        h = hashlib.sha256(np.ascontiguousarray(self.posterior.alpha).tobytes())
+        h.update(np.ascontiguousarray(self.posterior.beta).tobytes())
+        return h.hexdigest()
 
     def node_id(self) -> str:
         return ray.get_runtime_context().get_node_id()
@@ -309,14 +322,10 @@ class SubsetActor:
             local = np.asarray(policy.select(post, rng, max(1, k)), dtype=np.int64)
             j = assign_pull_indices(self.counts, local)
             glob = arms_s[local]
-            n_chunks = self.pool.parts_for(local.size, share, min_batch_s)
-            bounds = np.linspace(0, local.size, n_chunks + 1).astype(np.int64)
-            batches = [((round_index, steps, c), glob[a:b], j[a:b])
-                       for c, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True))]
+            pieces = self.pool.submit_split((round_index, steps), glob, j, share, min_batch_s)
             t1 = pc()
-            parts = self.pool.map(batches)
+            rewards = self.pool.gather_split(pieces)
             t2 = pc()
-            rewards = parts[0] if len(parts) == 1 else np.concatenate(parts)
             post.update(local, rewards)
             policy.observe(local, rewards, post)
             arms_out.append(glob)
@@ -334,8 +343,11 @@ class SubsetActor:
             "arms": _cat(arms_out, np.int64), "pulls": _cat(pulls_out, np.int64),
             "rewards": _cat(rewards_out, np.uint8),
             "leader": int(arms_s[leader]), "leader_mean": float(post.mean()[leader]),
-            "policy_state": policy_state(policy), "decide_s": decide, "wait_s": wait,
-            "steps": steps, "resubmitted": self.pool.stats.resubmitted,
+            # Ray serialises the return value before the next call can touch
+            # the policy, so the live state needs no copy.
+            "policy_state": policy_state(policy, copy_values=False),
+            "decide_s": decide, "wait_s": wait, "steps": steps,
+            "resubmitted": self.pool.stats.resubmitted,
         }
 
     def node_id(self) -> str:

@@ -220,11 +220,6 @@ def _plain_recommend(policy: Policy) -> bool:
     return type(policy).recommend is Policy.recommend
 
 
-def _chunks(n: int, parts: int) -> list[tuple[int, int]]:
-    bounds = np.linspace(0, n, parts + 1).astype(np.int64)
-    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
-
-
 def _kill(actors) -> None:
     for actor in actors:
         if actor is None:
@@ -233,6 +228,13 @@ def _kill(actors) -> None:
             ray.kill(actor, no_restart=True)
         except Exception:  # already gone, or Ray is shutting down
             pass
+
+
+def _acquire_workers(warm: WarmActors | None, n: int, options: dict | None) -> tuple[list, int]:
+    """``n`` sample workers (warm ones, else new) and the source version to load."""
+    if warm is not None:
+        return warm.workers_for(n, options), warm.next_version()
+    return start_workers(n, options=options), 0
 
 
 def _new_coordinator(options: dict | None, *args):
@@ -376,11 +378,8 @@ class DistributedPlan:
         cfg = self.cfg
         warm = self.warm
         self._source_ref = ray.put(self.source)
-        self._version = warm.next_version() if warm is not None else 0
-        if warm is not None:
-            self.workers = warm.workers_for(cfg.workers, self.actor_options.get("worker"))
-        else:
-            self.workers = start_workers(cfg.workers, options=self.actor_options.get("worker"))
+        self.workers, self._version = _acquire_workers(warm, cfg.workers,
+                                                       self.actor_options.get("worker"))
         loads = [w.load.remote(self._source_ref, self._version) for w in self.workers]
         self.pool = SamplePool(self.workers, self._source_ref, self._version,
                                max_in_flight_per_worker=cfg.max_in_flight_per_worker,
@@ -534,26 +533,21 @@ class DistributedPlan:
                     k = min(k, mb)
                 arms = np.asarray(policy.select(post, rng, k), dtype=np.int64)
                 j = assign_pull_indices(counts, arms)
-                parts = self.pool.parts_for(arms.size, n_w, cfg.min_batch_s)
-                keys = []
-                for b, (lo, hi) in enumerate(_chunks(arms.size, parts)):
-                    self.pool.submit((r, b), arms[lo:hi], j[lo:hi])
-                    keys.append(((r, b), lo, hi))
-                inflight.append((r, arms, keys))
+                inflight.append((r, arms, self.pool.submit_split((r,), arms, j, n_w,
+                                                                 cfg.min_batch_s)))
                 assigned += int(arms.size)
                 self.timing.decide_s += pc() - t0
                 self._hook(r)
                 r += 1
             if not inflight:
                 break
-            rr, arms, keys = inflight.popleft()
-            parts = self.pool.gather([key for key, _, _ in keys])
+            rr, arms, pieces = inflight.popleft()
+            rewards = self.pool.gather_split(pieces)
             t0 = pc()
-            rewards = parts[0] if len(parts) == 1 else np.concatenate(parts)
             post.update(arms, rewards)
             policy.observe(arms, rewards, post)
-            for (key, lo, hi), rw in zip(keys, parts, strict=True):
-                unsynced.append((key, compact_indices(arms[lo:hi]), rw))
+            # One update per round: the coordinator applies each key once.
+            unsynced.append(((rr,), compact_indices(arms), rewards))
             done_rounds += 1
             last = not inflight and (stopping or assigned >= budget)
             if done_rounds % sync_every and not last:
@@ -689,11 +683,10 @@ class DistributedPlan:
         per = total // leaders.size
         arms = np.repeat(leaders, per)
         j = assign_pull_indices(counts, arms)
-        parts = self.pool.parts_for(arms.size, len(self.workers), self.cfg.min_batch_s)
-        batches = [(("contest", b), arms[lo:hi], j[lo:hi])
-                   for b, (lo, hi) in enumerate(_chunks(arms.size, parts))]
-        rewards = self.pool.map(batches)
-        updates = [(key, a, rw) for (key, a, _), rw in zip(batches, rewards, strict=True)]
+        pieces = self.pool.submit_split(("contest",), arms, j, len(self.workers),
+                                        self.cfg.min_batch_s)
+        rewards = self.pool.gather_split(pieces)
+        updates = [(("contest",), compact_indices(arms), rewards)]
         self._verdict(self._sync(r, updates, leaders.copy(), check=False))
         self._leaders = leaders.copy()
 
@@ -740,7 +733,8 @@ class DistributedPlan:
                 tm.coord_wait_s + tm.coord_submit_s) / max(1, tm.rounds),
             "setup_s": self.setup_s,
             "samples_evaluated": int(round(final["counted"])),
-            "batches_applied": int(final["batches"]),
+            "updates_applied": int(final["updates"]),
+            "posterior_sha256": final["posterior_sha256"],
             "duplicates_ignored": int(final["duplicates"]),
             "resubmitted_batches": pool.resubmitted + sum(self._subset_resubmitted),
             "worker_failures": list(pool.failures) + list(tm.failures),
@@ -953,10 +947,8 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
         _check_capacity(int(workers))
         t0 = time.perf_counter()
         ref = ray.put(src)
-        version = actors.next_version() if actors is not None else 0
-        opts = (actor_options or {}).get("worker")
-        handles = (actors.workers_for(int(workers), opts) if actors is not None
-                   else start_workers(int(workers), options=opts))
+        handles, version = _acquire_workers(actors, int(workers),
+                                            (actor_options or {}).get("worker"))
         pool = SamplePool(handles, ref, version, load=True)
         ray.get([h.warmup.remote() for h in handles], timeout=300)
         setup_s = time.perf_counter() - t0

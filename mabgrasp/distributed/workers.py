@@ -475,6 +475,48 @@ class SamplePool:
             out.append(r)
         return out
 
+    def submit_split(self, key: tuple, arms: np.ndarray, pulls: np.ndarray, max_parts: int,
+                     min_batch_s: float) -> list[tuple[Hashable, int, int]]:
+        """Cut one decision's pulls into batches and queue them.
+
+        As many batches as ``max_parts`` while each still runs for
+        ``min_batch_s`` (see :meth:`parts_for`), contiguous and never empty.
+
+        Parameters
+        ----------
+        key : tuple
+            Prefix of the batch keys; batch ``b`` is keyed ``(*key, b)``.
+        arms, pulls : (n,) int64
+        max_parts : int
+            Usually the number of workers sharing the decision.
+        min_batch_s : float
+
+        Returns
+        -------
+        list of (batch key, lo, hi)
+            Batch ``b`` holds pairs ``lo:hi``; pass the list to :meth:`gather_split`.
+        """
+        n = int(np.asarray(arms).size)
+        parts = self.parts_for(n, max_parts, min_batch_s)
+        bounds = np.linspace(0, n, parts + 1).astype(np.int64)
+        pieces = []
+        for b, (lo, hi) in enumerate(zip(bounds[:-1].tolist(), bounds[1:].tolist(),
+                                         strict=True)):
+            if hi > lo:
+                self.submit((*key, b), arms[lo:hi], pulls[lo:hi])
+                pieces.append(((*key, b), lo, hi))
+        return pieces
+
+    def gather_split(self, pieces: Sequence[tuple[Hashable, int, int]]) -> np.ndarray:
+        """Rewards of a decision queued with :meth:`submit_split`, in its order.
+
+        Returns
+        -------
+        (n,) uint8
+        """
+        parts = self.gather([key for key, _, _ in pieces])
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
     def map(self, batches: Sequence[tuple[Hashable, np.ndarray, np.ndarray]], *,
             grid: bool = False) -> list[np.ndarray]:
         """Submit ``(key, arms, pulls)`` batches and gather them, in order."""

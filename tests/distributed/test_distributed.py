@@ -138,7 +138,7 @@ def test_batch_gittins_top_m_with_separation(warm, clear_arms):
     r = _plan(clear_arms, policy="gittins", scheme="batch", workers=2, arms_per_round=4,
               max_pulls=6000, epsilon=0.2, rule="separation", rounds_in_flight=1, actors=warm)
     assert r.best_arm == BEST_ARM
-    assert r.stop_reason in ("separation", "budget")
+    assert r.stop_reason == "separation" and r.pulls < 6000
     assert _counted(r) == r.pulls == sum(r.extra["worker_samples"])
 
 

@@ -146,9 +146,13 @@ def _check(reference, faulty):
         (reference.p_f, reference.ci_low, reference.ci_high)
     np.testing.assert_array_equal(faulty.trace["best"], reference.trace["best"])
     np.testing.assert_array_equal(faulty.trace["mean"], reference.trace["mean"])
-    # sum(alpha + beta - 2) at the coordinator is the number of samples
-    # evaluated: nothing lost, nothing counted twice.
-    assert faulty.extra["samples_evaluated"] == faulty.pulls
+    # Without faults the workers' own counters give the number of samples
+    # evaluated, and the coordinator's sum(alpha + beta - 2) must match it.
+    assert reference.extra["samples_evaluated"] == sum(reference.extra["worker_samples"])
+    # With a fault the coordinator ends with exactly the reference's posterior,
+    # arm by arm: no batch lost, none counted twice, none given other rewards.
+    assert faulty.extra["posterior_sha256"] == reference.extra["posterior_sha256"]
+    assert faulty.extra["samples_evaluated"] == reference.extra["samples_evaluated"]
     assert faulty.extra["duplicates_ignored"] == 0
 
 

@@ -30,17 +30,37 @@ def test_coordinator_applies_each_batch_once_and_stops_globally():
     v = coord.sync(2, [], leaders=np.array([0, 1]), check=False)
     assert v["best"] in (0, 1)
     res = coord.result()
-    assert res["counted"] == 50 and res["batches"] == 2
+    assert res["counted"] == 50 and res["updates"] == 2
     assert list(res["trace"]["pulls"]) == [10, 10, 50, 50]
 
 
+def test_posterior_digest_tells_apart_the_same_counts_on_other_arms():
+    stop = build_stopping(1000)
+    a, b, c = (Coordinator(3, stop) for _ in range(3))
+    a.sync(0, [((0,), np.array([0, 1]), np.array([1, 0], dtype=np.uint8))])
+    b.sync(0, [((5,), np.array([1, 0]), np.array([0, 1], dtype=np.uint8))])
+    c.sync(0, [((0,), np.array([0, 1]), np.array([0, 1], dtype=np.uint8))])
+    assert a.posterior_digest() == b.posterior_digest()
+    assert a.posterior_digest() != c.posterior_digest()
+    assert a.result()["counted"] == c.result()["counted"] == 2
+
+
 def test_policy_state_leaves_out_the_shared_gittins_table():
-    from mabgrasp.bandits.policies import GittinsIndexPolicy
+    from mabgrasp.bandits.policies import GittinsIndexPolicy, IterativePruning
 
     pol = GittinsIndexPolicy(0.9, table=object())
     pol.reset(5, 100)
     state = policy_state(pol)
     assert "table" not in state and state["n_arms"] == 5
+    # A copy by default; the live values on request (for a return value that
+    # Ray serialises at once).
+    live = policy_state(pol, copy_values=False)
+    assert live.keys() == state.keys()
+    assert all(live[k] is getattr(pol, k) for k in live)
+    pruning = IterativePruning(period=10)
+    pruning.reset(5, 100)
+    assert policy_state(pruning)["alive"] is not pruning.alive
+    assert policy_state(pruning, copy_values=False)["alive"] is pruning.alive
 
 
 @pytest.mark.parametrize("kw", [
