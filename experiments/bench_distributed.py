@@ -39,6 +39,72 @@ def load() -> str:
     return f"load {a:.1f}/{b:.1f}"
 
 
+_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def cpu_snapshot() -> dict | None:
+    """CPU seconds used so far, by role, from /proc (Linux; None elsewhere).
+
+    Roles: ``driver`` (this process, all threads), the Ray actors by class
+    (``ray::SampleWorker`` ...), ``ray daemons`` (raylet, GCS and the other Ray
+    processes), and for the whole machine ``busy``, ``idle`` and ``steal``
+    (time the hypervisor gave our vCPUs to someone else).
+    """
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+    except OSError:
+        return None
+    out = {"busy": (v[0] + v[1] + v[2] + v[5] + v[6]) / _TICK, "idle": (v[3] + v[4]) / _TICK,
+           "steal": v[7] / _TICK}
+    me = os.getpid()
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                st = f.read()
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        fields = st[st.rindex(")") + 2:].split()
+        t = (int(fields[11]) + int(fields[12])) / _TICK
+        if int(entry) == me:
+            role = "driver"
+        elif cmd.startswith("ray::"):
+            role = cmd.split()[0]
+        elif "ray" in cmd:
+            role = "ray daemons"
+        else:
+            continue
+        out[role] = out.get(role, 0.0) + t
+    return out
+
+
+def cpu_delta(a: dict | None, b: dict | None) -> dict:
+    if a is None or b is None:
+        return {}
+    return {k: b[k] - a.get(k, 0.0) for k in b}
+
+
+def cpu_report(d: dict, rounds: int, wall: float) -> str:
+    """One line: where the CPU went, per round, and the speed-up it allows."""
+    if not d:
+        return "(no /proc: CPU accounting skipped)"
+    worker = d.get("ray::SampleWorker", 0.0)
+    over = sum(v for k, v in d.items() if k in ("driver", "ray daemons")
+               or (k.startswith("ray::") and k != "ray::SampleWorker"))
+    cap = d["busy"] + d["idle"] + d["steal"]
+    ms = 1e3 / max(1, rounds)
+    bound = 2.0 / (1.0 + over / worker) if worker > 0 else float("nan")
+    parts = ", ".join(f"{k.removeprefix('ray::')} {v * ms:.1f}" for k, v in sorted(d.items())
+                      if k not in ("busy", "idle", "steal") and v * ms >= 0.05)
+    return (f"vCPUs busy {d['busy'] / cap:.0%}, stolen by the host {d['steal'] / cap:.0%}; "
+            f"CPU ms a round: {parts}; overhead / sampling {over / worker:.2f} -> "
+            f"2 workers can be at most {bound:.2f}x one on 2 vCPUs")
+
+
 def best_of(n: int, fn):
     """Run ``fn`` ``n`` times; the result with the smallest ``wall``."""
     out = [fn() for _ in range(n)]
@@ -104,11 +170,17 @@ def bench_brute(ctx: dict, quick: bool) -> None:
     ctx["summary"]["pool us/sample vs serial"] = f"{us / us_serial:.2f}x"
 
 
-def _speedup_runs(ctx: dict, label: str, run_one) -> float:
+def _speedup_runs(ctx: dict, label: str, run_one, reps: int = 3) -> float:
+    """1 and 2 workers alternately, ``reps`` times; best wall time of each."""
+    runs: dict = {1: [], 2: []}
+    for _ in range(reps):
+        for w in (1, 2):
+            a = cpu_snapshot()
+            r = run_one(w)
+            runs[w].append((r, cpu_delta(a, cpu_snapshot())))
     res = {}
     for w in (1, 2):
-        runs = [run_one(w) for _ in range(2)]
-        r = min(runs, key=lambda x: x.wall_s)
+        r, cpu = min(runs[w], key=lambda x: x[0].wall_s)
         wall = r.wall_s
         res[w] = r
         x = r.extra
@@ -117,7 +189,17 @@ def _speedup_runs(ctx: dict, label: str, run_one) -> float:
               f"of worker time a sample, coordinator "
               f"{x['coordinator_overhead_ms_per_round']:.2f} ms/round, best arm {r.best_arm} "
               f"p_f {r.p_f:.3f}  [{load()}]")
+        print(f"    {cpu_report(cpu, x['rounds'], wall)}")
     sp = res[1].wall_s / res[2].wall_s
+    cpu1 = min(runs[1], key=lambda x: x[0].wall_s)[1]
+    cpu2 = min(runs[2], key=lambda x: x[0].wall_s)[1]
+    if cpu1 and cpu2 and cpu1.get("ray::SampleWorker", 0) > 0:
+        need = sum(v for k, v in cpu2.items() if k not in ("busy", "idle", "steal"))
+        grow = cpu2["ray::SampleWorker"] / cpu1["ray::SampleWorker"]
+        print(f"    2 workers: sampling took {grow:.2f}x "
+              f"the CPU of 1 worker for the same samples; the plan needed {need:.2f} CPU-s, "
+              f"so >= {need / 2:.2f} s on 2 vCPUs, i.e. at most "
+              f"{res[1].wall_s / (need / 2):.2f}x the 1-worker wall time")
     same = res[1].best_arm == res[2].best_arm and res[1].p_f == res[2].p_f
     print(f"speed-up 2 vs 1 workers: {sp:.2f}x (target >= 1.7x); same answer: {same}")
     return sp

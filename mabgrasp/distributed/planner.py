@@ -114,8 +114,10 @@ class DistributedConfig:
     round_pulls : int, optional
         Split scheme: pulls per round over all subsets (a sync, a stopping
         check and a trace row each); default ``max(2 M sub_batch, budget / 100)``.
-    sub_batch : int
-        Split scheme: arms a subset draws per decision (one pool call each).
+    sub_batch : int, optional
+        Split scheme: arms a subset draws per decision (one pool call each);
+        default ``max(32, n_s // 32)`` for subsets of ``n_s`` arms (see
+        :meth:`sub_batch_for`).
     contest_fraction : float
         Split scheme: share of ``max_pulls`` reserved for the final contest of
         the ``M`` leaders, in [0, 0.5].
@@ -141,7 +143,7 @@ class DistributedConfig:
     rounds_in_flight: int = 2
     sync_every: int | None = None
     round_pulls: int | None = None
-    sub_batch: int = 32
+    sub_batch: int | None = None
     contest_fraction: float = 0.05
     min_batch_s: float = 0.005
     target_batch_samples: int = 16384
@@ -161,7 +163,8 @@ class DistributedConfig:
             _int_at_least("sync_every", self.sync_every, 1)
         if self.round_pulls is not None:
             _int_at_least("round_pulls", self.round_pulls, 1)
-        _int_at_least("sub_batch", self.sub_batch, 1)
+        if self.sub_batch is not None:
+            _int_at_least("sub_batch", self.sub_batch, 1)
         _int_at_least("target_batch_samples", self.target_batch_samples, 1)
         _int_at_least("max_in_flight_per_worker", self.max_in_flight_per_worker, 1)
         if not (isinstance(self.contest_fraction, int | float)
@@ -174,6 +177,23 @@ class DistributedConfig:
                 raise ConfigError(f"{name} must be a number > 0, got {v!r}")
         # build_stopping validates epsilon and rule.
         build_stopping(self.max_pulls, self.epsilon, self.rule)
+
+    def sub_batch_for(self, n_s: int) -> int:
+        """Arms per decision in a subset of ``n_s`` arms.
+
+        A pool call costs about a millisecond of Ray round trip beside 2 us a
+        sample, so a decision of 32 arms is call-bound. Larger subsets take
+        larger decisions, 1/32 of the subset: batch draws of a Thompson policy
+        lose little to the delayed feedback (Kandasamy et al., "Parallelised
+        Bayesian optimisation via Thompson sampling", AISTATS 2018, bound the
+        regret of batch Thompson sampling within a constant factor of the
+        sequential one), and a decision over 1/32 of the arms still leaves
+        most of them undrawn. Subsets up to 2,047 arms keep 32; the default
+        is a function of the subset size only, so runs stay reproducible.
+        """
+        if self.sub_batch is not None:
+            return int(self.sub_batch)
+        return max(32, int(n_s) // 32)
 
     def check_arms(self, n_arms: int) -> None:
         """Raise ConfigError unless ``arms_per_round <= K``."""
@@ -365,6 +385,7 @@ class DistributedPlan:
         self._policy_states: list = []
         self._subset_resubmitted: list = []
         self._leaders = None
+        self._sub_batch = 0
 
     # -- set-up and tear-down ---------------------------------------------
     def _options(self, role: str, base: dict) -> dict:
@@ -443,7 +464,7 @@ class DistributedPlan:
         return {"plan": self._version, "subset_id": s, "arms": self.subset_arms[s],
                 "seed": cfg.seed, "budget": max(1, self._main_budget() // m),
                 "workers": self.workers, "preferred": share, "source": self._source_ref,
-                "source_version": self._version, "sub_batch": cfg.sub_batch,
+                "source_version": self._version, "sub_batch": self._sub_batch,
                 "min_batch_s": cfg.min_batch_s,
                 "max_in_flight_per_worker": cfg.max_in_flight_per_worker,
                 "recovery_timeout_s": cfg.recovery_timeout_s, "alpha0": 1.0, "beta0": 1.0}
@@ -454,6 +475,7 @@ class DistributedPlan:
         rng = np.random.default_rng([cfg.seed & _M32, _TAG_SPLIT])
         perm = rng.permutation(self.n_arms)
         self.subset_arms = [np.sort(a).astype(np.int64) for a in np.array_split(perm, m)]
+        self._sub_batch = cfg.sub_batch_for(max(a.size for a in self.subset_arms))
         self._policy_ref = ray.put(self.policy)
         if self.warm is not None:
             self.subsets = self.warm.subsets_for(m, self.actor_options.get("subset"))
@@ -633,7 +655,7 @@ class DistributedPlan:
         cfg = self.cfg
         m = len(self.subsets)
         main_budget = self._main_budget()
-        per_round = cfg.round_pulls or max(2 * m * cfg.sub_batch, main_budget // 100)
+        per_round = cfg.round_pulls or max(2 * m * self._sub_batch, main_budget // 100)
         per_round = max(m, min(per_round, main_budget))
         counts = np.zeros(self.n_arms, dtype=np.int64)
         self._policy_states = [None] * m
@@ -749,7 +771,7 @@ class DistributedPlan:
                          contest_pulls=self._contest_total(),
                          leaders=None if self._leaders is None else self._leaders.tolist(),
                          subset_decide_s=tm.subset_decide_s, subset_steps=tm.subset_steps,
-                         sub_batch=cfg.sub_batch)
+                         sub_batch=self._sub_batch)
         return PlanResult(
             best_arm=best, p_f=float(final["mean"]), ci_low=float(final["ci_low"]),
             ci_high=float(final["ci_high"]), pulls=int(final["pulls"]), wall_s=float(wall),
