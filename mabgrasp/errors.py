@@ -65,6 +65,37 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
         raise ConfigError(f"{name} must be {bound}, got {value!r}")
 
 
+def check_int(name: str, value: object, low: int | None = None) -> int:
+    """``value`` as an ``int``, or :class:`ConfigError` naming ``name``.
+
+    Accepts Python and numpy integers and integral finite floats (``3.0``);
+    rejects booleans, other types, fractions and values below ``low``.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name used in the message.
+    value : object
+    low : int, optional
+        Smallest value allowed.
+
+    Returns
+    -------
+    int
+    """
+    import math
+    import numbers
+
+    what = "an integer" if low is None else f"an integer >= {low}"
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if ok and not isinstance(value, numbers.Integral):
+        v = float(value)
+        ok = math.isfinite(v) and v.is_integer()
+    if not ok or (low is not None and value < low):
+        raise ConfigError(f"{name} must be {what}, got {value!r}")
+    return int(value)
+
+
 def one_line(text: object, limit: int) -> str:
     """``text`` with its whitespace collapsed, cut to at most ``limit`` characters
     (error messages from Ray and the Jobs API can span pages)."""

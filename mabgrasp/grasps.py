@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import check_int
 
 
 @dataclass(frozen=True)
@@ -67,8 +67,7 @@ def sample_candidates(
     -------
     CandidateGrasps
     """
-    if isinstance(n_grasps, bool) or int(n_grasps) != n_grasps or n_grasps < 1:
-        raise ConfigError(f"n_grasps must be an integer >= 1, got {n_grasps!r}")
+    n_grasps = check_int("n_grasps", n_grasps, 1)
     m = mean_sdf.shape[0]
     ys, xs = np.nonzero(mean_sdf < 0.5)
     if xs.size == 0:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.gpis import GPIS, GPISConfig, fit_gpis
 from mabgrasp.grasps import CandidateGrasps, sample_candidates
 from mabgrasp.observation import Observation, ObservationConfig, observe
@@ -89,8 +89,7 @@ def build_problem(
     -------
     GraspProblem
     """
-    if isinstance(n_grasps, bool) or int(n_grasps) != n_grasps or n_grasps < 1:
-        raise ConfigError(f"n_grasps must be an integer >= 1, got {n_grasps!r}")
+    n_grasps = check_int("n_grasps", n_grasps, 1)
     m = shape.grid_size
     width = float(m) if jaw_width is None else float(jaw_width)
     if not math.isfinite(width) or width <= 0:

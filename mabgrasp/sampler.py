@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.quality.contacts import MARCH_STEP, evaluate_batch
 from mabgrasp.rng import STREAM_SHAPE, STREAM_SHAPE_INDEPENDENT, normals_block, seed_key
 
@@ -249,8 +249,7 @@ class RewardSampler:
         -------
         OutcomeTable
         """
-        if int(n_samples) != n_samples or n_samples < 1:
-            raise ConfigError(f"n_samples must be an integer >= 1, got {n_samples!r}")
+        n_samples = check_int("n_samples", n_samples, 1)
         arms = np.arange(self.n_arms) if arms is None else np.asarray(arms, dtype=np.int64)
         n = int(n_samples)
         out = np.empty((arms.size, n), dtype=bool)

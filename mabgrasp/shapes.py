@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mabgrasp.errors import ConfigError, DatasetError, ShapeError
+from mabgrasp.errors import ConfigError, DatasetError, ShapeError, check_int
 
 #: Smallest grid on which a grasp problem makes sense.
 MIN_GRID = 8
@@ -67,9 +67,7 @@ class Shape:
 
 
 def _check_grid(grid_size: int) -> int:
-    if int(grid_size) != grid_size or grid_size < MIN_GRID:
-        raise ConfigError(f"grid_size must be an integer >= {MIN_GRID}, got {grid_size!r}")
-    return int(grid_size)
+    return check_int("grid_size", grid_size, MIN_GRID)
 
 
 def read_image(path: str | Path) -> np.ndarray:

@@ -90,7 +90,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from mabgrasp.errors import ConfigError, GittinsError, check_positive
+from mabgrasp.errors import ConfigError, GittinsError, check_int, check_positive
 
 __all__ = (
     "ALGORITHM_VERSION",
@@ -144,12 +144,7 @@ def _check_params(name: str, value: object) -> np.ndarray:
 
 
 def _check_max_n(max_n: object) -> int:
-    ok = isinstance(max_n, int | float | np.integer | np.floating) and not isinstance(max_n, bool)
-    if ok:
-        ok = math.isfinite(float(max_n)) and float(max_n).is_integer() and float(max_n) >= 2
-    if not ok:
-        raise ConfigError(f"max_n must be an integer >= 2, got {max_n!r}")
-    return int(max_n)  # type: ignore[arg-type]
+    return check_int("max_n", max_n, 2)
 
 
 def _horizon(gamma: float, tol: float) -> int:
@@ -651,9 +646,7 @@ def build_table(
     K = R + H
     if n_lambda is None:
         n_lambda = _default_n_lambda(K)
-    if isinstance(n_lambda, bool) or int(n_lambda) != n_lambda or n_lambda < 8:
-        raise ConfigError(f"n_lambda must be an integer >= 8, got {n_lambda!r}")
-    n_lambda = int(n_lambda)
+    n_lambda = check_int("n_lambda", n_lambda, 8)
     nrec = (R + 1) * (R + 2) // 2
     lams = np.linspace(0.0, 1.0, n_lambda)
 

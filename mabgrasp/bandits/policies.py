@@ -24,7 +24,7 @@ import numpy as np
 from mabgrasp.bandits._beta import upper_quantile, upper_quantiles
 from mabgrasp.bandits._thompson import new_state, ts_choose
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.rng import generator_key
 
 _UNBOUNDED = 1 << 62
@@ -57,9 +57,7 @@ class Policy:
 
 
 def _check_k(k: int, n: int) -> int:
-    if int(k) != k or k < 1:
-        raise ConfigError(f"k must be an integer >= 1, got {k!r}")
-    return int(k)
+    return check_int("k", k, 1)
 
 
 class UniformAllocation(Policy):
@@ -97,8 +95,7 @@ class IterativePruning(Policy):
     name = "pruning"
 
     def __init__(self, period: int = 1000, fraction: float = 0.1) -> None:
-        if int(period) != period or period < 1:
-            raise ConfigError(f"period must be an integer >= 1, got {period!r}")
+        period = check_int("period", period, 1)
         if not 0.0 < fraction < 1.0:
             raise ConfigError(f"fraction must be in (0, 1), got {fraction!r}")
         self.period = int(period)
@@ -211,8 +208,7 @@ class TopTwoThompson(_IndexedThompson):
     def __init__(self, beta: float = 0.5, max_tries: int = 100) -> None:
         if not 0.0 < beta < 1.0:
             raise ConfigError(f"beta must be in (0, 1), got {beta!r}")
-        if int(max_tries) != max_tries or max_tries < 1:
-            raise ConfigError(f"max_tries must be an integer >= 1, got {max_tries!r}")
+        max_tries = check_int("max_tries", max_tries, 1)
         self.beta = float(beta)
         self.leader_prob = self.beta
         self.max_tries = int(max_tries)

@@ -6,7 +6,7 @@ import numba
 import numpy as np
 
 from mabgrasp.bandits._beta import beta_interval
-from mabgrasp.errors import ConfigError, check_positive
+from mabgrasp.errors import ConfigError, check_int, check_positive
 
 
 @numba.njit(cache=True)
@@ -111,8 +111,7 @@ class BetaPosterior:
     """
 
     def __init__(self, n_arms: int, alpha0: float = 1.0, beta0: float = 1.0) -> None:
-        if int(n_arms) != n_arms or n_arms < 1:
-            raise ConfigError(f"n_arms must be an integer >= 1, got {n_arms!r}")
+        n_arms = check_int("n_arms", n_arms, 1)
         check_positive("alpha0", alpha0)
         check_positive("beta0", beta0)
         self.alpha0 = float(alpha0)

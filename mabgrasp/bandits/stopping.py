@@ -17,7 +17,7 @@ import numpy as np
 
 from mabgrasp.bandits._beta import upper_quantile
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, check_int
 
 
 def _check_width_and_level(epsilon: float, level: float) -> None:
@@ -70,9 +70,7 @@ class Budget(StoppingRule):
     max_pulls: int
 
     def __post_init__(self):
-        if isinstance(self.max_pulls, bool) or int(self.max_pulls) != self.max_pulls \
-                or self.max_pulls < 1:
-            raise ConfigError(f"max_pulls must be an integer >= 1, got {self.max_pulls!r}")
+        object.__setattr__(self, "max_pulls", check_int("max_pulls", self.max_pulls, 1))
 
     def should_stop(self, posterior, best, pulls):
         return pulls >= self.max_pulls

@@ -63,7 +63,7 @@ from mabgrasp.distributed.workers import (
     compact_indices,
     start_workers,
 )
-from mabgrasp.errors import ClusterError, ConfigError
+from mabgrasp.errors import ClusterError, ConfigError, check_int
 from mabgrasp.planner import PlanResult, assign_pull_indices, build_stopping, grasp_geometry
 from mabgrasp.sampler import BruteForce
 
@@ -78,12 +78,6 @@ SCHEMES = ("batch", "split")
 #: Default pulls between coordinator syncs in the batch scheme: a sync costs
 #: about a millisecond of Ray round trip, a round of 8 pulls tens of microseconds.
 _SYNC_PULLS = 64
-
-
-def _int_at_least(name: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -154,19 +148,14 @@ class DistributedConfig:
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
             raise ConfigError(f"scheme must be 'batch' or 'split', got {self.scheme!r}")
-        _int_at_least("workers", self.workers, 1)
-        _int_at_least("arms_per_round", self.arms_per_round, 1)
-        _int_at_least("max_pulls", self.max_pulls, 1)
-        _int_at_least("seed", self.seed, -(2**63))
-        _int_at_least("rounds_in_flight", self.rounds_in_flight, 1)
-        if self.sync_every is not None:
-            _int_at_least("sync_every", self.sync_every, 1)
-        if self.round_pulls is not None:
-            _int_at_least("round_pulls", self.round_pulls, 1)
-        if self.sub_batch is not None:
-            _int_at_least("sub_batch", self.sub_batch, 1)
-        _int_at_least("target_batch_samples", self.target_batch_samples, 1)
-        _int_at_least("max_in_flight_per_worker", self.max_in_flight_per_worker, 1)
+        for name, low, optional in (
+                ("workers", 1, False), ("arms_per_round", 1, False), ("max_pulls", 1, False),
+                ("seed", -(2**63), False), ("rounds_in_flight", 1, False),
+                ("sync_every", 1, True), ("round_pulls", 1, True), ("sub_batch", 1, True),
+                ("target_batch_samples", 1, False), ("max_in_flight_per_worker", 1, False)):
+            v = getattr(self, name)
+            if not (optional and v is None):
+                object.__setattr__(self, name, check_int(name, v, low))
         if not (isinstance(self.contest_fraction, int | float)
                 and 0.0 <= self.contest_fraction <= 0.5):
             raise ConfigError(
@@ -941,10 +930,10 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
     -------
     DistributedBruteForce
     """
-    _int_at_least("n_samples", n_samples, 1)
-    _int_at_least("workers", workers, 1)
-    _int_at_least("start", start, 0)
-    _int_at_least("target_batch_samples", target_batch_samples, 1)
+    check_int("n_samples", n_samples, 1)
+    check_int("workers", workers, 1)
+    check_int("start", start, 0)
+    check_int("target_batch_samples", target_batch_samples, 1)
     src = resolve_source(problem, seed=seed, crn=crn, source=source)
     k = int(src.n_arms)
     arms = np.arange(k, dtype=np.int64) if arms is None else np.asarray(arms, dtype=np.int64)

@@ -21,7 +21,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from mabgrasp.errors import AuthError, ClusterError, ConfigError, one_line
+from mabgrasp.errors import AuthError, ClusterError, ConfigError, check_int, one_line
 
 __all__ = ["RaySession", "connect", "parse_address", "probe_address", "ray_session"]
 
@@ -178,8 +178,8 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
     """
     import ray
 
-    if num_cpus is not None and (int(num_cpus) != num_cpus or num_cpus < 1):
-        raise ConfigError(f"num_cpus must be an integer >= 1, got {num_cpus!r}")
+    if num_cpus is not None:
+        num_cpus = check_int("num_cpus", num_cpus, 1)
     if not (math.isfinite(connect_timeout_s) and connect_timeout_s > 0):
         raise ConfigError(f"connect_timeout_s must be > 0, got {connect_timeout_s!r}")
     local = address is None or str(address).strip() == "local"

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import ray
 
-from mabgrasp.errors import ClusterError, ConfigError, MabgraspError
+from mabgrasp.errors import ClusterError, ConfigError, MabgraspError, check_int
 
 __all__ = ["SampleWorker", "SampleWorkerActor", "SamplePool", "StaleSourceError", "start_workers",
            "SYSTEM_FAILURES", "compact_indices"]
@@ -231,8 +231,7 @@ def start_workers(n: int, *, first_id: int = 0, max_restarts: int = -1,
     -------
     list of ActorHandle
     """
-    if int(n) != n or n < 1:
-        raise ConfigError(f"workers must be an integer >= 1, got {n!r}")
+    n = check_int("workers", n, 1)
     opts = {"max_restarts": int(max_restarts), "max_task_retries": 0,
             "scheduling_strategy": "SPREAD"}
     opts.update(options or {})
@@ -305,10 +304,8 @@ class SamplePool:
                  max_in_flight_per_worker: int = 2, recovery_timeout_s: float = 120.0) -> None:
         if not workers:
             raise ConfigError("a sample pool needs at least one worker")
-        if int(max_in_flight_per_worker) != max_in_flight_per_worker \
-                or max_in_flight_per_worker < 1:
-            raise ConfigError("max_in_flight_per_worker must be an integer >= 1, "
-                              f"got {max_in_flight_per_worker!r}")
+        max_in_flight_per_worker = check_int("max_in_flight_per_worker",
+                                             max_in_flight_per_worker, 1)
         self.workers = list(workers)
         n = len(self.workers)
         pref = list(range(n)) if preferred is None else [int(w) for w in preferred]

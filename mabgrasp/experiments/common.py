@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, check_int
 
 #: Pull index at which the ground-truth block starts (far beyond any plan).
 TRUTH_START = 1 << 40
@@ -109,15 +109,10 @@ class StudyConfig:
     check_every: int = 100
 
     def __post_init__(self):
-        for name in ("runs", "n_grasps", "horizon", "truth_samples", "play_samples",
-                     "check_every"):
-            v = getattr(self, name)
-            if int(v) != v or v < 1:
-                raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
-        for name in ("refine_arms", "refine_samples"):
-            v = getattr(self, name)
-            if int(v) != v or v < 0:
-                raise ConfigError(f"{name} must be an integer >= 0, got {v!r}")
+        for name, low in (("runs", 1), ("n_grasps", 1), ("horizon", 1), ("truth_samples", 1),
+                          ("play_samples", 1), ("check_every", 1), ("refine_arms", 0),
+                          ("refine_samples", 0)):
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.order not in ("natural", "misleading"):
             raise ConfigError(f"order must be 'natural' or 'misleading', got {self.order!r}")
 

@@ -39,6 +39,7 @@ from mabgrasp.errors import (
     ConfigError,
     JobError,
     MabgraspError,
+    check_int,
     one_line,
 )
 from mabgrasp.planner import PlanResult
@@ -103,12 +104,9 @@ class PlanRequest:
             raise ConfigError(f"shape must be a non-empty string, got {self.shape!r}")
         if self.policy not in POLICIES:
             raise ConfigError(f"policy must be one of {', '.join(POLICIES)}, got {self.policy!r}")
-        for name in ("grasps", "max_pulls"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        # Stored as ints: they become command-line arguments of the job.
+        for name, low in (("grasps", 1), ("max_pulls", 1), ("seed", None)):
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.epsilon is not None:
             e = self.epsilon
             if isinstance(e, bool) or not isinstance(e, int | float) or not 0.0 < e < 1.0:

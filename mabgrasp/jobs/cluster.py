@@ -42,7 +42,7 @@ from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-from mabgrasp.errors import ClusterError, ConfigError
+from mabgrasp.errors import ClusterError, ConfigError, check_int
 
 __all__ = [
     "ClusterConfig",
@@ -130,10 +130,7 @@ class ClusterConfig:
     start_timeout: float = 120.0
 
     def __post_init__(self) -> None:
-        if isinstance(self.num_cpus, bool) or not isinstance(self.num_cpus, int):
-            raise ConfigError(f"num_cpus must be an integer, got {self.num_cpus!r}")
-        if self.num_cpus < 1:
-            raise ConfigError(f"num_cpus must be >= 1, got {self.num_cpus}")
+        object.__setattr__(self, "num_cpus", check_int("num_cpus", self.num_cpus, 1))
         _check_port("port", self.port)
         _check_port("dashboard_port", self.dashboard_port)
         if self.port is not None and self.port == self.dashboard_port:
