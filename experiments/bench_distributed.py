@@ -45,10 +45,13 @@ _TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 def cpu_snapshot() -> dict | None:
     """CPU seconds used so far, by role, from /proc (Linux; None elsewhere).
 
-    Roles: ``driver`` (this process, all threads), the Ray actors by class
-    (``ray::SampleWorker`` ...), ``ray daemons`` (raylet, GCS and the other Ray
-    processes), and for the whole machine ``busy``, ``idle`` and ``steal``
-    (time the hypervisor gave our vCPUs to someone else).
+    Counts this process and its descendants only (the in-process Ray instance:
+    its raylet, GCS and workers are started below the driver), so other Ray
+    instances on a shared machine are left out. Roles: ``driver`` (this
+    process, all threads), the Ray actors by class (``ray::SampleWorker`` ...),
+    ``ray daemons`` (every other descendant), and for the whole machine
+    ``busy``, ``idle`` and ``steal`` (time the hypervisor gave our vCPUs to
+    someone else).
     """
     try:
         with open("/proc/stat") as f:
@@ -57,7 +60,7 @@ def cpu_snapshot() -> dict | None:
         return None
     out = {"busy": (v[0] + v[1] + v[2] + v[5] + v[6]) / _TICK, "idle": (v[3] + v[4]) / _TICK,
            "steal": v[7] / _TICK}
-    me = os.getpid()
+    procs = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -69,40 +72,41 @@ def cpu_snapshot() -> dict | None:
         except OSError:
             continue
         fields = st[st.rindex(")") + 2:].split()
-        t = (int(fields[11]) + int(fields[12])) / _TICK
-        if int(entry) == me:
-            role = "driver"
-        elif cmd.startswith("ray::"):
-            role = cmd.split()[0]
-        elif "ray" in cmd:
-            role = "ray daemons"
-        else:
+        procs[int(entry)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / _TICK, cmd)
+    me = os.getpid()
+    for pid, (_, t, cmd) in procs.items():
+        up, hops = pid, 0
+        while up not in (me, 0, 1) and up in procs and hops < 64:
+            up, hops = procs[up][0], hops + 1
+        if up != me:
             continue
+        role = ("driver" if pid == me else cmd.split()[0] if cmd.startswith("ray::")
+                else "ray daemons")
         out[role] = out.get(role, 0.0) + t
     return out
 
 
 def cpu_delta(a: dict | None, b: dict | None) -> dict:
+    """``b - a`` by role (a process that exited in between is left out)."""
     if a is None or b is None:
         return {}
     return {k: b[k] - a.get(k, 0.0) for k in b}
 
 
-def cpu_report(d: dict, rounds: int, wall: float) -> str:
+def cpu_report(d: dict, rounds: int) -> str:
     """One line: where the CPU went, per round, and the speed-up it allows."""
-    if not d:
-        return "(no /proc: CPU accounting skipped)"
     worker = d.get("ray::SampleWorker", 0.0)
+    if not d or worker <= 0:
+        return "(no /proc, or no worker CPU seen: CPU accounting skipped)"
     over = sum(v for k, v in d.items() if k in ("driver", "ray daemons")
                or (k.startswith("ray::") and k != "ray::SampleWorker"))
     cap = d["busy"] + d["idle"] + d["steal"]
     ms = 1e3 / max(1, rounds)
-    bound = 2.0 / (1.0 + over / worker) if worker > 0 else float("nan")
     parts = ", ".join(f"{k.removeprefix('ray::')} {v * ms:.1f}" for k, v in sorted(d.items())
                       if k not in ("busy", "idle", "steal") and v * ms >= 0.05)
     return (f"vCPUs busy {d['busy'] / cap:.0%}, stolen by the host {d['steal'] / cap:.0%}; "
             f"CPU ms a round: {parts}; overhead / sampling {over / worker:.2f} -> "
-            f"2 workers can be at most {bound:.2f}x one on 2 vCPUs")
+            f"2 workers can be at most {2.0 / (1.0 + over / worker):.2f}x one on 2 vCPUs")
 
 
 def best_of(n: int, fn):
@@ -189,11 +193,11 @@ def _speedup_runs(ctx: dict, label: str, run_one, reps: int = 3) -> float:
               f"of worker time a sample, coordinator "
               f"{x['coordinator_overhead_ms_per_round']:.2f} ms/round, best arm {r.best_arm} "
               f"p_f {r.p_f:.3f}  [{load()}]")
-        print(f"    {cpu_report(cpu, x['rounds'], wall)}")
+        print(f"    {cpu_report(cpu, x['rounds'])}")
     sp = res[1].wall_s / res[2].wall_s
     cpu1 = min(runs[1], key=lambda x: x[0].wall_s)[1]
     cpu2 = min(runs[2], key=lambda x: x[0].wall_s)[1]
-    if cpu1 and cpu2 and cpu1.get("ray::SampleWorker", 0) > 0:
+    if cpu1.get("ray::SampleWorker", 0) > 0 and cpu2.get("ray::SampleWorker", 0) > 0:
         need = sum(v for k, v in cpu2.items() if k not in ("busy", "idle", "steal"))
         grow = cpu2["ray::SampleWorker"] / cpu1["ray::SampleWorker"]
         print(f"    2 workers: sampling took {grow:.2f}x "

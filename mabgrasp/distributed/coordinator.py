@@ -1,8 +1,9 @@
 """The coordinator actor and the arm-subset actors.
 
 :class:`Coordinator` (``num_cpus=0``) holds the authoritative global posterior.
-Updates arrive as ``(key, arms, rewards)`` with a unique key per batch (``(round,
-batch)`` or ``(round, subset)``); a key seen before is ignored, so a retried call
+Updates arrive as ``(key, arms, rewards)`` with a unique key per update (``(round,)``
+for a batch round, ``(round, subset)`` for a split round, ``("contest",)`` for the
+split scheme's final contest); a key seen before is ignored, so a retried call
 can never count a sample twice, and ``sum(alpha + beta - 2)`` is exactly the
 number of samples applied. After each sync it picks the global best arm (the
 best posterior mean, over all arms or over the subset leaders), its credible

@@ -177,7 +177,7 @@ class DistributedConfig:
         Bayesian optimisation via Thompson sampling", AISTATS 2018, bound the
         regret of batch Thompson sampling within a constant factor of the
         sequential one), and a decision over 1/32 of the arms still leaves
-        most of them undrawn. Subsets up to 2,047 arms keep 32; the default
+        most of them undrawn. Subsets up to 1,055 arms keep 32; the default
         is a function of the subset size only, so runs stay reproducible.
         """
         if self.sub_batch is not None:
@@ -930,10 +930,10 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
     -------
     DistributedBruteForce
     """
-    check_int("n_samples", n_samples, 1)
-    check_int("workers", workers, 1)
-    check_int("start", start, 0)
-    check_int("target_batch_samples", target_batch_samples, 1)
+    n_samples = check_int("n_samples", n_samples, 1)
+    workers = check_int("workers", workers, 1)
+    start = check_int("start", start, 0)
+    target_batch_samples = check_int("target_batch_samples", target_batch_samples, 1)
     src = resolve_source(problem, seed=seed, crn=crn, source=source)
     k = int(src.n_arms)
     arms = np.arange(k, dtype=np.int64) if arms is None else np.asarray(arms, dtype=np.int64)

@@ -511,6 +511,8 @@ class SamplePool:
         -------
         (n,) uint8
         """
+        if not pieces:
+            return np.zeros(0, dtype=np.uint8)
         parts = self.gather([key for key, _, _ in pieces])
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
