@@ -7,6 +7,9 @@ so ``except ValueError`` keeps working for parameter checks.
 
 from __future__ import annotations
 
+import math
+import numbers
+
 
 class MabgraspError(Exception):
     """Base class of all mabgrasp errors."""
@@ -52,8 +55,6 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
     allow_zero : bool
         Accept 0 as well.
     """
-    import math
-
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -83,15 +84,16 @@ def check_int(name: str, value: object, low: int | None = None) -> int:
     -------
     int
     """
-    import math
-    import numbers
-
-    what = "an integer" if low is None else f"an integer >= {low}"
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    if ok and not isinstance(value, numbers.Integral):
-        v = float(value)
-        ok = math.isfinite(v) and v.is_integer()
+    # A plain int (the common case: policies check k at every decision) skips
+    # the abstract-base-class tests, which cost about a microsecond.
+    ok = type(value) is int
+    if not ok:
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+        if ok and not isinstance(value, numbers.Integral):
+            v = float(value)
+            ok = math.isfinite(v) and v.is_integer()
     if not ok or (low is not None and value < low):
+        what = "an integer" if low is None else f"an integer >= {low}"
         raise ConfigError(f"{name} must be {what}, got {value!r}")
     return int(value)
 

@@ -339,8 +339,7 @@ class Planner:
         tr = self.trace
         tr.pulls.append(self.pulls)
         tr.best.append(best)
-        a, b = self.posterior.alpha[best], self.posterior.beta[best]
-        tr.mean.append(float(a / (a + b)))
+        tr.mean.append(float(self.posterior.mean(best)))
         tr.ci_low.append(float(lo))
         tr.ci_high.append(float(hi))
         tr.wall_s.append(self._elapsed + (time.perf_counter() - self._t0))
@@ -406,7 +405,7 @@ class Planner:
         if problem is not None:
             grasp = grasp_geometry(problem, best)
         return PlanResult(
-            best_arm=int(best), p_f=float(self.posterior.mean()[best]), ci_low=float(lo),
+            best_arm=int(best), p_f=float(self.posterior.mean(best)), ci_low=float(lo),
             ci_high=float(hi), pulls=int(self.pulls), wall_s=float(self._elapsed),
             decision_s=float(self._t_decide), sampling_s=float(self._t_sample),
             policy=self.policy.name, seed=self.seed, stop_reason=self.stop_reason,

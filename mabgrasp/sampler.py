@@ -251,7 +251,7 @@ class RewardSampler:
         """
         n_samples = check_int("n_samples", n_samples, 1)
         arms = np.arange(self.n_arms) if arms is None else np.asarray(arms, dtype=np.int64)
-        n = int(n_samples)
+        n = n_samples
         out = np.empty((arms.size, n), dtype=bool)
         for j0 in range(0, n, chunk):
             js = np.arange(j0, min(n, j0 + chunk)) + start

@@ -98,7 +98,7 @@ class IterativePruning(Policy):
         period = check_int("period", period, 1)
         if not 0.0 < fraction < 1.0:
             raise ConfigError(f"fraction must be in (0, 1), got {fraction!r}")
-        self.period = int(period)
+        self.period = period
         self.fraction = float(fraction)
 
     def reset(self, n_arms, budget=None):
@@ -211,7 +211,7 @@ class TopTwoThompson(_IndexedThompson):
         max_tries = check_int("max_tries", max_tries, 1)
         self.beta = float(beta)
         self.leader_prob = self.beta
-        self.max_tries = int(max_tries)
+        self.max_tries = max_tries
 
 
 class BayesUCB(Policy):
@@ -385,9 +385,8 @@ class KLLUCB(Policy):
         if self._ub is not None:
             self._t += len(arms)
             u = np.unique(arms)
-            a, b = posterior.alpha[u], posterior.beta[u]
-            n = a + b - posterior.alpha0 - posterior.beta0
-            _, self._ub[u] = kl_bounds((a - posterior.alpha0) / n, n, self._rate)
+            n = posterior.alpha[u] + posterior.beta[u] - posterior.alpha0 - posterior.beta0
+            _, self._ub[u] = kl_bounds(posterior.sample_mean(u), n, self._rate)
 
 
 class SequentialHalving(Policy):

@@ -171,14 +171,41 @@ class BetaPosterior:
     def total_pulls(self) -> int:
         return int(round(float(self.pulls.sum())))
 
-    def mean(self) -> np.ndarray:
-        """(K,) float: posterior means ``alpha / (alpha + beta)`` (the paper's Eq. 1)."""
-        return self.alpha / (self.alpha + self.beta)
+    def _params(self, arms):
+        if arms is None:
+            return self.alpha, self.beta
+        return self.alpha[arms], self.beta[arms]
 
-    def sample_mean(self) -> np.ndarray:
-        """(K,) float: empirical success rate; 0.5 for arms never pulled."""
-        n = self.pulls
-        succ = self.alpha - self.alpha0
+    def mean(self, arms: np.ndarray | int | None = None):
+        """Posterior means ``alpha / (alpha + beta)`` (the paper's Eq. 1).
+
+        Parameters
+        ----------
+        arms : (m,) int, int or None
+            Which arms; all ``K`` when None (one arm costs O(1), not O(K)).
+
+        Returns
+        -------
+        (m,) float or float
+        """
+        a, b = self._params(arms)
+        return a / (a + b)
+
+    def sample_mean(self, arms: np.ndarray | int | None = None):
+        """Empirical success rates; 0.5 for arms never pulled.
+
+        Parameters
+        ----------
+        arms : (m,) int, int or None
+            Which arms; all ``K`` when None.
+
+        Returns
+        -------
+        (m,) float or float
+        """
+        a, b = self._params(arms)
+        n = a + b - self.alpha0 - self.beta0
+        succ = a - self.alpha0
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(n > 0, succ / np.maximum(n, 1e-300), 0.5)
 
@@ -198,8 +225,7 @@ class BetaPosterior:
         """
         if not 0.0 < level < 1.0:
             raise ConfigError(f"level must be in (0, 1), got {level!r}")
-        a = self.alpha if arms is None else self.alpha[arms]
-        b = self.beta if arms is None else self.beta[arms]
+        a, b = self._params(arms)
         tail = 0.5 * (1.0 - level)
         if np.ndim(a) == 0:
             lo, hi = beta_interval(np.array([a], dtype=np.float64),

@@ -165,7 +165,7 @@ class Coordinator:
         tr = self.trace
         tr.pulls.append(self.pulls)
         tr.best.append(best)
-        tr.mean.append(float(self.posterior.mean()[best]))
+        tr.mean.append(float(self.posterior.mean(best)))
         tr.ci_low.append(float(lo))
         tr.ci_high.append(float(hi))
         tr.wall_s.append(time.perf_counter() - self._t0)
@@ -177,7 +177,7 @@ class Coordinator:
 
     def progress(self) -> dict:
         """Pulls so far, current best arm and its interval, and the stop reason."""
-        mean = float(self.posterior.mean()[self.best]) if self.best is not None else float("nan")
+        mean = float(self.posterior.mean(self.best)) if self.best is not None else float("nan")
         return {"round": self.round, "pulls": self.pulls, "best": self.best, "mean": mean,
                 "ci_low": self.interval[0], "ci_high": self.interval[1],
                 "stop": self.stop_reason, "syncs": self.syncs,
@@ -343,7 +343,7 @@ class SubsetActor:
             "subset": sid, "round": int(round_index),
             "arms": _cat(arms_out, np.int64), "pulls": _cat(pulls_out, np.int64),
             "rewards": _cat(rewards_out, np.uint8),
-            "leader": int(arms_s[leader]), "leader_mean": float(post.mean()[leader]),
+            "leader": int(arms_s[leader]), "leader_mean": float(post.mean(leader)),
             # Ray serialises the return value before the next call can touch
             # the policy, so the live state needs no copy.
             "policy_state": policy_state(policy, copy_values=False),

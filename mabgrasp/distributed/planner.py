@@ -181,7 +181,7 @@ class DistributedConfig:
         is a function of the subset size only, so runs stay reproducible.
         """
         if self.sub_batch is not None:
-            return int(self.sub_batch)
+            return self.sub_batch
         return max(32, int(n_s) // 32)
 
     def check_arms(self, n_arms: int) -> None:
@@ -939,7 +939,7 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
     arms = np.arange(k, dtype=np.int64) if arms is None else np.asarray(arms, dtype=np.int64)
     if arms.ndim != 1 or arms.size == 0 or arms.min() < 0 or arms.max() >= k:
         raise ConfigError(f"arms must be a non-empty (m,) array of indices in [0, {k})")
-    n = int(n_samples)
+    n = n_samples
     block = 32
     # Whole arm ranges per batch when that is at most a few targets: a batch
     # then samples each of its 32 shapes once, where split arm ranges on two
@@ -955,10 +955,10 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
     session = connect(address)
     handles: list = []
     try:
-        _check_capacity(int(workers))
+        _check_capacity(workers)
         t0 = time.perf_counter()
         ref = ray.put(src)
-        handles, version = _acquire_workers(actors, int(workers),
+        handles, version = _acquire_workers(actors, workers,
                                             (actor_options or {}).get("worker"))
         pool = SamplePool(handles, ref, version, load=True)
         ray.get([h.warmup.remote() for h in handles], timeout=300)
@@ -979,7 +979,7 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
     return DistributedBruteForce(
         p_f=p, std_err=np.sqrt(p * (1 - p) / n), n_samples=n,
         extra={"wall_s": wall, "ray_startup_s": session.startup_s, "setup_s": setup_s,
-               "workers": int(workers), "batches": len(batches), "samples": int(out.size),
+               "workers": workers, "batches": len(batches), "samples": int(out.size),
                "worker_compute_s": [float(s["compute_s"]) for s in stats],
                "worker_samples": [int(s["samples"]) for s in stats],
                "resubmitted_batches": pool.stats.resubmitted})

@@ -17,7 +17,9 @@ import json
 import sys
 from dataclasses import asdict
 
+from mabgrasp.argtypes import port as _port
 from mabgrasp.argtypes import positive_int as _count
+from mabgrasp.argtypes import seconds as _seconds
 from mabgrasp.errors import ConfigError
 
 # Ray's job SDK logs every package upload at INFO on stderr.
@@ -26,26 +28,6 @@ _CHATTY_RAY_LOGGERS = (
     "ray.dashboard.modules.job.sdk",
     "ray._private.runtime_env.packaging",
 )
-
-
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
-    if not 1024 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"must be in 1024..65535, got {v}")
-    return v
-
-
-def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return v
 
 
 def _add_state_file(p: argparse.ArgumentParser) -> None:

@@ -11,6 +11,20 @@ from mabgrasp.planner import Planner, build_stopping
 from mabgrasp.sampler import OutcomeTable
 
 
+def _assert_fused_run_is_the_python_run(make, mode):
+    """``make(fused)`` builds a planner; with ``fused`` it must take path ``mode``
+    and give, pull for pull, the Python loop's run."""
+    runs = {}
+    for fused in (True, False):
+        p = make(fused)
+        assert p._fused == (mode if fused else None)
+        res = p.run()
+        runs[fused] = (p.counts.copy(), p.posterior.alpha.copy(), res.best_arm)
+    np.testing.assert_array_equal(runs[True][0], runs[False][0])
+    np.testing.assert_array_equal(runs[True][1], runs[False][1])
+    assert runs[True][2] == runs[False][2]
+
+
 def _mixed_posterior():
     """Groups at small states, single arms with large states, non-integer states."""
     rng = np.random.default_rng(3)
@@ -108,33 +122,21 @@ def test_fused_and_python_paths_give_the_same_run(policy):
         def pull(self, arms, pulls):
             return self.arms.pull(arms, pulls)
 
-    runs = {}
-    for fused in (True, False):
+    def make(fused):
         arms = BernoulliArms(means, seed=3)
         src = arms if fused else PullOnly(arms)
-        p = Planner(src, make_policy(policy), build_stopping(2000), seed=4, check_every=1)
-        assert p._fused == ("cached" if fused else None)
-        res = p.run()
-        runs[fused] = (p.counts.copy(), p.posterior.alpha.copy(), res.best_arm)
-    np.testing.assert_array_equal(runs[True][0], runs[False][0])
-    np.testing.assert_array_equal(runs[True][1], runs[False][1])
-    assert runs[True][2] == runs[False][2]
+        return Planner(src, make_policy(policy), build_stopping(2000), seed=4, check_every=1)
+
+    _assert_fused_run_is_the_python_run(make, "cached")
 
 
 def test_live_fused_path_gives_the_python_loops_run(fish_problem):
     # The live sampler's fused loop evaluates exactly the decided pulls in
     # numba; pull for pull it must match the Python loop, and stretches of 50
     # decisions must give the same law of counts (same sampler, same seed).
-    runs = {}
-    for fused in (True, False):
-        p = Planner(fish_problem.sampler(0), "thompson", build_stopping(1500), seed=6,
-                    check_every=1, fused=fused)
-        assert p._fused == ("live" if fused else None)
-        res = p.run()
-        runs[fused] = (p.counts.copy(), p.posterior.alpha.copy(), res.best_arm)
-    np.testing.assert_array_equal(runs[True][0], runs[False][0])
-    np.testing.assert_array_equal(runs[True][1], runs[False][1])
-    assert runs[True][2] == runs[False][2]
+    _assert_fused_run_is_the_python_run(
+        lambda fused: Planner(fish_problem.sampler(0), "thompson", build_stopping(1500), seed=6,
+                              check_every=1, fused=fused), "live")
     # Long stretches: every arm's successes are exactly the sampler's rewards
     # of its first counts[k] pulls.
     sampler = fish_problem.sampler(0)
