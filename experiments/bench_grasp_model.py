@@ -22,7 +22,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mabgrasp.problem import build_problem  # noqa: E402
-from mabgrasp.quality.contacts import evaluate_batch  # noqa: E402
+from mabgrasp.quality.reward import evaluate_batch  # noqa: E402
 from mabgrasp.shapes import builtin_shape, load_shape  # noqa: E402
 
 PAPER_S_PER_SAMPLE = 0.030
@@ -59,11 +59,10 @@ def main() -> None:
     arms = np.repeat(np.arange(1000), n_shapes)
     pulls = np.tile(np.arange(n_shapes), 1000)
     out = np.empty(arms.size, np.uint8)
-    c = problem.candidates
+    grids, _ = s.live_grids()
 
     def kernel():
-        evaluate_batch(s._cache, pulls, arms, pulls, c.centers, c.angles, c.start_radius,
-                       s._key, True, s._params, problem.com, out)
+        evaluate_batch(grids, pulls, arms, pulls, s.kernel, out)
 
     t_k = best_of(kernel)
     kps = arms.size / t_k

@@ -1,8 +1,8 @@
 """Fused planning loops: Thompson decisions and their rewards in one numba loop.
 
 The planner's Python loop costs tens of microseconds a pull, more than a
-Thompson decision (a few microseconds, :mod:`mabgrasp.bandits._thompson`) or
-one force-closure sample (about two). When the reward of the decided (arm,
+Thompson decision (a few microseconds, :mod:`mabgrasp.bandits.thompson_index`)
+or one force-closure sample (about two). When the reward of the decided (arm,
 pull) can be had inside numba, these loops run whole stretches of decisions
 between the planner's check points and return to Python only when it cannot:
 
@@ -15,37 +15,38 @@ between the planner's check points and return to Python only when it cannot:
 Both stop with ``pending`` = the decided arm when they cannot produce its reward
 (not cached, or its shape grid not sampled yet); the planner then pulls it in
 Python and resumes. Rewards are pure functions of (arm, pull index), so the
-result is the Python loop's.
+result is the Python loop's. Their inputs are two named structures: the policy's
+:class:`~mabgrasp.bandits.thompson_index.ThompsonIndex` and the sampler's
+:class:`~mabgrasp.quality.reward.RewardKernel`.
 """
 
 from __future__ import annotations
 
 import numba
 
-from mabgrasp.bandits._draws import _seed
-from mabgrasp.bandits._thompson import _decide, _index_arm, _sync
-from mabgrasp.quality.contacts import evaluate_one
+from mabgrasp.bandits.thompson_index import decide, reindex, start
+from mabgrasp.quality.reward import evaluate_one
 
 
 @numba.njit(cache=True)
-def _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, fs, ist, gs):
+def _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index):
     """Count pull ``step`` (arm ``arm``, reward ``r``) and re-index the arm."""
     alpha[arm] += r
     beta[arm] += 1 - r
     counts[arm] += 1
     out_arms[step] = arm
     out_rewards[step] = r
-    _index_arm(arm, alpha[arm], beta[arm], fs, ist, gs)
+    reindex(arm, alpha, beta, index)
 
 
 @numba.njit(cache=True)
-def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, fs, ist, gs,
-               ladder, delta, leader_prob, max_tries):
+def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, index):
     """Decisions with rewards from ``cache``, updating the posterior after each.
 
     Parameters
     ----------
     key : uint64
+        Stream key of this stretch's decisions.
     alpha, beta : (K,) float64
         Posterior (updated).
     counts : (K,) int64
@@ -56,8 +57,8 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
         Where each row starts, and how many entries are valid.
     out_arms, out_rewards : (n,) int64, (n,) uint8
         Filled with the pulls made (at most ``n``).
-    fs, ist, gs, ladder, delta, leader_prob, max_tries
-        The Thompson index and parameters (see :func:`~mabgrasp.bandits._thompson.ts_choose`).
+    index : ThompsonIndex
+        The policy's index (updated).
 
     Returns
     -------
@@ -66,23 +67,20 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
     pending : int
         The arm decided next whose reward is not cached, or -1.
     """
-    _sync(alpha, beta, fs, ist, gs)
-    seed = _seed(key)
+    seed = start(key, alpha, beta, index)
     n = 0
     for step in range(out_arms.shape[0]):
-        arm, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
-                         max_tries)
+        arm, n = decide(seed, n, alpha, beta, index)
         j = counts[arm] - base[arm]
         if j >= avail[arm]:
             return step, arm
         r = cache[arm, j]
-        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, fs, ist, gs)
+        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index)
     return out_arms.shape[0], -1
 
 
 @numba.njit(cache=True)
-def run_live(key, alpha, beta, counts, grids, have, centers, angles, radius, skey, crn, params,
-             com, out_arms, out_rewards, fs, ist, gs, ladder, delta, leader_prob, max_tries):
+def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards, index):
     """Decisions with rewards from the live sampler (common random numbers).
 
     Parameters
@@ -91,9 +89,8 @@ def run_live(key, alpha, beta, counts, grids, have, centers, angles, radius, ske
         The sampler's cached SDF grids; pull index ``j`` uses ``grids[j]``.
     have : (S,) bool
         Which of them are sampled.
-    centers, angles, radius, skey, crn, params, com
-        The sampler's candidates and parameters (see
-        :func:`~mabgrasp.quality.contacts.evaluate_batch`).
+    kern : RewardKernel
+        The sampler's kernel inputs.
     The rest as in :func:`run_cached`.
 
     Returns
@@ -102,15 +99,13 @@ def run_live(key, alpha, beta, counts, grids, have, centers, angles, radius, ske
         As in :func:`run_cached`; ``pending`` is an arm whose next shape grid is
         not sampled yet.
     """
-    _sync(alpha, beta, fs, ist, gs)
-    seed = _seed(key)
+    seed = start(key, alpha, beta, index)
     n = 0
     for step in range(out_arms.shape[0]):
-        arm, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
-                         max_tries)
+        arm, n = decide(seed, n, alpha, beta, index)
         j = counts[arm]
         if j >= have.shape[0] or not have[j]:
             return step, arm
-        r = evaluate_one(grids[j], arm, j, centers, angles, radius, skey, crn, params, com)
-        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, fs, ist, gs)
+        r = evaluate_one(grids[j], arm, j, kern)
+        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index)
     return out_arms.shape[0], -1

@@ -14,9 +14,9 @@ from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
 from mabgrasp.argtypes import positive_int as _positive_int
+from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.errors import MabgraspError
 
-POLICIES = ("thompson", "gittins", "uniform", "pruning", "ttts", "bayes-ucb", "kl-lucb", "halving")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``plan`` (shared with ``submit``)."""
     p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
-    p.add_argument("--policy", choices=POLICIES, default="thompson")
+    p.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
     p.add_argument("--grasps", type=_positive_int, default=1000, help="candidate grasps K")
     p.add_argument("--max-pulls", type=_positive_int, default=10_000, help="pull budget T_s")
     p.add_argument("--epsilon", type=_open_unit, default=None,
@@ -53,11 +53,9 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _policy_obj(args):
-    from mabgrasp.bandits.policies import make_policy
+    from mabgrasp.bandits.registry import make_policy_with
 
-    if args.policy == "gittins":
-        return make_policy("gittins", gamma=args.gamma)
-    return make_policy(args.policy)
+    return make_policy_with(args.policy, {"gamma": args.gamma})
 
 
 def _plan_one(args, shape_spec, progress: bool):

@@ -98,6 +98,50 @@ def check_int(name: str, value: object, low: int | None = None) -> int:
     return int(value)
 
 
+def check_real(name: str, value: object, low: float | None = None, high: float | None = None,
+               *, low_open: bool = False, high_open: bool = False) -> float:
+    """``value`` as a finite ``float`` in the given range, or :class:`ConfigError`.
+
+    Accepts Python and numpy reals; rejects booleans, other types, NaN and
+    infinities.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name used in the message.
+    value : object
+    low, high : float, optional
+        Bounds of the allowed range.
+    low_open, high_open : bool
+        Exclude the bound itself (``(low, ...``, ``..., high)``).
+
+    Returns
+    -------
+    float
+    """
+    ok = type(value) is float or type(value) is int
+    if not ok:
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    try:
+        v = float(value) if ok else math.nan
+    except OverflowError:
+        v = math.inf
+    if ok and math.isfinite(v):
+        below = low is not None and (v < low or (low_open and v == low))
+        above = high is not None and (v > high or (high_open and v == high))
+        if not (below or above):
+            return v
+    if low is not None and high is not None:
+        what = f"a number in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    elif low is not None:
+        what = f"a number {'>' if low_open else '>='} {low:g}"
+    elif high is not None:
+        what = f"a number {'<' if high_open else '<='} {high:g}"
+    else:
+        what = "a finite number"
+    raise ConfigError(f"{name} must be {what}, got {value!r}")
+
+
 def one_line(text: object, limit: int) -> str:
     """``text`` with its whitespace collapsed, cut to at most ``limit`` characters
     (error messages from Ray and the Jobs API can span pages)."""

@@ -19,7 +19,7 @@ Fused paths (:mod:`mabgrasp._fused`): when the policy can decide inside numba
 stretches between check points in one numba loop, with rewards either looked up
 in a per-arm cache filled ahead of time (sources with ``rewards_ahead``: outcome
 tables, the experiments' replay, synthetic arms) or evaluated for exactly the
-decided (arm, pull) on the live sampler's cached shape grids (``live_arrays``,
+decided (arm, pull) on the live sampler's cached shape grids (``live_grids``,
 common random numbers). Rewards are pure functions of (arm, pull index), so the
 result is the Python loop's; the live sampler is never asked ahead. On these
 paths ``decision_s`` covers the whole fused loop, rewards evaluated inside it
@@ -36,11 +36,13 @@ from dataclasses import asdict, dataclass, field
 import numba
 import numpy as np
 
-from mabgrasp.bandits.policies import Policy, make_policy
+from mabgrasp.bandits.context import PolicyContext
+from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.registry import make_policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError
-from mabgrasp.rng import generator_key
+from mabgrasp.rng import TAG_PLANNER, check_seed, generator, generator_key
 
 
 def assign_pull_indices(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
@@ -235,16 +237,16 @@ class Planner:
         if budget is None:
             raise ConfigError("the stopping rules must include a Budget")
         self.budget = budget
-        self.seed = int(seed)
+        self.seed = check_seed(seed)
         n = int(source.n_arms)
         self.posterior = BetaPosterior(n, alpha0, beta0)
         self.counts = np.zeros(n, dtype=np.int64)
-        self.rng = np.random.default_rng([self.seed & 0xFFFFFFFF, 0x706C616E])
+        self.rng = generator(self.seed, TAG_PLANNER)
         self.check_every = int(check_every or max(1, min(100, budget // 500)))
         if self.check_every < 1:
             raise ConfigError(f"check_every must be >= 1, got {check_every!r}")
         self.progress = progress
-        self.policy.reset(n, budget)
+        self.policy.prepare(PolicyContext.for_source(source, budget, self.seed))
         self.trace = Trace()
         self.pulls = 0
         self.stop_reason = "running"
@@ -256,7 +258,7 @@ class Planner:
         if fused and hasattr(self.policy, "fused_state"):
             if hasattr(source, "rewards_ahead"):
                 self._fused = "cached"
-            elif getattr(source, "live_arrays", lambda: None)() is not None:
+            elif getattr(source, "live_grids", lambda: None)() is not None:
                 self._fused = "live"
         self._cache = None
         self._buf = None
@@ -303,10 +305,11 @@ class Planner:
         t_b = pc()
         if self._fused == "cached":
             done, pending = run_cached(key, post.alpha, post.beta, self.counts, *self._cache,
-                                       arms_buf, rewards_buf, *state)
+                                       arms_buf, rewards_buf, state)
         else:
-            done, pending = run_live(key, post.alpha, post.beta, self.counts,
-                                     *self.source.live_arrays(), arms_buf, rewards_buf, *state)
+            grids, have = self.source.live_grids()
+            done, pending = run_live(key, post.alpha, post.beta, self.counts, grids, have,
+                                     self.source.kernel, arms_buf, rewards_buf, state)
         t_c = pc()
         sample = t_b - t_a
         if pending >= 0:

@@ -15,6 +15,7 @@ from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.gpis import GPIS, GPISConfig, fit_gpis
 from mabgrasp.grasps import CandidateGrasps, sample_candidates
 from mabgrasp.observation import Observation, ObservationConfig, observe
+from mabgrasp.rng import TAG_PROBLEM, check_seed, generator
 from mabgrasp.sampler import RewardSampler
 from mabgrasp.shapes import Shape
 from mabgrasp.uncertainty import Uncertainty
@@ -94,7 +95,7 @@ def build_problem(
     width = float(m) if jaw_width is None else float(jaw_width)
     if not math.isfinite(width) or width <= 0:
         raise ConfigError(f"jaw_width must be a finite number > 0, got {jaw_width!r}")
-    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x6D616267])
+    rng = generator(check_seed(seed), TAG_PROBLEM)
     obs = observe(shape, observation or ObservationConfig(), rng)
     model = fit_gpis(obs, gpis)
     cands = sample_candidates(model.mean, int(n_grasps), rng)

@@ -15,6 +15,8 @@ import math
 import numba
 import numpy as np
 
+from mabgrasp.errors import ConfigError, check_int
+
 #: Stream identifiers; part of the reproducibility contract, never renumber them.
 STREAM_APPROACH = 1
 STREAM_POSE = 2
@@ -22,6 +24,21 @@ STREAM_SHAPE = 3
 STREAM_SHAPE_INDEPENDENT = 4
 STREAM_POLICY = 5
 STREAM_SYNTHETIC = 6
+STREAM_FRICTION = 7
+
+#: Tags of the numpy Generators derived from a user seed, ``generator(seed, TAG, ...)``;
+#: part of the reproducibility contract, never renumber them.
+TAG_PROBLEM = 0x6D616267  # observation noise and candidate grasps
+TAG_PLANNER = 0x706C616E  # a planner's policy decisions
+TAG_RECOMMEND = 0x72656331  # tie-breaks of best-arm recommendations
+TAG_POLICY_OWN = 0x6F776E73  # a policy's own draws outside select() (pruning, halving)
+TAG_SPLIT = 0x73706C74  # the split scheme's assignment of arms to subsets
+TAG_COORD = 0x636F6F72  # the coordinator's batch decisions
+TAG_SUBSET = 0x73756273  # a subset's decisions
+TAG_LEADER = 0x6C656164  # a subset's leader tie-breaks
+
+#: Seeds are integers in [0, SEED_LIMIT): what the 64-bit stream key represents exactly.
+SEED_LIMIT = 1 << 64
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -91,6 +108,23 @@ def normals_block(key: np.uint64, stream: int, ids: np.ndarray, j: int, size: in
             if 2 * m + 1 < size:
                 out[b, 2 * m + 1] = z1
     return out
+
+
+def check_seed(seed: object, name: str = "seed") -> int:
+    """``seed`` as an ``int`` in ``[0, 2**64)``, or :class:`~mabgrasp.errors.ConfigError`.
+
+    Larger or negative seeds would alias others (the stream key keeps 64 bits).
+    """
+    s = check_int(name, seed, 0)
+    if s >= SEED_LIMIT:
+        raise ConfigError(f"{name} must be < 2**64, got {seed!r}")
+    return s
+
+
+def generator(seed: int, tag: int, *counters: int) -> np.random.Generator:
+    """The numpy Generator of ``(seed, tag, *counters)``: one stream per use, so
+    that drawing from one never shifts another (``tag``: a ``TAG_*`` above)."""
+    return np.random.default_rng([int(seed), int(tag), *(int(c) for c in counters)])
 
 
 def seed_key(seed: int) -> np.uint64:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int
-from mabgrasp.quality.contacts import MARCH_STEP, evaluate_batch
+from mabgrasp.quality.reward import RewardKernel, evaluate_batch, pack_reward_kernel
 from mabgrasp.rng import STREAM_SHAPE, STREAM_SHAPE_INDEPENDENT, normals_block, seed_key
 
 #: Shape samples generated together when the cache misses.
@@ -53,12 +53,8 @@ class RewardSampler:
         self.crn = bool(crn)
         self.max_cached_shapes = int(max_cached_shapes)
         self._key = seed_key(self.seed)
-        u = problem.uncertainty
-        self._params = np.array(
-            [u.sigma_psi, u.sigma_y, u.sigma_mu, u.mu_mean, u.sigma_phi, u.sigma_t,
-             problem.jaw_width, MARCH_STEP],
-            dtype=np.float64,
-        )
+        #: The reward kernel's inputs (:class:`~mabgrasp.quality.reward.RewardKernel`).
+        self.kernel: RewardKernel = pack_reward_kernel(problem, self._key, self.crn)
         self._reset_cache()
 
     def _reset_cache(self) -> None:
@@ -188,7 +184,6 @@ class RewardSampler:
             raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
         if j_lo < 0:
             raise ConfigError("pull indices must be >= 0")
-        cand = self.problem.candidates
         out = np.empty(arms.size, dtype=np.uint8)
         if self.crn and j_hi < self.max_cached_shapes:
             # Evaluate straight from the cache: slot of pull j is j.
@@ -201,24 +196,20 @@ class RewardSampler:
         else:
             grids = self.shape_samples(pulls, independent_arms=arms).astype(np.float32)
             slots = np.arange(arms.size, dtype=np.int64)
-        evaluate_batch(
-            grids, np.ascontiguousarray(slots, dtype=np.int64), arms, pulls, cand.centers,
-            cand.angles, cand.start_radius, self._key, self.crn, self._params, self.problem.com,
-            out,
-        )
+        evaluate_batch(grids, np.ascontiguousarray(slots, dtype=np.int64), arms, pulls,
+                       self.kernel, out)
         return out
 
-    def live_arrays(self) -> tuple | None:
-        """What :func:`mabgrasp._fused.run_live` needs to evaluate rewards of
-        cached shape grids inside numba: ``(grids, have, centers, angles,
-        radius, key, crn, params, com)``; None without common random numbers
-        (every pull then has a shape sample of its own). The arrays are the
-        live cache: call again after a pull that may have grown it."""
+    def live_grids(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The cached shape grids, for :func:`mabgrasp._fused.run_live` to
+        evaluate rewards inside numba with :attr:`kernel`: ``(grids, have)``,
+        ``(S, M, M) float32`` and ``(S,) bool`` (which are sampled); None
+        without common random numbers (every pull then has a shape sample of
+        its own). They are the live cache: call again after a pull that may
+        have grown it."""
         if not self.crn:
             return None
-        cand = self.problem.candidates
-        return (self._cache, self._have, cand.centers, cand.angles, float(cand.start_radius),
-                self._key, True, self._params, self.problem.com)
+        return self._cache, self._have
 
     def brute_force(self, n_samples: int, *, arms=None, start: int = 0, chunk: int = 64):
         """Monte-Carlo P_F of every arm from ``n_samples`` pulls each.

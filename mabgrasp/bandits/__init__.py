@@ -1,8 +1,8 @@
 """Bernoulli bandits: posteriors, policies, Gittins indices and stopping rules."""
 
+from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import (
     KLLUCB,
-    POLICY_NAMES,
     BayesUCB,
     GittinsIndexPolicy,
     IterativePruning,
@@ -11,9 +11,9 @@ from mabgrasp.bandits.policies import (
     ThompsonSampling,
     TopTwoThompson,
     UniformAllocation,
-    make_policy,
 )
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
+from mabgrasp.bandits.registry import POLICY_NAMES, make_policy, make_policy_with
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.bandits.synthetic import BernoulliArms
 
@@ -29,5 +29,6 @@ __all__ = [
     "BetaPosterior", "argmax_random_tie", "KLLUCB", "POLICY_NAMES", "BayesUCB",
     "GittinsIndexPolicy", "IterativePruning", "Policy", "SequentialHalving", "ThompsonSampling",
     "TopTwoThompson", "UniformAllocation", "make_policy", "AnyOf", "Budget", "IntervalWidth",
-    "Separation", "StoppingRule", "BernoulliArms", "gittins_index",
+    "Separation", "StoppingRule", "BernoulliArms", "gittins_index", "PolicyContext",
+    "make_policy_with",
 ]

@@ -2,13 +2,22 @@
 
 Every policy is a small object with
 
-* ``reset(n_arms, budget)`` at the start of a run,
+* ``prepare(context)`` at the start of a run (a :class:`~mabgrasp.bandits.context.PolicyContext`:
+  arm count, budget, grasp features, seed; ``reset(n_arms, budget)`` is the short form),
 * ``select(posterior, rng, k) -> (k,) int64`` the next ``k`` arms,
 * ``max_batch(posterior) -> int``: how many pulls may be taken before the
   policy must see their rewards (1 for the paper's sequential policies; more
   where the schedule does not depend on the rewards in between),
 * ``observe(arms, rewards, posterior)`` after the rewards are known, and
-* ``recommend(posterior, rng)``: the current best-arm estimate.
+* ``recommend(posterior, rng)``: the current best-arm estimate, and
+* ``state_dict()`` / ``load_state_dict(state)``: the run state as plain arrays and
+  numbers (botorch's pattern), all a checkpoint needs besides the posterior and
+  the policy's constructor arguments. Caches that are pure functions of the
+  posterior are left out and rebuilt.
+
+Draws a policy makes outside ``select`` (pruning's and halving's tie-breaks) come
+from its own stream, seeded by the context, never from a generator kept from
+``select``. Names are registered in :mod:`mabgrasp.bandits.registry`.
 
 The maths lives in private helpers; :func:`~mabgrasp.bandits.posterior.argmax_random_tie`
 is the one tie-break rule for all of them.
@@ -22,10 +31,11 @@ import numba
 import numpy as np
 
 from mabgrasp.bandits._beta import upper_quantile, upper_quantiles
-from mabgrasp.bandits._thompson import new_state, ts_choose
+from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
-from mabgrasp.errors import ConfigError, check_int
-from mabgrasp.rng import generator_key
+from mabgrasp.bandits.thompson_index import ThompsonIndex, new_state, ts_choose
+from mabgrasp.errors import ConfigError, check_int, check_real
+from mabgrasp.rng import TAG_POLICY_OWN, generator, generator_key
 
 _UNBOUNDED = 1 << 62
 
@@ -34,10 +44,44 @@ class Policy:
     """Base class; see the module docstring for the protocol."""
 
     name = "policy"
+    #: Run-state attribute names that :meth:`state_dict` carries.
+    state_keys: tuple[str, ...] = ()
+    #: Shared options (``gamma``, ...) this policy takes from a front end; see
+    #: :func:`mabgrasp.bandits.registry.make_policy_with`.
+    options: tuple[str, ...] = ()
 
-    def reset(self, n_arms: int, budget: int | None = None) -> None:
-        self.n_arms = int(n_arms)
-        self.budget = budget
+    def prepare(self, context: PolicyContext) -> None:
+        """Start a run on the problem ``context`` describes (all run state fresh)."""
+        self.context = context
+        self.n_arms = context.n_arms
+        self.budget = context.budget
+
+    def reset(self, n_arms: int, budget: int | None = None, seed: int = 0) -> None:
+        """:meth:`prepare` with a context of ``n_arms`` arms and no grasp features."""
+        self.prepare(PolicyContext(n_arms, budget, seed=seed))
+
+    def state_dict(self) -> dict:
+        """The run state: arrays (copied) and plain numbers, keyed by name."""
+        out = {}
+        for k in self.state_keys:
+            v = getattr(self, k)
+            out[k] = v.copy() if isinstance(v, np.ndarray) else v
+        return out
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output on a policy prepared for the same problem."""
+        missing = set(self.state_keys) - set(state)
+        extra = set(state) - set(self.state_keys)
+        if missing or extra:
+            raise ConfigError(f"{self.name} state: missing {sorted(missing)}, "
+                              f"unexpected {sorted(extra)}")
+        for k in self.state_keys:
+            v = state[k]
+            setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
+
+    def _own_rng(self) -> np.random.Generator:
+        """The policy's own stream (draws outside ``select``), from the context seed."""
+        return generator(self.context.seed, TAG_POLICY_OWN)
 
     def max_batch(self, posterior: BetaPosterior) -> int:
         return 1
@@ -101,18 +145,27 @@ class IterativePruning(Policy):
         self.period = period
         self.fraction = float(fraction)
 
-    def reset(self, n_arms, budget=None):
-        super().reset(n_arms, budget)
+    state_keys = ("alive", "_since", "_rng_state")
+
+    def prepare(self, context):
+        super().prepare(context)
         self.alive = np.ones(self.n_arms, dtype=bool)
         self._since = 0
-        self._rng = None
+        self._rng = self._own_rng()
+
+    @property
+    def _rng_state(self) -> dict:
+        return self._rng.bit_generator.state
+
+    @_rng_state.setter
+    def _rng_state(self, state: dict) -> None:
+        self._rng.bit_generator.state = state
 
     def max_batch(self, posterior):
         return self.period - self._since
 
     def select(self, posterior, rng, k=1):
         k = _check_k(k, posterior.n_arms)
-        self._rng = rng
         idx = np.flatnonzero(self.alive)
         return idx[rng.integers(0, idx.size, size=k)]
 
@@ -139,7 +192,7 @@ class IterativePruning(Policy):
 
 class _IndexedThompson(Policy):
     """Shared machinery: exact Thompson argmaxes from the grouped index of
-    :mod:`mabgrasp.bandits._thompson` (no Beta draw per arm per decision)."""
+    :mod:`mabgrasp.bandits.thompson_index` (no Beta draw per arm per decision)."""
 
     #: Tail mass behind each single arm's skip bound (see the module).
     delta = 1e-3
@@ -147,32 +200,29 @@ class _IndexedThompson(Policy):
     leader_prob = 1.0
     max_tries = 1
 
-    def reset(self, n_arms, budget=None):
-        super().reset(n_arms, budget)
-        fs, ist, gs, ladder = new_state(self.n_arms)
-        self._index, self._index_delta = (fs, ist, gs), self.delta
-        # The ladder is a pure function of each state, filled lazily: a cache
-        # that checkpoints may leave out (see distributed.coordinator).
-        self._ladder = ladder
+    # The index steers which draws are made, so a bit-identical resume needs it;
+    # the ladder is a pure function of each state, filled lazily, and is left out.
+    state_keys = ("_fs", "_ist", "_gs")
 
-    def _state(self, posterior):
-        index = getattr(self, "_index", None)
-        if (index is None or index[0].shape[1] != posterior.n_arms
-                or self._index_delta != self.delta):
+    def prepare(self, context):
+        super().prepare(context)
+        self._fs, self._ist, self._gs, self._ladder = new_state(self.n_arms)
+
+    def _state(self, posterior) -> ThompsonIndex:
+        if getattr(self, "_fs", None) is None or self._fs.shape[1] != posterior.n_arms:
             self.reset(posterior.n_arms, getattr(self, "budget", None))
-        elif getattr(self, "_ladder", None) is None:
-            self._ladder = new_state(1)[3]
-        return (*self._index, self._ladder)
+        return ThompsonIndex(self._fs, self._ist, self._gs, self._ladder, float(self.delta),
+                             float(self.leader_prob), int(self.max_tries))
 
     def select(self, posterior, rng, k=1):
         k = _check_k(k, posterior.n_arms)
-        return ts_choose(generator_key(rng), posterior.alpha, posterior.beta, k, -1,
-                         *self._state(posterior), self.delta, self.leader_prob, self.max_tries)
+        ix = self._state(posterior)
+        return ts_choose(generator_key(rng), posterior.alpha, posterior.beta, k, -1, ix.fs,
+                         ix.ist, ix.gs, ix.ladder, ix.delta, ix.leader_prob, ix.max_tries)
 
-    def fused_state(self, posterior) -> tuple:
-        """What a fused planning loop needs (:mod:`mabgrasp._fused`): the index
-        arrays and ladder, then ``delta``, ``leader_prob`` and ``max_tries``."""
-        return (*self._state(posterior), self.delta, self.leader_prob, self.max_tries)
+    def fused_state(self, posterior) -> ThompsonIndex:
+        """The index a fused planning loop decides with (:mod:`mabgrasp._fused`)."""
+        return self._state(posterior)
 
 
 class ThompsonSampling(_IndexedThompson):
@@ -181,7 +231,7 @@ class ThompsonSampling(_IndexedThompson):
     Draw ``p_k ~ Beta(alpha_k, beta_k)`` for every arm and pull the argmax. With
     ``k > 1`` (batch Thompson), ``k`` independent draws give ``k`` arms. The
     argmax is found without drawing every arm, with exactly the same law (see
-    :mod:`mabgrasp.bandits._thompson`).
+    :mod:`mabgrasp.bandits.thompson_index`).
     """
 
     name = "thompson"
@@ -206,10 +256,9 @@ class TopTwoThompson(_IndexedThompson):
     name = "ttts"
 
     def __init__(self, beta: float = 0.5, max_tries: int = 100) -> None:
-        if not 0.0 < beta < 1.0:
-            raise ConfigError(f"beta must be in (0, 1), got {beta!r}")
+        beta = check_real("beta", beta, 0.0, 1.0, low_open=True, high_open=True)
         max_tries = check_int("max_tries", max_tries, 1)
-        self.beta = float(beta)
+        self.beta = beta
         self.leader_prob = self.beta
         self.max_tries = max_tries
 
@@ -232,14 +281,14 @@ class BayesUCB(Policy):
 
     name = "bayes-ucb"
 
-    def __init__(self, c: float = 0.0, refresh: float = 0.02) -> None:
-        if c < 0:
-            raise ConfigError(f"c must be >= 0, got {c!r}")
-        self.c = float(c)
-        self.refresh = float(refresh)
+    state_keys = ("_q", "_level_t")
 
-    def reset(self, n_arms, budget=None):
-        super().reset(n_arms, budget)
+    def __init__(self, c: float = 0.0, refresh: float = 0.02) -> None:
+        self.c = check_real("c", c, 0.0)
+        self.refresh = check_real("refresh", refresh, 0.0)
+
+    def prepare(self, context):
+        super().prepare(context)
         self._q = None
         self._level_t = 0.0
 
@@ -333,15 +382,19 @@ class KLLUCB(Policy):
 
     name = "kl-lucb"
 
+    state_keys = ("_ub", "_rate", "_all_pulled", "_t")
+
     def __init__(self, delta: float = 0.05, alpha: float = 1.1, k1: float = 405.5,
                  refresh: float = 0.01) -> None:
-        if not 0.0 < delta < 1.0:
-            raise ConfigError(f"delta must be in (0, 1), got {delta!r}")
-        self.delta, self.alpha, self.k1, self.refresh = float(delta), alpha, k1, refresh
+        self.delta = check_real("delta", delta, 0.0, 1.0, low_open=True, high_open=True)
+        self.alpha = check_real("alpha", alpha, 1.0, low_open=True)
+        self.k1 = check_real("k1", k1, 0.0, low_open=True)
+        self.refresh = check_real("refresh", refresh, 0.0)
 
-    def reset(self, n_arms, budget=None):
-        super().reset(n_arms, budget)
+    def prepare(self, context):
+        super().prepare(context)
         self._ub = None
+        self._t = 0
         self._rate = 0.0
         # Pull counts only grow during a run: once every arm has one, stop looking.
         self._all_pulled = False
@@ -401,14 +454,19 @@ class SequentialHalving(Policy):
 
     name = "halving"
 
-    def reset(self, n_arms, budget=None):
-        super().reset(n_arms, budget)
-        if budget is None:
+    state_keys = ("alive", "_round", "_queue", "_pos", "_rng_state")
+
+    def prepare(self, context):
+        super().prepare(context)
+        if self.budget is None:
             raise ConfigError("sequential halving needs a pull budget (max_pulls)")
-        self.rounds = max(1, math.ceil(math.log2(max(n_arms, 2))))
+        self.rounds = max(1, math.ceil(math.log2(max(self.n_arms, 2))))
         self.alive = np.ones(self.n_arms, dtype=bool)
         self._round = 0
+        self._rng = self._own_rng()
         self._start_round()
+
+    _rng_state = IterativePruning._rng_state
 
     def _start_round(self):
         idx = np.flatnonzero(self.alive)
@@ -421,7 +479,6 @@ class SequentialHalving(Policy):
 
     def select(self, posterior, rng, k=1):
         k = _check_k(k, posterior.n_arms)
-        self._rng = rng
         take = self._queue[self._pos : self._pos + k]
         if take.size < k:
             take = np.concatenate([take, np.repeat(take[-1:] if take.size else
@@ -464,16 +521,18 @@ class GittinsIndexPolicy(Policy):
     """
 
     name = "gittins"
+    options = ("gamma",)
+    # The index array is a pure function of the posterior (table lookups): left
+    # out of the state and rebuilt on the next decision.
+    state_keys = ()
 
     def __init__(self, gamma: float = 0.98, table=None, cache_dir=None) -> None:
-        if not 0.0 < gamma < 1.0:
-            raise ConfigError(f"gamma must be in (0, 1), got {gamma!r}")
-        self.gamma = float(gamma)
+        self.gamma = check_real("gamma", gamma, 0.0, 1.0, low_open=True, high_open=True)
         self.table = table
         self.cache_dir = cache_dir
 
-    def reset(self, n_arms, budget=None):
-        super().reset(n_arms, budget)
+    def prepare(self, context):
+        super().prepare(context)
         if self.table is None:
             from mabgrasp.bandits.gittins import load_table
 
@@ -497,25 +556,3 @@ class GittinsIndexPolicy(Policy):
             return
         u = np.unique(arms)
         self._index[u] = self.table.index(posterior.alpha[u], posterior.beta[u])
-
-
-def make_policy(name: str, **kwargs) -> Policy:
-    """Policy by CLI name: uniform, pruning, thompson, gittins, ttts, bayes-ucb,
-    kl-lucb, halving."""
-    table = {
-        "uniform": UniformAllocation,
-        "pruning": IterativePruning,
-        "thompson": ThompsonSampling,
-        "gittins": GittinsIndexPolicy,
-        "ttts": TopTwoThompson,
-        "bayes-ucb": BayesUCB,
-        "kl-lucb": KLLUCB,
-        "halving": SequentialHalving,
-    }
-    if name not in table:
-        raise ConfigError(f"unknown policy {name!r}; choose from {', '.join(table)}")
-    return table[name](**kwargs)
-
-
-POLICY_NAMES = ("uniform", "pruning", "thompson", "gittins", "ttts", "bayes-ucb", "kl-lucb",
-                "halving")

@@ -49,7 +49,9 @@ import numpy as np
 import ray
 from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-from mabgrasp.bandits.policies import Policy, make_policy
+from mabgrasp.bandits.context import PolicyContext
+from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.registry import make_policy_with
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.distributed.coordinator import (
     CoordinatorActor,
@@ -222,7 +224,7 @@ def _make_policy(policy: str | Policy, gamma: float) -> Policy:
         return policy
     if not isinstance(policy, str):
         raise ConfigError(f"policy must be a name or a Policy, got {type(policy).__name__}")
-    return make_policy(policy, gamma=gamma) if policy == "gittins" else make_policy(policy)
+    return make_policy_with(policy, {"gamma": gamma})
 
 
 def _plain_recommend(policy: Policy) -> bool:
@@ -842,12 +844,9 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     src = resolve_source(problem, seed=seed, crn=crn, source=source)
     cfg.check_arms(int(src.n_arms))
     pol = _make_policy(policy, gamma)
-    if pol.name == "gittins" and getattr(pol, "table", None) is None:
-        # Load (or build) the table here once; the actors get it with the policy
-        # instead of each looking for a disk cache that other nodes lack.
-        from mabgrasp.bandits.gittins import load_table
-
-        pol.table = load_table(pol.gamma, cache_dir=pol.cache_dir)
+    # Prepared here once, so tables (Gittins') load in the driver and travel with
+    # the policy, instead of each actor looking for a disk cache other nodes lack.
+    pol.prepare(PolicyContext.for_source(src, cfg.max_pulls, seed=seed))
     _check_warm(actors)
     session = connect(address)
     run = None

@@ -39,7 +39,7 @@ class PolicySpec:
     horizon: int | None = None
 
     def make(self):
-        from mabgrasp.bandits.policies import make_policy
+        from mabgrasp.bandits.registry import make_policy
 
         return make_policy(self.name, **dict(self.kwargs))
 

@@ -77,7 +77,7 @@ class PlanRequest:
     shape : str
         Image file, folder of images, built-in shape name, or a path on the cluster.
     policy : str
-        One of ``mabgrasp.cli.POLICIES``.
+        One of ``mabgrasp.bandits.registry.POLICY_NAMES``.
     grasps : int
         Candidate grasps ``K``.
     max_pulls : int
@@ -98,7 +98,7 @@ class PlanRequest:
     extra_args: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        from mabgrasp.cli import POLICIES
+        from mabgrasp.bandits.registry import POLICY_NAMES as POLICIES
 
         if not isinstance(self.shape, str) or not self.shape:
             raise ConfigError(f"shape must be a non-empty string, got {self.shape!r}")

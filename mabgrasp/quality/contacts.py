@@ -1,4 +1,4 @@
-"""Jaw contacts on a sampled SDF grid, and the per-sample reward kernel.
+"""Jaw contacts on a sampled SDF grid.
 
 Each jaw marches along the (perturbed) grasp axis from its start point until the
 bilinearly interpolated SDF changes sign, then the crossing is refined below one
@@ -14,8 +14,6 @@ import math
 import numba
 import numpy as np
 
-from mabgrasp.quality.closure import fc_wrench_scalar
-from mabgrasp.rng import STREAM_APPROACH, STREAM_POSE, normal_pair
 
 #: March step along the axis, in cells; features thinner than this can be missed.
 MARCH_STEP = 0.5
@@ -158,82 +156,3 @@ def contacts_batch(grids, slots, centers, angles, radius, step):
         c1[e, 0], c1[e, 1], n1[e, 0], n1[e, 1] = r[1], r[2], r[3], r[4]
         c2[e, 0], c2[e, 1], n2[e, 0], n2[e, 1] = r[5], r[6], r[7], r[8]
     return ok, c1, n1, c2, n2
-
-
-@numba.njit(cache=True)
-def evaluate_one(grid, k, j, centers, angles, radius, key, crn, params, com):
-    """The reward of (arm ``k``, pull ``j``) on SDF ``grid``; arguments as in
-    :func:`evaluate_batch`. Returns 0 or 1."""
-    s_psi, s_y, s_mu, mu0, s_phi, s_t, width, step = (
-        params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7]
-    )
-    z_psi, z_mu = normal_pair(key, STREAM_APPROACH, k, j, 0)
-    z_yx, z_yy = normal_pair(key, STREAM_APPROACH, k, j, 1)
-    pose_i = 0 if crn else k + 1
-    z_phi, z_tx = normal_pair(key, STREAM_POSE, pose_i, j, 0)
-    z_ty, _ = normal_pair(key, STREAM_POSE, pose_i, j, 1)
-    mu = mu0 + s_mu * z_mu
-    extra = 2
-    # Truncated normal by rejection: draws below 0 are redrawn from further
-    # counters of the same (arm, pull), so the law is N(mu0, s_mu) given mu >= 0.
-    while mu < 0.0 and extra < 64:
-        z_a, z_b = normal_pair(key, STREAM_APPROACH, k, j, extra)
-        mu = mu0 + s_mu * z_a
-        if mu < 0.0:
-            mu = mu0 + s_mu * z_b
-        extra += 1
-    mu = max(mu, 0.0)
-    psi = angles[k] + s_psi * z_psi
-    yx = centers[k, 0] + s_y * z_yx
-    yy = centers[k, 1] + s_y * z_yy
-    # The object moved by rotation phi about com then translation t; express
-    # the grasp in the object's frame instead of moving the grid.
-    phi = s_phi * z_phi
-    cphi = math.cos(phi)
-    sphi = math.sin(phi)
-    qx = yx - com[0] - s_t * z_tx
-    qy = yy - com[1] - s_t * z_ty
-    ox = cphi * qx + sphi * qy + com[0]
-    oy = -sphi * qx + cphi * qy + com[1]
-    r = grasp_contacts(grid, ox, oy, psi - phi, radius, step)
-    if not r[0]:
-        return 0
-    dx = r[5] - r[1]
-    dy = r[6] - r[2]
-    if dx * dx + dy * dy > width * width:
-        return 0
-    return 1 if fc_wrench_scalar(r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], mu) else 0
-
-
-@numba.njit(cache=True)
-def evaluate_batch(
-    grids, slots, arms, pulls, centers, angles, radius, key, crn, params, com, out
-):
-    """Force-closure reward of one fresh (pose, approach, friction) sample per entry.
-
-    Parameters
-    ----------
-    grids : (S, M, M) float
-        Sampled SDF grids; entry ``e`` uses ``grids[slots[e]]``.
-    slots : (n,) int64
-    arms, pulls : (n,) int64
-        Arm ``k`` and pull index ``j`` of each entry: its random draws are the
-        counter-based normals of ``(key, stream, k, j)``.
-    centers : (K, 2) float
-    angles : (K,) float
-    radius : float
-        Jaw start distance from the centre.
-    key : uint64
-        Stream key of the seed.
-    crn : bool
-        Share the pose sample of pull ``j`` across arms (common random numbers).
-    params : (8,) float
-        ``sigma_psi, sigma_y, sigma_mu, mu_mean, sigma_phi, sigma_t, width, step``.
-    com : (2,) float
-        Rotation centre of the pose perturbation.
-    out : (n,) uint8
-        Rewards (written).
-    """
-    for e in range(arms.shape[0]):
-        out[e] = evaluate_one(grids[slots[e]], arms[e], pulls[e], centers, angles, radius, key,
-                              crn, params, com)

@@ -6,7 +6,7 @@ from scipy import special, stats
 
 from mabgrasp.bandits import BernoulliArms, make_policy
 from mabgrasp.bandits._beta import upper_quantile, upper_tail
-from mabgrasp.bandits._thompson import new_state, ts_choose
+from mabgrasp.bandits.thompson_index import new_state, ts_choose
 from mabgrasp.planner import Planner, build_stopping
 from mabgrasp.sampler import OutcomeTable
 

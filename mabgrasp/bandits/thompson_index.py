@@ -32,6 +32,7 @@ Tails and quantiles come from :mod:`mabgrasp.bandits._beta`.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -381,3 +382,49 @@ def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, le
                              max_tries)
         out[d] = arg
     return out
+
+
+class ThompsonIndex(NamedTuple):
+    """The grouped index and its parameters, as one structure for numba loops.
+
+    Attributes
+    ----------
+    fs, ist, gs, ladder : arrays
+        As returned by :func:`new_state` (updated in place).
+    delta : float
+        Tail mass behind each single arm's bound.
+    leader_prob : float
+        1 for Thompson sampling; below 1, top-two Thompson's leader probability.
+    max_tries : int
+        Cap on re-draws for a top-two challenger.
+    """
+
+    fs: np.ndarray
+    ist: np.ndarray
+    gs: np.ndarray
+    ladder: np.ndarray
+    delta: float
+    leader_prob: float
+    max_tries: int
+
+
+@numba.njit(cache=True)
+def start(key, alpha, beta, index):
+    """Bring ``index`` in line with the posterior and return the draw stream's
+    seed for ``key`` (the start of a run of :func:`decide` calls)."""
+    _sync(alpha, beta, index.fs, index.ist, index.gs)
+    return _seed(key)
+
+
+@numba.njit(cache=True)
+def decide(seed, n, alpha, beta, index):
+    """One Thompson (or top-two) decision; returns ``(arm, next n)``, ``n``
+    being the position in the draw stream ``seed``."""
+    return _decide(seed, n, alpha, beta, index.fs, index.ist, index.gs, index.ladder,
+                   index.delta, index.leader_prob, index.max_tries)
+
+
+@numba.njit(cache=True)
+def reindex(arm, alpha, beta, index):
+    """Re-index ``arm`` after its posterior ``(alpha[arm], beta[arm])`` changed."""
+    _index_arm(arm, alpha[arm], beta[arm], index.fs, index.ist, index.gs)

@@ -1,0 +1,63 @@
+"""Digests of 16 planner runs: the check that a refactoring changed no result.
+
+Eight policies, each on synthetic Bernoulli arms and on a real shape (Kimia-99
+``trainimage9_3``, live sampler), with the Python loop and the fused paths as
+the planner chooses. Prints one MD5 per run (of the trace arrays and the result
+fields that a seed determines) and one over all sixteen. Run it before and after
+a change: the same seed must give the same digests.
+
+    python experiments/digest_runs.py
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mabgrasp.bandits import BernoulliArms
+from mabgrasp.bandits.registry import make_policy
+from mabgrasp.planner import Planner, build_stopping
+
+#: The eight policies of the digest, in its fixed order.
+RUNS = ("uniform", "pruning", "thompson", "gittins", "ttts", "bayes-ucb", "kl-lucb", "halving")
+SHAPE = Path(__file__).resolve().parents[1].parent / "shared/data/kimia99/trainimage9_3.png"
+
+
+def _digest(result) -> str:
+    h = hashlib.md5()
+    for key in ("pulls", "best", "mean", "ci_low", "ci_high"):
+        h.update(np.ascontiguousarray(result.trace[key]).tobytes())
+    h.update(repr((result.best_arm, result.p_f, result.ci_low, result.ci_high, result.pulls,
+                   result.stop_reason)).encode())
+    return h.hexdigest()
+
+
+def sources():
+    """The two reward sources: synthetic arms and the live sampler of a real shape."""
+    from mabgrasp.problem import build_problem
+    from mabgrasp.shapes import load_shape
+
+    rng = np.random.default_rng(0)
+    yield "synthetic", BernoulliArms(rng.beta(2, 5, size=300), seed=3), 3000
+    problem = build_problem(load_shape(SHAPE), n_grasps=200, seed=0)
+    yield "trainimage9_3", problem.sampler(0), 2000
+
+
+def main() -> int:
+    total = hashlib.md5()
+    for label, source, budget in sources():
+        for name in RUNS:
+            planner = Planner(source, make_policy(name), build_stopping(budget), seed=7,
+                              check_every=50)
+            d = _digest(planner.run())
+            total.update(d.encode())
+            print(f"{label:14s} {name:10s} {d}")
+    print(f"all 16         {total.hexdigest()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""What a policy is told about the problem before a run (``Policy.prepare``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.rng import check_seed
+
+
+@dataclass(frozen=True)
+class PolicyContext:
+    """The problem as a policy sees it at the start of a run.
+
+    Parameters
+    ----------
+    n_arms : int
+        ``K >= 1``.
+    budget : int, optional
+        Pull budget ``T_s`` (sequential halving needs it; Bayes-UCB uses it).
+    centers : (K, 2) float64, optional
+        Grasp-axis centres in cells, when the arms are grasps (for policies that
+        share evidence between nearby grasps).
+    angles : (K,) float64, optional
+        Grasp-axis angles in rad, in [0, π).
+    seed : int
+        Seeds the policy's own streams (draws it makes outside ``select``).
+    """
+
+    n_arms: int
+    budget: int | None = None
+    centers: np.ndarray | None = field(default=None, repr=False)
+    angles: np.ndarray | None = field(default=None, repr=False)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_arms", check_int("n_arms", self.n_arms, 1))
+        if self.budget is not None:
+            object.__setattr__(self, "budget", check_int("budget", self.budget, 1))
+        object.__setattr__(self, "seed", check_seed(self.seed))
+        k = self.n_arms
+        if self.centers is not None and np.shape(self.centers) != (k, 2):
+            raise ConfigError(f"centers must have shape ({k}, 2), got {np.shape(self.centers)}")
+        if self.angles is not None and np.shape(self.angles) != (k,):
+            raise ConfigError(f"angles must have shape ({k},), got {np.shape(self.angles)}")
+
+    @classmethod
+    def for_source(cls, source, budget: int | None = None, seed: int = 0) -> PolicyContext:
+        """The context of a reward source: grasp features when it has a problem."""
+        problem = getattr(source, "problem", None)
+        cand = getattr(problem, "candidates", None)
+        n = int(source.n_arms)
+        if cand is not None and len(cand) == n:
+            return cls(n, budget, centers=cand.centers, angles=cand.angles, seed=seed)
+        return cls(n, budget, seed=seed)
