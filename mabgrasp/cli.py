@@ -18,7 +18,6 @@ from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.errors import MabgraspError
 
 
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"mabgrasp: error: {message}\n")

@@ -38,8 +38,8 @@ import numpy as np
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
-from mabgrasp.bandits.registry import make_policy
 from mabgrasp.bandits.posterior import BetaPosterior
+from mabgrasp.bandits.registry import make_policy
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError
 from mabgrasp.rng import TAG_PLANNER, check_seed, generator, generator_key

@@ -51,8 +51,8 @@ from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
-from mabgrasp.bandits.registry import make_policy_with
 from mabgrasp.bandits.posterior import BetaPosterior
+from mabgrasp.bandits.registry import make_policy_with
 from mabgrasp.distributed.coordinator import (
     CoordinatorActor,
     StaleStateError,

@@ -14,7 +14,6 @@ import math
 import numba
 import numpy as np
 
-
 #: March step along the axis, in cells; features thinner than this can be missed.
 MARCH_STEP = 0.5
 _BISECT = 4
