@@ -28,156 +28,23 @@ included, and ``sampling_s`` what ran in Python (new shape grids, refills).
 
 from __future__ import annotations
 
-import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
 
-import numba
 import numpy as np
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.registry import make_policy
+from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
-from mabgrasp.errors import ConfigError
-from mabgrasp.rng import TAG_PLANNER, check_seed, generator, generator_key
+from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.result import PlanResult, Trace
+from mabgrasp.rng import TAG_PLANNER, TAG_RECOMMEND, check_seed, generator, generator_key
 
-
-def assign_pull_indices(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
-    """Pull index ``j`` of each entry and advance ``counts`` in place.
-
-    The ``i``-th occurrence of arm ``k`` in ``arms`` gets ``counts[k] + i``, so an
-    arm pulled several times in one batch gets consecutive indices.
-
-    Parameters
-    ----------
-    counts : (K,) int64
-        Pulls so far per arm (updated).
-    arms : (n,) int64
-
-    Returns
-    -------
-    (n,) int64
-    """
-    arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
-    if arms.size == 1:
-        k = int(arms[0])
-        j = counts[k]
-        counts[k] += 1
-        return np.array([j], dtype=np.int64)
-    return _assign(counts, arms)
-
-
-@numba.njit(cache=True)
-def _assign(counts, arms):
-    out = np.empty(arms.shape[0], dtype=np.int64)
-    for i in range(arms.shape[0]):
-        k = arms[i]
-        out[i] = counts[k]
-        counts[k] += 1
-    return out
-
-
-@dataclass
-class Trace:
-    """Convergence trace, one row per check point.
-
-    Attributes
-    ----------
-    pulls : (T,) int64
-    best : (T,) int64
-        Best-arm estimate.
-    mean, ci_low, ci_high : (T,) float64
-        Its posterior mean and 95% interval.
-    wall_s : (T,) float64
-        Seconds since the start.
-    """
-
-    pulls: list = field(default_factory=list)
-    best: list = field(default_factory=list)
-    mean: list = field(default_factory=list)
-    ci_low: list = field(default_factory=list)
-    ci_high: list = field(default_factory=list)
-    wall_s: list = field(default_factory=list)
-
-    def arrays(self) -> dict:
-        return {
-            "pulls": np.asarray(self.pulls, dtype=np.int64),
-            "best": np.asarray(self.best, dtype=np.int64),
-            "mean": np.asarray(self.mean, dtype=np.float64),
-            "ci_low": np.asarray(self.ci_low, dtype=np.float64),
-            "ci_high": np.asarray(self.ci_high, dtype=np.float64),
-            "wall_s": np.asarray(self.wall_s, dtype=np.float64),
-        }
-
-
-@dataclass
-class PlanResult:
-    """What a plan returns.
-
-    Attributes
-    ----------
-    best_arm : int
-        Index of the chosen grasp.
-    p_f : float
-        Its posterior mean probability of force closure.
-    ci_low, ci_high : float
-        Its 95% credible interval.
-    pulls : int
-        Samples evaluated.
-    wall_s : float
-        Wall time of the planning loop.
-    decision_s, sampling_s : float
-        Time in the policy (and bookkeeping) versus in the reward sampler.
-    policy : str
-    seed : int
-    stop_reason : str
-    trace : dict of arrays
-        See :class:`Trace`.
-    grasp : dict or None
-        ``j1, j2`` (jaw start points) and ``contacts`` on the GPIS mean shape,
-        in grid units, when the source is a grasp problem.
-    extra : dict
-        Scheme-specific details (the distributed planner puts its own here).
-    """
-
-    best_arm: int
-    p_f: float
-    ci_low: float
-    ci_high: float
-    pulls: int
-    wall_s: float
-    decision_s: float
-    sampling_s: float
-    policy: str
-    seed: int
-    stop_reason: str
-    trace: dict = field(repr=False, default_factory=dict)
-    grasp: dict | None = None
-    extra: dict = field(default_factory=dict)
-
-    def to_dict(self, *, trace: bool = False) -> dict:
-        """Plain JSON-able dict (the CLI's ``--json`` object)."""
-        d = asdict(self)
-        d["trace"] = {k: np.asarray(v).tolist() for k, v in self.trace.items()} if trace else None
-        if not trace:
-            d.pop("trace")
-        g = d.pop("grasp") or {}
-        d.update({k: g.get(k) for k in ("j1", "j2", "contacts")})
-        return d
-
-    def to_json(self, **kwargs) -> str:
-        return json.dumps(self.to_dict(**kwargs))
-
-    @classmethod
-    def from_dict(cls, d: dict) -> PlanResult:
-        d = dict(d)
-        grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
-        trace = d.pop("trace", None) or {}
-        return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()},
-                   grasp=grasp if any(v is not None for v in grasp.values()) else None)
+__all__ = ["Planner", "PlanResult", "Trace", "assign_pull_indices", "build_stopping", "plan",
+           "as_problem", "grasp_geometry", "pulls_to_within"]
 
 
 def build_stopping(max_pulls: int, epsilon: float | None = None, rule: str = "interval",
@@ -225,11 +92,16 @@ class Planner:
     fused : bool
         Allow the fused paths (see the module docstring); off, every pull goes
         through the Python loop, which splits decision and sampling time exactly.
+    init_pulls : int
+        Pull every arm this many times first, in arm order, before the policy
+        decides (the authors' code pulled each arm once); these pulls count
+        towards the budget and the trace.
     """
 
     def __init__(self, source, policy: Policy | str, stopping: StoppingRule, *, seed: int = 0,
                  check_every: int | None = None, progress: bool = False,
-                 alpha0: float = 1.0, beta0: float = 1.0, fused: bool = True) -> None:
+                 alpha0: float = 1.0, beta0: float = 1.0, fused: bool = True,
+                 init_pulls: int = 0) -> None:
         self.source = source
         self.policy = make_policy(policy) if isinstance(policy, str) else policy
         self.stopping = stopping
@@ -246,6 +118,8 @@ class Planner:
         if self.check_every < 1:
             raise ConfigError(f"check_every must be >= 1, got {check_every!r}")
         self.progress = progress
+        self.init_pulls = check_int("init_pulls", init_pulls, 0)
+        self._init_total = min(self.init_pulls * n, budget)
         self.policy.prepare(PolicyContext.for_source(source, budget, self.seed))
         self.trace = Trace()
         self.pulls = 0
@@ -269,15 +143,27 @@ class Planner:
     def _python_step(self, room: int, t_a: float) -> None:
         """One decision (a batch of up to ``room`` pulls where the policy allows)."""
         pc = time.perf_counter
-        k = max(1, min(room, self.policy.max_batch(self.posterior)))
-        arms = self.policy.select(self.posterior, self.rng, k)
+        k = batch_size(self.policy, self.posterior, room)
+        arms, j = step(self.policy, self.posterior, self.counts, self.rng, k)
+        t_b = pc()
+        rewards = self.source.pull(arms, j)
+        t_c = pc()
+        apply(self.policy, self.posterior, arms, rewards)
+        self.pulls += int(arms.size)
+        self._t_decide += (t_b - t_a) + (pc() - t_c)
+        self._t_sample += t_c - t_b
+
+    def _init_step(self, room: int, t_a: float) -> None:
+        """Pulls of the initial sweep (``init_pulls`` per arm, in arm order)."""
+        pc = time.perf_counter
+        k = min(room, self._init_total - self.pulls)
+        arms = np.arange(self.pulls, self.pulls + k, dtype=np.int64) % self.posterior.n_arms
         j = assign_pull_indices(self.counts, arms)
         t_b = pc()
         rewards = self.source.pull(arms, j)
         t_c = pc()
-        self.posterior.update(arms, rewards)
-        self.policy.observe(arms, rewards, self.posterior)
-        self.pulls += int(arms.size)
+        apply(self.policy, self.posterior, arms, rewards)
+        self.pulls += int(k)
         self._t_decide += (t_b - t_a) + (pc() - t_c)
         self._t_sample += t_c - t_b
 
@@ -336,16 +222,16 @@ class Planner:
         self.counts[arm] += 1
         self.posterior.update(arms, r)
 
+    def _recommend_rng(self) -> np.random.Generator:
+        # Tie-breaks of recommendations have a stream of their own, a function of
+        # (seed, pulls): how often the planner checks changes no decision.
+        return generator(self.seed, TAG_RECOMMEND, self.pulls)
+
     def _record(self) -> bool:
-        best = self.policy.recommend(self.posterior, self.rng)
+        best = self.policy.recommend(self.posterior, self._recommend_rng())
         lo, hi = self.posterior.interval(best)
-        tr = self.trace
-        tr.pulls.append(self.pulls)
-        tr.best.append(best)
-        tr.mean.append(float(self.posterior.mean(best)))
-        tr.ci_low.append(float(lo))
-        tr.ci_high.append(float(hi))
-        tr.wall_s.append(self._elapsed + (time.perf_counter() - self._t0))
+        self.trace.append(self.pulls, best, self.posterior.mean(best), lo, hi,
+                          self._elapsed + (time.perf_counter() - self._t0))
         fired = self.stopping.which(self.posterior, best, self.pulls)
         if fired:
             self.stop_reason = fired
@@ -380,7 +266,9 @@ class Planner:
             if room <= 0:
                 self.stop_reason = "paused"
                 break
-            if self._fused:
+            if self.pulls < self._init_total:
+                self._init_step(room, t_a)
+            elif self._fused:
                 done_n, t_dec, t_smp = self._fused_step(room)
                 self.pulls += done_n
                 self._t_decide += t_dec
@@ -401,7 +289,7 @@ class Planner:
 
     def result(self) -> PlanResult:
         """The current best (anytime)."""
-        best = self.policy.recommend(self.posterior, np.random.default_rng(self.pulls))
+        best = self.policy.recommend(self.posterior, self._recommend_rng())
         lo, hi = self.posterior.interval(best)
         grasp = None
         problem = getattr(self.source, "problem", None)
@@ -433,7 +321,7 @@ def grasp_geometry(problem, arm: int) -> dict:
 def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int = 1000,
          max_pulls: int = 10_000, epsilon: float | None = None, rule: str = "interval",
          seed: int = 0, crn: bool = True, check_every: int | None = None,
-         progress: bool = False, **problem_kwargs) -> PlanResult:
+         progress: bool = False, init_pulls: int = 0, **problem_kwargs) -> PlanResult:
     """Plan a grasp in this process.
 
     Parameters
@@ -456,6 +344,8 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
         Common random numbers in the sampler.
     progress : bool
         tqdm progress bar.
+    init_pulls : int
+        Pull every arm this many times before the policy decides (see :class:`Planner`).
     **problem_kwargs
         Passed to :func:`~mabgrasp.problem.build_problem`.
 
@@ -466,7 +356,7 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
     problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
     stop = build_stopping(max_pulls, epsilon, rule)
     planner = Planner(problem.sampler(seed, crn=crn), policy, stop, seed=seed,
-                      check_every=check_every, progress=progress)
+                      check_every=check_every, progress=progress, init_pulls=init_pulls)
     return planner.run()
 
 

@@ -32,24 +32,15 @@ import ray
 
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
+from mabgrasp.bandits.step import apply, batch_size, step
 from mabgrasp.bandits.stopping import StoppingRule
 from mabgrasp.distributed.workers import SamplePool
 from mabgrasp.errors import ConfigError, MabgraspError
-from mabgrasp.planner import Trace, assign_pull_indices
+from mabgrasp.result import Trace
+from mabgrasp.rng import TAG_COORD, TAG_LEADER, TAG_SUBSET, generator
 
 __all__ = ["Coordinator", "CoordinatorActor", "SubsetActor", "SubsetActorActor",
-           "StaleStateError", "policy_state"]
-
-_M32 = 0xFFFFFFFF
-# Stream tags, so the coordinator, the subsets and the driver never share draws.
-_TAG_COORD = 0x636F6F72
-_TAG_SUBSET = 0x73756273
-_TAG_LEADER = 0x6C656164
-#: Policy attributes shared read-only between copies (large, never mutated),
-#: and pure caches a restored policy rebuilds on demand (the Thompson ladder:
-#: a function of each state alone, 1.5 MB that would otherwise ship every round).
-_SHARED_ATTRS = ("table", "cache_dir", "_ladder")
-
+           "StaleStateError"]
 
 class StaleStateError(MabgraspError):
     """An arm-subset actor was asked for a round its state does not start from
@@ -58,16 +49,6 @@ class StaleStateError(MabgraspError):
 
 def _cat(parts: list, dtype) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
-
-
-def policy_state(policy: Policy, *, copy_values: bool = True) -> dict:
-    """A policy's mutable run state (its ``__dict__`` without shared tables).
-
-    ``copy_values=False`` returns the live values, for a caller that
-    serialises them at once (an actor method's return value).
-    """
-    state = {k: v for k, v in vars(policy).items() if k not in _SHARED_ATTRS}
-    return copy.deepcopy(state) if copy_values else state
 
 
 class Coordinator:
@@ -115,7 +96,7 @@ class Coordinator:
         self._t0 = time.perf_counter()
 
     def _pick_best(self, leaders, round_index: int) -> int:
-        rng = np.random.default_rng([self.seed & _M32, _TAG_COORD, int(round_index) & _M32])
+        rng = generator(self.seed, TAG_COORD, int(round_index))
         mean = self.posterior.mean()
         if leaders is None:
             return int(argmax_random_tie(mean, rng)[0])
@@ -163,12 +144,8 @@ class Coordinator:
             if fired:
                 self.stop_reason, self.stop_round = fired, int(round_index)
         tr = self.trace
-        tr.pulls.append(self.pulls)
-        tr.best.append(best)
-        tr.mean.append(float(self.posterior.mean(best)))
-        tr.ci_low.append(float(lo))
-        tr.ci_high.append(float(hi))
-        tr.wall_s.append(time.perf_counter() - self._t0)
+        tr.append(self.pulls, best, self.posterior.mean(best), lo, hi,
+                  time.perf_counter() - self._t0)
         self.syncs += 1
         self.busy_s += time.perf_counter() - t0
         return {"round": self.round, "pulls": self.pulls, "best": best,
@@ -239,7 +216,8 @@ class SubsetActor:
         version : int
             The next round this state starts.
         config : dict
-            ``subset_id, arms`` (global ids, ``(n_s,)``), ``seed, budget``,
+            ``subset_id, arms`` (global ids, ``(n_s,)``), ``seed``, ``context``
+            (the subset's :class:`~mabgrasp.bandits.context.PolicyContext`),
             ``workers`` (the whole pool, for fail-over), ``preferred`` (this
             subset's share), ``source`` (ObjectRef) and ``source_version``,
             ``sub_batch`` (arms per decision, one pool call each), ``min_batch_s``
@@ -251,7 +229,7 @@ class SubsetActor:
         state : ((n_s,) alpha, (n_s,) beta)
             This subset's posterior slice (from the coordinator).
         policy_state : dict or None
-            :func:`policy_state` after round ``version - 1``; None for a fresh start.
+            ``policy.state_dict()`` after round ``version - 1``; None for a fresh start.
         """
         cfg = dict(config)
         if int(cfg["sub_batch"]) < 1:
@@ -277,9 +255,9 @@ class SubsetActor:
             spare.reset(1, 10)
             spare.select(BetaPosterior(1), np.random.default_rng(0), 1)
         pol = copy.copy(policy)
-        pol.reset(cfg["arms"].size, int(cfg["budget"]))
+        pol.prepare(cfg["context"])
         if policy_state:
-            vars(pol).update(copy.deepcopy(policy_state))
+            pol.load_state_dict(policy_state)
         self.policy = pol
         self.version = int(version)
         return self.version
@@ -308,7 +286,7 @@ class SubsetActor:
         sid, seed, arms_s = int(cfg["subset_id"]), int(cfg["seed"]), cfg["arms"]
         sub_batch, min_batch_s = int(cfg["sub_batch"]), float(cfg["min_batch_s"])
         share = len(cfg["preferred"])
-        rng = np.random.default_rng([seed & _M32, _TAG_SUBSET, sid, int(round_index) & _M32])
+        rng = generator(seed, TAG_SUBSET, sid, int(round_index))
         post, policy, n_s = self.posterior, self.policy, arms_s.size
         arms_out, pulls_out, rewards_out = [], [], []
         done = steps = 0
@@ -316,19 +294,14 @@ class SubsetActor:
         pc = time.perf_counter
         while done < n_pulls:
             t0 = pc()
-            k = min(sub_batch, int(n_pulls) - done, n_s)
-            mb = policy.max_batch(post)
-            if mb > 1:
-                k = min(k, mb)
-            local = np.asarray(policy.select(post, rng, max(1, k)), dtype=np.int64)
-            j = assign_pull_indices(self.counts, local)
+            k = batch_size(policy, post, int(n_pulls) - done, min(sub_batch, n_s))
+            local, j = step(policy, post, self.counts, rng, k)
             glob = arms_s[local]
             pieces = self.pool.submit_split((round_index, steps), glob, j, share, min_batch_s)
             t1 = pc()
             rewards = self.pool.gather_split(pieces)
             t2 = pc()
-            post.update(local, rewards)
-            policy.observe(local, rewards, post)
+            apply(policy, post, local, rewards)
             arms_out.append(glob)
             pulls_out.append(j)
             rewards_out.append(rewards)
@@ -336,7 +309,7 @@ class SubsetActor:
             steps += 1
             decide += (t1 - t0) + (pc() - t2)
             wait += t2 - t1
-        lrng = np.random.default_rng([seed & _M32, _TAG_LEADER, sid, int(round_index) & _M32])
+        lrng = generator(seed, TAG_LEADER, sid, int(round_index))
         leader = int(policy.recommend(post, lrng))
         self.version = int(round_index) + 1
         return {
@@ -344,9 +317,7 @@ class SubsetActor:
             "arms": _cat(arms_out, np.int64), "pulls": _cat(pulls_out, np.int64),
             "rewards": _cat(rewards_out, np.uint8),
             "leader": int(arms_s[leader]), "leader_mean": float(post.mean(leader)),
-            # Ray serialises the return value before the next call can touch
-            # the policy, so the live state needs no copy.
-            "policy_state": policy_state(policy, copy_values=False),
+            "policy_state": policy.state_dict(),
             "decide_s": decide, "wait_s": wait, "steps": steps,
             "resubmitted": self.pool.stats.resubmitted,
         }

@@ -53,6 +53,7 @@ from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.registry import make_policy_with
+from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
 from mabgrasp.distributed.coordinator import (
     CoordinatorActor,
     StaleStateError,
@@ -66,16 +67,14 @@ from mabgrasp.distributed.workers import (
     start_workers,
 )
 from mabgrasp.errors import ClusterError, ConfigError, check_int
-from mabgrasp.planner import PlanResult, assign_pull_indices, build_stopping, grasp_geometry
+from mabgrasp.planner import build_stopping, grasp_geometry
+from mabgrasp.result import PlanResult
+from mabgrasp.rng import TAG_PLANNER, TAG_RECOMMEND, TAG_SPLIT, generator
 from mabgrasp.sampler import BruteForce
 
 __all__ = ["DistributedConfig", "DistributedPlan", "DistributedBruteForce", "WarmActors",
            "plan_distributed", "brute_force_distributed", "resolve_source"]
 
-_M32 = 0xFFFFFFFF
-_TAG_POLICY = 0x706C616E  # the serial Planner's policy stream
-_TAG_SPLIT = 0x73706C74
-_TAG_RECOMMEND = 0x72656331
 SCHEMES = ("batch", "split")
 #: Default pulls between coordinator syncs in the batch scheme: a sync costs
 #: about a millisecond of Ray round trip, a round of 8 pulls tens of microseconds.
@@ -453,17 +452,26 @@ class DistributedPlan:
         m, w = len(self.subset_arms), len(self.workers)
         share = [i for i in range(w) if i % m == s] if w >= m else [s % w]
         return {"plan": self._version, "subset_id": s, "arms": self.subset_arms[s],
-                "seed": cfg.seed, "budget": max(1, self._main_budget() // m),
+                "seed": cfg.seed, "context": self._subset_context(s),
                 "workers": self.workers, "preferred": share, "source": self._source_ref,
                 "source_version": self._version, "sub_batch": self._sub_batch,
                 "min_batch_s": cfg.min_batch_s,
                 "max_in_flight_per_worker": cfg.max_in_flight_per_worker,
                 "recovery_timeout_s": cfg.recovery_timeout_s, "alpha0": 1.0, "beta0": 1.0}
 
+    def _subset_context(self, s: int) -> PolicyContext:
+        """What subset ``s``'s policy is told: its arms' grasp features, its budget."""
+        arms = self.subset_arms[s]
+        full = PolicyContext.for_source(self.source, self.cfg.max_pulls, seed=self.cfg.seed)
+        return PolicyContext(
+            arms.size, max(1, self._main_budget() // len(self.subset_arms)),
+            centers=None if full.centers is None else full.centers[arms],
+            angles=None if full.angles is None else full.angles[arms], seed=self.cfg.seed)
+
     def _start_subsets(self) -> None:
         cfg = self.cfg
         m = cfg.arms_per_round
-        rng = np.random.default_rng([cfg.seed & _M32, _TAG_SPLIT])
+        rng = generator(cfg.seed, TAG_SPLIT)
         perm = rng.permutation(self.n_arms)
         self.subset_arms = [np.sort(a).astype(np.int64) for a in np.array_split(perm, m)]
         self._sub_batch = cfg.sub_batch_for(max(a.size for a in self.subset_arms))
@@ -524,10 +532,10 @@ class DistributedPlan:
         cfg, k_arms = self.cfg, self.n_arms
         m, budget = cfg.arms_per_round, cfg.max_pulls
         policy = self.policy
-        policy.reset(k_arms, budget)
+        policy.prepare(PolicyContext.for_source(self.source, budget, seed=cfg.seed))
         post = BetaPosterior(k_arms)
         counts = np.zeros(k_arms, dtype=np.int64)
-        rng = np.random.default_rng([cfg.seed & _M32, _TAG_POLICY])
+        rng = generator(cfg.seed, TAG_PLANNER)
         sync_every = cfg.sync_every or max(1, -(-_SYNC_PULLS // m))
         plain = _plain_recommend(policy)
         n_w = len(self.workers)
@@ -540,12 +548,8 @@ class DistributedPlan:
         while True:
             while not stopping and len(inflight) < cfg.rounds_in_flight and assigned < budget:
                 t0 = pc()
-                k = min(m, budget - assigned)
-                mb = policy.max_batch(post)
-                if mb > 1:
-                    k = min(k, mb)
-                arms = np.asarray(policy.select(post, rng, k), dtype=np.int64)
-                j = assign_pull_indices(counts, arms)
+                k = batch_size(policy, post, budget - assigned, m)
+                arms, j = step(policy, post, counts, rng, k)
                 inflight.append((r, arms, self.pool.submit_split((r,), arms, j, n_w,
                                                                  cfg.min_batch_s)))
                 assigned += int(arms.size)
@@ -557,8 +561,7 @@ class DistributedPlan:
             rr, arms, pieces = inflight.popleft()
             rewards = self.pool.gather_split(pieces)
             t0 = pc()
-            post.update(arms, rewards)
-            policy.observe(arms, rewards, post)
+            apply(policy, post, arms, rewards)
             # One update per round: the coordinator applies each key once.
             unsynced.append(((rr,), compact_indices(arms), rewards))
             done_rounds += 1
@@ -568,7 +571,7 @@ class DistributedPlan:
                 continue
             leaders = None
             if not plain:
-                rrng = np.random.default_rng([cfg.seed & _M32, _TAG_RECOMMEND, rr])
+                rrng = generator(cfg.seed, TAG_RECOMMEND, rr)
                 leaders = np.array([policy.recommend(post, rrng)], dtype=np.int64)
             self.timing.decide_s += pc() - t0
             verdicts.append(self._sync(rr, unsynced, leaders))
