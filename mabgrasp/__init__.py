@@ -9,7 +9,14 @@ Quick start::
     import mabgrasp
     result = mabgrasp.plan("fish", policy="thompson", max_pulls=10_000, seed=0)
     print(result.best_arm, result.p_f, result.ci_low, result.ci_high)
+
+``import mabgrasp`` loads only the error types; the pipeline (numba, scipy,
+OpenCV) and the job client (Ray) load on first use of a name below.
 """
+
+from __future__ import annotations
+
+import importlib
 
 from mabgrasp.errors import (
     AuthError,
@@ -21,25 +28,38 @@ from mabgrasp.errors import (
     MabgraspError,
     ShapeError,
 )
-from mabgrasp.planner import Planner, PlanResult, plan
-from mabgrasp.problem import GraspProblem, build_problem
-from mabgrasp.shapes import builtin_names, builtin_shape, load_dataset, load_shape
-from mabgrasp.uncertainty import Uncertainty
 
 __version__ = "0.1.0"
 
+#: Public name -> module that defines it (imported on first access).
+_LAZY = {
+    "Planner": "mabgrasp.planner",
+    "plan": "mabgrasp.planner",
+    "PlanResult": "mabgrasp.result",
+    "GraspProblem": "mabgrasp.problem",
+    "build_problem": "mabgrasp.problem",
+    "builtin_names": "mabgrasp.shapes",
+    "builtin_shape": "mabgrasp.shapes",
+    "load_dataset": "mabgrasp.shapes",
+    "load_shape": "mabgrasp.shapes",
+    "Uncertainty": "mabgrasp.uncertainty",
+    "Client": "mabgrasp.jobs.client",
+}
+
 __all__ = [
     "AuthError", "ClusterError", "ConfigError", "DatasetError", "GittinsError", "JobError",
-    "MabgraspError", "ShapeError", "Planner", "PlanResult", "plan", "GraspProblem",
-    "build_problem", "builtin_names", "builtin_shape", "load_dataset", "load_shape",
-    "Uncertainty", "Client", "__version__",
+    "MabgraspError", "ShapeError", *_LAZY, "__version__",
 ]
 
 
-def __getattr__(name):
-    # The job client pulls in Ray's job SDK; import it only when asked for.
-    if name == "Client":
-        from mabgrasp.jobs.client import Client
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mabgrasp' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
 
-        return Client
-    raise AttributeError(f"module 'mabgrasp' has no attribute {name!r}")
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 import yaml
 
-from mabgrasp.cluster_config import (
+from mabgrasp.deploy import (
     dockerfile_versions,
     image_references,
     load_yaml_document,
@@ -462,3 +462,17 @@ def test_dockerignore_excludes_git_and_caches() -> None:
 
 def test_docker_dir_dockerignore_in_sync() -> None:
     assert _ignore_patterns(DOCKER / ".dockerignore") == _ignore_patterns(REPO / ".dockerignore")
+
+
+def test_the_private_launcher_import_matches_the_pinned_ray():
+    # The one import of Ray's private autoscaler API must resolve on the Ray
+    # this project pins; a Ray upgrade that moves it fails here, not at `ray up`.
+    from importlib.metadata import requires, version
+
+    from mabgrasp.deploy.launcher import PINNED_RAY, ray_launcher_checks
+
+    pins = [r for r in requires("mabgrasp") if r.startswith("ray")]
+    assert any(f"=={PINNED_RAY}" in r for r in pins), pins
+    assert version("ray") == PINNED_RAY
+    prepare, validate = ray_launcher_checks()
+    assert callable(prepare) and callable(validate)

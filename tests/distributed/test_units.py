@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mabgrasp.distributed.coordinator import Coordinator, policy_state
+from mabgrasp.distributed.coordinator import Coordinator
 from mabgrasp.distributed.planner import DistributedConfig, resolve_source
 from mabgrasp.errors import ConfigError
 from mabgrasp.planner import build_stopping
@@ -43,24 +43,6 @@ def test_posterior_digest_tells_apart_the_same_counts_on_other_arms():
     assert a.posterior_digest() == b.posterior_digest()
     assert a.posterior_digest() != c.posterior_digest()
     assert a.result()["counted"] == c.result()["counted"] == 2
-
-
-def test_policy_state_leaves_out_the_shared_gittins_table():
-    from mabgrasp.bandits.policies import GittinsIndexPolicy, IterativePruning
-
-    pol = GittinsIndexPolicy(0.9, table=object())
-    pol.reset(5, 100)
-    state = policy_state(pol)
-    assert "table" not in state and state["n_arms"] == 5
-    # A copy by default; the live values on request (for a return value that
-    # Ray serialises at once).
-    live = policy_state(pol, copy_values=False)
-    assert live.keys() == state.keys()
-    assert all(live[k] is getattr(pol, k) for k in live)
-    pruning = IterativePruning(period=10)
-    pruning.reset(5, 100)
-    assert policy_state(pruning)["alive"] is not pruning.alive
-    assert policy_state(pruning, copy_values=False)["alive"] is pruning.alive
 
 
 @pytest.mark.parametrize("kw", [

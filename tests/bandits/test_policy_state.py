@@ -1,0 +1,156 @@
+"""Policy state through ``state_dict()/load_state_dict()`` and the one decision step."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from mabgrasp.bandits import BernoulliArms, BetaPosterior, PolicyContext
+from mabgrasp.bandits.registry import POLICY_NAMES, make_policy, make_policy_with
+from mabgrasp.bandits.step import apply, batch_size, step
+from mabgrasp.errors import ConfigError
+from mabgrasp.planner import Planner, build_stopping
+
+K, BUDGET, HALF = 60, 2400, 1100
+
+
+@pytest.fixture(scope="module")
+def gittins_table():
+    from mabgrasp.bandits.gittins import build_table
+
+    return build_table(0.98, 200)
+
+
+def _fresh(name, table):
+    return make_policy(name, table=table) if name == "gittins" else make_policy(name)
+
+
+def _drive(policy, post, counts, rng, source, n):
+    """``n`` pulls through the shared decision step; returns the arms pulled."""
+    out = []
+    done = 0
+    while done < n:
+        k = batch_size(policy, post, n - done)
+        arms, j = step(policy, post, counts, rng, k)
+        apply(policy, post, arms, source.pull(arms, j))
+        out.append(arms)
+        done += arms.size
+    return np.concatenate(out)
+
+
+def _plain(value) -> bool:
+    """Arrays, numbers, strings, None and dicts/lists of them: no objects."""
+    if isinstance(value, dict):
+        return all(isinstance(k, str) and _plain(v) for k, v in value.items())
+    if isinstance(value, list | tuple):
+        return all(_plain(v) for v in value)
+    return value is None or isinstance(value, np.ndarray | int | float | bool | str | np.generic)
+
+
+@pytest.mark.parametrize("name", POLICY_NAMES)
+def test_state_dict_round_trips_every_policy_mid_run(name, gittins_table):
+    source = BernoulliArms(np.linspace(0.2, 0.8, K), seed=5)
+    ctx = PolicyContext(K, BUDGET, seed=9)
+    pol = _fresh(name, gittins_table)
+    pol.prepare(ctx)
+    post, counts, rng = BetaPosterior(K), np.zeros(K, np.int64), np.random.default_rng(4)
+    _drive(pol, post, counts, rng, source, HALF)
+    state = pol.state_dict()
+    assert _plain(state), state.keys()
+    saved = (copy.deepcopy(state), post.alpha.copy(), post.beta.copy(), counts.copy(),
+             copy.deepcopy(rng.bit_generator.state))
+    ahead = _drive(pol, post, counts, rng, source, BUDGET - HALF)
+
+    restored = _fresh(name, gittins_table)
+    restored.prepare(ctx)
+    restored.load_state_dict(saved[0])
+    post2 = BetaPosterior.from_arrays(saved[1], saved[2])
+    rng2 = np.random.default_rng()
+    rng2.bit_generator.state = saved[4]
+    again = _drive(restored, post2, saved[3].copy(), rng2, source, BUDGET - HALF)
+    np.testing.assert_array_equal(again, ahead)
+    np.testing.assert_array_equal(post2.alpha, post.alpha)
+    assert restored.recommend(post2, np.random.default_rng(0)) == \
+        pol.recommend(post, np.random.default_rng(0))
+
+
+def test_load_state_dict_rejects_a_foreign_state():
+    pol = make_policy("pruning")
+    pol.reset(10, 100)
+    with pytest.raises(ConfigError, match="missing"):
+        pol.load_state_dict({"alive": np.ones(10, bool)})
+    with pytest.raises(ConfigError, match="unexpected"):
+        pol.load_state_dict({**pol.state_dict(), "extra": 1})
+
+
+def test_state_leaves_out_caches_and_shared_tables(gittins_table):
+    th = make_policy("thompson")
+    th.reset(20, 100)
+    assert set(th.state_dict()) == {"_fs", "_ist", "_gs"}  # not the 1.5 MB ladder
+    g = make_policy("gittins", table=gittins_table)
+    g.reset(20, 100)
+    assert g.state_dict() == {}  # the index is a function of the posterior
+
+
+def test_pruning_tie_breaks_come_from_its_own_stream():
+    # The decision stream given to select() must not be what observe() prunes
+    # with: two runs whose decision streams differ only after the last
+    # decision prune the same arms.
+    source = BernoulliArms(np.full(30, 0.5), seed=1)
+    alive = []
+    for tail_seed in (0, 1):
+        pol = make_policy("pruning", period=50)
+        pol.prepare(PolicyContext(30, 1000, seed=3))
+        post, counts = BetaPosterior(30), np.zeros(30, np.int64)
+        rng = np.random.default_rng(8)
+        arms, j = step(pol, post, counts, rng, 50)
+        rng.bit_generator.state = np.random.default_rng(tail_seed).bit_generator.state
+        apply(pol, post, arms, source.pull(arms, j))
+        alive.append(pol.alive.copy())
+    assert (~alive[0]).sum() == 3
+    np.testing.assert_array_equal(alive[0], alive[1])
+
+
+def test_batch_size_rule():
+    post = BetaPosterior(10)
+    th, uni, lucb = make_policy("thompson"), make_policy("uniform"), make_policy("kl-lucb")
+    for p in (th, uni, lucb):
+        p.reset(10, 100)
+    assert batch_size(th, post, 50) == 1  # sequential: one pull, then look
+    assert batch_size(th, post, 50, width=8) == 8  # batch Thompson: M draws
+    assert batch_size(uni, post, 50) == 50  # a fixed schedule: up to the room
+    assert batch_size(uni, post, 50, width=8) == 8
+    assert batch_size(lucb, post, 50, width=8) == 8  # every arm once first
+    assert batch_size(th, post, 0, width=8) == 1
+
+
+def test_shared_options_reach_only_the_policies_that_take_them():
+    g = make_policy_with("gittins", {"gamma": 0.9, "beta": 0.3})
+    assert g.gamma == 0.9
+    t = make_policy_with("ttts", {"gamma": 0.9})
+    assert t.beta == 0.5
+
+
+def test_cli_lists_the_registry():
+    from mabgrasp.cli import build_parser
+
+    plan = build_parser()._subparsers._group_actions[0].choices["plan"]
+    (policy,) = [a for a in plan._actions if a.dest == "policy"]
+    assert tuple(policy.choices) == POLICY_NAMES
+
+
+def test_init_pulls_sweeps_every_arm_first_and_counts_it():
+    source = BernoulliArms(np.linspace(0.1, 0.9, 25), seed=2)
+    planner = Planner(source, "thompson", build_stopping(200), seed=1, init_pulls=1,
+                      check_every=10)
+    res = planner.run()
+    assert res.pulls == 200
+    assert planner.trace.pulls[:4] == [0, 10, 20, 30]
+    assert np.all(planner.counts >= 1)
+    # The sweep is arm order: after 10 pulls exactly arms 0..9 had one each.
+    early = Planner(source, "thompson", build_stopping(200), seed=1, init_pulls=1,
+                    check_every=10)
+    early.run(max_steps=10)
+    np.testing.assert_array_equal(early.counts, (np.arange(25) < 10).astype(np.int64))
+    with pytest.raises(ConfigError):
+        Planner(source, "thompson", build_stopping(200), init_pulls=-1)
