@@ -252,6 +252,23 @@ def bench_plan20k(ctx: dict, quick: bool) -> None:
         problem, IterativePruning(period=m), scheme="batch", workers=w, arms_per_round=m,
         max_pulls=budget_b, seed=0, crn=False, actors=warm))
     ctx["summary"]["20k-grasp plan, independent, 2 vs 1 workers"] = f"{sp_b:.2f}x"
+
+    # (d) The split scheme with 20,000-pull rounds: each subset samples its own
+    # arms, so two subsets split the sampling. No contest, so that one subset
+    # and two make exactly the same number of samples.
+    print(f"-- (d) split scheme, CRN sampler, uniform, {k} pulls per round, {budget} pulls")
+    walls: dict = {1: [], 2: []}
+    for _ in range(3):
+        for m_s in (1, 2):
+            r = plan_distributed(problem, UniformAllocation(), scheme="split",
+                                 arms_per_round=m_s, max_pulls=budget, round_pulls=k,
+                                 contest_fraction=0.0, seed=0, actors=warm)
+            walls[m_s].append(r.wall_s)
+            print(f"split, {m_s} subset(s): {r.wall_s:.2f} s, {r.extra['rounds']} rounds, "
+                  f"{1e6 * r.sampling_s / r.pulls:.2f} us of subset time a sample  [{load()}]")
+    sp_d = min(walls[1]) / min(walls[2])
+    print(f"speed-up 2 vs 1 subsets (best of 3 each): {sp_d:.2f}x (target >= 1.6x)")
+    ctx["summary"]["20k-grasp split plan, CRN, 2 vs 1 subsets"] = f"{sp_d:.2f}x"
     if quick:
         return
     # (c) Decision-bound contrast: Thompson over 20,000 arms.
@@ -259,7 +276,7 @@ def bench_plan20k(ctx: dict, quick: bool) -> None:
     rs = Planner(problem.sampler(0), "thompson", build_stopping(t_budget), seed=0).run()
     print(f"-- (c) Thompson, {t_budget} pulls (decision-bound): serial {rs.wall_s:.2f} s  "
           f"[{load()}]")
-    r = plan_distributed(problem, "thompson", scheme="split", workers=2, arms_per_round=2,
+    r = plan_distributed(problem, "thompson", scheme="split", arms_per_round=2,
                          max_pulls=t_budget, seed=0, actors=warm)
     print(f"split M=2, 2 workers: {r.wall_s:.2f} s ({rs.wall_s / r.wall_s:.2f}x serial; "
           f"each subset draws over 10,000 arms, not 20,000)  [{load()}]")
@@ -277,6 +294,8 @@ def bench_overhead(ctx: dict, quick: bool) -> None:
     r0 = Planner(problem.sampler(0), "thompson", build_stopping(budget), seed=0).run()
     print(f"serial: {r0.wall_s:.2f} s ({budget / r0.wall_s:,.0f} pulls/s)  [{load()}]")
     worst = 0.0
+    plan_distributed(problem, "thompson", scheme="split", arms_per_round=2, max_pulls=budget,
+                     seed=1, actors=ctx["warm"])  # warm the subsets' caches and kernels
     for scheme, m in (("batch", 8), ("split", 2)):
         r = plan_distributed(problem, "thompson", scheme=scheme, workers=2, arms_per_round=m,
                              max_pulls=budget, seed=0, actors=ctx["warm"])
@@ -286,7 +305,10 @@ def bench_overhead(ctx: dict, quick: bool) -> None:
         print(f"{scheme} M={m}: {r.wall_s:.2f} s ({budget / r.wall_s:,.0f} pulls/s), "
               f"{x['rounds']} rounds ({1e3 * r.wall_s / x['rounds']:.2f} ms each), "
               f"{x['syncs']} syncs; coordinator: {over:.3f} ms/round seen by the driver, "
-              f"{x['coordinator_busy_ms_per_sync']:.3f} ms/sync inside the actor  [{load()}]")
+              f"{x['coordinator_busy_ms_per_sync']:.3f} ms/sync inside the actor; "
+              f"{r.wall_s / r0.wall_s:.2f}x the serial wall time  [{load()}]")
+        if scheme == "split":
+            ctx["summary"]["split M=2, K=1000, wall vs serial"] = f"{r.wall_s / r0.wall_s:.2f}x"
     ctx["summary"]["coordinator overhead ms/round (worst)"] = f"{worst:.3f}"
 
 

@@ -2,7 +2,7 @@
 
 :class:`Coordinator` (``num_cpus=0``) holds the authoritative global posterior.
 Updates arrive as ``(key, arms, rewards)`` with a unique key per update (``(round,)``
-for a batch round, ``(round, subset)`` for a split round, ``("contest",)`` for the
+for a batch round, ``(round, subset)`` for a split round, ``("contest", subset)`` for the
 split scheme's final contest); a key seen before is ignored, so a retried call
 can never count a sample twice, and ``sum(alpha + beta - 2)`` is exactly the
 number of samples applied. After each sync it picks the global best arm (the
@@ -12,7 +12,7 @@ separation) on the global posterior. :meth:`Coordinator.progress` answers while 
 plan runs.
 
 :class:`SubsetActor` runs one policy on one disjoint subset of the arms (the
-Glazebrook–Wilkinson split), sampling through its share of the worker pool. It
+Glazebrook–Wilkinson split) and samples its own pulls on its own CPU. It
 works in numbered rounds. Everything a round draws comes from a generator seeded
 by ``(seed, subset, round)``, and the actor refuses a round unless it holds the
 state that round starts from, so a restarted actor is re-sent its checkpoint
@@ -26,21 +26,21 @@ import copy
 import hashlib
 import time
 from collections.abc import Hashable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import ray
 
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
-from mabgrasp.bandits.step import apply, batch_size, step
+from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
 from mabgrasp.bandits.stopping import StoppingRule
-from mabgrasp.distributed.workers import SamplePool
 from mabgrasp.errors import ConfigError, MabgraspError
 from mabgrasp.result import Trace
 from mabgrasp.rng import TAG_COORD, TAG_LEADER, TAG_SUBSET, generator
 
 __all__ = ["Coordinator", "CoordinatorActor", "SubsetActor", "SubsetActorActor",
-           "StaleStateError"]
+           "SubsetRound", "StaleStateError"]
 
 class StaleStateError(MabgraspError):
     """An arm-subset actor was asked for a round its state does not start from
@@ -192,11 +192,15 @@ CoordinatorActor = ray.remote(num_cpus=0)(Coordinator)
 
 
 class SubsetActor:
-    """Runs one policy on one subset of the arms, round by round.
+    """Runs one policy on one subset of the arms, round by round, and samples
+    that subset's pulls itself (Glazebrook and Wilkinson's independent
+    sub-problems): no sample pool between a subset's decision and its rewards.
 
-    The actor is created empty and configured by :meth:`restore`, which carries
-    everything a round needs, so a restarted actor (or one reused by a later
-    plan) is brought up to date by the same call.
+    Samples are pure functions of (seed, arm, pull), so where a pull is
+    evaluated changes no answer. The actor syncs with the coordinator once a
+    round, through the driver. It is created empty and configured by
+    :meth:`restore`, which carries everything a round needs, so a restarted
+    actor (or one reused by a later plan) is brought up to date by the same call.
     """
 
     def __init__(self) -> None:
@@ -205,7 +209,9 @@ class SubsetActor:
         self.posterior: BetaPosterior | None = None
         self.counts: np.ndarray | None = None
         self.policy: Policy | None = None
-        self.pool: SamplePool | None = None
+        self.source = None
+        self._source_version: int | None = None
+        self.samples = 0
 
     def restore(self, version: int, config: dict, policy: Policy,
                 state: tuple[np.ndarray, np.ndarray], policy_state: dict | None) -> int:
@@ -216,16 +222,14 @@ class SubsetActor:
         version : int
             The next round this state starts.
         config : dict
-            ``subset_id, arms`` (global ids, ``(n_s,)``), ``seed``, ``context``
-            (the subset's :class:`~mabgrasp.bandits.context.PolicyContext`),
-            ``workers`` (the whole pool, for fail-over), ``preferred`` (this
-            subset's share), ``source`` (ObjectRef) and ``source_version``,
-            ``sub_batch`` (arms per decision, one pool call each), ``min_batch_s``
-            (a decision is split across the share only into batches that run
-            at least this long),
-            ``max_in_flight_per_worker``, ``recovery_timeout_s``, ``alpha0, beta0``.
+            ``plan`` (plan version), ``subset_id``, ``arms`` (global ids,
+            ``(n_s,)``), ``seed``, ``context`` (the subset's
+            :class:`~mabgrasp.bandits.context.PolicyContext`), ``source``
+            (ObjectRef of the reward source, wrapped in a list so Ray passes the
+            reference) and ``source_version``, ``sub_batch`` (arms per
+            decision), ``alpha0, beta0``.
         policy : Policy
-            A fresh policy; the actor works on a shallow copy.
+            A prepared policy; the actor works on a shallow copy.
         state : ((n_s,) alpha, (n_s,) beta)
             This subset's posterior slice (from the coordinator).
         policy_state : dict or None
@@ -235,19 +239,18 @@ class SubsetActor:
         if int(cfg["sub_batch"]) < 1:
             raise ConfigError(f"sub_batch must be >= 1, got {cfg['sub_batch']!r}")
         cfg["arms"] = np.asarray(cfg["arms"], dtype=np.int64)
-        if self.config is None or self.pool is None or cfg["plan"] != self.config["plan"]:
-            self.pool = SamplePool(cfg["workers"], cfg["source"], cfg["source_version"],
-                                   preferred=cfg["preferred"],
-                                   max_in_flight_per_worker=cfg["max_in_flight_per_worker"],
-                                   recovery_timeout_s=cfg["recovery_timeout_s"])
+        if self.source is None or self._source_version != cfg["source_version"]:
+            # A private copy: object-store arrays are read-only, and numba
+            # compiles separate specialisations for read-only arrays.
+            self.source = copy.deepcopy(ray.get(cfg["source"][0]))
+            self._source_version = cfg["source_version"]
+            self.samples = 0
         self.config = cfg
         alpha, beta = state
         self.posterior = BetaPosterior.from_arrays(alpha, beta, cfg["alpha0"], cfg["beta0"])
         # Pull indices continue where the counted samples end, so a re-run of a
         # round asks for exactly the (arm, pull) pairs of the lost attempt.
         self.counts = np.rint(self.posterior.pulls).astype(np.int64)
-        # A shallow copy shares the read-only Gittins table; reset() rebuilds
-        # every piece of run state.
         if self.policy is None:
             # The first draw in this process loads the numba kernels (seconds);
             # take it here, on a throw-away copy, not inside the first round.
@@ -262,16 +265,16 @@ class SubsetActor:
         self.version = int(version)
         return self.version
 
-    def run_round(self, round_index: int, n_pulls: int) -> dict:
+    def run_round(self, round_index: int, n_pulls: int, arm: int | None = None) -> SubsetRound:
         """Pull ``n_pulls`` times on this subset.
 
-        Returns
-        -------
-        dict
-            ``subset, round, arms`` (global, int64), ``pulls`` (pull indices),
-            ``rewards`` (uint8), ``leader`` (global best-arm estimate of the
-            subset), ``leader_mean``, ``policy_state`` (the checkpoint) and
-            timings ``decide_s, wait_s, steps``.
+        Parameters
+        ----------
+        round_index : int
+        n_pulls : int
+        arm : int, optional
+            A global arm of this subset to pull ``n_pulls`` times instead of
+            asking the policy (the split scheme's final contest of the leaders).
 
         Raises
         ------
@@ -284,43 +287,47 @@ class SubsetActor:
                 f"arm-subset actor holds the state before round {self.version}, "
                 f"asked for round {round_index}")
         sid, seed, arms_s = int(cfg["subset_id"]), int(cfg["seed"]), cfg["arms"]
-        sub_batch, min_batch_s = int(cfg["sub_batch"]), float(cfg["min_batch_s"])
-        share = len(cfg["preferred"])
+        sub_batch = int(cfg["sub_batch"])
         rng = generator(seed, TAG_SUBSET, sid, int(round_index))
         post, policy, n_s = self.posterior, self.policy, arms_s.size
-        arms_out, pulls_out, rewards_out = [], [], []
+        arms_out, rewards_out = [], []
         done = steps = 0
-        decide = wait = 0.0
+        decide = sample = 0.0
         pc = time.perf_counter
+        fixed = None if arm is None else int(np.searchsorted(arms_s, int(arm)))
+        if fixed is not None and (fixed >= n_s or arms_s[fixed] != arm):
+            raise ConfigError(f"arm {arm} is not in subset {sid}")
         while done < n_pulls:
             t0 = pc()
             k = batch_size(policy, post, int(n_pulls) - done, min(sub_batch, n_s))
-            local, j = step(policy, post, self.counts, rng, k)
+            if fixed is None:
+                local, j = step(policy, post, self.counts, rng, k)
+            else:
+                local = np.full(int(n_pulls) - done, fixed, dtype=np.int64)
+                j = assign_pull_indices(self.counts, local)
             glob = arms_s[local]
-            pieces = self.pool.submit_split((round_index, steps), glob, j, share, min_batch_s)
             t1 = pc()
-            rewards = self.pool.gather_split(pieces)
+            rewards = self.source.pull(glob, j)
             t2 = pc()
             apply(policy, post, local, rewards)
             arms_out.append(glob)
-            pulls_out.append(j)
             rewards_out.append(rewards)
             done += int(local.size)
             steps += 1
             decide += (t1 - t0) + (pc() - t2)
-            wait += t2 - t1
+            sample += t2 - t1
+        self.samples += done
         lrng = generator(seed, TAG_LEADER, sid, int(round_index))
         leader = int(policy.recommend(post, lrng))
         self.version = int(round_index) + 1
-        return {
-            "subset": sid, "round": int(round_index),
-            "arms": _cat(arms_out, np.int64), "pulls": _cat(pulls_out, np.int64),
-            "rewards": _cat(rewards_out, np.uint8),
-            "leader": int(arms_s[leader]), "leader_mean": float(post.mean(leader)),
-            "policy_state": policy.state_dict(),
-            "decide_s": decide, "wait_s": wait, "steps": steps,
-            "resubmitted": self.pool.stats.resubmitted,
-        }
+        return SubsetRound(
+            subset=sid, round=int(round_index), arms=_cat(arms_out, np.int64),
+            rewards=_cat(rewards_out, np.uint8), leader=int(arms_s[leader]),
+            policy_state=policy.state_dict(), decide_s=decide, sample_s=sample, steps=steps)
+
+    def stats(self) -> dict:
+        """Samples evaluated since the source was loaded."""
+        return {"samples": self.samples}
 
     def node_id(self) -> str:
         return ray.get_runtime_context().get_node_id()
@@ -329,5 +336,38 @@ class SubsetActor:
         return -1 if self.config is None else int(self.config["subset_id"])
 
 
-#: The arm-subset actor class (``num_cpus=0``: it decides, the pool samples).
+@dataclass(frozen=True)
+class SubsetRound:
+    """What an arm-subset actor sends back after a round.
+
+    Attributes
+    ----------
+    subset, round : int
+    arms : (n,) int64
+        Global arm ids pulled, in order.
+    rewards : (n,) uint8
+    leader : int
+        The subset's best-arm estimate (global id).
+    policy_state : dict
+        ``policy.state_dict()`` after the round: the checkpoint the driver keeps.
+    decide_s, sample_s : float
+        Seconds deciding and sampling.
+    steps : int
+        Decisions made.
+    """
+
+    subset: int
+    round: int
+    arms: np.ndarray
+    rewards: np.ndarray
+    leader: int
+    policy_state: dict
+    decide_s: float
+    sample_s: float
+    steps: int
+
+
+#: The arm-subset actor class. It computes, but asks Ray for no CPU so that warm
+#: sample workers of earlier batch plans do not starve it; the split scheme
+#: spreads the subsets over the nodes (``SPREAD``) and starts no sample workers.
 SubsetActorActor = ray.remote(num_cpus=0)(SubsetActor)

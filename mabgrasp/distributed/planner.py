@@ -53,7 +53,7 @@ from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.registry import make_policy_with
-from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
+from mabgrasp.bandits.step import apply, batch_size, step
 from mabgrasp.distributed.coordinator import (
     CoordinatorActor,
     StaleStateError,
@@ -89,7 +89,9 @@ class DistributedConfig:
     ----------
     scheme : {"batch", "split"}
     workers : int
-        Sample-worker actors (``num_cpus=1`` each), ``>= 1``.
+        Sample-worker actors (``num_cpus=1`` each), ``>= 1``, for the batch
+        scheme and brute force; the split scheme's subsets sample their own
+        arms and start none.
     arms_per_round : int
         ``M``: arms drawn per round (batch) or number of subsets (split);
         ``1 <= M <= K`` (checked against ``K`` by :func:`plan_distributed`).
@@ -110,7 +112,7 @@ class DistributedConfig:
         Split scheme: pulls per round over all subsets (a sync, a stopping
         check and a trace row each); default ``max(2 M sub_batch, budget / 100)``.
     sub_batch : int, optional
-        Split scheme: arms a subset draws per decision (one pool call each);
+        Split scheme: arms a subset draws per decision;
         default ``max(32, n_s // 32)`` for subsets of ``n_s`` arms (see
         :meth:`sub_batch_for`).
     contest_fraction : float
@@ -327,6 +329,7 @@ class _Timing:
     rounds: int = 0
     restores: int = 0
     subset_decide_s: float = 0.0
+    subset_sample_s: float = 0.0
     subset_steps: int = 0
     failures: list = field(default_factory=list)
 
@@ -373,7 +376,6 @@ class DistributedPlan:
         self.setup_s = 0.0
         self._bar = None
         self._policy_states: list = []
-        self._subset_resubmitted: list = []
         self._leaders = None
         self._sub_batch = 0
 
@@ -389,12 +391,17 @@ class DistributedPlan:
         cfg = self.cfg
         warm = self.warm
         self._source_ref = ray.put(self.source)
-        self.workers, self._version = _acquire_workers(warm, cfg.workers,
-                                                       self.actor_options.get("worker"))
-        loads = [w.load.remote(self._source_ref, self._version) for w in self.workers]
-        self.pool = SamplePool(self.workers, self._source_ref, self._version,
-                               max_in_flight_per_worker=cfg.max_in_flight_per_worker,
-                               recovery_timeout_s=cfg.recovery_timeout_s)
+        loads = []
+        if cfg.scheme == "split":
+            # Subsets sample their own arms: no sample pool.
+            self._version = warm.next_version() if warm is not None else 0
+        else:
+            self.workers, self._version = _acquire_workers(warm, cfg.workers,
+                                                           self.actor_options.get("worker"))
+            loads = [w.load.remote(self._source_ref, self._version) for w in self.workers]
+            self.pool = SamplePool(self.workers, self._source_ref, self._version,
+                                   max_in_flight_per_worker=cfg.max_in_flight_per_worker,
+                                   recovery_timeout_s=cfg.recovery_timeout_s)
         stop = self._main_stopping()
         if warm is not None:
             self.coordinator = warm.coordinator_for(self.actor_options.get("coordinator"))
@@ -449,15 +456,10 @@ class DistributedPlan:
 
     def _subset_config(self, s: int) -> dict:
         cfg = self.cfg
-        m, w = len(self.subset_arms), len(self.workers)
-        share = [i for i in range(w) if i % m == s] if w >= m else [s % w]
         return {"plan": self._version, "subset_id": s, "arms": self.subset_arms[s],
                 "seed": cfg.seed, "context": self._subset_context(s),
-                "workers": self.workers, "preferred": share, "source": self._source_ref,
-                "source_version": self._version, "sub_batch": self._sub_batch,
-                "min_batch_s": cfg.min_batch_s,
-                "max_in_flight_per_worker": cfg.max_in_flight_per_worker,
-                "recovery_timeout_s": cfg.recovery_timeout_s, "alpha0": 1.0, "beta0": 1.0}
+                "source": [self._source_ref], "source_version": self._version,
+                "sub_batch": self._sub_batch, "alpha0": 1.0, "beta0": 1.0}
 
     def _subset_context(self, s: int) -> PolicyContext:
         """What subset ``s``'s policy is told: its arms' grasp features, its budget."""
@@ -590,15 +592,16 @@ class DistributedPlan:
         base, extra = divmod(n_total, m)
         return [base + (1 if s < extra else 0) for s in range(m)]
 
-    def _submit_split_round(self, r: int, sizes: list[int]) -> dict:
+    def _submit_split_round(self, r: int, sizes: list[int], arms=None) -> dict:
         refs = {}
         for s, sub in enumerate(self.subsets):
             if sizes[s] > 0:
-                refs[sub.run_round.remote(r, sizes[s])] = s
+                arm = None if arms is None else int(arms[s])
+                refs[sub.run_round.remote(r, sizes[s], arm)] = s
         self._hook(r)
         return refs
 
-    def _collect_split_round(self, r: int, refs: dict, sizes: list[int]) -> dict:
+    def _collect_split_round(self, r: int, refs: dict, sizes: list[int], arms=None) -> dict:
         """Results of round ``r`` by subset, restoring and re-running failed subsets."""
         cfg = self.cfg
         results: dict = {}
@@ -610,7 +613,8 @@ class DistributedPlan:
             for s, when in list(retry_at.items()):
                 if now >= when:
                     del retry_at[s]
-                    waiting[self._restore_and_run(s, r, sizes[s])] = s
+                    arm = None if arms is None else int(arms[s])
+                    waiting[self._restore_and_run(s, r, sizes[s], arm)] = s
             if not waiting:
                 time.sleep(0.05)
                 continue
@@ -637,13 +641,13 @@ class DistributedPlan:
                 results[s] = res
         return results
 
-    def _restore_and_run(self, s: int, r: int, n: int):
+    def _restore_and_run(self, s: int, r: int, n: int, arm: int | None = None):
         sub = self.subsets[s]
         self.timing.restores += 1
         state = self.coordinator.slice.remote(self.subset_arms[s])
         sub.restore.remote(r, self._subset_config(s), self._policy_ref, state,
                            self._policy_states[s])
-        return sub.run_round.remote(r, n)
+        return sub.run_round.remote(r, n, arm)
 
     def _run_split(self) -> None:
         cfg = self.cfg
@@ -651,9 +655,7 @@ class DistributedPlan:
         main_budget = self._main_budget()
         per_round = cfg.round_pulls or max(2 * m * self._sub_batch, main_budget // 100)
         per_round = max(m, min(per_round, main_budget))
-        counts = np.zeros(self.n_arms, dtype=np.int64)
         self._policy_states = [None] * m
-        self._subset_resubmitted = [0] * m
         leaders = np.zeros(m, dtype=np.int64)
         assigned = 0
         stop = False
@@ -668,14 +670,13 @@ class DistributedPlan:
             updates = []
             for s in sorted(results):
                 res = results[s]
-                counts += np.bincount(res["arms"], minlength=self.n_arms)
-                assigned += int(res["arms"].size)
-                leaders[s] = res["leader"]
-                self._policy_states[s] = res["policy_state"]
-                self.timing.subset_decide_s += res["decide_s"]
-                self.timing.subset_steps += res["steps"]
-                self._subset_resubmitted[s] = int(res["resubmitted"])
-                updates.append(((r, s), compact_indices(res["arms"]), res["rewards"]))
+                assigned += int(res.arms.size)
+                leaders[s] = res.leader
+                self._policy_states[s] = res.policy_state
+                self.timing.subset_decide_s += res.decide_s
+                self.timing.subset_sample_s += res.sample_s
+                self.timing.subset_steps += res.steps
+                updates.append(((r, s), compact_indices(res.arms), res.rewards))
             self.timing.decide_s += pc() - t0
             vref = self._sync(r, updates, leaders.copy())
             self.timing.rounds += 1
@@ -690,19 +691,21 @@ class DistributedPlan:
                 pending = self._submit_split_round(r + 1, sizes)
             r += 1
         self._verdict(previous)
-        self._contest(r, leaders, counts)
+        self._contest(r, leaders)
 
-    def _contest(self, r: int, leaders: np.ndarray, counts: np.ndarray) -> None:
+    def _contest(self, r: int, leaders: np.ndarray) -> None:
+        """The final contest: each subset pulls its own leader, as one more round."""
         total = self._contest_total()
         if total == 0:
             return
-        per = total // leaders.size
-        arms = np.repeat(leaders, per)
-        j = assign_pull_indices(counts, arms)
-        pieces = self.pool.submit_split(("contest",), arms, j, len(self.workers),
-                                        self.cfg.min_batch_s)
-        rewards = self.pool.gather_split(pieces)
-        updates = [(("contest",), compact_indices(arms), rewards)]
+        sizes = [total // leaders.size] * leaders.size
+        results = self._collect_split_round(
+            r, self._submit_split_round(r, sizes, leaders), sizes, leaders)
+        updates = []
+        for s in sorted(results):
+            res = results[s]
+            self.timing.subset_sample_s += res.sample_s
+            updates.append((("contest", s), compact_indices(res.arms), res.rewards))
         self._verdict(self._sync(r, updates, leaders.copy(), check=False))
         self._leaders = leaders.copy()
 
@@ -728,7 +731,7 @@ class DistributedPlan:
                 self._bar.close()
                 self._bar = None
         wall = time.perf_counter() - t0
-        stats = ray.get([w.stats.remote() for w in self.workers])
+        stats = ray.get([w.stats.remote() for w in self.workers + self.subsets])
         return self._result(final, wall, stats)
 
     def _result(self, final: dict, wall: float, stats: list) -> PlanResult:
@@ -738,8 +741,10 @@ class DistributedPlan:
         problem = getattr(self.source, "problem", None)
         if problem is not None and hasattr(problem, "candidates"):
             grasp = grasp_geometry(problem, best)
-        pool = self.pool.stats
-        sampling = sum(float(s["compute_s"]) for s in stats)
+        pool_resubmitted = self.pool.stats.resubmitted if self.pool is not None else 0
+        pool_failures = list(self.pool.stats.failures) if self.pool is not None else []
+        nw = len(self.workers)
+        sampling = sum(float(s["compute_s"]) for s in stats[:nw]) + tm.subset_sample_s
         extra = {
             "scheme": cfg.scheme, "workers": cfg.workers, "arms_per_round": cfg.arms_per_round,
             "rounds": tm.rounds, "syncs": tm.syncs,
@@ -752,11 +757,11 @@ class DistributedPlan:
             "updates_applied": int(final["updates"]),
             "posterior_sha256": final["posterior_sha256"],
             "duplicates_ignored": int(final["duplicates"]),
-            "resubmitted_batches": pool.resubmitted + sum(self._subset_resubmitted),
-            "worker_failures": list(pool.failures) + list(tm.failures),
+            "resubmitted_batches": pool_resubmitted,
+            "worker_failures": pool_failures + list(tm.failures),
             "subset_restores": tm.restores,
-            "worker_samples": [int(s["samples"]) for s in stats],
-            "worker_compute_s": [float(s["compute_s"]) for s in stats],
+            "worker_samples": [int(s["samples"]) for s in stats[:nw]],
+            "worker_compute_s": [float(s["compute_s"]) for s in stats[:nw]],
             "stop_round": final["stop_round"],
             "best_arm_pulls": int(final["best_pulls"]),
         }
@@ -765,6 +770,8 @@ class DistributedPlan:
                          contest_pulls=self._contest_total(),
                          leaders=None if self._leaders is None else self._leaders.tolist(),
                          subset_decide_s=tm.subset_decide_s, subset_steps=tm.subset_steps,
+                         subset_sample_s=tm.subset_sample_s,
+                         subset_samples=[int(s["samples"]) for s in stats[nw:]],
                          sub_batch=self._sub_batch)
         return PlanResult(
             best_arm=best, p_f=float(final["mean"]), ci_low=float(final["ci_low"]),
@@ -854,7 +861,8 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     session = connect(address)
     run = None
     try:
-        _check_capacity(cfg.workers)
+        if cfg.scheme == "batch":
+            _check_capacity(cfg.workers)
         run = DistributedPlan(src, pol, cfg, on_round=on_round, progress=progress,
                               actor_options=actor_options, warm=actors)
         run.setup()

@@ -268,7 +268,9 @@ def test_kuberay_typo_passes_non_strict_schema() -> None:
     manifest = copy.deepcopy(_kuberay("raycluster.yaml"))
     group = _worker_group(manifest)
     group["replica"] = group.pop("replicas")
-    validate_kuberay_manifest(manifest, schema, kind=kind, strict=False)
+    validate_kuberay_manifest(manifest, schema, kind=kind, strict=False)  # no error
+    with pytest.raises(ConfigError, match="replica"):
+        validate_kuberay_manifest(manifest, schema, kind=kind)
 
 
 def test_kuberay_header_checks() -> None:

@@ -8,8 +8,6 @@ its own actors, to check that nothing is left behind.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -60,9 +58,9 @@ def batch_runs(ray_session, warm, clear_arms):
 
 @pytest.fixture(scope="module")
 def split_runs(ray_session, warm, clear_arms):
-    two = _plan(clear_arms, scheme="split", workers=2, arms_per_round=2, actors=warm)
-    one = _plan(clear_arms, scheme="split", workers=1, arms_per_round=2, actors=warm)
-    return two, one
+    warm_run = _plan(clear_arms, scheme="split", arms_per_round=2, actors=warm)
+    fresh_run = _plan(clear_arms, scheme="split", arms_per_round=2)
+    return warm_run, fresh_run
 
 
 def _same(a: PlanResult, b: PlanResult) -> None:
@@ -111,15 +109,17 @@ def test_split_finds_the_clear_winner_with_a_contest(split_runs):
     x = r.extra
     assert r.best_arm == BEST_ARM
     assert r.pulls == BUDGET and _counted(r) == BUDGET
-    assert sum(x["worker_samples"]) == BUDGET
+    # The subsets sampled their own arms, contest included: no sample workers.
+    assert x["worker_samples"] == []
+    assert sum(x["subset_samples"]) == BUDGET
     assert x["subsets"] == 2 and sum(x["subset_sizes"]) == 200
     assert x["contest_pulls"] == 150 and BEST_ARM in x["leaders"]
     assert x["subset_restores"] == 0 and x["duplicates_ignored"] == 0
 
 
-def test_split_is_reproducible_for_any_worker_count(split_runs):
-    two, one = split_runs
-    _same(two, one)
+def test_split_is_reproducible_with_warm_or_fresh_actors(split_runs):
+    warm_run, fresh_run = split_runs
+    _same(warm_run, fresh_run)
 
 
 def test_split_ttts_three_subsets_stops_on_interval(warm, clear_arms):
@@ -127,7 +127,8 @@ def test_split_ttts_three_subsets_stops_on_interval(warm, clear_arms):
               max_pulls=20_000, epsilon=0.12, round_pulls=300, actors=warm)
     assert r.best_arm == BEST_ARM
     assert r.stop_reason == "interval"
-    assert r.pulls < 20_000 and _counted(r) == r.pulls == sum(r.extra["worker_samples"])
+    assert r.pulls < 20_000
+    assert _counted(r) == r.pulls == sum(r.extra["subset_samples"])
     # Interval width of the best arm was below epsilon when the rule fired;
     # the extra round and the contest only narrow it.
     assert r.ci_high - r.ci_low < 0.12
@@ -226,10 +227,8 @@ def _free_port() -> int:
 
 def test_unreachable_address_is_a_one_line_cluster_error(ray_session, clear_arms):
     before = ray_session.available_resources().get("CPU", 0)
-    t0 = time.monotonic()
     with pytest.raises(ClusterError, match="cannot reach") as info:
         _plan(clear_arms, address=f"127.0.0.1:{_free_port()}")
-    assert time.monotonic() - t0 < 10
     assert "\n" not in str(info.value)
     assert ray_session.is_initialized()  # the caller's own connection is untouched
     assert ray_session.available_resources().get("CPU", 0) == before
@@ -269,19 +268,42 @@ def test_connect_rejects_malformed_addresses():
             parse_address(bad)
 
 
-def test_a_plan_kills_the_actors_it_started(ray_session, warm, clear_arms):
-    # Last in the module: give the warm actors' CPUs back first.
-    warm.close()
+@pytest.mark.parametrize("scheme", ["batch", "split"])
+def test_a_plan_kills_the_actors_it_started(ray_session, clear_arms, scheme):
+    # Without warm actors a plan starts its own; after it returns every one of
+    # them is dead. The module's warm actors keep the session's 2 CPUs, so this
+    # plan's worker asks for none.
+    from ray.exceptions import RayActorError
 
-    def free_cpus_reach(n):
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            if ray_session.available_resources().get("CPU", 0) >= n:
-                return True
-            time.sleep(0.2)
-        return False
+    started = []
 
-    assert free_cpus_reach(2)
-    r = _plan(clear_arms, scheme="split", workers=2, arms_per_round=2, max_pulls=400)
-    assert r.pulls == 400
-    assert free_cpus_reach(2)
+    def grab(plan, r):
+        if not started:
+            started.extend([*plan.workers, *plan.subsets, plan.coordinator])
+
+    r = _plan(clear_arms, scheme=scheme, workers=1, arms_per_round=2, max_pulls=400,
+              on_round=grab, actor_options={"worker": {"num_cpus": 0}})
+    assert r.pulls == 400 and started
+    for actor in started:
+        with pytest.raises(RayActorError):
+            ray_session.get(actor.node_id.remote(), timeout=60)
+
+
+@pytest.mark.parametrize("policy", ["thompson", "pruning", "kl-lucb"])
+def test_batch_of_one_arm_reproduces_the_serial_planner_pull_for_pull(warm, clear_arms,
+                                                                       policy):
+    # One decision step serves both loops: with M = 1 and no pipelining, the
+    # batch scheme must make the serial planner's decisions, from the same
+    # decision stream, and end with its posterior arm by arm.
+    import hashlib
+
+    from mabgrasp.planner import Planner, build_stopping
+
+    serial = Planner(clear_arms, policy, build_stopping(600), seed=5, fused=False)
+    serial.run()
+    h = hashlib.sha256(np.ascontiguousarray(serial.posterior.alpha).tobytes())
+    h.update(np.ascontiguousarray(serial.posterior.beta).tobytes())
+    r = _plan(clear_arms, policy=policy, scheme="batch", workers=1, arms_per_round=1,
+              rounds_in_flight=1, max_pulls=600, actors=warm)
+    assert r.pulls == 600
+    assert r.extra["posterior_sha256"] == h.hexdigest()

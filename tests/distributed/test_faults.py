@@ -13,7 +13,9 @@ for its own cluster and reconnects it afterwards.
 
 from __future__ import annotations
 
+import glob
 import os
+import threading
 import time
 
 import numpy as np
@@ -30,8 +32,12 @@ FAST_HEALTH_CHECKS = {
 }
 
 
-def _slow_arms(delay_s: float):
+def _slow_arms(delay_s: float, gate: str | None = None):
     """Bernoulli arms with a clear winner whose pulls take ``delay_s`` a call.
+
+    While the file ``gate`` exists, every pull waits at it and first leaves a
+    file ``<gate>.waiting.<node id>``: the test then knows a batch is in flight
+    on that node, and kills exactly that node.
 
     Defined in a function so that cloudpickle ships the class by value to the
     actors (this test module is not importable there).
@@ -50,6 +56,13 @@ def _slow_arms(delay_s: float):
             return self.inner.n_arms
 
         def pull(self, arms, pulls):
+            if gate is not None and os.path.exists(gate):
+                import ray
+
+                node = ray.get_runtime_context().get_node_id()
+                open(f"{gate}.waiting.{node}", "w").close()
+                while os.path.exists(gate):
+                    time.sleep(0.005)
             time.sleep(delay_s)
             return self.inner.pull(arms, pulls)
 
@@ -106,30 +119,49 @@ def _node(cluster, node_id: str):
     return node
 
 
-def _run_with_kill(cluster, role: str, kill_at: int, **kw):
-    """A reference plan, then the same plan with the node of ``role`` 0 killed."""
+def _run_with_kill(cluster, role: str, kill_at: int, gate_dir, **kw):
+    """A reference plan, then the same plan with the node of a ``role`` actor
+    killed while one of its batches is held in flight at the gate."""
     import ray
 
     from mabgrasp.distributed import WarmActors, plan_distributed
 
     killed = []
+    gate = str(gate_dir / "gate")
+
+    def kill_a_node_holding_a_batch(nodes):
+        # Runs beside the driver: wait until a pull of a `role` actor waits at
+        # the gate (so that actor's batch is in flight), kill its node, open.
+        deadline = time.monotonic() + 60
+        held = []
+        while not held and time.monotonic() < deadline:
+            held = [p.rsplit(".", 1)[1] for p in glob.glob(f"{gate}.waiting.*")
+                    if p.rsplit(".", 1)[1] in nodes[role]]
+            time.sleep(0.01)
+        if held:
+            killed.append((held[0], nodes))
+            cluster.remove_node(_node(cluster, held[0]), allow_graceful=False)
+        os.remove(gate)
 
     def kill(plan, r):
-        if r == kill_at and not killed:
+        if r == kill_at and not threads:
             nodes = plan.actor_nodes()
             assert nodes["coordinator"] == cluster.head_node.node_id
-            target = nodes[role][0]
-            killed.append((target, nodes))
-            cluster.remove_node(_node(cluster, target), allow_graceful=False)
+            open(gate, "w").close()  # from here on, pulls wait at the gate
+            threads.append(threading.Thread(target=kill_a_node_holding_a_batch, args=(nodes,)))
+            threads[0].start()
 
-    source = _slow_arms(0.02)
+    threads: list = []
+    source = _slow_arms(0.02, gate)
     args = {"workers": 2, "max_pulls": 1600, "seed": 3,
             "actor_options": {"subset": {"resources": {"arms": 0.01}}}}
     args.update(kw)
     with WarmActors() as warm:
         reference = plan_distributed(source, "thompson", actors=warm, **args)
         faulty = plan_distributed(source, "thompson", actors=warm, on_round=kill, **args)
-    assert killed, "the hook never ran"
+    assert threads, "the hook never ran"
+    threads[0].join()
+    assert killed, "no batch reached the gate"
     # Give the cluster back its third node for the next test.
     cluster.add_node(num_cpus=1, resources={"arms": 1})
     cluster.wait_for_nodes()
@@ -148,7 +180,9 @@ def _check(reference, faulty):
     np.testing.assert_array_equal(faulty.trace["mean"], reference.trace["mean"])
     # Without faults the workers' own counters give the number of samples
     # evaluated, and the coordinator's sum(alpha + beta - 2) must match it.
-    assert reference.extra["samples_evaluated"] == sum(reference.extra["worker_samples"])
+    x = reference.extra
+    evaluated = sum(x["worker_samples"]) + sum(x.get("subset_samples", []))
+    assert x["samples_evaluated"] == evaluated
     # With a fault the coordinator ends with exactly the reference's posterior,
     # arm by arm: no batch lost, none counted twice, none given other rewards.
     assert faulty.extra["posterior_sha256"] == reference.extra["posterior_sha256"]
@@ -156,20 +190,24 @@ def _check(reference, faulty):
     assert faulty.extra["duplicates_ignored"] == 0
 
 
-def test_plan_survives_losing_a_sample_worker_node(cluster):
+def test_plan_survives_losing_a_sample_worker_node(cluster, tmp_path):
     reference, faulty, (target, nodes) = _run_with_kill(
-        cluster, "workers", kill_at=20, scheme="batch", arms_per_round=8)
+        cluster, "workers", kill_at=20, gate_dir=tmp_path, scheme="batch", arms_per_round=8)
     _check(reference, faulty)
     assert reference.extra["resubmitted_batches"] == 0
+    # The killed node held a batch in flight (at the gate): it was re-sent.
     assert faulty.extra["resubmitted_batches"] >= 1
-    assert any("worker 0" in f for f in faulty.extra["worker_failures"])
+    victim = nodes["workers"].index(target)
+    assert any(f"worker {victim}" in f for f in faulty.extra["worker_failures"])
 
 
-def test_plan_survives_losing_an_arm_subset_actor_node(cluster):
+def test_plan_survives_losing_an_arm_subset_actor_node(cluster, tmp_path):
     reference, faulty, (target, nodes) = _run_with_kill(
-        cluster, "subsets", kill_at=4, scheme="split", arms_per_round=2, round_pulls=64)
+        cluster, "subsets", kill_at=4, gate_dir=tmp_path, scheme="split", arms_per_round=2,
+        round_pulls=64)
     _check(reference, faulty)
     assert reference.extra["subset_restores"] == 0
     assert faulty.extra["subset_restores"] >= 1
-    assert any(f.startswith("subset 0") for f in faulty.extra["worker_failures"])
+    victim = nodes["subsets"].index(target)
+    assert any(f.startswith(f"subset {victim}") for f in faulty.extra["worker_failures"])
     assert BEST_ARM in faulty.extra["leaders"]
