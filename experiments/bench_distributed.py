@@ -8,7 +8,10 @@ Sections (``--only`` picks some):
 ``plan20k``     A sampling-bound plan over 20,000 candidate grasps (iterative
                 pruning, a 20,000-pull sweep per round) with 1 and 2 workers,
                 and split Thompson (decision-bound) vs serial Thompson.
-``overhead``    Coordinator overhead per round, batch M=8 and split M=2.
+``split20k``    The split scheme over 20,000 grasps, 20,000-pull rounds: 1 vs 2
+                subsets (each samples its own arms).
+``overhead``    Coordinator overhead per round, batch M=8 and split M=2, and
+                their wall time against the serial planner.
 ``efficiency``  Pulls to reach 3% of the best grasp (pulls_to_within against a
                 brute-force truth): serial Thompson vs split M=2 vs batch M=8.
 ``cluster``     A simulated 4-node cluster (ray.cluster_utils.Cluster).
@@ -31,7 +34,7 @@ import time
 
 import numpy as np
 
-SECTIONS = ("startup", "brute", "plan20k", "overhead", "efficiency", "cluster")
+SECTIONS = ("startup", "brute", "plan20k", "split20k", "overhead", "efficiency", "cluster")
 
 
 def load() -> str:
@@ -253,10 +256,36 @@ def bench_plan20k(ctx: dict, quick: bool) -> None:
         max_pulls=budget_b, seed=0, crn=False, actors=warm))
     ctx["summary"]["20k-grasp plan, independent, 2 vs 1 workers"] = f"{sp_b:.2f}x"
 
-    # (d) The split scheme with 20,000-pull rounds: each subset samples its own
-    # arms, so two subsets split the sampling. No contest, so that one subset
-    # and two make exactly the same number of samples.
-    print(f"-- (d) split scheme, CRN sampler, uniform, {k} pulls per round, {budget} pulls")
+    if quick:
+        return
+    # (c) Decision-bound contrast: Thompson over 20,000 arms.
+    t_budget = 20_000
+    rs = Planner(problem.sampler(0), "thompson", build_stopping(t_budget), seed=0).run()
+    print(f"-- (c) Thompson, {t_budget} pulls (decision-bound): serial {rs.wall_s:.2f} s  "
+          f"[{load()}]")
+    r = plan_distributed(problem, "thompson", scheme="split", arms_per_round=2,
+                         max_pulls=t_budget, seed=0, actors=warm)
+    print(f"split M=2, 2 workers: {r.wall_s:.2f} s ({rs.wall_s / r.wall_s:.2f}x serial; "
+          f"each subset draws over 10,000 arms, not 20,000)  [{load()}]")
+
+
+def bench_split20k(ctx: dict, quick: bool) -> None:
+    """The split scheme with 20,000-pull rounds: each subset samples its own
+    arms, so two subsets split the sampling. No contest, so that one subset and
+    two make exactly the same samples."""
+    from mabgrasp.bandits.policies import UniformAllocation
+    from mabgrasp.distributed import plan_distributed
+    from mabgrasp.problem import build_problem
+    from mabgrasp.shapes import builtin_shape
+
+    k = 20_000
+    warm = ctx["warm"]
+    budget = 200_000 if quick else 600_000
+    section(f"Split scheme over {k} candidate grasps (fish)")
+    problem = build_problem(builtin_shape("fish"), n_grasps=k, seed=0)
+    plan_distributed(problem, UniformAllocation(), scheme="split", arms_per_round=2,
+                     max_pulls=2 * k, round_pulls=k, contest_fraction=0.0, actors=warm)
+    print(f"-- split scheme, CRN sampler, uniform, {k} pulls per round, {budget} pulls")
     walls: dict = {1: [], 2: []}
     for _ in range(3):
         for m_s in (1, 2):
@@ -269,17 +298,6 @@ def bench_plan20k(ctx: dict, quick: bool) -> None:
     sp_d = min(walls[1]) / min(walls[2])
     print(f"speed-up 2 vs 1 subsets (best of 3 each): {sp_d:.2f}x (target >= 1.6x)")
     ctx["summary"]["20k-grasp split plan, CRN, 2 vs 1 subsets"] = f"{sp_d:.2f}x"
-    if quick:
-        return
-    # (c) Decision-bound contrast: Thompson over 20,000 arms.
-    t_budget = 20_000
-    rs = Planner(problem.sampler(0), "thompson", build_stopping(t_budget), seed=0).run()
-    print(f"-- (c) Thompson, {t_budget} pulls (decision-bound): serial {rs.wall_s:.2f} s  "
-          f"[{load()}]")
-    r = plan_distributed(problem, "thompson", scheme="split", arms_per_round=2,
-                         max_pulls=t_budget, seed=0, actors=warm)
-    print(f"split M=2, 2 workers: {r.wall_s:.2f} s ({rs.wall_s / r.wall_s:.2f}x serial; "
-          f"each subset draws over 10,000 arms, not 20,000)  [{load()}]")
 
 
 def bench_overhead(ctx: dict, quick: bool) -> None:
