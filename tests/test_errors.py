@@ -34,7 +34,7 @@ def test_check_int_without_a_bound_takes_negative_values():
 
 def test_the_checks_are_used_by_the_configs():
     from mabgrasp.bandits.posterior import BetaPosterior
-    from mabgrasp.distributed.planner import DistributedConfig
+    from mabgrasp.distributed.config import DistributedConfig
 
     cfg = DistributedConfig(workers=2.0, sub_batch=np.int64(8))
     assert type(cfg.workers) is int and type(cfg.sub_batch) is int

@@ -1,21 +1,19 @@
 """Bernoulli bandits: posteriors, policies, Gittins indices and stopping rules."""
 
+from mabgrasp.bandits.best_arm import KLLUCB, BayesUCB
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import (
-    KLLUCB,
-    BayesUCB,
     GittinsIndexPolicy,
     IterativePruning,
     Policy,
     SequentialHalving,
-    ThompsonSampling,
-    TopTwoThompson,
     UniformAllocation,
 )
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.registry import POLICY_NAMES, make_policy, make_policy_with
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.bandits.synthetic import BernoulliArms
+from mabgrasp.bandits.thompson import ThompsonSampling, TopTwoThompson
 
 
 def gittins_index(alpha, beta, gamma, **kwargs):

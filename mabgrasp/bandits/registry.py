@@ -13,13 +13,13 @@ from mabgrasp.errors import ConfigError
 
 #: name -> (module, class); the order is the order the CLI lists them in.
 _POLICIES = {
-    "thompson": ("mabgrasp.bandits.policies", "ThompsonSampling"),
+    "thompson": ("mabgrasp.bandits.thompson", "ThompsonSampling"),
     "gittins": ("mabgrasp.bandits.policies", "GittinsIndexPolicy"),
     "uniform": ("mabgrasp.bandits.policies", "UniformAllocation"),
     "pruning": ("mabgrasp.bandits.policies", "IterativePruning"),
-    "ttts": ("mabgrasp.bandits.policies", "TopTwoThompson"),
-    "bayes-ucb": ("mabgrasp.bandits.policies", "BayesUCB"),
-    "kl-lucb": ("mabgrasp.bandits.policies", "KLLUCB"),
+    "ttts": ("mabgrasp.bandits.thompson", "TopTwoThompson"),
+    "bayes-ucb": ("mabgrasp.bandits.best_arm", "BayesUCB"),
+    "kl-lucb": ("mabgrasp.bandits.best_arm", "KLLUCB"),
     "halving": ("mabgrasp.bandits.policies", "SequentialHalving"),
 }
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mabgrasp.distributed.config import DistributedConfig, resolve_source
 from mabgrasp.distributed.coordinator import Coordinator
-from mabgrasp.distributed.planner import DistributedConfig, resolve_source
 from mabgrasp.errors import ConfigError
 from mabgrasp.planner import build_stopping
 

@@ -1,0 +1,82 @@
+"""Thompson sampling and top-two Thompson sampling on the grouped exact index
+(:mod:`mabgrasp.bandits.thompson_index`)."""
+
+from __future__ import annotations
+
+from mabgrasp.bandits.policies import Policy, _check_k
+from mabgrasp.bandits.thompson_index import ThompsonIndex, new_state, ts_choose
+from mabgrasp.errors import check_int, check_real
+from mabgrasp.rng import generator_key
+
+
+class _IndexedThompson(Policy):
+    """Shared machinery: exact Thompson argmaxes from the grouped index of
+    :mod:`mabgrasp.bandits.thompson_index` (no Beta draw per arm per decision)."""
+
+    #: Tail mass behind each single arm's skip bound (see the module).
+    delta = 1e-3
+    #: Leader probability; 1 is plain Thompson sampling.
+    leader_prob = 1.0
+    max_tries = 1
+
+    # The index steers which draws are made, so a bit-identical resume needs it;
+    # the ladder is a pure function of each state, filled lazily, and is left out.
+    state_keys = ("_fs", "_ist", "_gs")
+
+    def prepare(self, context):
+        super().prepare(context)
+        self._fs, self._ist, self._gs, self._ladder = new_state(self.n_arms)
+
+    def _state(self, posterior) -> ThompsonIndex:
+        if getattr(self, "_fs", None) is None or self._fs.shape[1] != posterior.n_arms:
+            self.reset(posterior.n_arms, getattr(self, "budget", None))
+        return ThompsonIndex(self._fs, self._ist, self._gs, self._ladder, float(self.delta),
+                             float(self.leader_prob), int(self.max_tries))
+
+    def select(self, posterior, rng, k=1):
+        k = _check_k(k, posterior.n_arms)
+        ix = self._state(posterior)
+        return ts_choose(generator_key(rng), posterior.alpha, posterior.beta, k, -1, ix.fs,
+                         ix.ist, ix.gs, ix.ladder, ix.delta, ix.leader_prob, ix.max_tries)
+
+    def fused_state(self, posterior) -> ThompsonIndex:
+        """The index a fused planning loop decides with (:mod:`mabgrasp._fused`)."""
+        return self._state(posterior)
+
+
+class ThompsonSampling(_IndexedThompson):
+    """Thompson sampling (Thompson 1933; Laskey et al., Algorithm 1).
+
+    Draw ``p_k ~ Beta(alpha_k, beta_k)`` for every arm and pull the argmax. With
+    ``k > 1`` (batch Thompson), ``k`` independent draws give ``k`` arms. The
+    argmax is found without drawing every arm, with exactly the same law (see
+    :mod:`mabgrasp.bandits.thompson_index`).
+    """
+
+    name = "thompson"
+
+
+class TopTwoThompson(_IndexedThompson):
+    """Top-two Thompson sampling (Russo, "Simple Bayesian algorithms for best-arm
+    identification", COLT 2016).
+
+    With probability ``beta`` pull the Thompson leader; otherwise re-draw until
+    a different arm leads and pull that challenger. After ``max_tries``
+    re-draws the challenger is the argmax of one more draw over the other arms.
+
+    Parameters
+    ----------
+    beta : float
+        Leader probability in (0, 1); 1/2 by default (Russo's recommendation).
+    max_tries : int
+        Cap on re-draws for the challenger.
+    """
+
+    name = "ttts"
+
+    def __init__(self, beta: float = 0.5, max_tries: int = 100) -> None:
+        beta = check_real("beta", beta, 0.0, 1.0, low_open=True, high_open=True)
+        max_tries = check_int("max_tries", max_tries, 1)
+        self.beta = beta
+        self.leader_prob = self.beta
+        self.max_tries = max_tries

@@ -1,0 +1,184 @@
+"""The split scheme: ``M`` arm-subset actors, each running the policy on its
+own arms and sampling them itself, synced once a round, then a contest of
+the leaders (see :mod:`mabgrasp.distributed.planner`)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import ray
+
+from mabgrasp.bandits.context import PolicyContext
+from mabgrasp.distributed.actors import new_subsets
+from mabgrasp.distributed.coordinator import (
+    StaleStateError,
+)
+from mabgrasp.distributed.workers import (
+    SYSTEM_FAILURES,
+    compact_indices,
+)
+from mabgrasp.errors import ClusterError
+from mabgrasp.rng import TAG_SPLIT, generator
+
+
+class SplitScheme:
+    """The split loop of :class:`~mabgrasp.distributed.planner.DistributedPlan`."""
+
+    def _subset_config(self, s: int) -> dict:
+        cfg = self.cfg
+        return {"plan": self._version, "subset_id": s, "arms": self.subset_arms[s],
+                "seed": cfg.seed, "context": self._subset_context(s),
+                "source": [self._source_ref], "source_version": self._version,
+                "sub_batch": self._sub_batch, "alpha0": 1.0, "beta0": 1.0}
+
+    def _subset_context(self, s: int) -> PolicyContext:
+        """What subset ``s``'s policy is told: its arms' grasp features, its budget."""
+        arms = self.subset_arms[s]
+        full = PolicyContext.for_source(self.source, self.cfg.max_pulls, seed=self.cfg.seed)
+        return PolicyContext(
+            arms.size, max(1, self._main_budget() // len(self.subset_arms)),
+            centers=None if full.centers is None else full.centers[arms],
+            angles=None if full.angles is None else full.angles[arms], seed=self.cfg.seed)
+
+    def _start_subsets(self) -> None:
+        cfg = self.cfg
+        m = cfg.arms_per_round
+        rng = generator(cfg.seed, TAG_SPLIT)
+        perm = rng.permutation(self.n_arms)
+        self.subset_arms = [np.sort(a).astype(np.int64) for a in np.array_split(perm, m)]
+        self._sub_batch = cfg.sub_batch_for(max(a.size for a in self.subset_arms))
+        self._policy_ref = ray.put(self.policy)
+        if self.warm is not None:
+            self.subsets = self.warm.subsets_for(m, self.actor_options.get("subset"))
+        else:
+            self.subsets = new_subsets(m, self.actor_options.get("subset"))
+        self._wait_ready([
+            sub.restore.remote(0, self._subset_config(s), self._policy_ref,
+                               (np.ones(a.size), np.ones(a.size)), None)
+            for s, (sub, a) in enumerate(zip(self.subsets, self.subset_arms, strict=True))
+        ], "arm-subset actors")
+
+    def _round_sizes(self, n_total: int) -> list[int]:
+        m = len(self.subsets)
+        base, extra = divmod(n_total, m)
+        return [base + (1 if s < extra else 0) for s in range(m)]
+
+    def _submit_split_round(self, r: int, sizes: list[int], arms=None) -> dict:
+        refs = {}
+        for s, sub in enumerate(self.subsets):
+            if sizes[s] > 0:
+                arm = None if arms is None else int(arms[s])
+                refs[sub.run_round.remote(r, sizes[s], arm)] = s
+        self._hook(r)
+        return refs
+
+    def _collect_split_round(self, r: int, refs: dict, sizes: list[int], arms=None) -> dict:
+        """Results of round ``r`` by subset, restoring and re-running failed subsets."""
+        cfg = self.cfg
+        results: dict = {}
+        waiting = dict(refs)
+        retry_at: dict = {}
+        first_failure: dict = {}
+        while waiting or retry_at:
+            now = time.monotonic()
+            for s, when in list(retry_at.items()):
+                if now >= when:
+                    del retry_at[s]
+                    arm = None if arms is None else int(arms[s])
+                    waiting[self._restore_and_run(s, r, sizes[s], arm)] = s
+            if not waiting:
+                time.sleep(0.05)
+                continue
+            ready, _ = ray.wait(list(waiting), num_returns=1, timeout=0.2)
+            for ref in ready:
+                s = waiting.pop(ref)
+                try:
+                    res = ray.get(ref)
+                except (StaleStateError, *SYSTEM_FAILURES) as exc:
+                    t_fail = first_failure.setdefault(s, time.monotonic())
+                    if time.monotonic() - t_fail > cfg.recovery_timeout_s:
+                        raise ClusterError(f"arm-subset actor {s} did not recover within "
+                                           f"{cfg.recovery_timeout_s:.0f} s "
+                                           f"({type(exc).__name__})") from None
+                    if isinstance(exc, StaleStateError):
+                        # A restore that failed for want of the coordinator's
+                        # checkpoint would loop here; make that failure loud.
+                        self._coordinator_get(self.coordinator.node_id.remote())
+                    else:
+                        self.timing.failures.append(f"subset {s}: {type(exc).__name__}")
+                    retry_at[s] = time.monotonic() + (
+                        0.0 if isinstance(exc, StaleStateError) else 0.2)
+                    continue
+                results[s] = res
+        return results
+
+    def _restore_and_run(self, s: int, r: int, n: int, arm: int | None = None):
+        sub = self.subsets[s]
+        self.timing.restores += 1
+        state = self.coordinator.slice.remote(self.subset_arms[s])
+        sub.restore.remote(r, self._subset_config(s), self._policy_ref, state,
+                           self._policy_states[s])
+        return sub.run_round.remote(r, n, arm)
+
+    def _run_split(self) -> None:
+        cfg = self.cfg
+        m = len(self.subsets)
+        main_budget = self._main_budget()
+        per_round = cfg.round_pulls or max(2 * m * self._sub_batch, main_budget // 100)
+        per_round = max(m, min(per_round, main_budget))
+        self._policy_states = [None] * m
+        leaders = np.zeros(m, dtype=np.int64)
+        assigned = 0
+        stop = False
+        r = 0
+        sizes = self._round_sizes(min(per_round, main_budget))
+        pending = self._submit_split_round(0, sizes)
+        previous = None
+        pc = time.perf_counter
+        while pending is not None:
+            results = self._collect_split_round(r, pending, sizes)
+            t0 = pc()
+            updates = []
+            for s in sorted(results):
+                res = results[s]
+                assigned += int(res.arms.size)
+                leaders[s] = res.leader
+                self._policy_states[s] = res.policy_state
+                self.timing.subset_decide_s += res.decide_s
+                self.timing.subset_sample_s += res.sample_s
+                self.timing.subset_steps += res.steps
+                updates.append(((r, s), compact_indices(res.arms), res.rewards))
+            self.timing.decide_s += pc() - t0
+            vref = self._sync(r, updates, leaders.copy())
+            self.timing.rounds += 1
+            # Act on the previous round's verdict (it had a whole round to
+            # arrive): one round runs after the one where a rule fired, always.
+            if previous is not None and self._verdict(previous)["stop"]:
+                stop = True
+            previous = vref
+            pending = None
+            if not stop and assigned < main_budget:
+                sizes = self._round_sizes(min(per_round, main_budget - assigned))
+                pending = self._submit_split_round(r + 1, sizes)
+            r += 1
+        self._verdict(previous)
+        self._contest(r, leaders)
+
+    def _contest(self, r: int, leaders: np.ndarray) -> None:
+        """The final contest: each subset pulls its own leader, as one more round."""
+        total = self._contest_total()
+        if total == 0:
+            return
+        sizes = [total // leaders.size] * leaders.size
+        results = self._collect_split_round(
+            r, self._submit_split_round(r, sizes, leaders), sizes, leaders)
+        updates = []
+        for s in sorted(results):
+            res = results[s]
+            self.timing.subset_sample_s += res.sample_s
+            updates.append((("contest", s), compact_indices(res.arms), res.rewards))
+        self._verdict(self._sync(r, updates, leaders.copy(), check=False))
+        self._leaders = leaders.copy()
+
+    # -- the whole run -------------------------------------------------------
