@@ -20,9 +20,9 @@ from mabgrasp.distributed.planner import (
     plan_distributed,
     resolve_source,
 )
+from mabgrasp.distributed.pool import SamplePool
 from mabgrasp.distributed.session import RaySession, connect, probe_address, ray_session
 from mabgrasp.distributed.workers import (
-    SamplePool,
     SampleWorker,
     SampleWorkerActor,
     StaleSourceError,

@@ -16,10 +16,8 @@ from mabgrasp.distributed.actors import (
     kill_actors,
 )
 from mabgrasp.distributed.config import resolve_source
+from mabgrasp.distributed.pool import SamplePool
 from mabgrasp.distributed.session import connect
-from mabgrasp.distributed.workers import (
-    SamplePool,
-)
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.sampler import BruteForce
 

@@ -65,11 +65,11 @@ from mabgrasp.distributed.actors import (
 from mabgrasp.distributed.batch import BatchScheme
 from mabgrasp.distributed.brute_force import DistributedBruteForce, brute_force_distributed
 from mabgrasp.distributed.config import DistributedConfig, resolve_source
+from mabgrasp.distributed.pool import SamplePool
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.split import SplitScheme
 from mabgrasp.distributed.workers import (
     SYSTEM_FAILURES,
-    SamplePool,
 )
 from mabgrasp.errors import ClusterError, ConfigError
 from mabgrasp.planner import build_stopping, grasp_geometry
