@@ -11,6 +11,7 @@ Quick start::
     print(result.best_arm, result.p_f, result.ci_low, result.ci_high)
 """
 
+from mabgrasp.dataset import PlanConfig
 from mabgrasp.errors import (
     AuthError,
     ClusterError,
@@ -32,14 +33,18 @@ __all__ = [
     "AuthError", "ClusterError", "ConfigError", "DatasetError", "GittinsError", "JobError",
     "MabgraspError", "ShapeError", "Planner", "PlanResult", "plan", "GraspProblem",
     "build_problem", "builtin_names", "builtin_shape", "load_dataset", "load_shape",
-    "Uncertainty", "Client", "__version__",
+    "Uncertainty", "Client", "plan_many", "PlanConfig", "__version__",
 ]
 
 
 def __getattr__(name):
-    # The job client pulls in Ray's job SDK; import it only when asked for.
+    # The job client and plan_many pull in Ray; import them only when asked for.
     if name == "Client":
         from mabgrasp.jobs.client import Client
 
         return Client
+    if name == "plan_many":
+        from mabgrasp.distributed.objects import plan_many
+
+        return plan_many
     raise AttributeError(f"module 'mabgrasp' has no attribute {name!r}")

@@ -27,6 +27,8 @@ class _Parser(argparse.ArgumentParser):
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``plan`` (shared with ``submit``)."""
     p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
+    p.add_argument("more_shapes", nargs="*", metavar="SHAPE",
+                   help="more files or folders: every object is planned as a Ray task")
     p.add_argument("--policy", choices=POLICIES, default="thompson")
     p.add_argument("--grasps", type=_positive_int, default=1000, help="candidate grasps K")
     p.add_argument("--max-pulls", type=_positive_int, default=10_000, help="pull budget T_s")
@@ -45,7 +47,12 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
                    help="run on Ray: split the arms across actors, or M arms per round")
-    p.add_argument("--workers", type=_positive_int, default=2, help="Ray sample workers")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="Ray sample workers of --parallel (default 2); with many objects, "
+                        "objects planned at once (default: the cluster's CPUs)")
+    p.add_argument("--out", metavar="JSONL", default=None,
+                   help="with many objects: append one line per object here; a rerun skips "
+                        "the objects already in it")
     p.add_argument("--arms-per-round", type=_positive_int, default=None,
                    help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
     p.add_argument("--address", default=None,
@@ -68,7 +75,7 @@ def _plan_one(args, shape_spec, progress: bool):
         from mabgrasp.distributed import plan_distributed
 
         result = plan_distributed(
-            problem, args.policy, scheme=args.parallel, workers=args.workers,
+            problem, args.policy, scheme=args.parallel, workers=args.workers or 2,
             arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
             max_pulls=args.max_pulls,
             epsilon=args.epsilon, rule=args.rule, seed=args.seed, address=args.address,
@@ -86,22 +93,11 @@ def cmd_plan(args) -> int:
     from pathlib import Path
 
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
-    target = Path(args.shape)
-    if target.is_dir():
-        from mabgrasp.shapes import dataset_files
+    specs = [args.shape, *args.more_shapes]
+    if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
+        from mabgrasp.dataset_cli import cmd_plan_many
 
-        out = []
-        for f in dataset_files(target):
-            _, result = _plan_one(args, str(f), progress)
-            d = result.to_dict()
-            d["shape"] = f.name
-            out.append(d)
-            if not args.json:
-                print(f"{f.name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
-                      f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
-        if args.json:
-            print(json.dumps({"results": out}))
-        return 0
+        return cmd_plan_many(args, specs)
     problem, result = _plan_one(args, args.shape, progress)
     if args.plot:
         from mabgrasp.plotting import plot_gpis_blur
@@ -226,10 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_layer_commands(sub) -> None:
     """Commands of the job and experiment layers (they import their heavy parts lazily)."""
+    from mabgrasp.dataset_cli import register as register_results
     from mabgrasp.experiments_cli import register as register_experiments
     from mabgrasp.jobs.cli import register as register_jobs
 
     register_jobs(sub)
+    register_results(sub)
     register_experiments(sub)
 
 
