@@ -222,33 +222,43 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
     silhouette, ...) becomes an outcome with ``error_type`` and a one-line
     ``error``, so that one bad file never stops a dataset.
 
+    BLAS runs on one thread here (the GPIS fit): a multi-threaded GEMM sums in
+    another order and moves the GPIS mean in its last bits, and the answer of
+    an object must not depend on the thread count of the process that plans
+    it (a Ray worker gets one, a plain process all cores). Objects, not
+    threads, fill the cores.
+
     Parameters
     ----------
     task : ObjectTask
     node : str, optional
         Name recorded as the worker node (default: this host's name).
     """
-    from mabgrasp.bandits.policies import make_policy
-    from mabgrasp.planner import Planner, as_problem, build_stopping
+    from threadpoolctl import threadpool_limits
 
-    cfg = task.config
     t0 = time.perf_counter()
     result = None
     err_type = err = ""
     try:
-        problem = as_problem(task.path, n_grasps=cfg.n_grasps, seed=cfg.seed,
-                             grid_size=cfg.grid_size)
-        kwargs = {"gamma": cfg.gamma} if cfg.policy == "gittins" else {}
-        planner = Planner(problem.sampler(cfg.seed, crn=cfg.crn),
-                          make_policy(cfg.policy, **kwargs),
-                          build_stopping(cfg.max_pulls, cfg.epsilon, cfg.rule), seed=cfg.seed)
-        result = planner.run().to_dict()
+        with threadpool_limits(1):
+            result = _plan(task.path, task.config)
     except Exception as exc:  # every per-object failure is reported, never raised
         err_type = type(exc).__name__
         err = one_line(str(exc) or err_type, _MAX_ERROR)
     return ObjectOutcome(task=task, result=result, error_type=err_type, error=err,
                          wall_s=time.perf_counter() - t0, node=node or socket.gethostname(),
                          pid=os.getpid())
+
+
+def _plan(spec: str, cfg: PlanConfig) -> dict:
+    from mabgrasp.bandits.policies import make_policy
+    from mabgrasp.planner import Planner, as_problem, build_stopping
+
+    problem = as_problem(spec, n_grasps=cfg.n_grasps, seed=cfg.seed, grid_size=cfg.grid_size)
+    kwargs = {"gamma": cfg.gamma} if cfg.policy == "gittins" else {}
+    planner = Planner(problem.sampler(cfg.seed, crn=cfg.crn), make_policy(cfg.policy, **kwargs),
+                      build_stopping(cfg.max_pulls, cfg.epsilon, cfg.rule), seed=cfg.seed)
+    return planner.run().to_dict()
 
 
 def failed_result(shape: str, error_type: str, error: str, *, policy: str = "", seed: int = 0):

@@ -61,7 +61,8 @@ def cmd_plan_many(args, specs: list[str]) -> int:
             planned += 1
         else:
             failed += 1
-            failures.append(f"{display_name(out.task.path)}: {out.error_type}: {out.error}")
+            failures.append((out.task.index,
+                             f"{display_name(out.task.path)}: {out.error_type}: {out.error}"))
         if args.json:
             items[out.task.index] = _item(out)
         elif out.ok:
@@ -69,6 +70,7 @@ def cmd_plan_many(args, specs: list[str]) -> int:
             line = (f"{display_name(out.task.path)}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
                     f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
             (progress and _tqdm_write or print)(line)
+    failures = [f for _, f in sorted(failures)]  # input order, not completion order
     summary = f"{planned} planned, {failed} failed"
     skipped = total - planned - failed
     if skipped:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -292,47 +291,47 @@ def _warm_gittins(cfg: StudyConfig) -> None:
             load_table(dict(spec.kwargs).get("gamma", 0.98))
 
 
-def _one_blas_thread() -> None:
-    """Worker initializer: one BLAS thread per process. The workers already
-    fill the cores; a multi-threaded GEMM in each would oversubscribe them."""
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
-
-
 class StudyPool:
-    """Worker processes shared by every study of one invocation.
+    """Ray tasks shared by every study of one invocation.
 
-    Spawning a process costs seconds here (imports, numba's cache load), so the
-    pool is created on first use and reused; use it as a context manager.
+    Each run (one object, every policy, its seed) is one Ray task
+    (:class:`mabgrasp.distributed.tasks.TaskRunner`); runs are seeded by their
+    index, so the results are the same whatever the worker count. Ray is
+    started on first use (or the cluster at ``address`` joined) and stopped by
+    :meth:`close`; use the pool as a context manager.
 
     Parameters
     ----------
     processes : int, optional
-        Worker processes (default: the CPU count); 1 runs in this process.
+        Runs at once (default: the cluster's CPUs); 1 runs in this process,
+        without Ray.
+    address : str, optional
+        Ray cluster to join (default: this process's Ray connection, else a
+        local instance on 127.0.0.1 with this machine's CPUs).
     """
 
-    def __init__(self, processes: int | None = None) -> None:
-        self.processes = int(processes or os.cpu_count() or 1)
-        if self.processes < 1:
-            raise ConfigError(f"processes must be >= 1, got {processes!r}")
-        self._pool = None
+    def __init__(self, processes: int | None = None, *, address: str | None = None) -> None:
+        if processes is not None:
+            processes = check_int("processes", processes, 1)
+        self.processes = processes
+        self.address = address
+        self._runner = None
 
     def map(self, fn, jobs: list):
-        """``fn`` over ``jobs``, results in order, yielded as they complete in order."""
-        if self.processes <= 1 or len(jobs) <= 1:
+        """``fn`` over ``jobs`` (``fn`` a module-level function), results in order,
+        yielded as they complete in order."""
+        if (self.processes == 1 and self.address is None) or len(jobs) <= 1:
             return map(fn, jobs)
-        if self._pool is None:
-            import multiprocessing as mp
+        if self._runner is None:
+            from mabgrasp.distributed.tasks import TaskRunner
 
-            self._pool = ProcessPoolExecutor(self.processes, mp_context=mp.get_context("spawn"),
-                                             initializer=_one_blas_thread)
-        return self._pool.map(fn, jobs)
+            self._runner = TaskRunner(self.address, workers=self.processes)
+        return self._runner.map(fn, jobs)
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        if self._runner is not None:
+            self._runner.close()
+            self._runner = None
 
     def __enter__(self) -> StudyPool:
         return self
