@@ -14,6 +14,7 @@ for its own cluster and reconnects it afterwards.
 from __future__ import annotations
 
 import os
+import signal
 import time
 
 import numpy as np
@@ -173,3 +174,43 @@ def test_plan_survives_losing_an_arm_subset_actor_node(cluster):
     assert faulty.extra["subset_restores"] >= 1
     assert any(f.startswith("subset 0") for f in faulty.extra["worker_failures"])
     assert BEST_ARM in faulty.extra["leaders"]
+
+
+def test_dataset_survives_losing_a_worker_node(cluster, kimia_dir, tmp_path):
+    """Object-parallel planning: a worker node is killed while objects are in
+    flight; every object still appears exactly once in the store, with the
+    answer of a fault-free run, object by object."""
+    import ray
+
+    from mabgrasp.dataset import PlanConfig
+    from mabgrasp.distributed.objects import plan_many
+    from mabgrasp.store import read_records
+
+    files = sorted(os.listdir(kimia_dir))[:12]
+    paths = [str(kimia_dir / f) for f in files]
+    cfg = PlanConfig(n_grasps=60, max_pulls=3000, grid_size=24, seed=9)
+    ref_store, faulty_store = tmp_path / "ref.jsonl", tmp_path / "faulty.jsonl"
+    list(plan_many(paths, cfg, store=ref_store))
+    killed = []
+    for out in plan_many(paths, cfg, store=faulty_store):
+        if not killed and out.node != cluster.head_node.node_id:
+            # The node (and worker) that just finished an object was given the next
+            # one at once: kill both, so that object's task is lost mid-plan.
+            killed.append((out.node, out.pid))
+            os.kill(out.pid, signal.SIGKILL)
+            cluster.remove_node(_node(cluster, out.node), allow_graceful=False)
+    cluster.add_node(num_cpus=1, resources={"arms": 1})
+    cluster.wait_for_nodes()
+    assert killed
+    ref = {r["path"]: r for r in read_records(ref_store)}
+    faulty = [r for r in read_records(faulty_store)]
+    assert sorted(r["path"] for r in faulty) == sorted(paths), "each object exactly once"
+    assert all(r["status"] == "ok" for r in faulty), [r["error"] for r in faulty]
+    for r in faulty:
+        a, b = r["result"], ref[r["path"]]["result"]
+        for key in ("best_arm", "p_f", "ci_low", "ci_high", "pulls", "j1", "j2", "contacts"):
+            assert a[key] == b[key], (r["path"], key)
+    node, pid = killed[0]
+    after = faulty[[r["pid"] for r in faulty].index(pid) + 1:]
+    assert after and pid not in {r["pid"] for r in after}
+    assert node not in {n["NodeID"] for n in ray.nodes() if n["Alive"]}
