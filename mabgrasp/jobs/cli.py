@@ -87,8 +87,9 @@ def register(subparsers) -> None:
     p.add_argument("--wait", action="store_true", help="wait and print the result JSON")
     p.add_argument("--timeout", type=_seconds, default=None, help="with --wait: give up after "
                    "this many seconds")
-    p.add_argument("--num-cpus", type=float, default=1.0,
-                   help="CPUs the job reserves (default 1; 0 for --parallel plans)")
+    p.add_argument("--num-cpus", type=float, default=None,
+                   help="CPUs the job reserves (default 1, and 0 for a folder, whose objects "
+                        "run as Ray tasks on all the cluster's CPUs; 0 for --parallel plans)")
     p.add_argument("plan_args", nargs=argparse.REMAINDER, help="-- plan SHAPE [plan options]")
     p.set_defaults(func=cmd_submit)
 

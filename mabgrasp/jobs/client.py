@@ -157,6 +157,11 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
         the job's discarded working dir).
     """
     args = _plan_parser().parse_args([str(a) for a in argv])
+    if args.more_shapes:
+        raise ConfigError("a job plans one SHAPE: put the objects in one folder")
+    if args.out is not None:
+        raise ConfigError("--out is not supported for submitted jobs: the file would stay "
+                          "in the job's working dir; read the results with `mabgrasp result`")
     if args.plot is not None:
         raise ConfigError("--plot is not supported for submitted jobs: the picture would "
                           "stay in the job's working dir; plot the result locally")
@@ -295,6 +300,13 @@ def _result_json(logs: str) -> dict | None:
 def _plan_result(d: dict) -> PlanResult:
     d = dict(d)
     shape = d.pop("shape", None)
+    if d.get("stop_reason") == "failed":
+        from mabgrasp.dataset import failed_result
+
+        return failed_result(shape or d.get("path", ""), d.get("error_type", ""),
+                             d.get("error", ""))
+    for key in ("path", "node", "object_s"):  # a dataset item's bookkeeping
+        d.pop(key, None)
     result = PlanResult.from_dict(d)
     if shape is not None:
         result.extra.setdefault("shape", shape)
@@ -417,6 +429,10 @@ class Job:
         """
         status = self.wait(timeout)
         if status == "FAILED":
+            # A folder whose objects partly failed exits 1 with every result printed.
+            d = _result_json(self.logs())
+            if d is not None and "results" in d:
+                return d
             raise JobError(f"job {self._id} failed: {self.error()}")
         if status == "STOPPED":
             raise JobError(f"job {self._id} was stopped before it finished")
@@ -431,7 +447,9 @@ class Job:
         Returns
         -------
         PlanResult, or list of PlanResult for a folder (in the job's file order,
-        each with its file name in ``extra["shape"]``).
+        each with its file name in ``extra["shape"]``; an object that failed is
+        marked by :func:`mabgrasp.dataset.failed_result`: ``best_arm`` -1,
+        ``stop_reason`` "failed", the error in ``extra``).
 
         Raises
         ------
@@ -577,7 +595,7 @@ class Client:
     def submit(self, shape: str | os.PathLike[str], policy: str = "thompson", *,
                grasps: int = 1000, max_pulls: int = 10_000, epsilon: float | None = None,
                seed: int = 0, extra_args: Sequence[str] = (), wait: bool = False,
-               timeout: float | None = None, num_cpus: float = 1.0) -> Job:
+               timeout: float | None = None, num_cpus: float | None = None) -> Job:
         """Submit one plan as a Ray job.
 
         Parameters
@@ -595,10 +613,10 @@ class Client:
             :meth:`Job.result`).
         timeout : float, optional
             With ``wait``: seconds before :class:`JobError`.
-        num_cpus : float
+        num_cpus : float, optional
             CPUs the job reserves on the cluster; jobs beyond the free CPUs queue
-            as PENDING. Use 0 for ``--parallel`` plans, whose Ray workers need the
-            CPUs themselves.
+            as PENDING. Default 1, and 0 for a folder, whose objects run as Ray
+            tasks over all the cluster's CPUs. Use 0 for ``--parallel`` plans too.
 
         Returns
         -------
@@ -610,7 +628,7 @@ class Client:
         return self.submit_argv(req.argv(), wait=wait, timeout=timeout, num_cpus=num_cpus)
 
     def submit_argv(self, argv: Sequence[str], *, wait: bool = False,
-                    timeout: float | None = None, num_cpus: float = 1.0) -> Job:
+                    timeout: float | None = None, num_cpus: float | None = None) -> Job:
         """Submit ``mabgrasp plan ARGV... --json`` as a Ray job.
 
         ``argv`` are ``mabgrasp plan``'s arguments (SHAPE and options), checked
@@ -625,16 +643,23 @@ class Client:
             SHAPE is a local folder without images.
         """
         argv = [str(a) for a in argv]
+        args, at = _locate_shape(argv)
+        folder = Path(args.shape).expanduser().is_dir()
+        if num_cpus is None:
+            num_cpus = 0.0 if folder else 1.0
         if isinstance(num_cpus, bool) or not isinstance(num_cpus, int | float) \
                 or not math.isfinite(num_cpus) or num_cpus < 0:
             raise ConfigError(f"num_cpus must be a number >= 0, got {num_cpus!r}")
         parse_plan_argv(argv)
-        args, at = _locate_shape(argv)
         with _staged(args.shape) as (spec, working_dir, name):
             job_argv = list(argv)
             job_argv[at] = spec
             # In front: after a "--" among the user's arguments they would be positional.
-            entrypoint = shlex.join(["mabgrasp", "plan", "--json", "--no-progress", *job_argv])
+            front = ["mabgrasp", "plan", "--json", "--no-progress"]
+            if folder and args.address is None:
+                # The folder's objects run as tasks of the job's own cluster.
+                front += ["--address", "auto"]
+            entrypoint = shlex.join([*front, *job_argv])
             kwargs = {}
             if working_dir is not None:
                 kwargs["runtime_env"] = {"working_dir": working_dir}
