@@ -157,8 +157,7 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
         the job's discarded working dir).
     """
     args = _plan_parser().parse_args([str(a) for a in argv])
-    if args.more_shapes:
-        raise ConfigError("a job plans one SHAPE: put the objects in one folder")
+    _one_shape(args)
     if args.out is not None:
         raise ConfigError("--out is not supported for submitted jobs: the file would stay "
                           "in the job's working dir; read the results with `mabgrasp result`")
@@ -166,6 +165,12 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
         raise ConfigError("--plot is not supported for submitted jobs: the picture would "
                           "stay in the job's working dir; plot the result locally")
     return args
+
+
+def _one_shape(args: argparse.Namespace) -> None:
+    if args.more_shapes:
+        raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
+                          f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
 
 
 def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
@@ -177,6 +182,7 @@ def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
     """
     parser = _plan_parser()
     args = parser.parse_args(list(argv))
+    _one_shape(args)
     for i, tok in enumerate(argv):
         if tok != args.shape:
             continue
