@@ -22,6 +22,7 @@ planned again.
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import math
 import os
@@ -44,8 +45,11 @@ class StoreError(MabgraspError):
     """A result file cannot be opened, locked or read."""
 
 
-def _key(path: str, sha256: str, config_hash: str) -> tuple[str, str, str]:
-    return (path, sha256, config_hash)
+def _key(path: str, sha256: str, config_hash: str) -> bytes:
+    # A 16-byte digest rather than the three strings: 100,000 done objects then
+    # take a few MB of the driver, not tens.
+    text = "\0".join((path, sha256, config_hash)).encode()
+    return hashlib.blake2b(text, digest_size=16).digest()
 
 
 def record_of(outcome: ObjectOutcome) -> dict:
@@ -139,7 +143,7 @@ class ResultStore:
         except OSError:
             os.close(self._fd)
             raise StoreError(f"{self.path} is in use by another run") from None
-        self._done: set[tuple[str, str, str]] = set()
+        self._done: set[bytes] = set()
         self.repaired_bytes = 0
         self.unreadable_lines = 0
         self._load()
