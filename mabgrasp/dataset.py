@@ -72,7 +72,7 @@ class PlanConfig:
     crn: bool = True
 
     def __post_init__(self) -> None:
-        from mabgrasp.bandits.policies import POLICY_NAMES
+        from mabgrasp.bandits.registry import POLICY_NAMES
 
         if self.policy not in POLICY_NAMES:
             raise ConfigError(f"policy must be one of {', '.join(POLICY_NAMES)}, "
@@ -251,12 +251,12 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
 
 
 def _plan(spec: str, cfg: PlanConfig) -> dict:
-    from mabgrasp.bandits.policies import make_policy
+    from mabgrasp.bandits.registry import make_policy_with
     from mabgrasp.planner import Planner, as_problem, build_stopping
 
     problem = as_problem(spec, n_grasps=cfg.n_grasps, seed=cfg.seed, grid_size=cfg.grid_size)
-    kwargs = {"gamma": cfg.gamma} if cfg.policy == "gittins" else {}
-    planner = Planner(problem.sampler(cfg.seed, crn=cfg.crn), make_policy(cfg.policy, **kwargs),
+    policy = make_policy_with(cfg.policy, {"gamma": cfg.gamma})
+    planner = Planner(problem.sampler(cfg.seed, crn=cfg.crn), policy,
                       build_stopping(cfg.max_pulls, cfg.epsilon, cfg.rule), seed=cfg.seed)
     return planner.run().to_dict()
 
