@@ -69,7 +69,8 @@ def cmd_plan_many(args, specs: list[str]) -> int:
             d = out.result
             line = (f"{display_name(out.task.path)}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
                     f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
-            (progress and _tqdm_write or print)(line)
+            # Above the bar, not through it.
+            _tqdm_write(line) if progress else print(line)
     failures = [f for _, f in sorted(failures)]  # input order, not completion order
     summary = f"{planned} planned, {failed} failed"
     skipped = total - planned - failed
