@@ -262,12 +262,12 @@ def _plan(spec: str, cfg: PlanConfig) -> dict:
 
 
 def failed_result(shape: str, error_type: str, error: str, *, policy: str = "", seed: int = 0):
-    """A :class:`~mabgrasp.planner.PlanResult` marking a failed object.
+    """A :class:`~mabgrasp.result.PlanResult` marking a failed object.
 
     ``best_arm`` is -1, the probabilities are NaN, ``stop_reason`` is
     ``"failed"`` and ``extra`` holds ``shape``, ``error_type`` and ``error``.
     """
-    from mabgrasp.planner import PlanResult
+    from mabgrasp.result import PlanResult
 
     nan = math.nan
     return PlanResult(best_arm=-1, p_f=nan, ci_low=nan, ci_high=nan, pulls=0, wall_s=0.0,

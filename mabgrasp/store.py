@@ -208,9 +208,9 @@ class ResultStore:
 
 
 def record_result(rec: dict):
-    """The :class:`~mabgrasp.planner.PlanResult` of a record (a failed one marked as
+    """The :class:`~mabgrasp.result.PlanResult` of a record (a failed one marked as
     :func:`~mabgrasp.dataset.failed_result` does), with the path in ``extra["shape"]``."""
-    from mabgrasp.planner import PlanResult
+    from mabgrasp.result import PlanResult
 
     cfg = rec.get("config") or {}
     if rec.get("result") is None:
