@@ -139,6 +139,7 @@ class IterativePruning(Policy):
     """
 
     name = "pruning"
+    options = ("period", "fraction")
 
     def __init__(self, period: int = 1000, fraction: float = 0.1) -> None:
         period = check_int("period", period, 1)
