@@ -31,16 +31,17 @@ from dataclasses import dataclass
 import numpy as np
 import ray
 
+from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
 from mabgrasp.bandits.stopping import StoppingRule
-from mabgrasp.errors import ConfigError, MabgraspError
+from mabgrasp.errors import ConfigError, MabgraspError, check_int
 from mabgrasp.result import Trace
 from mabgrasp.rng import TAG_COORD, TAG_LEADER, TAG_SUBSET, generator
 
 __all__ = ["Coordinator", "CoordinatorActor", "SubsetActor", "SubsetActorActor",
-           "SubsetRound", "StaleStateError"]
+           "SubsetConfig", "SubsetRound", "StaleStateError"]
 
 class StaleStateError(MabgraspError):
     """An arm-subset actor was asked for a round its state does not start from
@@ -204,7 +205,7 @@ class SubsetActor:
     """
 
     def __init__(self) -> None:
-        self.config: dict | None = None
+        self.config: SubsetConfig | None = None
         self.version: int | None = None
         self.posterior: BetaPosterior | None = None
         self.counts: np.ndarray | None = None
@@ -213,7 +214,7 @@ class SubsetActor:
         self._source_version: int | None = None
         self.samples = 0
 
-    def restore(self, version: int, config: dict, policy: Policy,
+    def restore(self, version: int, config: SubsetConfig, policy: Policy,
                 state: tuple[np.ndarray, np.ndarray], policy_state: dict | None) -> int:
         """Load a configuration and a checkpoint: the state after rounds ``< version``.
 
@@ -221,13 +222,7 @@ class SubsetActor:
         ----------
         version : int
             The next round this state starts.
-        config : dict
-            ``plan`` (plan version), ``subset_id``, ``arms`` (global ids,
-            ``(n_s,)``), ``seed``, ``context`` (the subset's
-            :class:`~mabgrasp.bandits.context.PolicyContext`), ``source``
-            (ObjectRef of the reward source, wrapped in a list so Ray passes the
-            reference) and ``source_version``, ``sub_batch`` (arms per
-            decision), ``alpha0, beta0``.
+        config : SubsetConfig
         policy : Policy
             A prepared policy; the actor works on a shallow copy.
         state : ((n_s,) alpha, (n_s,) beta)
@@ -235,19 +230,16 @@ class SubsetActor:
         policy_state : dict or None
             ``policy.state_dict()`` after round ``version - 1``; None for a fresh start.
         """
-        cfg = dict(config)
-        if int(cfg["sub_batch"]) < 1:
-            raise ConfigError(f"sub_batch must be >= 1, got {cfg['sub_batch']!r}")
-        cfg["arms"] = np.asarray(cfg["arms"], dtype=np.int64)
-        if self.source is None or self._source_version != cfg["source_version"]:
+        cfg = config
+        if self.source is None or self._source_version != cfg.source_version:
             # A private copy: object-store arrays are read-only, and numba
             # compiles separate specialisations for read-only arrays.
-            self.source = copy.deepcopy(ray.get(cfg["source"][0]))
-            self._source_version = cfg["source_version"]
+            self.source = copy.deepcopy(ray.get(cfg.source[0]))
+            self._source_version = cfg.source_version
             self.samples = 0
         self.config = cfg
         alpha, beta = state
-        self.posterior = BetaPosterior.from_arrays(alpha, beta, cfg["alpha0"], cfg["beta0"])
+        self.posterior = BetaPosterior.from_arrays(alpha, beta, cfg.alpha0, cfg.beta0)
         # Pull indices continue where the counted samples end, so a re-run of a
         # round asks for exactly the (arm, pull) pairs of the lost attempt.
         self.counts = np.rint(self.posterior.pulls).astype(np.int64)
@@ -258,7 +250,7 @@ class SubsetActor:
             spare.reset(1, 10)
             spare.select(BetaPosterior(1), np.random.default_rng(0), 1)
         pol = copy.copy(policy)
-        pol.prepare(cfg["context"])
+        pol.prepare(cfg.context)
         if policy_state:
             pol.load_state_dict(policy_state)
         self.policy = pol
@@ -286,8 +278,8 @@ class SubsetActor:
             raise StaleStateError(
                 f"arm-subset actor holds the state before round {self.version}, "
                 f"asked for round {round_index}")
-        sid, seed, arms_s = int(cfg["subset_id"]), int(cfg["seed"]), cfg["arms"]
-        sub_batch = int(cfg["sub_batch"])
+        sid, seed, arms_s = cfg.subset_id, cfg.seed, cfg.arms
+        sub_batch = cfg.sub_batch
         rng = generator(seed, TAG_SUBSET, sid, int(round_index))
         post, policy, n_s = self.posterior, self.policy, arms_s.size
         arms_out, rewards_out = [], []
@@ -333,7 +325,45 @@ class SubsetActor:
         return ray.get_runtime_context().get_node_id()
 
     def ping(self) -> int:
-        return -1 if self.config is None else int(self.config["subset_id"])
+        return -1 if self.config is None else self.config.subset_id
+
+
+@dataclass(frozen=True)
+class SubsetConfig:
+    """What an arm-subset actor is told about its plan (sent with each restore).
+
+    Attributes
+    ----------
+    subset_id : int
+    arms : (n_s,) int64
+        The subset's global arm ids, sorted.
+    seed : int
+    context : PolicyContext
+        The subset's problem as its policy sees it (its arms' grasp features).
+    source : list of one ObjectRef
+        The reward source in the object store (in a list, so Ray passes the
+        reference and the actor fetches it only when ``source_version`` is new).
+    source_version : int
+        Which plan's source that is.
+    sub_batch : int
+        Arms per decision.
+    alpha0, beta0 : float
+        Beta prior.
+    """
+
+    subset_id: int
+    arms: np.ndarray
+    seed: int
+    context: PolicyContext
+    source: list
+    source_version: int
+    sub_batch: int
+    alpha0: float = 1.0
+    beta0: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sub_batch", check_int("sub_batch", self.sub_batch, 1))
+        object.__setattr__(self, "arms", np.asarray(self.arms, dtype=np.int64))
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.distributed.actors import new_subsets
 from mabgrasp.distributed.coordinator import (
     StaleStateError,
+    SubsetConfig,
 )
 from mabgrasp.distributed.workers import (
     SYSTEM_FAILURES,
@@ -25,12 +26,10 @@ from mabgrasp.rng import TAG_SPLIT, generator
 class SplitScheme:
     """The split loop of :class:`~mabgrasp.distributed.planner.DistributedPlan`."""
 
-    def _subset_config(self, s: int) -> dict:
-        cfg = self.cfg
-        return {"plan": self._version, "subset_id": s, "arms": self.subset_arms[s],
-                "seed": cfg.seed, "context": self._subset_context(s),
-                "source": [self._source_ref], "source_version": self._version,
-                "sub_batch": self._sub_batch, "alpha0": 1.0, "beta0": 1.0}
+    def _subset_config(self, s: int) -> SubsetConfig:
+        return SubsetConfig(subset_id=s, arms=self.subset_arms[s], seed=self.cfg.seed,
+                            context=self._subset_context(s), source=[self._source_ref],
+                            source_version=self._version, sub_batch=self._sub_batch)
 
     def _subset_context(self, s: int) -> PolicyContext:
         """What subset ``s``'s policy is told: its arms' grasp features, its budget."""
