@@ -76,7 +76,7 @@ class BatchScheme:
             unsynced = []
             # Act on the previous sync's verdict: the rounds in flight when a rule
             # fires are then fixed by the round sequence, not by timing.
-            if len(verdicts) >= 2 and self._verdict(verdicts.popleft())["stop"]:
+            if len(verdicts) >= 2 and self._verdict(verdicts.popleft()).stop:
                 stopping = True
         self.timing.rounds = done_rounds
         while verdicts:

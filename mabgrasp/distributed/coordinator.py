@@ -41,7 +41,7 @@ from mabgrasp.result import Trace
 from mabgrasp.rng import TAG_COORD, TAG_LEADER, TAG_SUBSET, generator
 
 __all__ = ["Coordinator", "CoordinatorActor", "SubsetActor", "SubsetActorActor",
-           "SubsetConfig", "SubsetRound", "StaleStateError"]
+           "SubsetConfig", "SubsetRound", "StaleStateError", "Verdict"]
 
 class StaleStateError(MabgraspError):
     """An arm-subset actor was asked for a round its state does not start from
@@ -50,6 +50,37 @@ class StaleStateError(MabgraspError):
 
 def _cat(parts: list, dtype) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The coordinator's answer to a sync.
+
+    Attributes
+    ----------
+    round : int
+        The last round included.
+    pulls : int
+        Samples applied so far.
+    best : int
+        The global best-arm estimate.
+    mean, ci_low, ci_high : float
+        Its posterior mean and credible interval.
+    stop : str or None
+        The first stopping rule that fired, or None.
+    applied, duplicates : int
+        Samples applied by this sync, and updates ignored so far as repeats.
+    """
+
+    round: int
+    pulls: int
+    best: int
+    mean: float
+    ci_low: float
+    ci_high: float
+    stop: str | None
+    applied: int
+    duplicates: int
 
 
 class Coordinator:
@@ -105,7 +136,7 @@ class Coordinator:
         return int(leaders[argmax_random_tie(mean[leaders], rng)[0]])
 
     def sync(self, round_index: int, updates: Sequence[tuple[Hashable, np.ndarray, np.ndarray]],
-             leaders: np.ndarray | None = None, check: bool = True) -> dict:
+             leaders: np.ndarray | None = None, check: bool = True) -> Verdict:
         """Apply batches (each key once), then re-pick the best arm and check stopping.
 
         Parameters
@@ -121,9 +152,7 @@ class Coordinator:
 
         Returns
         -------
-        dict
-            ``round, pulls, best, mean, ci_low, ci_high, stop`` (the reason of the
-            first rule that fired, or None) and ``applied``/``duplicates`` counts.
+        Verdict
         """
         t0 = time.perf_counter()
         applied = 0
@@ -149,9 +178,9 @@ class Coordinator:
                   time.perf_counter() - self._t0)
         self.syncs += 1
         self.busy_s += time.perf_counter() - t0
-        return {"round": self.round, "pulls": self.pulls, "best": best,
-                "mean": tr.mean[-1], "ci_low": float(lo), "ci_high": float(hi),
-                "stop": self.stop_reason, "applied": applied, "duplicates": self.duplicates}
+        return Verdict(round=self.round, pulls=self.pulls, best=best, mean=tr.mean[-1],
+                       ci_low=float(lo), ci_high=float(hi), stop=self.stop_reason,
+                       applied=applied, duplicates=self.duplicates)
 
     def progress(self) -> dict:
         """Pulls so far, current best arm and its interval, and the stop reason."""

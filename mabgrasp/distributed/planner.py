@@ -65,6 +65,7 @@ from mabgrasp.distributed.actors import (
 from mabgrasp.distributed.batch import BatchScheme
 from mabgrasp.distributed.brute_force import DistributedBruteForce, brute_force_distributed
 from mabgrasp.distributed.config import DistributedConfig, resolve_source
+from mabgrasp.distributed.coordinator import Verdict
 from mabgrasp.distributed.pool import SamplePool
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.split import SplitScheme
@@ -251,13 +252,13 @@ class DistributedPlan(BatchScheme, SplitScheme):
         except SYSTEM_FAILURES as exc:
             raise ClusterError(f"the coordinator actor failed: {type(exc).__name__}") from None
 
-    def _verdict(self, ref) -> dict:
+    def _verdict(self, ref) -> Verdict:
         t0 = time.perf_counter()
         v = self._coordinator_get(ref)
         self.timing.coord_wait_s += time.perf_counter() - t0
         if self._bar is not None:
-            self._bar.update(v["pulls"] - self._bar.n)
-            self._bar.set_postfix(best=v["best"], p_f=f"{v['mean']:.3f}", refresh=False)
+            self._bar.update(v.pulls - self._bar.n)
+            self._bar.set_postfix(best=v.best, p_f=f"{v.mean:.3f}", refresh=False)
         return v
 
     # -- batch scheme --------------------------------------------------------

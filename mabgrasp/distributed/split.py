@@ -153,7 +153,7 @@ class SplitScheme:
             self.timing.rounds += 1
             # Act on the previous round's verdict (it had a whole round to
             # arrive): one round runs after the one where a rule fired, always.
-            if previous is not None and self._verdict(previous)["stop"]:
+            if previous is not None and self._verdict(previous).stop:
                 stop = True
             previous = vref
             pending = None

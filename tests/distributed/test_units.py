@@ -16,19 +16,19 @@ def test_coordinator_applies_each_batch_once_and_stops_globally():
     arms = np.array([2, 2, 2, 2, 2, 2, 2, 2, 1, 0])
     rewards = np.array([1, 1, 1, 1, 1, 1, 1, 1, 0, 0], dtype=np.uint8)
     v = coord.sync(0, [((0, 0), arms, rewards)])
-    assert v["applied"] == 10 and v["best"] == 2 and v["pulls"] == 10
-    assert v["stop"] is None
+    assert v.applied == 10 and v.best == 2 and v.pulls == 10
+    assert v.stop is None
     # A retried sync with the same key changes nothing.
     v = coord.sync(0, [((0, 0), arms, rewards)])
-    assert v["applied"] == 0 and v["duplicates"] == 1 and v["pulls"] == 10
+    assert v.applied == 0 and v.duplicates == 1 and v.pulls == 10
     assert float(coord.posterior.pulls.sum()) == 10
     # Eq. 5 fires once the best arm's interval is narrow enough.
     many = np.full(40, 2)
     v = coord.sync(1, [((1, 0), many, np.ones(40, dtype=np.uint8))])
-    assert v["stop"] == "interval" and coord.stop_round == 1
+    assert v.stop == "interval" and coord.stop_round == 1
     # With leaders, the best is chosen among them only.
     v = coord.sync(2, [], leaders=np.array([0, 1]), check=False)
-    assert v["best"] in (0, 1)
+    assert v.best in (0, 1)
     res = coord.result()
     assert res["counted"] == 50 and res["updates"] == 2
     assert list(res["trace"]["pulls"]) == [10, 10, 50, 50]
