@@ -43,6 +43,28 @@ class GPISConfig:
     jitter : float
         Initial diagonal jitter for the Cholesky factor of the posterior
         covariance; multiplied by 10 until the factorisation succeeds.
+    truncation : float
+        Observed SDF values are clipped to ``[-truncation, truncation]`` cells
+        before fitting (the code's TSDF: +/-10 cells on its 80-grid = 5 here).
+        ``inf`` (default) keeps them as observed.
+    gradients : bool
+        Also condition on the SDF gradient at each observed point
+        (``Observation.normals``; quadtree observations only), as the code's
+        ``create_gpis`` did with ``useGradients``. The gradient observations'
+        noise variance is the point's SDF noise variance over
+        ``length_scale^2``: the code added the SDF noise to the kernel diagonal
+        before forming the derivative blocks (``se_cov_derivative.m``), which
+        gives exactly that. Needs ``prior = "zero"``. Only the SDF is sampled;
+        sampling the gradients jointly (the code's contact normals) is not done
+        (see the README for what it would cost).
+
+    Notes
+    -----
+    The code's values (jeffmahler/GPIS ``run_grasp_bandit_experiment.m``:
+    ``hyp.cov = [log(exp(2)), log(1)]``, zero mean) are ``length_scale = e^2``
+    = 7.39 and signal variance 1 on its 80-grid, i.e. ``e^2 / 2`` = 3.69 cells
+    and 0.25 cells^2 on the 40-grid it sampled (distances halve, variances
+    quarter).
     """
 
     length_scale: float = 3.0
@@ -50,14 +72,26 @@ class GPISConfig:
     noise_floor: float = 1e-4
     prior: str = "disc"
     jitter: float = 1e-8
+    truncation: float = math.inf
+    gradients: bool = False
 
     def __post_init__(self) -> None:
         for name in ("length_scale", "signal_var", "noise_floor", "jitter"):
             v = getattr(self, name)
-            if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
+                    or v <= 0:
                 raise ConfigError(f"{name} must be a finite number > 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        t = self.truncation
+        if isinstance(t, bool) or not isinstance(t, int | float) or math.isnan(t) or t <= 0:
+            raise ConfigError(f"truncation must be a number > 0 (inf = off), got {t!r}")
+        object.__setattr__(self, "truncation", float(t))
         if self.prior not in ("disc", "zero"):
             raise ConfigError(f"prior must be 'disc' or 'zero', got {self.prior!r}")
+        if not isinstance(self.gradients, bool):
+            raise ConfigError(f"gradients must be true or false, got {self.gradients!r}")
+        if self.gradients and self.prior != "zero":
+            raise ConfigError("gradients needs prior = 'zero'")
 
 
 def se_kernel(a: np.ndarray, b: np.ndarray, length_scale: float, signal_var: float) -> np.ndarray:
@@ -143,21 +177,98 @@ class GPIS:
         return plot_gpis_blur(self, path, **kwargs)
 
 
-def _prior_mean(points: np.ndarray, obs: Observation, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    occ = obs.occupancy
-    if kind == "zero":
-        return np.zeros(points.shape[0]), np.zeros(occ.sum())
+def _disc(obs: Observation) -> tuple[float, float, float]:
+    """Centre and radius of the disc prior: the observed inside cells' centre
+    and the radius of a disc of their area (dense), or the centre of the inside
+    points and their median surface distance (quadtree points)."""
     m = obs.grid_size
+    if obs.points is not None:
+        inside = obs.values < 0
+        if not inside.any():
+            return (m - 1) / 2.0, (m - 1) / 2.0, 0.0
+        cx, cy = obs.points[inside].mean(axis=0)
+        near = np.abs(obs.values) < 1.0
+        near = near if near.any() else inside
+        r = float(np.median(np.hypot(obs.points[near, 0] - cx, obs.points[near, 1] - cy)))
+        return float(cx), float(cy), r
     gx, gy = np.meshgrid(np.arange(m, dtype=np.float64), np.arange(m, dtype=np.float64))
-    inside = occ & (obs.sdf_obs < 0)
-    if inside.any():
-        cx, cy = gx[inside].mean(), gy[inside].mean()
-        radius = math.sqrt(inside.sum() / math.pi)
+    inside = obs.occupancy & (obs.sdf_obs < 0)
+    if not inside.any():
+        return (m - 1) / 2.0, (m - 1) / 2.0, 0.0
+    return float(gx[inside].mean()), float(gy[inside].mean()), math.sqrt(inside.sum() / math.pi)
+
+
+def _training_set(obs: Observation, cfg: GPISConfig, grid_pts: np.ndarray, grid_cov: np.ndarray):
+    """Prior mean on the grid, cross-covariance grid-training, training
+    covariance with noise and centred targets.
+
+    Returns
+    -------
+    mu_all : (M*M,), k_ao : (M*M, n), k_oo : (n, n), resid : (n,)
+    """
+    ell, sv = cfg.length_scale, cfg.signal_var
+    if obs.points is None:
+        if cfg.gradients:
+            raise ConfigError("gradients needs point observations (observation model 'quadtree')")
+        occ = obs.occupancy.ravel()
+        if not occ.any():
+            raise MabgraspError("the observation has no observed cells; a GPIS needs data")
+        x_obs = grid_pts[occ]
+        y = obs.sdf_obs.ravel()[occ]
+        noise = obs.noise_var.ravel()[occ]
     else:
-        cx = cy = (m - 1) / 2.0
-        radius = 0.0
-    mu = np.hypot(points[:, 0] - cx, points[:, 1] - cy) - radius
-    return mu, mu.reshape(m, m)[occ]
+        if obs.points.shape[0] == 0:
+            raise MabgraspError("the observation has no observed points; a GPIS needs data")
+        x_obs, y, noise = obs.points, obs.values, obs.point_var
+    y = np.clip(y, -cfg.truncation, cfg.truncation)
+    noise = np.maximum(noise, cfg.noise_floor)
+    if cfg.prior == "zero":
+        mu_all, mu_obs = np.zeros(grid_pts.shape[0]), np.zeros(y.size)
+    else:
+        cx, cy, r = _disc(obs)
+        mu_all = np.hypot(grid_pts[:, 0] - cx, grid_pts[:, 1] - cy) - r
+        mu_obs = np.hypot(x_obs[:, 0] - cx, x_obs[:, 1] - cy) - r
+    if obs.points is None:
+        # The observed cells are a subset of the grid: slice the grid kernel.
+        k_ao = grid_cov[:, occ]
+        k_oo = k_ao[occ]
+    else:
+        k_ao = se_kernel(grid_pts, x_obs, ell, sv)
+        k_oo = se_kernel(x_obs, x_obs, ell, sv)
+    k_oo[np.diag_indices_from(k_oo)] += noise
+    resid = y - mu_obs
+    if cfg.gradients:
+        if obs.normals is None:
+            raise ConfigError("gradients needs observed normals (observation model 'quadtree')")
+        k_ao, k_oo = _with_gradients(grid_pts, x_obs, k_ao, k_oo, noise, ell, sv)
+        resid = np.concatenate([resid, obs.normals[:, 0], obs.normals[:, 1]])
+    return mu_all, k_ao, k_oo, resid
+
+
+def _with_gradients(grid_pts, x_obs, k_ao, k_oo, noise, ell, sv):
+    """Extend the SE kernels with gradient observations at ``x_obs``.
+
+    ``cov(f(a), d_e f(b)) = (a_e - b_e) / ell^2 k(a, b)`` and
+    ``cov(d_d f(a), d_e f(b)) = (delta_de / ell^2 - (a_d - b_d)(a_e - b_e) / ell^4) k(a, b)``.
+    """
+    n = x_obs.shape[0]
+    k = k_oo.copy()
+    k[np.diag_indices_from(k)] -= noise
+    diff = x_obs[:, None, :] - x_obs[None, :, :]
+    inv = 1.0 / ell**2
+    big = np.empty((3 * n, 3 * n))
+    big[:n, :n] = k_oo
+    for e in range(2):
+        fe = diff[:, :, e] * inv * k
+        big[:n, n * (e + 1):n * (e + 2)] = fe
+        big[n * (e + 1):n * (e + 2), :n] = fe.T
+        for d in range(2):
+            dd = ((d == e) * inv - diff[:, :, d] * diff[:, :, e] * inv * inv) * k
+            big[n * (d + 1):n * (d + 2), n * (e + 1):n * (e + 2)] = dd
+    big[np.arange(n, 3 * n), np.arange(n, 3 * n)] += np.tile(noise * inv, 2)
+    gdiff = grid_pts[:, None, :] - x_obs[None, :, :]
+    cross = [k_ao] + [gdiff[:, :, e] * inv * k_ao for e in range(2)]
+    return np.concatenate(cross, axis=1), big
 
 
 def fit_gpis(obs: Observation, config: GPISConfig | None = None) -> GPIS:
@@ -166,6 +277,7 @@ def fit_gpis(obs: Observation, config: GPISConfig | None = None) -> GPIS:
     Parameters
     ----------
     obs : Observation
+        Grid cells (``dense``) or off-grid points (``quadtree``).
     config : GPISConfig, optional
 
     Returns
@@ -176,19 +288,10 @@ def fit_gpis(obs: Observation, config: GPISConfig | None = None) -> GPIS:
     m = obs.grid_size
     gx, gy = np.meshgrid(np.arange(m, dtype=np.float64), np.arange(m, dtype=np.float64))
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
-    occ = obs.occupancy.ravel()
-    if not occ.any():
-        raise MabgraspError("the observation has no observed cells; a GPIS needs data")
-    y = obs.sdf_obs.ravel()[occ]
-    mu_all, mu_obs = _prior_mean(pts, obs, cfg.prior)
-    noise = np.maximum(obs.noise_var.ravel()[occ], cfg.noise_floor)
-    # One grid kernel; the observed cells are a subset of the grid.
     cov = grid_se_kernel(m, cfg.length_scale, cfg.signal_var)
-    k_ao = cov[:, occ]
-    k_oo = k_ao[occ]
-    k_oo[np.diag_indices_from(k_oo)] += noise
+    mu_all, k_ao, k_oo, resid = _training_set(obs, cfg, pts, cov)
     c_oo = linalg.cho_factor(k_oo, lower=True, overwrite_a=True, check_finite=False)
-    weights = linalg.cho_solve(c_oo, y - mu_obs, check_finite=False)
+    weights = linalg.cho_solve(c_oo, resid, check_finite=False)
     mean = mu_all + k_ao @ weights
     # cov = K_aa - V^T V with V = L^{-1} K_oa. Only its lower triangle is
     # formed (a rank-k update, half a GEMM) and read: Cholesky uses no more.

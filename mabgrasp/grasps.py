@@ -1,4 +1,18 @@
-"""Candidate parallel-jaw grasps (Laskey et al., Sec. IV-A)."""
+"""Candidate parallel-jaw grasps (Laskey et al., Sec. IV-A).
+
+Two generators (``CandidateConfig.generator``):
+
+``"inside"`` (default, the paper's text)
+    Centres uniform over the cells the estimated shape covers, axis angles
+    uniform in [0, pi), jaws starting ``sqrt(2) M`` from the centre.
+
+``"gaussian"`` (the MATLAB code, ``get_random_grasp.m`` of jeffmahler/GPIS)
+    Axis angle ``U(0, 2 pi)``; centre ``normrnd(M/2, 5)`` drawn once and used
+    for both coordinates, so every centre lies on the diagonal (``diagonal``;
+    independent coordinates as an option); jaws start ``M/2`` from the centre.
+    The code reset its generator (``rng(500)``) before drawing them, so one set
+    serves every shape (``shared``).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +21,64 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mabgrasp.errors import check_int
+from mabgrasp.errors import ConfigError, check_int
+
+GENERATORS = ("inside", "gaussian")
+
+
+@dataclass(frozen=True)
+class CandidateConfig:
+    """How the ``K`` candidate grasps are drawn.
+
+    Parameters
+    ----------
+    generator : {"inside", "gaussian"}
+        See the module docstring. Default ``"inside"``.
+    center_sd : float
+        ``gaussian``: std of the centre (cells). The code: 5.
+    center_offset : float
+        ``gaussian``: the centres' mean is the grid centre ``(M - 1) / 2`` plus
+        this (cells, both axes). The code's mean ``M/2`` is in its 1-based
+        indices, i.e. 0-based ``M/2 - 1``; the code placed its object's
+        centroid at that same point and mabgrasp places it at ``(M - 1) / 2``,
+        so offset 0 keeps the code's centres-to-object geometry.
+    diagonal : bool
+        ``gaussian``: one normal draw for both coordinates (the code), else two.
+    radius_factor : float
+        Jaws start ``radius_factor * M`` from the centre; 0 (default) means the
+        generator's own (``inside``: sqrt(2); ``gaussian``: 1/2, the code's).
+    shared : bool
+        Draw the candidates from ``seed`` alone, so every shape gets the same
+        set (the code); otherwise from the problem's seed.
+    seed : int
+        Seed of the shared set (the code's ``rng(500)``; numpy's stream is not
+        MATLAB's, so only the law is reproduced).
+    """
+
+    generator: str = "inside"
+    center_sd: float = 5.0
+    center_offset: float = 0.0
+    diagonal: bool = True
+    radius_factor: float = 0.0
+    shared: bool = False
+    seed: int = 500
+
+    def __post_init__(self) -> None:
+        if self.generator not in GENERATORS:
+            raise ConfigError(
+                f"generator must be one of {', '.join(GENERATORS)}, got {self.generator!r}")
+        for name in ("center_sd", "center_offset", "radius_factor"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"{name} must be a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        for name in ("center_sd", "radius_factor"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("diagonal", "shared"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        object.__setattr__(self, "seed", check_int("seed", self.seed, 0))
 
 
 @dataclass(frozen=True)
@@ -19,10 +90,11 @@ class CandidateGrasps:
     centers : (K, 2) float64
         Grasp-axis centres ``y`` in grid coordinates ``(x, y)``.
     angles : (K,) float64
-        Axis angles ψ in [0, π).
+        Axis angles ψ (rad): in [0, π) for ``inside``, [0, 2π) for ``gaussian``.
     start_radius : float
-        Distance from the centre at which each jaw starts (``sqrt(2) * M``, so
-        the jaws begin outside the workspace).
+        Distance from the centre at which each jaw starts (``inside``:
+        ``sqrt(2) * M``, so the jaws begin outside the workspace; ``gaussian``:
+        ``M / 2``, the code's).
     """
 
     centers: np.ndarray = field(repr=False)
@@ -77,3 +149,65 @@ def sample_candidates(
     centers = np.stack([xs[pick], ys[pick]], axis=1).astype(np.float64) + jitter
     angles = rng.uniform(0.0, math.pi, size=int(n_grasps))
     return CandidateGrasps(centers=centers, angles=angles, start_radius=math.sqrt(2.0) * m)
+
+
+def gaussian_candidates(
+    m: int, n_grasps: int, config: CandidateConfig, rng: np.random.Generator
+) -> CandidateGrasps:
+    """The code's candidates (``get_random_grasp.m``): see :class:`CandidateConfig`.
+
+    Parameters
+    ----------
+    m : int
+        Workspace size ``M``.
+    n_grasps : int
+        ``K >= 1``.
+    config : CandidateConfig
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    CandidateGrasps
+        Centres ``(K, 2)`` with mean ``(M - 1) / 2 + center_offset`` and std
+        ``center_sd`` per coordinate (equal coordinates when ``diagonal``).
+    """
+    n_grasps = check_int("n_grasps", n_grasps, 1)
+    draws = rng.standard_normal((n_grasps, 2))
+    angles = 2.0 * math.pi * rng.random(n_grasps)
+    mean = (m - 1) / 2.0 + config.center_offset
+    cx = mean + config.center_sd * draws[:, 0]
+    cy = cx if config.diagonal else mean + config.center_sd * draws[:, 1]
+    centers = np.stack([cx, cy], axis=1)
+    factor = config.radius_factor or 0.5
+    return CandidateGrasps(centers=centers, angles=angles, start_radius=factor * m)
+
+
+def make_candidates(
+    mean_sdf: np.ndarray, n_grasps: int, config: CandidateConfig, rng: np.random.Generator
+) -> CandidateGrasps:
+    """Candidates by ``config.generator``; ``rng`` is replaced by a generator
+    seeded with ``config.seed`` alone when ``config.shared``.
+
+    Parameters
+    ----------
+    mean_sdf : (M, M) float
+        Estimated SDF (used by ``inside``).
+    n_grasps : int
+    config : CandidateConfig
+    rng : numpy.random.Generator
+        The problem's stream (unused when ``shared``).
+
+    Returns
+    -------
+    CandidateGrasps
+    """
+    if config.shared:
+        rng = np.random.default_rng([config.seed, 0x63616E64])
+    m = mean_sdf.shape[0]
+    if config.generator == "gaussian":
+        return gaussian_candidates(m, n_grasps, config, rng)
+    cands = sample_candidates(mean_sdf, n_grasps, rng)
+    if config.radius_factor:
+        cands = CandidateGrasps(centers=cands.centers, angles=cands.angles,
+                                start_radius=config.radius_factor * m)
+    return cands

@@ -13,7 +13,7 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.gpis import GPIS, GPISConfig, fit_gpis
-from mabgrasp.grasps import CandidateGrasps, sample_candidates
+from mabgrasp.grasps import CandidateConfig, CandidateGrasps, make_candidates
 from mabgrasp.observation import Observation, ObservationConfig, observe
 from mabgrasp.sampler import RewardSampler
 from mabgrasp.shapes import Shape
@@ -67,6 +67,7 @@ def build_problem(
     uncertainty: Uncertainty | None = None,
     observation: ObservationConfig | None = None,
     gpis: GPISConfig | None = None,
+    candidates: CandidateConfig | None = None,
     jaw_width: float | None = None,
 ) -> GraspProblem:
     """Observe ``shape``, fit its GPIS and draw ``n_grasps`` candidates.
@@ -82,6 +83,8 @@ def build_problem(
         The paper's defaults when omitted.
     observation : ObservationConfig, optional
     gpis : GPISConfig, optional
+    candidates : CandidateConfig, optional
+        How the grasps are drawn (default: the paper's text, inside the shape).
     jaw_width : float, optional
         ``w_g`` in cells; default ``M`` (the whole workspace side).
 
@@ -97,7 +100,7 @@ def build_problem(
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x6D616267])
     obs = observe(shape, observation or ObservationConfig(), rng)
     model = fit_gpis(obs, gpis)
-    cands = sample_candidates(model.mean, int(n_grasps), rng)
+    cands = make_candidates(model.mean, n_grasps, candidates or CandidateConfig(), rng)
     inside = model.mean < 0
     if inside.any():
         ys, xs = np.nonzero(inside)
