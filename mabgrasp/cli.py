@@ -14,9 +14,8 @@ from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
 from mabgrasp.argtypes import positive_int as _positive_int
+from mabgrasp.config import POLICIES  # noqa: F401  (re-exported: jobs.client checks against it)
 from mabgrasp.errors import MabgraspError
-
-POLICIES = ("thompson", "gittins", "uniform", "pruning", "ttts", "bayes-ucb", "kl-lucb", "halving")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -26,19 +25,9 @@ class _Parser(argparse.ArgumentParser):
 
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``plan`` (shared with ``submit``)."""
+    from mabgrasp.config_cli import add_config_arguments
+
     p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
-    p.add_argument("--policy", choices=POLICIES, default="thompson")
-    p.add_argument("--grasps", type=_positive_int, default=1000, help="candidate grasps K")
-    p.add_argument("--max-pulls", type=_positive_int, default=10_000, help="pull budget T_s")
-    p.add_argument("--epsilon", type=_open_unit, default=None,
-                   help="also stop when the stopping rule at this width fires")
-    p.add_argument("--rule", choices=("interval", "separation"), default="interval",
-                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
-    p.add_argument("--gamma", type=_open_unit, default=0.98, help="Gittins discount")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--grid", type=int, default=40, help="workspace size M")
-    p.add_argument("--independent", action="store_true",
-                   help="independent shape samples per pull instead of common random numbers")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="save the GPIS-Blur picture with the chosen grasp")
@@ -50,41 +39,65 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
     p.add_argument("--address", default=None,
                    help="Ray cluster address to join (default: start a local one)")
+    add_config_arguments(p)
 
 
-def _policy_obj(args):
+def _policy_obj(cfg):
     from mabgrasp.bandits.policies import make_policy
 
-    if args.policy == "gittins":
-        return make_policy("gittins", gamma=args.gamma)
-    return make_policy(args.policy)
+    name, exp = cfg.policy.name, cfg.protocol.experiment
+    if name == "gittins":
+        return make_policy("gittins", gamma=cfg.policy.gamma)
+    if name == "pruning":
+        return make_policy("pruning", period=exp.prune_period, fraction=exp.prune_fraction)
+    return make_policy(name)
 
 
-def _plan_one(args, shape_spec, progress: bool):
-    from mabgrasp.planner import Planner, as_problem, build_stopping
+def _plan_one(args, cfg, shape_spec, progress: bool):
+    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.shapes import resolve_shape
 
-    problem = as_problem(shape_spec, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
+    proto, stop_cfg = cfg.protocol, cfg.stopping
+    seed, crn = proto.problem.seed, proto.sampling.crn
+    epsilon = stop_cfg.epsilon or None
+    problem = proto.build_problem(resolve_shape(shape_spec, grid_size=proto.problem.grid_size))
     if args.parallel != "none":
         from mabgrasp.distributed import plan_distributed
 
         result = plan_distributed(
-            problem, args.policy, scheme=args.parallel, workers=args.workers,
+            problem, cfg.policy.name, scheme=args.parallel, workers=args.workers,
             arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
-            max_pulls=args.max_pulls,
-            epsilon=args.epsilon, rule=args.rule, seed=args.seed, address=args.address,
-            crn=not args.independent, gamma=args.gamma, progress=progress,
+            max_pulls=stop_cfg.max_pulls,
+            epsilon=epsilon, rule=stop_cfg.rule, seed=seed, address=args.address,
+            crn=crn, gamma=cfg.policy.gamma, progress=progress,
         )
     else:
-        stop = build_stopping(args.max_pulls, args.epsilon, args.rule)
-        planner = Planner(problem.sampler(args.seed, crn=not args.independent), _policy_obj(args),
-                          stop, seed=args.seed, progress=progress)
+        stop = build_stopping(stop_cfg.max_pulls, epsilon, stop_cfg.rule)
+        planner = Planner(problem.sampler(seed, crn=crn), _policy_obj(cfg), stop, seed=seed,
+                          progress=progress, **_init_pulls(cfg))
         result = planner.run()
     return problem, result
+
+
+def _init_pulls(cfg) -> dict:
+    import inspect
+
+    from mabgrasp.planner import Planner
+
+    n = cfg.protocol.experiment.init_pulls
+    if not n:
+        return {}
+    if "init_pulls" not in inspect.signature(Planner).parameters:
+        raise MabgraspError("init_pulls needs the planner's init_pulls option (not in this build)")
+    return {"init_pulls": n}
 
 
 def cmd_plan(args) -> int:
     from pathlib import Path
 
+    from mabgrasp.config_cli import resolve_args
+
+    cfg = resolve_args(args, default_protocol="stated")
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     target = Path(args.shape)
     if target.is_dir():
@@ -92,7 +105,7 @@ def cmd_plan(args) -> int:
 
         out = []
         for f in dataset_files(target):
-            _, result = _plan_one(args, str(f), progress)
+            _, result = _plan_one(args, cfg, str(f), progress)
             d = result.to_dict()
             d["shape"] = f.name
             out.append(d)
@@ -102,7 +115,7 @@ def cmd_plan(args) -> int:
         if args.json:
             print(json.dumps({"results": out}))
         return 0
-    problem, result = _plan_one(args, args.shape, progress)
+    problem, result = _plan_one(args, cfg, args.shape, progress)
     if args.plot:
         from mabgrasp.plotting import plot_gpis_blur
 
@@ -220,6 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_gittins)
 
+    from mabgrasp.config_cli import register as register_config
+
+    register_config(sub)
     _add_layer_commands(sub)
     return parser
 

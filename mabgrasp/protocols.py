@@ -67,7 +67,7 @@ class ProblemSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, "n_grasps", check_int("n_grasps", self.n_grasps, 1))
         object.__setattr__(self, "grid_size", check_int("grid_size", self.grid_size, 8))
-        object.__setattr__(self, "seed", check_int("seed", self.seed, 0))
+        object.__setattr__(self, "seed", check_int("seed", self.seed))
         w = self.jaw_width
         if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w) or w < 0:
             raise ConfigError(f"jaw_width must be a finite number >= 0, got {w!r}")
