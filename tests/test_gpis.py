@@ -80,3 +80,68 @@ def test_bad_observation_config():
         ObservationConfig(dropout=1.0)
     with pytest.raises(ConfigError, match="noise_max"):
         ObservationConfig(noise_max=-1)
+
+
+def _point_obs(values, points, var=0.01):
+    from mabgrasp.observation import Observation
+
+    m = 12
+    return Observation(occupancy=np.zeros((m, m), bool), noise_var=np.zeros((m, m)),
+                       sdf_obs=np.full((m, m), np.nan), points=np.asarray(points, float),
+                       values=np.asarray(values, float), point_var=np.full(len(values), var),
+                       normals=np.zeros((len(values), 2)))
+
+
+def test_truncation_clips_the_observed_values():
+    pts = [[2.0, 3.0], [8.0, 8.0], [5.0, 1.0]]
+    raw = _point_obs([-9.0, 7.5, 0.3], pts)
+    clipped = _point_obs([-5.0, 5.0, 0.3], pts)
+    cfg = GPISConfig(prior="zero", truncation=5.0, length_scale=2.0, signal_var=1.0)
+    a = fit_gpis(raw, cfg)
+    b = fit_gpis(clipped, GPISConfig(prior="zero", length_scale=2.0, signal_var=1.0))
+    np.testing.assert_array_equal(a.mean, b.mean)
+    c = fit_gpis(raw, GPISConfig(prior="zero", length_scale=2.0, signal_var=1.0))
+    assert np.abs(c.mean - a.mean).max() > 1.0
+
+
+def test_gradient_kernel_blocks_match_finite_differences():
+    from mabgrasp.gpis import _with_gradients, se_kernel
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 6, size=(4, 2))
+    grid = rng.uniform(0, 6, size=(5, 2))
+    ell, sv, h = 1.7, 0.8, 1e-5
+    noise = np.zeros(4)
+    k_ao, big = _with_gradients(grid, x, se_kernel(grid, x, ell, sv), se_kernel(x, x, ell, sv),
+                                noise, ell, sv)
+    for e in range(2):
+        d = np.zeros(2)
+        d[e] = h
+        fd = (se_kernel(grid, x + d, ell, sv) - se_kernel(grid, x - d, ell, sv)) / (2 * h)
+        np.testing.assert_allclose(k_ao[:, 4 * (e + 1):4 * (e + 2)], fd, atol=1e-7)
+        for dd in range(2):
+            d2 = np.zeros(2)
+            d2[dd] = h
+            fd2 = (se_kernel(x + d2, x + d, ell, sv) - se_kernel(x + d2, x - d, ell, sv)
+                   - se_kernel(x - d2, x + d, ell, sv) + se_kernel(x - d2, x - d, ell, sv)) / (
+                       4 * h * h)
+            np.testing.assert_allclose(big[4 * (dd + 1):4 * (dd + 2), 4 * (e + 1):4 * (e + 2)],
+                                       fd2, atol=1e-4)
+
+
+def test_gradient_observations_tilt_the_mean():
+    # One point at SDF 0 with gradient +x: the mean rises along +x through it.
+    obs = _point_obs([0.0], [[6.0, 6.0]], var=1e-4)
+    obs.normals[:] = [[1.0, 0.0]]
+    g = fit_gpis(obs, GPISConfig(prior="zero", gradients=True, length_scale=2.0,
+                                 signal_var=1.0))
+    assert g.mean[6, 7] > 0.5 and g.mean[6, 5] < -0.5
+    flat = fit_gpis(obs, GPISConfig(prior="zero", length_scale=2.0, signal_var=1.0))
+    assert abs(flat.mean[6, 7]) < 1e-3
+
+
+@pytest.mark.parametrize("kwargs", [{"truncation": 0.0}, {"truncation": "5"},
+                                    {"gradients": True}, {"gradients": 1, "prior": "zero"}])
+def test_bad_truncation_and_gradient_options(kwargs):
+    with pytest.raises(ConfigError):
+        GPISConfig(**kwargs)
