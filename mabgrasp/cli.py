@@ -14,7 +14,6 @@ from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
 from mabgrasp.argtypes import positive_int as _positive_int
-from mabgrasp.config import POLICIES  # noqa: F401  (re-exported: jobs.client checks against it)
 from mabgrasp.errors import MabgraspError
 
 
@@ -43,14 +42,13 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _policy_obj(cfg):
-    from mabgrasp.bandits.policies import make_policy
+    from mabgrasp.bandits.registry import make_policy_with
 
-    name, exp = cfg.policy.name, cfg.protocol.experiment
-    if name == "gittins":
-        return make_policy("gittins", gamma=cfg.policy.gamma)
-    if name == "pruning":
-        return make_policy("pruning", period=exp.prune_period, fraction=exp.prune_fraction)
-    return make_policy(name)
+    exp = cfg.protocol.experiment
+    # Each policy takes the options it lists (pruning: period and fraction).
+    return make_policy_with(cfg.policy.name, {"gamma": cfg.policy.gamma,
+                                              "period": exp.prune_period,
+                                              "fraction": exp.prune_fraction})
 
 
 def _plan_one(args, cfg, shape_spec, progress: bool):

@@ -33,11 +33,12 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.protocols import PROTOCOL_NAMES, Protocol, get_protocol
 
 #: Policies ``mabgrasp plan`` can run.
-POLICIES = ("thompson", "gittins", "uniform", "pruning", "ttts", "bayes-ucb", "kl-lucb", "halving")
+POLICIES = POLICY_NAMES
 
 #: Stopping rules used with ``epsilon``.
 RULES = ("interval", "separation")

@@ -241,15 +241,11 @@ class Protocol:
 
 def _code_uncertainty() -> Uncertainty:
     """The code's noise: no approach noise, pose covariance diag(1, 1, 0.03)
-    (cells^2, rad^2), friction ``0.5 + 0.4 U(0, 1)``."""
-    names = {f.name for f in dataclasses.fields(Uncertainty)}
-    pose = dict(sigma_psi=0.0, sigma_y=0.0, sigma_t=1.0, sigma_phi=math.sqrt(0.03))
-    if "friction" in names:
-        return Uncertainty(**pose, friction="uniform", mu_low=0.5, mu_high=0.9,
-                           pose_cov=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.03)))
-    # Until the uniform friction law lands in Uncertainty: the same marginal
-    # pose spread, friction a normal with the uniform's mean and std.
-    return Uncertainty(**pose, mu_mean=0.7, sigma_mu=0.4 / math.sqrt(12.0))
+    (cells^2, rad^2; ``sigma_t``/``sigma_phi`` carry the same marginals),
+    friction ``0.5 + 0.4 U(0, 1)`` per (grasp, sample)."""
+    return Uncertainty(sigma_psi=0.0, sigma_y=0.0, sigma_t=1.0, sigma_phi=math.sqrt(0.03),
+                       friction="uniform", mu_low=0.5, mu_high=0.9,
+                       pose_cov=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.03)))
 
 
 def _stated() -> Protocol:

@@ -39,6 +39,10 @@ def test_precedence_flags_over_file_over_protocol(tmp_path):
 
 
 @pytest.mark.parametrize("text, key", [
+    ("[uncertainty]\nmu_low = 0.9\nmu_high = 0.5\n", "uncertainty.mu_low"),
+    ("[uncertainty]\nmu_low = -0.5\n", "uncertainty.mu_low"),
+    ("[uncertainty]\npose_cov = [[1, 0, 0], [0, 1, 0], [0, 0, -0.1]]\n", "uncertainty.pose_cov"),
+    ("[uncertainty]\npose_cov = [1, 2]\n", "uncertainty.pose_cov"),
     ("[observation]\nfoo = 1\n", "observation.foo"),
     ("[nosuch]\na = 1\n", "nosuch"),
     ('[gpis]\nlength_scale = "long"\n', "gpis.length_scale"),
@@ -63,22 +67,14 @@ def test_missing_file():
 
 def test_cli_config_show_reads_back_unchanged(tmp_path, capsys):
     assert main(["config", "show", "--protocol", "original", "--sigma-t", "2",
-                 "--pose-cov", "1,1,0.03"] if _has_pose_cov() else
-                ["config", "show", "--protocol", "original", "--sigma-t", "2"]) == 0
+                 "--pose-cov", "2,1,0.05", "--friction", "uniform", "--mu-low", "0.3"]) == 0
     first = capsys.readouterr().out
     f = tmp_path / "c.toml"
     f.write_text(first)
     assert main(["config", "show", "--config", str(f)]) == 0
     assert capsys.readouterr().out == first
-    assert "sigma_t = 2.0" in first
-
-
-def _has_pose_cov() -> bool:
-    import dataclasses
-
-    from mabgrasp.uncertainty import Uncertainty
-
-    return "pose_cov" in {f.name for f in dataclasses.fields(Uncertainty)}
+    assert "sigma_t = 2.0" in first and "mu_low = 0.3" in first
+    assert "pose_cov = [[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.05]]" in first
 
 
 @pytest.mark.parametrize("argv", [
@@ -86,6 +82,11 @@ def _has_pose_cov() -> bool:
     ["plan", "fish", "--protocol", "paper"],
     ["config", "show", "--pose-cov", "1,2"],
     ["config", "show", "--sigma-psi", "-0.1"],
+    ["config", "show", "--friction", "uniform", "--mu-low", "0.9", "--mu-high", "0.5"],
+    ["config", "show", "--mu-low", "-0.1"],
+    ["config", "show", "--pose-cov", "1,0,0,0,1,0,0,0,-1"],
+    ["config", "show", "--pose-cov", "1,2,0,2,1,0,0,0,1"],
+    ["plan", "fish", "--pose-cov", "1,2,0,2,1,0,0,0,1"],
     ["config", "show", "--config", "/nonexistent.toml"],
 ])
 def test_cli_errors_exit_2_with_one_line(argv, capsys):

@@ -38,6 +38,8 @@ def test_original_is_the_code():
     u = p.uncertainty
     assert u.sigma_psi == 0 and u.sigma_y == 0
     assert u.sigma_t == 1.0 and u.sigma_phi == pytest.approx(math.sqrt(0.03))
+    assert (u.friction, u.mu_low, u.mu_high) == ("uniform", 0.5, 0.9)
+    assert u.pose_cov == ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.03))
     assert p.sampling.table_samples == 1000 and p.sampling.crn
     assert p.truth.source == "table"
     e = p.experiment
