@@ -54,7 +54,9 @@ class GPISConfig:
         noise variance is the point's SDF noise variance over
         ``length_scale^2``: the code added the SDF noise to the kernel diagonal
         before forming the derivative blocks (``se_cov_derivative.m``), which
-        gives exactly that. Needs ``prior = "zero"``. Only the SDF is sampled;
+        gives exactly that. Where a value is clipped by ``truncation`` its
+        gradient observation is 0 (the truncated SDF is flat there, as the
+        code's normals were). Needs ``prior = "zero"``. Only the SDF is sampled;
         sampling the gradients jointly (the code's contact normals) is not done
         (see the README for what it would cost).
 
@@ -241,7 +243,11 @@ def _training_set(obs: Observation, cfg: GPISConfig, grid_pts: np.ndarray, grid_
         if obs.normals is None:
             raise ConfigError("gradients needs observed normals (observation model 'quadtree')")
         k_ao, k_oo = _with_gradients(grid_pts, x_obs, k_ao, k_oo, noise, ell, sv)
-        resid = np.concatenate([resid, obs.normals[:, 0], obs.normals[:, 1]])
+        # The gradient of the truncated SDF: 0 where the values were clipped
+        # (the code took its normals from the truncated TSDF).
+        flat = np.abs(obs.values) >= cfg.truncation
+        grads = np.where(flat[:, None], 0.0, obs.normals)
+        resid = np.concatenate([resid, grads[:, 0], grads[:, 1]])
     return mu_all, k_ao, k_oo, resid
 
 

@@ -11,7 +11,8 @@ sampled, where the ground truth comes from and the experiment-level settings
     What the MATLAB code behind the paper's figures did (jeffmahler/GPIS,
     commits 3d25aa9, fcc3984, 38a95ae), as ``../shared/paper-protocol.md``
     describes it: the quadtree observation model with a block occlusion, a
-    zero-mean GPIS truncated at +/-5 cells, the code's diagonal candidates
+    zero-mean GPIS truncated at +/-5 cells and conditioned on the SDF's
+    gradient at the observed points too, the code's diagonal candidates
     shared by every shape, no approach noise, pose covariance
     diag(1, 1, 0.03), friction uniform on [0.5, 0.9], a shared 1000-sample
     outcome table that is also the ground truth, every arm pulled once first
@@ -262,7 +263,7 @@ def _original() -> Protocol:
                      "(jeffmahler/GPIS 3d25aa9/fcc3984/38a95ae; ../shared/paper-protocol.md)."),
         observation=ObservationConfig(model="quadtree", block=(12.0, 38.5)),
         gpis=GPISConfig(length_scale=math.exp(2.0) / 2.0, signal_var=0.25, prior="zero",
-                        truncation=5.0),
+                        truncation=5.0, gradients=True),
         candidates=CandidateConfig(generator="gaussian", center_sd=5.0, diagonal=True,
                                    shared=True, seed=500),
         uncertainty=_code_uncertainty(),

@@ -140,6 +140,17 @@ def test_gradient_observations_tilt_the_mean():
     assert abs(flat.mean[6, 7]) < 1e-3
 
 
+def test_clipped_values_observe_a_flat_gradient():
+    # A clipped value's gradient observation is 0, so the mean stays flat there.
+    obs = _point_obs([9.0], [[6.0, 6.0]], var=1e-4)
+    obs.normals[:] = [[1.0, 0.0]]
+    cfg = dict(prior="zero", gradients=True, length_scale=2.0, signal_var=1.0)
+    flat = fit_gpis(obs, GPISConfig(truncation=5.0, **cfg))
+    assert abs(flat.mean[6, 7] - flat.mean[6, 5]) < 1e-6
+    tilted = fit_gpis(obs, GPISConfig(**cfg))
+    assert tilted.mean[6, 7] - tilted.mean[6, 5] > 0.5
+
+
 @pytest.mark.parametrize("kwargs", [{"truncation": 0.0}, {"truncation": "5"},
                                     {"gradients": True}, {"gradients": 1, "prior": "zero"}])
 def test_bad_truncation_and_gradient_options(kwargs):

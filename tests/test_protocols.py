@@ -31,7 +31,7 @@ def test_stated_is_the_defaults():
 def test_original_is_the_code():
     p = get_protocol("original")
     assert p.observation.model == "quadtree" and p.observation.block == (12.0, 38.5)
-    assert p.gpis.prior == "zero" and p.gpis.truncation == 5.0
+    assert p.gpis.prior == "zero" and p.gpis.truncation == 5.0 and p.gpis.gradients
     assert p.gpis.length_scale == pytest.approx(math.exp(2) / 2)
     assert p.gpis.signal_var == 0.25
     assert p.candidates.shared and p.candidates.diagonal and p.candidates.center_sd == 5.0
