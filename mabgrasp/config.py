@@ -6,6 +6,7 @@ overrides (command-line flags). A file is TOML (read with :mod:`tomllib`) with
 an optional top-level ``protocol = "original"`` and one table per section:
 
 ``[problem]``      :class:`~mabgrasp.protocols.ProblemSettings`
+``[shape]``        :class:`~mabgrasp.standardise.ShapeConfig`
 ``[observation]``  :class:`~mabgrasp.observation.ObservationConfig`
 ``[gpis]``         :class:`~mabgrasp.gpis.GPISConfig`
 ``[candidates]``   :class:`~mabgrasp.grasps.CandidateConfig`
@@ -112,8 +113,8 @@ class ResolvedConfig:
         return getattr(self.protocol, name)
 
 
-_PROTOCOL_SECTIONS = ("problem", "observation", "gpis", "candidates", "uncertainty", "sampling",
-                      "truth", "experiment")
+_PROTOCOL_SECTIONS = ("problem", "shape", "observation", "gpis", "candidates", "uncertainty",
+                      "sampling", "truth", "experiment")
 _PLAN_SECTIONS = ("policy", "stopping")
 
 #: Sections of a configuration file, in the order :func:`to_toml` writes them.

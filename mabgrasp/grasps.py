@@ -39,9 +39,11 @@ class CandidateConfig:
     center_offset : float
         ``gaussian``: the centres' mean is the grid centre ``(M - 1) / 2`` plus
         this (cells, both axes). The code's mean ``M/2`` is in its 1-based
-        indices, i.e. 0-based ``M/2 - 1``; the code placed its object's
-        centroid at that same point and mabgrasp places it at ``(M - 1) / 2``,
-        so offset 0 keeps the code's centres-to-object geometry.
+        indices, i.e. 0-based ``M/2 - 1`` (offset -0.5), where its
+        standardisation put the object's centroid (see
+        :class:`~mabgrasp.standardise.ShapeConfig`); mabgrasp's shapes are
+        centred at ``(M - 1) / 2`` unless standardised, so offset 0 keeps the
+        same centres-to-object geometry for them.
     diagonal : bool
         ``gaussian``: one normal draw for both coordinates (the code), else two.
     radius_factor : float

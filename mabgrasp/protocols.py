@@ -13,7 +13,8 @@ sampled, where the ground truth comes from and the experiment-level settings
     describes it: the quadtree observation model with a block occlusion, a
     zero-mean GPIS truncated at +/-5 cells and conditioned on the SDF's
     gradient at the observed points too, the code's diagonal candidates
-    shared by every shape, no approach noise, pose covariance
+    shared by every shape, the code's shape standardisation (principal axes,
+    farthest point at 7/16 M, blur), no approach noise, pose covariance
     diag(1, 1, 0.03), friction uniform on [0.5, 0.9], a shared 1000-sample
     outcome table that is also the ground truth, every arm pulled once first
     and pruning every 1,500 pulls.
@@ -33,6 +34,7 @@ from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.gpis import GPISConfig
 from mabgrasp.grasps import CandidateConfig
 from mabgrasp.observation import ObservationConfig
+from mabgrasp.standardise import ShapeConfig, standardise
 from mabgrasp.uncertainty import Uncertainty
 
 #: Ground-truth sources.
@@ -181,6 +183,8 @@ class Protocol:
     name : str
     description : str
     problem : ProblemSettings
+    shape : ShapeConfig
+        Standardisation applied to the placed shape before it is observed.
     observation : ObservationConfig
     gpis : GPISConfig
     candidates : CandidateConfig
@@ -193,6 +197,7 @@ class Protocol:
     name: str
     description: str = ""
     problem: ProblemSettings = field(default_factory=ProblemSettings)
+    shape: ShapeConfig = field(default_factory=ShapeConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     gpis: GPISConfig = field(default_factory=GPISConfig)
     candidates: CandidateConfig = field(default_factory=CandidateConfig)
@@ -216,12 +221,14 @@ class Protocol:
         return dataclasses.replace(self, **sections)
 
     def build_problem(self, shape, *, n_grasps: int | None = None, seed: int | None = None):
-        """Observe ``shape``, fit its GPIS and draw the candidates under this protocol.
+        """Standardise ``shape`` (``self.shape``), observe it, fit its GPIS and draw
+        the candidates under this protocol.
 
         Parameters
         ----------
         shape : Shape
-            On a grid of side ``problem.grid_size`` (see :func:`resolve_shape`).
+            As placed by :mod:`mabgrasp.shapes`, on a grid of side
+            ``problem.grid_size``.
         n_grasps, seed : int, optional
             Override ``problem.n_grasps`` and ``problem.seed``.
 
@@ -233,7 +240,7 @@ class Protocol:
 
         p = self.problem
         return build_problem(
-            shape, n_grasps=p.n_grasps if n_grasps is None else n_grasps,
+            standardise(shape, self.shape), n_grasps=p.n_grasps if n_grasps is None else n_grasps,
             seed=p.seed if seed is None else seed, uncertainty=self.uncertainty,
             observation=self.observation, gpis=self.gpis, candidates=self.candidates,
             jaw_width=p.jaw_width or None,
@@ -261,11 +268,12 @@ def _original() -> Protocol:
         name="original",
         description=("What the MATLAB code behind the paper's figures did "
                      "(jeffmahler/GPIS 3d25aa9/fcc3984/38a95ae; ../shared/paper-protocol.md)."),
+        shape=ShapeConfig(standardise=True),
         observation=ObservationConfig(model="quadtree", block=(12.0, 38.5)),
         gpis=GPISConfig(length_scale=math.exp(2.0) / 2.0, signal_var=0.25, prior="zero",
                         truncation=5.0, gradients=True),
-        candidates=CandidateConfig(generator="gaussian", center_sd=5.0, diagonal=True,
-                                   shared=True, seed=500),
+        candidates=CandidateConfig(generator="gaussian", center_sd=5.0, center_offset=-0.5,
+                                   diagonal=True, shared=True, seed=500),
         uncertainty=_code_uncertainty(),
         sampling=SamplingSettings(crn=True, table_samples=1000),
         truth=TruthSettings(source="table", fresh_samples=1000, refine_arms=0),

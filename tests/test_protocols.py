@@ -54,3 +54,28 @@ def test_protocols_are_frozen_and_validated():
         Protocol(name="bad", observation="quadtree")
     assert get_protocol(p) is p
     assert set(PROTOCOL_NAMES) == {"stated", "original"}
+
+
+def test_original_standardises_the_shape():
+    import numpy as np
+
+    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.standardise import principal_axis
+
+    p = get_protocol("original")
+    assert p.shape.standardise and p.candidates.center_offset == -0.5
+    problem = p.build_problem(builtin_shape("ellipse"), n_grasps=5)
+    m = problem.grid_size
+    gx, gy = np.meshgrid(np.arange(m), np.arange(m))
+    inside = problem.shape.sdf < 0
+    pts = np.stack([gx[inside], gy[inside]], axis=1).astype(float)
+    # Centroid at the code's M/2 - 1 (0-based), major axis vertical, farthest
+    # point 7/16 M away (within a cell: grid resolution and the blur).
+    np.testing.assert_allclose(pts.mean(axis=0), [m / 2 - 1] * 2, atol=0.3)
+    assert abs(principal_axis(pts)[1]) > 0.99
+    assert abs(np.hypot(*(pts - m / 2 + 1).T).max() - 7 * m / 16) < 1.0
+    # The stated protocol leaves the shape as placed (the ellipse lies along x).
+    s = get_protocol("stated").build_problem(builtin_shape("ellipse"), n_grasps=5)
+    inside = s.shape.sdf < 0
+    pts = np.stack([gx[inside], gy[inside]], axis=1).astype(float)
+    assert abs(principal_axis(pts)[0]) > 0.99
