@@ -72,22 +72,9 @@ def _plan_one(args, cfg, shape_spec, progress: bool):
     else:
         stop = build_stopping(stop_cfg.max_pulls, epsilon, stop_cfg.rule)
         planner = Planner(problem.sampler(seed, crn=crn), _policy_obj(cfg), stop, seed=seed,
-                          progress=progress, **_init_pulls(cfg))
+                          progress=progress, init_pulls=cfg.protocol.experiment.init_pulls)
         result = planner.run()
     return problem, result
-
-
-def _init_pulls(cfg) -> dict:
-    import inspect
-
-    from mabgrasp.planner import Planner
-
-    n = cfg.protocol.experiment.init_pulls
-    if not n:
-        return {}
-    if "init_pulls" not in inspect.signature(Planner).parameters:
-        raise MabgraspError("init_pulls needs the planner's init_pulls option (not in this build)")
-    return {"init_pulls": n}
 
 
 def cmd_plan(args) -> int:

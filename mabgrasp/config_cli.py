@@ -11,9 +11,11 @@ from __future__ import annotations
 import argparse
 
 from mabgrasp.argtypes import open_unit, positive_int
-from mabgrasp.config import POLICIES, RULES, ResolvedConfig, flag_overrides, resolve, to_toml
+from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.errors import ConfigError
-from mabgrasp.protocols import PROTOCOL_NAMES, get_protocol
+
+# The protocols and the configuration are imported when a command needs them:
+# building the parser must not load the pipeline (scipy, the GPIS).
 
 #: argparse attribute -> (section, key) of the configuration.
 PLAN_FLAGS = {
@@ -42,6 +44,8 @@ PLAN_FLAGS = {
 
 def protocol_name(text: str) -> str:
     """argparse type: a protocol name (unknown names are a one-line error)."""
+    from mabgrasp.protocols import get_protocol
+
     try:
         return get_protocol(text).name
     except ConfigError as exc:
@@ -78,15 +82,15 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
     """``--protocol``, ``--config`` and one flag per configuration field ``plan`` exposes."""
     g = p.add_argument_group("configuration (flags > --config file > --protocol > defaults)")
     g.add_argument("--protocol", type=protocol_name, default=None,
-                   help=f"{' or '.join(PROTOCOL_NAMES)} (default: the file's, else stated)")
+                   help="stated or original (default: the file's, else stated)")
     g.add_argument("--config", metavar="FILE", default=None,
                    help="TOML file of settings (see `mabgrasp config show`)")
-    g.add_argument("--policy", choices=POLICIES, default=None, help="default thompson")
+    g.add_argument("--policy", choices=POLICY_NAMES, default=None, help="default thompson")
     g.add_argument("--grasps", type=positive_int, default=None, help="candidate grasps K (1000)")
     g.add_argument("--max-pulls", type=positive_int, default=None, help="pull budget T_s (10000)")
     g.add_argument("--epsilon", type=open_unit, default=None,
                    help="also stop when the stopping rule at this width fires")
-    g.add_argument("--rule", choices=RULES, default=None,
+    g.add_argument("--rule", choices=("interval", "separation"), default=None,
                    help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
     g.add_argument("--gamma", type=open_unit, default=None, help="Gittins discount (0.98)")
     g.add_argument("--seed", type=_int, default=None, help="seed (0)")
@@ -111,13 +115,18 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
                         "a row-major 3x3; replaces sigma-t and sigma-phi")
 
 
-def resolve_args(args, default_protocol: str = "stated") -> ResolvedConfig:
-    """The configuration ``args`` ask for (see :func:`mabgrasp.config.resolve`)."""
+def resolve_args(args, default_protocol: str = "stated"):
+    """The :class:`~mabgrasp.config.ResolvedConfig` ``args`` ask for (see
+    :func:`mabgrasp.config.resolve`)."""
+    from mabgrasp.config import flag_overrides, resolve
+
     return resolve(getattr(args, "protocol", None), getattr(args, "config", None),
                    flag_overrides(args, PLAN_FLAGS), default_protocol=default_protocol)
 
 
 def cmd_config_show(args) -> int:
+    from mabgrasp.config import to_toml
+
     print(to_toml(resolve_args(args)), end="")
     return 0
 

@@ -96,3 +96,13 @@ def test_cli_errors_exit_2_with_one_line(argv, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("mabgrasp: error:") and err.count("\n") == 1
+
+
+@pytest.mark.xfail(strict=True, reason="IterativePruning must list period and fraction in its "
+                   "options for make_policy_with to pass them (bandits/policies.py, lead)")
+def test_plan_pruning_takes_the_protocols_period():
+    from mabgrasp.cli import _policy_obj
+    from mabgrasp.config import resolve
+
+    cfg = resolve("original", overrides={"policy": {"name": "pruning"}})
+    assert _policy_obj(cfg).period == 1500
