@@ -14,7 +14,6 @@ from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
 from mabgrasp.argtypes import positive_int as _positive_int
-from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.errors import MabgraspError
 
 
@@ -25,21 +24,11 @@ class _Parser(argparse.ArgumentParser):
 
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``plan`` (shared with ``submit``)."""
+    from mabgrasp.config_cli import add_config_arguments
+
     p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
     p.add_argument("more_shapes", nargs="*", metavar="SHAPE",
                    help="more files or folders: every object is planned as a Ray task")
-    p.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
-    p.add_argument("--grasps", type=_positive_int, default=1000, help="candidate grasps K")
-    p.add_argument("--max-pulls", type=_positive_int, default=10_000, help="pull budget T_s")
-    p.add_argument("--epsilon", type=_open_unit, default=None,
-                   help="also stop when the stopping rule at this width fires")
-    p.add_argument("--rule", choices=("interval", "separation"), default="interval",
-                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
-    p.add_argument("--gamma", type=_open_unit, default=0.98, help="Gittins discount")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--grid", type=int, default=40, help="workspace size M")
-    p.add_argument("--independent", action="store_true",
-                   help="independent shape samples per pull instead of common random numbers")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="save the GPIS-Blur picture with the chosen grasp")
@@ -56,46 +45,41 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
     p.add_argument("--address", default=None,
                    help="Ray cluster address to join (default: start a local one)")
+    add_config_arguments(p)
 
 
-def _policy_obj(args):
-    from mabgrasp.bandits.registry import make_policy_with
+def _plan_one(args, cfg, shape_spec, progress: bool):
+    from mabgrasp.configured import configured_problem, plan_configured
 
-    return make_policy_with(args.policy, {"gamma": args.gamma})
+    if args.parallel == "none":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    from mabgrasp.distributed import plan_distributed
 
-
-def _plan_one(args, shape_spec, progress: bool):
-    from mabgrasp.planner import Planner, as_problem, build_stopping
-
-    problem = as_problem(shape_spec, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
-    if args.parallel != "none":
-        from mabgrasp.distributed import plan_distributed
-
-        result = plan_distributed(
-            problem, args.policy, scheme=args.parallel, workers=args.workers or 2,
-            arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
-            max_pulls=args.max_pulls,
-            epsilon=args.epsilon, rule=args.rule, seed=args.seed, address=args.address,
-            crn=not args.independent, gamma=args.gamma, progress=progress,
-        )
-    else:
-        stop = build_stopping(args.max_pulls, args.epsilon, args.rule)
-        planner = Planner(problem.sampler(args.seed, crn=not args.independent), _policy_obj(args),
-                          stop, seed=args.seed, progress=progress)
-        result = planner.run()
+    proto, stop_cfg = cfg.protocol, cfg.stopping
+    problem = configured_problem(cfg, shape_spec)
+    result = plan_distributed(
+        problem, cfg.policy.name, scheme=args.parallel, workers=args.workers or 2,
+        arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
+        max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
+        seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
+        gamma=cfg.policy.gamma, progress=progress,
+    )
     return problem, result
 
 
 def cmd_plan(args) -> int:
     from pathlib import Path
 
+    from mabgrasp.config_cli import resolve_args
+
+    cfg = resolve_args(args, default_protocol="stated")
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     specs = [args.shape, *args.more_shapes]
     if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
         from mabgrasp.dataset_cli import cmd_plan_many
 
-        return cmd_plan_many(args, specs)
-    problem, result = _plan_one(args, args.shape, progress)
+        return cmd_plan_many(args, specs, cfg)
+    problem, result = _plan_one(args, cfg, args.shape, progress)
     if args.plot:
         from mabgrasp.plotting import plot_gpis_blur
 
@@ -213,6 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_gittins)
 
+    from mabgrasp.config_cli import register as register_config
+
+    register_config(sub)
     _add_layer_commands(sub)
     return parser
 

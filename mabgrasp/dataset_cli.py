@@ -17,12 +17,10 @@ from mabgrasp.errors import ConfigError
 __all__ = ["cmd_plan_many", "register"]
 
 
-def _config(args):
+def _config(cfg):
     from mabgrasp.dataset import PlanConfig
 
-    return PlanConfig(policy=args.policy, n_grasps=args.grasps, max_pulls=args.max_pulls,
-                      epsilon=args.epsilon, rule=args.rule, gamma=args.gamma, seed=args.seed,
-                      grid_size=args.grid, crn=not args.independent)
+    return PlanConfig.from_resolved(cfg)
 
 
 def _item(out) -> dict:
@@ -37,8 +35,9 @@ def _item(out) -> dict:
     return d
 
 
-def cmd_plan_many(args, specs: list[str]) -> int:
-    """Plan every object of ``specs`` (folders, files, built-in names) on Ray.
+def cmd_plan_many(args, specs: list[str], cfg) -> int:
+    """Plan every object of ``specs`` (folders, files, built-in names) on Ray,
+    each under ``cfg`` (a :class:`~mabgrasp.config.ResolvedConfig`).
 
     Returns 0 when every object was planned, 1 when some failed.
     """
@@ -55,7 +54,7 @@ def cmd_plan_many(args, specs: list[str]) -> int:
     items = {}
     planned = failed = 0
     failures = []
-    for out in plan_many(specs, _config(args), address=args.address, workers=args.workers,
+    for out in plan_many(specs, _config(cfg), address=args.address, workers=args.workers,
                          store=args.out, progress=progress):
         if out.ok:
             planned += 1

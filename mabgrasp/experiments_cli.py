@@ -4,10 +4,14 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
+    from mabgrasp.config_cli import protocol_name
     from mabgrasp.experiments.paper import add_arguments
 
     p = sub.add_parser("experiment", help="reproduce the paper's figures (see experiments/)")
     add_arguments(p)
+    # Experiments default to the code's protocol: the one the paper's figures came from.
+    p.add_argument("--protocol", type=protocol_name, default="original",
+                   help="original or stated (default original)")
     p.add_argument("--address", default=None,
                    help="Ray cluster to run the runs on (default: a local Ray instance "
                         "started and stopped by mabgrasp)")
