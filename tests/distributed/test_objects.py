@@ -42,13 +42,15 @@ def mixed(tmp_path_factory, kimia_dir) -> Path:
 
 
 def test_mixed_folder_cli_one_error_line_each_exit_1(ray_session, mixed, tmp_path, capsys):
-    from mabgrasp.cli import main
+    from mabgrasp.cli import build_parser, main
+    from mabgrasp.config_cli import resolve_args
 
     out = tmp_path / "r.jsonl"
     argv = ["plan", str(mixed), "--grasps", "60", "--max-pulls", "400", "--grid", "24",
             "--seed", "5", "--out", str(out), "--no-progress"]
     assert main(argv) == 1
     text = capsys.readouterr().out
+    cli_cfg = PlanConfig.from_resolved(resolve_args(build_parser().parse_args(argv)))
     recs = list(read_records(out))
     assert len(recs) == 7 and len({r["path"] for r in recs}) == 7
     errors = {Path(r["path"]).name: r for r in recs if r["status"] == "error"}
@@ -57,7 +59,11 @@ def test_mixed_folder_cli_one_error_line_each_exit_1(ray_session, mixed, tmp_pat
     assert "5 planned, 2 failed: empty.png: ShapeError:" in text
     for r in recs:
         if r["status"] == "ok":
-            assert r["config"] == CFG.to_dict() and r["config_hash"] == CFG.hash()
+            # The CLI stores the whole resolved configuration; its summary fields
+            # are the options given.
+            assert r["config"] == cli_cfg.to_dict() and r["config_hash"] == cli_cfg.hash()
+            assert {k: v for k, v in r["config"].items() if k != "settings"} == \
+                {k: v for k, v in CFG.to_dict().items() if k != "settings"}
             assert r["sha256"] and r["node"] == ray_session.get_runtime_context().get_node_id()
             # The same object planned serially in this process: the same answer.
             ref = plan_object(make_task(0, r["path"], CFG)).result
