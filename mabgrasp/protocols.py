@@ -250,10 +250,12 @@ class Protocol:
 def _code_uncertainty() -> Uncertainty:
     """The code's noise: no approach noise, pose covariance diag(1, 1, 0.03)
     (cells^2, rad^2; ``sigma_t``/``sigma_phi`` carry the same marginals),
-    friction ``0.5 + 0.4 U(0, 1)`` per (grasp, sample)."""
+    friction ``0.5 + 0.4 U(0, 1)`` per (grasp, sample); the pose rotates about the
+    grid centre, as ``imrotate`` turned the sampled SDF image (then ``imtranslate``)."""
     return Uncertainty(sigma_psi=0.0, sigma_y=0.0, sigma_t=1.0, sigma_phi=math.sqrt(0.03),
                        friction="uniform", mu_low=0.5, mu_high=0.9,
-                       pose_cov=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.03)))
+                       pose_cov=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.03)),
+                       pose_center="grid")
 
 
 def _stated() -> Protocol:

@@ -14,6 +14,8 @@ from mabgrasp.errors import ConfigError, check_real
 
 #: Friction laws, by name.
 FRICTION_LAWS = ("normal", "uniform")
+#: Centres of the pose rotation, by name.
+POSE_CENTERS = ("com", "grid")
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,11 @@ class Uncertainty:
         Covariance of the pose perturbation ``(t_x, t_y, φ)`` in cells² and
         rad²; replaces ``sigma_t`` and ``sigma_phi`` when given. Must be
         symmetric positive semi-definite. The code's is diag(1, 1, 0.03).
+    pose_center : {"com", "grid"}
+        What the object rotates about: its (estimated) centre of mass, or the
+        centre of the workspace grid, ``((M - 1) / 2, (M - 1) / 2)``, as the
+        authors' code rotated the sampled SDF image (``imrotate``) before
+        translating it.
     """
 
     sigma_psi: float = 0.2
@@ -60,6 +67,7 @@ class Uncertainty:
     mu_low: float = 0.5
     mu_high: float = 0.9
     pose_cov: tuple | None = None
+    pose_center: str = "com"
 
     def __post_init__(self) -> None:
         for name in ("sigma_psi", "sigma_y", "sigma_mu", "mu_mean", "sigma_phi", "sigma_t",
@@ -71,6 +79,9 @@ class Uncertainty:
         if self.mu_low > self.mu_high:
             raise ConfigError(f"mu_low must be <= mu_high, got [{self.mu_low!r}, "
                               f"{self.mu_high!r}]")
+        if self.pose_center not in POSE_CENTERS:
+            raise ConfigError(f"pose_center must be one of {', '.join(POSE_CENTERS)}, "
+                              f"got {self.pose_center!r}")
         if self.pose_cov is not None:
             object.__setattr__(self, "pose_cov", _check_cov(self.pose_cov))
 

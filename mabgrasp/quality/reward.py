@@ -49,7 +49,8 @@ class RewardKernel(NamedTuple):
     crn : bool
         Share the pose sample of pull ``j`` across arms (common random numbers).
     com : (2,) float64
-        Rotation centre of the pose perturbation (cells).
+        Rotation centre of the pose perturbation (cells): the centre of mass, or
+        the grid centre (``Uncertainty.pose_center``).
     sigma_psi, sigma_y : float
         Approach noise: axis angle (rad) and centre (cells) standard deviations.
     friction : int
@@ -104,7 +105,7 @@ def pack_reward_kernel(problem, key: np.uint64, crn: bool) -> RewardKernel:
         radius=float(cand.start_radius),
         key=np.uint64(key),
         crn=bool(crn),
-        com=np.ascontiguousarray(problem.com, dtype=np.float64),
+        com=_pose_center(problem),
         sigma_psi=float(u.sigma_psi),
         sigma_y=float(u.sigma_y),
         friction=FRICTION_UNIFORM if uniform else FRICTION_NORMAL,
@@ -114,6 +115,13 @@ def pack_reward_kernel(problem, key: np.uint64, crn: bool) -> RewardKernel:
         width=float(problem.jaw_width),
         step=float(MARCH_STEP),
     )
+
+
+def _pose_center(problem) -> np.ndarray:
+    if problem.uncertainty.pose_center == "grid":
+        c = (problem.grid_size - 1) / 2.0
+        return np.array([c, c], dtype=np.float64)
+    return np.ascontiguousarray(problem.com, dtype=np.float64)
 
 
 @numba.njit(inline="always", cache=True)
@@ -137,6 +145,41 @@ def _friction(kern, k, j, z_mu):
     return max(mu, 0.0)
 
 
+@numba.njit(inline="always", cache=True)
+def _perturbation(kern, k, j):
+    """The sampled grasp and pose of (arm ``k``, pull ``j``): axis angle ψ,
+    centre ``(y_x, y_y)``, translation ``(t_x, t_y)``, rotation φ, friction μ."""
+    z_psi, z_mu = normal_pair(kern.key, STREAM_APPROACH, k, j, 0)
+    z_yx, z_yy = normal_pair(kern.key, STREAM_APPROACH, k, j, 1)
+    pose_i = 0 if kern.crn else k + 1
+    z_phi, z_tx = normal_pair(kern.key, STREAM_POSE, pose_i, j, 0)
+    z_ty, _ = normal_pair(kern.key, STREAM_POSE, pose_i, j, 1)
+    mu = _friction(kern, k, j, z_mu)
+    psi = kern.angles[k] + kern.sigma_psi * z_psi
+    yx = kern.centers[k, 0] + kern.sigma_y * z_yx
+    yy = kern.centers[k, 1] + kern.sigma_y * z_yy
+    s = kern.pose_sqrt
+    tx = s[0, 0] * z_tx + s[0, 1] * z_ty + s[0, 2] * z_phi
+    ty = s[1, 0] * z_tx + s[1, 1] * z_ty + s[1, 2] * z_phi
+    phi = s[2, 0] * z_tx + s[2, 1] * z_ty + s[2, 2] * z_phi
+    return psi, yx, yy, tx, ty, phi, mu
+
+
+@numba.njit(cache=True)
+def perturbations(kern, arms, pulls):
+    """:func:`_perturbation` of each (arm, pull) pair, for checks of the laws.
+
+    Returns
+    -------
+    (n, 7) float64
+        ψ, y_x, y_y, t_x, t_y, φ, μ per entry.
+    """
+    out = np.empty((arms.shape[0], 7))
+    for e in range(arms.shape[0]):
+        out[e] = _perturbation(kern, arms[e], pulls[e])
+    return out
+
+
 @numba.njit(cache=True)
 def evaluate_one(grid, k, j, kern):
     """The reward of (arm ``k``, pull ``j``) on SDF ``grid``.
@@ -155,19 +198,7 @@ def evaluate_one(grid, k, j, kern):
     int
         1 where force closure held, else 0.
     """
-    z_psi, z_mu = normal_pair(kern.key, STREAM_APPROACH, k, j, 0)
-    z_yx, z_yy = normal_pair(kern.key, STREAM_APPROACH, k, j, 1)
-    pose_i = 0 if kern.crn else k + 1
-    z_phi, z_tx = normal_pair(kern.key, STREAM_POSE, pose_i, j, 0)
-    z_ty, _ = normal_pair(kern.key, STREAM_POSE, pose_i, j, 1)
-    mu = _friction(kern, k, j, z_mu)
-    psi = kern.angles[k] + kern.sigma_psi * z_psi
-    yx = kern.centers[k, 0] + kern.sigma_y * z_yx
-    yy = kern.centers[k, 1] + kern.sigma_y * z_yy
-    s = kern.pose_sqrt
-    tx = s[0, 0] * z_tx + s[0, 1] * z_ty + s[0, 2] * z_phi
-    ty = s[1, 0] * z_tx + s[1, 1] * z_ty + s[1, 2] * z_phi
-    phi = s[2, 0] * z_tx + s[2, 1] * z_ty + s[2, 2] * z_phi
+    psi, yx, yy, tx, ty, phi, mu = _perturbation(kern, k, j)
     # The object moved by rotation phi about com then translation t; express
     # the grasp in the object's frame instead of moving the grid.
     com = kern.com
