@@ -13,8 +13,9 @@ import sys
 from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
+from mabgrasp.argtypes import positive_float as _positive_float
 from mabgrasp.argtypes import positive_int as _positive_int
-from mabgrasp.errors import MabgraspError
+from mabgrasp.errors import ConfigError, MabgraspError
 
 POLICIES = ("thompson", "gittins", "uniform", "pruning", "ttts", "bayes-ucb", "kl-lucb", "halving")
 
@@ -41,7 +42,11 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help="independent shape samples per pull instead of common random numbers")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PNG", default=None,
-                   help="save the GPIS-Blur picture with the chosen grasp")
+                   help="save the GPIS-Blur picture and the input image with the chosen grasp")
+    p.add_argument("--pixel-size", metavar="METRES", type=_positive_float, default=None,
+                   help="size of one input-image pixel in metres: adds the grasp in metres")
+    p.add_argument("--top", metavar="N", type=_positive_int, default=None,
+                   help="also report the N grasps of highest posterior mean")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
                    help="run on Ray: split the arms across actors, or M arms per round")
@@ -64,6 +69,7 @@ def _plan_one(args, shape_spec, progress: bool):
     from mabgrasp.planner import Planner, as_problem, build_stopping
 
     problem = as_problem(shape_spec, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
+    posterior = None
     if args.parallel != "none":
         from mabgrasp.distributed import plan_distributed
 
@@ -79,11 +85,17 @@ def _plan_one(args, shape_spec, progress: bool):
         planner = Planner(problem.sampler(args.seed, crn=not args.independent), _policy_obj(args),
                           stop, seed=args.seed, progress=progress)
         result = planner.run()
-    return problem, result
+        posterior = planner.posterior
+    return problem, result, posterior
 
 
 def cmd_plan(args) -> int:
     from pathlib import Path
+
+    from mabgrasp.frames import SCHEMA, describe_frames, plan_json
+
+    if args.top is not None and args.parallel != "none":
+        raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
 
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     target = Path(args.shape)
@@ -92,25 +104,23 @@ def cmd_plan(args) -> int:
 
         out = []
         for f in dataset_files(target):
-            _, result = _plan_one(args, str(f), progress)
-            d = result.to_dict()
+            problem, result, posterior = _plan_one(args, str(f), progress)
+            d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
             d["shape"] = f.name
             out.append(d)
             if not args.json:
                 print(f"{f.name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
                       f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
         if args.json:
-            print(json.dumps({"results": out}))
+            print(json.dumps({"schema": SCHEMA, "results": out}))
         return 0
-    problem, result = _plan_one(args, args.shape, progress)
+    problem, result, posterior = _plan_one(args, args.shape, progress)
+    d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.plot:
-        from mabgrasp.plotting import plot_gpis_blur
+        from mabgrasp.plotting import plot_plan
 
-        plot_gpis_blur(problem.gpis, args.plot, grasps=[result.grasp] if result.grasp else None,
-                       labels=[f"{result.policy}: P_F {result.p_f:.2f}"],
-                       title=f"{problem.shape.name} ({result.pulls} pulls)")
+        plot_plan(problem, result, d.get("pixel"), args.shape, args.plot)
     if args.json:
-        d = result.to_dict()
         d["shape"] = args.shape
         print(json.dumps(d))
     else:
@@ -121,6 +131,8 @@ def cmd_plan(args) -> int:
               f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
         print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
               f"(stopped by {result.stop_reason})")
+        for line in describe_frames(d):
+            print(f"  {line}")
         if args.plot:
             print(f"  picture: {args.plot}")
     return 0

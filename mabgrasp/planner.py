@@ -174,7 +174,10 @@ class PlanResult:
         d = dict(d)
         grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
         trace = d.pop("trace", None) or {}
-        return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()},
+        # Schema 2's additions (mabgrasp.frames) ride along in extra.
+        extra = dict(d.pop("extra", None) or {})
+        extra.update({k: d.pop(k) for k in ("schema", "pixel", "metric", "top") if k in d})
+        return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()}, extra=extra,
                    grasp=grasp if any(v is not None for v in grasp.values()) else None)
 
 
@@ -414,16 +417,17 @@ class Planner:
 
 
 def grasp_geometry(problem, arm: int) -> dict:
-    """Jaw start points and contacts of ``arm`` on the GPIS mean shape (grid units)."""
-    from mabgrasp.quality.contacts import MARCH_STEP, contacts_batch
+    """Jaw start points and contacts of ``arm`` on the GPIS mean shape (grid units).
+
+    In numpy (:mod:`mabgrasp.quality.geometry`): one grasp needs no compiled kernel.
+    """
+    from mabgrasp.quality.geometry import grasp_contacts
 
     cand = problem.candidates
     j1, j2 = cand.jaws(np.array([arm]))
-    ok, c1, _, c2, _ = contacts_batch(
-        problem.gpis.mean[None].astype(np.float64), np.zeros(1, np.int64),
-        cand.centers[[arm]], cand.angles[[arm]], cand.start_radius, MARCH_STEP,
-    )
-    contacts = [c1[0].tolist(), c2[0].tolist()] if ok[0] else None
+    ok, c1, _, c2, _ = grasp_contacts(problem.gpis.mean, cand.centers[arm],
+                                      float(cand.angles[arm]), cand.start_radius)
+    contacts = [c1.tolist(), c2.tolist()] if ok else None
     return {"j1": j1[0].tolist(), "j2": j2[0].tolist(), "contacts": contacts}
 
 

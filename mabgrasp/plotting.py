@@ -87,14 +87,17 @@ def draw_blur(ax, gpis, upsample: int = 8) -> None:
 
 
 def draw_grasp(ax, grasp: dict, color: str = "tab:red", label: str | None = None,
-               m: int | None = None) -> None:
+               m: int | None = None, size: float = 1.0) -> None:
     """Draw one grasp: the axis between the jaws, jaw bars and contact points.
 
     Parameters
     ----------
     grasp : dict
         ``j1``, ``j2`` (jaw start points) and ``contacts`` (two points or None),
-        as in :attr:`~mabgrasp.planner.PlanResult.grasp`.
+        as in :attr:`~mabgrasp.planner.PlanResult.grasp` (or its ``pixel`` object).
+    size : float
+        Units per grid cell of the axis (1 for the workspace, the frame's scale
+        for the input image), so the jaws look the same in both.
     """
     j1, j2 = np.asarray(grasp["j1"]), np.asarray(grasp["j2"])
     d = (j2 - j1) / max(np.linalg.norm(j2 - j1), 1e-12)
@@ -103,13 +106,14 @@ def draw_grasp(ax, grasp: dict, color: str = "tab:red", label: str | None = None
     if contacts is not None:
         c1, c2 = np.asarray(contacts[0]), np.asarray(contacts[1])
         # Jaws drawn just outside the contacts: where the gripper closes.
-        p1, p2 = c1 - 1.5 * d, c2 + 1.5 * d
+        p1, p2 = c1 - 1.5 * size * d, c2 + 1.5 * size * d
     else:
         p1, p2 = j1, j2
-    ax.plot([p1[0] - 2 * d[0], p2[0] + 2 * d[0]], [p1[1] - 2 * d[1], p2[1] + 2 * d[1]],
+    ext = 2.0 * size * d
+    ax.plot([p1[0] - ext[0], p2[0] + ext[0]], [p1[1] - ext[1], p2[1] + ext[1]],
             color=color, lw=1.0, ls="--", label=label)
     for p in (p1, p2):
-        a, b = p - 2.0 * perp, p + 2.0 * perp
+        a, b = p - 2.0 * size * perp, p + 2.0 * size * perp
         ax.plot([a[0], b[0]], [a[1], b[1]], color=color, lw=3.0, solid_capstyle="butt")
     if contacts is not None:
         ax.plot([c1[0], c2[0]], [c1[1], c2[1]], "o", color=color, ms=4)
@@ -140,4 +144,44 @@ def plot_gpis_blur(gpis, path: str | Path, grasps: Sequence[dict] | None = None,
         ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
     if title:
         ax.set_title(title, fontsize=9)
+    return save_figure(fig, path)
+
+
+def plot_plan(problem, result, pixel: dict | None, shape_spec, path: str | Path,
+              upsample: int = 8) -> Path:
+    """The plan's picture: GPIS-Blur with the grasp, and the input image with it.
+
+    Parameters
+    ----------
+    problem : GraspProblem
+    result : PlanResult
+    pixel : dict, optional
+        The grasp in the input image's pixels (:func:`mabgrasp.frames.grasp_in_image`);
+        without it only the workspace panel is drawn.
+    shape_spec : str or Path
+        The shape as given (an image path or a built-in name), to show the input.
+    path : str or Path
+    """
+    from mabgrasp.shapes import source_image
+
+    plt = _pyplot()
+    panels = 2 if pixel is not None else 1
+    fig, axes = plt.subplots(1, panels, figsize=(4 * panels, 4), squeeze=False)
+    ax = axes[0, 0]
+    draw_blur(ax, problem.gpis, upsample)
+    label = f"{result.policy}: P_F {result.p_f:.2f}"
+    if result.grasp:
+        draw_grasp(ax, result.grasp, "tab:red", label)
+        ax.legend(loc="lower left", fontsize=7, framealpha=0.8)
+    ax.set_title(f"{problem.shape.name}: workspace ({result.pulls} pulls)", fontsize=9)
+    if pixel is not None:
+        frame = problem.shape.frame
+        ax = axes[0, 1]
+        img = source_image(shape_spec)
+        ax.imshow(img, cmap="gray", origin="upper", interpolation="nearest",
+                  extent=(0, img.shape[1], img.shape[0], 0))
+        draw_grasp(ax, pixel, "tab:red", size=frame.scale)
+        ax.set_xlim(0, img.shape[1])
+        ax.set_ylim(img.shape[0], 0)
+        ax.set_title(f"input image ({img.shape[1]} x {img.shape[0]} px)", fontsize=9)
     return save_figure(fig, path)

@@ -33,6 +33,47 @@ _IMAGE_SUFFIXES = {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpe
 
 
 @dataclass(frozen=True)
+class ImageFrame:
+    """Where the workspace grid sits in the source image: a uniform scaling and a shift.
+
+    :func:`shape_from_mask` pads the image, crops it to the largest piece, puts the
+    centre of mass at the grid centre and scales the farthest point to
+    ``fill * M / 2`` cells; this records that map so results can be carried back.
+    Image coordinates are pixels with the origin at the image's top-left corner,
+    ``x`` to the right and ``y`` down (pixel ``(col, row)`` covers
+    ``[col, col + 1) x [row, row + 1)``); grid coordinates are ``(x, y)`` with
+    ``sdf[y, x]``. Both frames have ``y`` down, so angles are the same in both.
+
+    Attributes
+    ----------
+    origin : (float, float)
+        Image point of the grid point ``(centre, centre)``, in pixels.
+    centre : float
+        Grid coordinate of the workspace centre, ``(M - 1) / 2``.
+    scale : float
+        Image pixels per grid cell.
+    width, height : int
+        Size of the source image in pixels.
+    """
+
+    origin: tuple[float, float]
+    centre: float
+    scale: float
+    width: int
+    height: int
+
+    def to_image(self, points: np.ndarray) -> np.ndarray:
+        """(..., 2) grid points -> (..., 2) image points in pixels."""
+        p = np.asarray(points, dtype=np.float64)
+        return np.asarray(self.origin) + (p - self.centre) * self.scale
+
+    def to_grid(self, points: np.ndarray) -> np.ndarray:
+        """(..., 2) image points in pixels -> (..., 2) grid points (the inverse)."""
+        p = np.asarray(points, dtype=np.float64)
+        return (p - np.asarray(self.origin)) / self.scale + self.centre
+
+
+@dataclass(frozen=True)
 class Shape:
     """A silhouette placed in the ``M x M`` workspace.
 
@@ -48,6 +89,8 @@ class Shape:
         Centre of mass ``(x, y)`` in grid coordinates.
     scale : float
         Source pixels per grid cell.
+    frame : ImageFrame, optional
+        The grid's place in the source image (None for shapes built otherwise).
     """
 
     name: str
@@ -55,6 +98,7 @@ class Shape:
     sdf: np.ndarray = field(repr=False)
     com: np.ndarray = field(repr=False)
     scale: float = 1.0
+    frame: ImageFrame | None = field(default=None, repr=False)
 
     @property
     def grid_size(self) -> int:
@@ -227,7 +271,12 @@ def shape_from_mask(
     if not (sdf < 0).any():
         raise ShapeError(f"{name}: the object vanished at grid size {m_grid}")
     com = np.array([centre, centre])
-    return Shape(name=name, label=name if label is None else label, sdf=sdf, com=com, scale=scale)
+    # Padded pixel indices -> corner-origin image coordinates: undo the pad, and
+    # pixel index i is the centre i + 0.5 of its pixel.
+    frame = ImageFrame(origin=(cx - pad + 0.5, cy - pad + 0.5), centre=centre, scale=scale,
+                       width=int(mask.shape[1] - 2 * pad), height=int(mask.shape[0] - 2 * pad))
+    return Shape(name=name, label=name if label is None else label, sdf=sdf, com=com, scale=scale,
+                 frame=frame)
 
 
 def load_shape(path: str | Path, *, grid_size: int = 40, label: str | None = None) -> Shape:
@@ -361,6 +410,20 @@ def builtin_shape(name: str, *, grid_size: int = 40) -> Shape:
     if name not in makers:
         raise ShapeError(f"unknown built-in shape {name!r}; choose from {', '.join(makers)}")
     return shape_from_mask(makers[name](), grid_size=grid_size, name=name, label=name)
+
+
+def source_image(spec: str | Path) -> np.ndarray:
+    """The input picture of a SHAPE argument: the image file as read, or the
+    built-in shape's raster (white object on black), for drawing results on it.
+
+    Returns
+    -------
+    (H, W) array
+    """
+    s = str(spec)
+    if s in _builtin_masks():
+        return _builtin_masks()[s]().astype(np.uint8) * 255
+    return read_image(s)
 
 
 def resolve_shape(spec: str | Path, *, grid_size: int = 40) -> Shape:
