@@ -21,6 +21,7 @@ result is the Python loop's.
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 from mabgrasp.bandits._draws import _seed
 from mabgrasp.bandits._thompson import _decide, _index_arm, _sync
@@ -68,7 +69,9 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
     """
     _sync(alpha, beta, fs, ist, gs)
     seed = _seed(key)
-    n = 0
+    # An int64, not the literal 0: numba would compile the whole decision chain
+    # (_decide, _one_argmax, beta_draw) once more for Literal[int](0) (~4 s).
+    n = np.int64(0)
     for step in range(out_arms.shape[0]):
         arm, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
                          max_tries)
@@ -104,7 +107,9 @@ def run_live(key, alpha, beta, counts, grids, have, centers, angles, radius, ske
     """
     _sync(alpha, beta, fs, ist, gs)
     seed = _seed(key)
-    n = 0
+    # An int64, not the literal 0: numba would compile the whole decision chain
+    # (_decide, _one_argmax, beta_draw) once more for Literal[int](0) (~4 s).
+    n = np.int64(0)
     for step in range(out_arms.shape[0]):
         arm, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
                          max_tries)

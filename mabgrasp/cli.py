@@ -8,6 +8,7 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from collections.abc import Sequence
@@ -245,12 +246,36 @@ def _add_layer_commands(sub) -> None:
     register_experiments(sub)
 
 
+#: Commands that may compile numba kernels (the others never import numba).
+_COMPILING = frozenset({"plan", "evaluate", "blur", "gittins", "experiment"})
+
+
+def _stdout_closed() -> int:
+    """The reader of stdout went away (``mabgrasp ... | head``): end quietly, as
+    Unix tools do, with 128 + SIGPIPE. Later writes, and the flush at exit, go
+    to /dev/null instead of raising again."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    return 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mabgrasp`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command in _COMPILING:
+            from mabgrasp.compilation import compile_notice
+
+            with compile_notice():
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _stdout_closed()
     except (MabgraspError, ValueError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"mabgrasp: error: {msg}", file=sys.stderr)

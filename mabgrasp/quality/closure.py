@@ -28,7 +28,7 @@ import numpy as np
 _STRICT = 1e-9
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def _edge_wrenches(cx, cy, nx, ny, mu, rx, ry, inv_len):
     """The two friction-cone edge wrenches of one contact (inward forces)."""
     ux, uy = -nx, -ny
@@ -39,7 +39,7 @@ def _edge_wrenches(cx, cy, nx, ny, mu, rx, ry, inv_len):
     return fax, fay, px * fay - py * fax, fbx, fby, px * fby - py * fbx
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def fc_wrench_scalar(c1x, c1y, n1x, n1y, c2x, c2y, n2x, n2y, mu) -> bool:
     """Wrench-hull force closure for one contact pair (see module docstring)."""
     if not mu > 0.0:
@@ -72,7 +72,7 @@ def fc_wrench_scalar(c1x, c1y, n1x, n1y, c2x, c2y, n2x, n2y, mu) -> bool:
     return la > _STRICT and lb > _STRICT and lc > _STRICT and ld > _STRICT
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def fc_antipodal_scalar(c1x, c1y, n1x, n1y, c2x, c2y, n2x, n2y, mu) -> bool:
     """Closed-form antipodal test for one contact pair (see module docstring)."""
     if not mu > 0.0:

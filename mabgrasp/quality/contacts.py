@@ -5,6 +5,11 @@ bilinearly interpolated SDF changes sign, then the crossing is refined below one
 cell by bisection and a final secant step. Outward normals are the normalised
 central-difference gradient of the interpolated SDF at the contact.
 Coordinates are ``(x, y)`` with ``grid[y, x]``.
+
+The helpers are plain ``njit`` functions, not ``inline="always"``: numba's IR
+inlining copied ``march`` and ``bilinear`` into every caller and doubled the
+first compile of :func:`evaluate_one` (6.2 s -> 3.5 s without it, quiet machine),
+while LLVM inlines them anyway (the kernel measured as fast or faster, 0.99-1.25x).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ _BISECT = 4
 _GRAD_H = 0.5
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def bilinear(g, x, y):
     """Bilinear interpolation of ``g[y, x]``, coordinates clamped to the grid."""
     m = g.shape[0]
@@ -40,7 +45,7 @@ def bilinear(g, x, y):
     return (v00 * (1.0 - fx) + v01 * fx) * (1.0 - fy) + (v10 * (1.0 - fx) + v11 * fx) * fy
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def _box_interval(sx, sy, dx, dy, hi):
     """Parameter range ``[t0, t1]`` in which ``s + t d`` lies in ``[0, hi]^2``."""
     t0 = -1e300
@@ -59,7 +64,7 @@ def _box_interval(sx, sy, dx, dy, hi):
     return max(t0, 0.0), t1
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def march(g, sx, sy, dx, dy, step):
     """Distance along unit direction ``d`` from ``s`` to the first SDF crossing.
 
@@ -91,7 +96,7 @@ def march(g, sx, sy, dx, dy, step):
     return -1.0
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def outward_normal(g, x, y):
     """Unit outward normal (gradient direction) of the SDF at ``(x, y)``."""
     h = _GRAD_H
@@ -103,7 +108,7 @@ def outward_normal(g, x, y):
     return gx / nrm, gy / nrm, True
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def grasp_contacts(g, cx, cy, ang, radius, step):
     """Both contacts of the grasp axis through ``(cx, cy)`` at angle ``ang``.
 
