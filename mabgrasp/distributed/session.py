@@ -144,6 +144,39 @@ def _check_same_cluster(address: str) -> None:
                            f"cannot also join {address}")
 
 
+#: Ray's switch for its single-machine mode (the default on macOS and Windows).
+_SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+LOOPBACK = "127.0.0.1"
+
+
+@contextlib.contextmanager
+def _loopback_only() -> Iterator[None]:
+    """While a local Ray starts: keep every server it spawns on 127.0.0.1.
+
+    On Linux Ray replaces a node IP of 127.0.0.1 by the machine's routable
+    address, and its GCS, raylet, workers and agents then listen on every
+    interface. Its single-machine mode keeps them on loopback; Ray reads the
+    switch once at import in this process (``ray_constants``) and from the
+    environment in the daemons it spawns. Both are set for the ``ray.init`` call
+    only and restored afterwards (the daemons keep their copy), so the caller's
+    process environment is left as it was.
+    """
+    from ray._private import ray_constants
+
+    old_env = os.environ.get(_SINGLE_MACHINE_ENV)
+    old_const = ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[_SINGLE_MACHINE_ENV] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = old_const
+        if old_env is None:
+            os.environ.pop(_SINGLE_MACHINE_ENV, None)
+        else:
+            os.environ[_SINGLE_MACHINE_ENV] = old_env
+
+
 def connect(address: str | None = None, *, num_cpus: int | None = None,
             connect_timeout_s: float = 3.0, log_to_driver: bool = False) -> RaySession:
     """Start a local Ray instance in this process, or join ``address``.
@@ -157,7 +190,8 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
     address : str, optional
         A cluster to join (``host:port``, ``ray://host:port`` or ``auto``). None
         (or ``"local"``) starts a new local instance with ``address="local"``,
-        which never attaches to another user's cluster on this machine.
+        which never attaches to another user's cluster on this machine, and
+        whose processes all listen on 127.0.0.1 only.
     num_cpus : int, optional
         CPUs of a local instance (default: this machine's).
     connect_timeout_s : float
@@ -191,12 +225,14 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
         return RaySession(started=False, address=None, startup_s=0.0, reused=True)
     kwargs: dict = {"include_dashboard": False, "log_to_driver": log_to_driver}
     if local:
-        kwargs.update(address="local", num_cpus=int(num_cpus or os.cpu_count() or 1))
+        kwargs.update(address="local", num_cpus=int(num_cpus or os.cpu_count() or 1),
+                      _node_ip_address=LOOPBACK)
     else:
         kwargs.update(address=str(address).strip())
     t0 = time.perf_counter()
     try:
-        ray.init(**kwargs)
+        with _loopback_only() if local else contextlib.nullcontext():
+            ray.init(**kwargs)
     except Exception as exc:
         # Whatever Ray raised (timeouts, version or auth mismatch, ...) becomes
         # one ClusterError line, with Ray torn down again.

@@ -1,0 +1,7 @@
+"""``python -m mabgrasp``: the ``mabgrasp`` command, without depending on PATH."""
+
+import sys
+
+from mabgrasp.cli import main
+
+sys.exit(main())
