@@ -97,6 +97,8 @@ def cmd_plan(args) -> int:
 
     if args.top is not None and args.parallel != "none":
         raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
+    if args.policy == "gittins":
+        _gittins_notice(args.gamma)
 
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     target = Path(args.shape)
@@ -137,6 +139,16 @@ def cmd_plan(args) -> int:
         if args.plot:
             print(f"  picture: {args.plot}")
     return 0
+
+
+def _gittins_notice(gamma: float, max_n: int | None = None,
+                    cache_dir: str | None = None) -> None:
+    """Say up front when a Gittins table will take long to build."""
+    from mabgrasp.bandits.gittins import build_notice
+
+    msg = build_notice(gamma, max_n, cache_dir)
+    if msg:
+        print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
 
 
 def _fmt(p) -> str:
@@ -190,8 +202,10 @@ def cmd_gittins(args) -> int:
     from mabgrasp.bandits.gittins import load_table
 
     for g in args.gamma:
+        _gittins_notice(g, args.max_n, args.cache_dir)
         t = time.perf_counter()
-        table = load_table(g, args.max_n, progress=not args.no_progress, cache_dir=args.cache_dir)
+        table = load_table(g, args.max_n, progress=False if args.no_progress else None,
+                           cache_dir=args.cache_dir)
         print(f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
               f"{time.perf_counter() - t:.1f} s")
     return 0

@@ -40,7 +40,7 @@ from mabgrasp.bandits.policies import Policy, make_policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError
-from mabgrasp.rng import generator_key
+from mabgrasp.rng import check_seed, generator_key
 
 
 def assign_pull_indices(counts: np.ndarray, arms: np.ndarray) -> np.ndarray:
@@ -238,7 +238,7 @@ class Planner:
         if budget is None:
             raise ConfigError("the stopping rules must include a Budget")
         self.budget = budget
-        self.seed = int(seed)
+        self.seed = check_seed(seed)
         n = int(source.n_arms)
         self.posterior = BetaPosterior(n, alpha0, beta0)
         self.counts = np.zeros(n, dtype=np.int64)

@@ -14,7 +14,9 @@ import numpy as np
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.gpis import GPIS, GPISConfig, fit_gpis
 from mabgrasp.grasps import CandidateGrasps, sample_candidates
+from mabgrasp.memory import check_problem_fits
 from mabgrasp.observation import Observation, ObservationConfig, observe
+from mabgrasp.rng import check_seed
 from mabgrasp.sampler import RewardSampler
 from mabgrasp.shapes import Shape
 from mabgrasp.uncertainty import Uncertainty
@@ -88,9 +90,17 @@ def build_problem(
     Returns
     -------
     GraspProblem
+
+    Raises
+    ------
+    ConfigError
+        A parameter is out of range, or the problem would not fit in memory
+        (:func:`~mabgrasp.memory.check_problem_fits`).
     """
     n_grasps = check_int("n_grasps", n_grasps, 1)
     m = shape.grid_size
+    seed = check_seed(seed)
+    check_problem_fits(m, n_grasps)
     width = float(m) if jaw_width is None else float(jaw_width)
     if not math.isfinite(width) or width <= 0:
         raise ConfigError(f"jaw_width must be a finite number > 0, got {jaw_width!r}")

@@ -93,9 +93,25 @@ def normals_block(key: np.uint64, stream: int, ids: np.ndarray, j: int, size: in
     return out
 
 
+#: Seeds are integers in [0, SEED_LIMIT): the problem's and the policy's numpy
+#: generators take the seed as one 32-bit word, so larger (or negative) seeds would
+#: silently alias smaller ones (2**32 + 1 would plan exactly like 1).
+SEED_LIMIT = 2**32
+
+
+def check_seed(seed: object, name: str = "seed") -> int:
+    """``seed`` as an int in ``[0, 2**32)``, or :class:`~mabgrasp.errors.ConfigError`."""
+    from mabgrasp.errors import ConfigError, check_int
+
+    s = check_int(name, seed, 0)
+    if s >= SEED_LIMIT:
+        raise ConfigError(f"{name} must be an integer in [0, 2**32), got {seed!r}")
+    return s
+
+
 def seed_key(seed: int) -> np.uint64:
-    """Turn a user seed (any Python int) into the 64-bit key of all streams."""
-    s = int(seed) & 0xFFFFFFFFFFFFFFFF
+    """Turn a user seed (an int in ``[0, 2**32)``) into the 64-bit key of all streams."""
+    s = check_seed(seed)
     return np.uint64(int(mix64(np.uint64((s + int(_GOLDEN)) & 0xFFFFFFFFFFFFFFFF))))
 
 

@@ -118,7 +118,9 @@ def read_image(path: str | Path) -> np.ndarray:
     """Read an image file as a 2-D grey-level array.
 
     PNG, BMP, PGM/PBM/PPM, JPEG and TIFF go through OpenCV; GIF (the MPEG-7 set)
-    falls back to Pillow when the OpenCV build cannot decode it.
+    falls back to Pillow when the OpenCV build cannot decode it. An RGBA image
+    whose colour channels are uniform gives its alpha channel (the shape is in
+    the transparency); other colour images are converted to grey.
 
     Parameters
     ----------
@@ -129,8 +131,13 @@ def read_image(path: str | Path) -> np.ndarray:
     (H, W) uint8 or uint16
     """
     p = Path(path)
+    if p.is_dir():
+        raise ShapeError(f"{p} is a folder, not an image file")
     if not p.is_file():
         raise ShapeError(f"shape file not found: {p}")
+    alpha = _alpha_mask(p)
+    if alpha is not None:
+        return alpha
     img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
     if img is None and p.suffix.lower() == ".gif":
         try:
@@ -143,6 +150,33 @@ def read_image(path: str | Path) -> np.ndarray:
     if img is None or img.ndim != 2 or img.size == 0:
         raise ShapeError(f"cannot read an image from {p}")
     return img
+
+
+def _alpha_mask(p: Path) -> np.ndarray | None:
+    """The alpha channel of an RGBA image whose colour channels are uniform.
+
+    Such images (a cut-out on a transparent background, every pixel one colour)
+    hold the shape only in alpha, and their grey levels are a single value.
+    None for any other image.
+    """
+    if p.suffix.lower() not in (".png", ".tif", ".tiff", ".webp"):
+        return None
+    raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.ndim != 3 or raw.shape[2] != 4:
+        return None
+    colour, alpha = raw[..., :3], raw[..., 3]
+    if (colour == colour[0, 0]).all() and alpha.min() != alpha.max():
+        return np.ascontiguousarray(alpha)
+    return None
+
+
+def check_image(path: str | Path) -> None:
+    """Raise :class:`ShapeError` unless ``path`` is an image file that decodes.
+
+    The job client calls it before uploading anything, so a mistyped argument
+    (a token file, a config) never leaves the machine.
+    """
+    read_image(path)
 
 
 def binarize(img: np.ndarray) -> np.ndarray:
@@ -436,4 +470,8 @@ def resolve_shape(spec: str | Path, *, grid_size: int = 40) -> Shape:
         raise ShapeError(
             f"{s!r} is neither a built-in shape ({', '.join(builtin_names())}) nor an existing file"
         )
+    if p.is_dir():
+        n = len(dataset_files(p))  # DatasetError "no image files in ..." when empty
+        raise ShapeError(f"{p} is a folder of {n} images, not one shape; plan them one by one "
+                         "(mabgrasp.load_dataset) or with the CLI's folder mode")
     return load_shape(p, grid_size=grid_size)

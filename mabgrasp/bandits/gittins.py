@@ -661,7 +661,9 @@ def build_table(
     DL = np.zeros((nt, nrec))
     DR = np.zeros((nt, nrec))
 
-    n_blocks = min(n_lambda, 64) if progress else 1
+    # With a bar, about one block a second (at least 64), so its ETA shows early.
+    est_s = n_lambda * 0.5 * K * K / _UPDATES_PER_S
+    n_blocks = min(n_lambda, max(64, math.ceil(est_s))) if progress else 1
     edges = np.linspace(0, n_lambda, n_blocks + 1).astype(np.int64)
     bar = None
     if progress:
@@ -812,13 +814,67 @@ def _load(path: Path, gamma: float, max_n: int) -> GittinsTable:
     )
 
 
+#: Lattice updates a second of a table build on two vCPUs, from the measured
+#: builds (gamma 0.999, max_n 300: 74 s; gamma 0.99, max_n 1000: 28-35 s).
+_UPDATES_PER_S = 1.2e9
+
+#: Builds estimated to take longer than this show a progress bar by default.
+SLOW_BUILD_S = 3.0
+
+
+def build_seconds(gamma: float, max_n: int | None = None, *, tol: float = 1e-6) -> float:
+    """Rough wall time of :func:`build_table` on two vCPUs, in seconds.
+
+    A build costs ``n_lambda * (max_n + H)**2 / 2`` lattice updates (``H`` from
+    :func:`_horizon`); the rate is the measured one. Good to a factor of ~2
+    (machine load), enough to warn before minutes of silence.
+
+    Parameters
+    ----------
+    gamma : float
+    max_n : int, optional
+        Default :func:`default_max_n`.
+    tol : float
+    """
+    g = _check_gamma(gamma)
+    n = default_max_n(g) if max_n is None else _check_max_n(max_n)
+    k = n - 2 + _horizon(g, float(tol))
+    return _default_n_lambda(k) * 0.5 * k * k / _UPDATES_PER_S
+
+
+def is_cached(gamma: float, max_n: int | None = None,
+              cache_dir: str | os.PathLike[str] | None = None) -> bool:
+    """Whether :func:`load_table` finds a cached file (it does not check its contents)."""
+    g = _check_gamma(gamma)
+    n = default_max_n(g) if max_n is None else _check_max_n(max_n)
+    cdir = default_cache_dir() if cache_dir is None else Path(cache_dir)
+    return _cache_path(cdir, g, n).exists()
+
+
+def build_notice(gamma: float, max_n: int | None = None,
+                 cache_dir: str | os.PathLike[str] | None = None) -> str | None:
+    """A one-line warning when the table for ``gamma`` is not cached and its
+    build will take longer than :data:`SLOW_BUILD_S`; None otherwise."""
+    g = _check_gamma(gamma)
+    n = default_max_n(g) if max_n is None else _check_max_n(max_n)
+    if is_cached(g, n, cache_dir):
+        return None
+    t = build_seconds(g, n)
+    if t <= SLOW_BUILD_S:
+        return None
+    when = f"~{t:.0f} s" if t < 120 else f"~{t / 60:.0f} min" if t < 7200 \
+        else f"~{t / 3600:.0f} h"
+    return (f"building the Gittins table for gamma {g:g} (alpha + beta <= {n}) takes {when} "
+            "on two cores, once (then cached); a smaller gamma is much faster")
+
+
 def load_table(
     gamma: float,
     max_n: int | None = None,
     *,
     cache_dir: str | os.PathLike[str] | None = None,
     build: bool = True,
-    progress: bool = False,
+    progress: bool | None = None,
 ) -> GittinsTable:
     """Load the table for ``gamma`` from the disk cache, building it if needed.
 
@@ -838,8 +894,10 @@ def load_table(
         Cache directory; default :func:`default_cache_dir`.
     build : bool
         Build (and cache) the table when no usable file exists. If False, raise.
-    progress : bool
-        Show a tqdm progress bar while building.
+    progress : bool, optional
+        Show a tqdm progress bar (with its ETA) while building; by default when
+        the build is estimated to take more than :data:`SLOW_BUILD_S` seconds
+        (:func:`build_seconds`).
 
     Returns
     -------
@@ -862,7 +920,9 @@ def load_table(
                 raise
     elif not build:
         raise GittinsError(f"no cached Gittins table {path} and build=False")
-    tab = build_table(g, n, progress=progress)
+    if progress is None:
+        progress = build_seconds(g, n) > SLOW_BUILD_S
+    tab = build_table(g, n, progress=bool(progress))
     try:
         _save(path, tab)
     except OSError as exc:

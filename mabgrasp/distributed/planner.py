@@ -65,6 +65,7 @@ from mabgrasp.distributed.workers import (
 )
 from mabgrasp.errors import ClusterError, ConfigError, check_int
 from mabgrasp.planner import PlanResult, assign_pull_indices, build_stopping, grasp_geometry
+from mabgrasp.rng import check_seed
 from mabgrasp.sampler import BruteForce
 
 __all__ = ["DistributedConfig", "DistributedPlan", "DistributedBruteForce", "WarmActors",
@@ -150,12 +151,13 @@ class DistributedConfig:
             raise ConfigError(f"scheme must be 'batch' or 'split', got {self.scheme!r}")
         for name, low, optional in (
                 ("workers", 1, False), ("arms_per_round", 1, False), ("max_pulls", 1, False),
-                ("seed", -(2**63), False), ("rounds_in_flight", 1, False),
+                ("rounds_in_flight", 1, False),
                 ("sync_every", 1, True), ("round_pulls", 1, True), ("sub_batch", 1, True),
                 ("target_batch_samples", 1, False), ("max_in_flight_per_worker", 1, False)):
             v = getattr(self, name)
             if not (optional and v is None):
                 object.__setattr__(self, name, check_int(name, v, low))
+        object.__setattr__(self, "seed", check_seed(self.seed))
         if not (isinstance(self.contest_fraction, int | float)
                 and 0.0 <= self.contest_fraction <= 0.5):
             raise ConfigError(

@@ -27,6 +27,7 @@ import os
 import re
 import shlex
 import shutil
+import sys
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
@@ -184,13 +185,31 @@ def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
 
 
 @contextlib.contextmanager
+def _job_command(url: str) -> list[str]:
+    """How a job starts mabgrasp, without looking it up on PATH.
+
+    A job server on this machine (a loopback address: ``mabgrasp cluster start``)
+    runs jobs on this machine, so this interpreter, by its absolute path, runs
+    them: a venv whose ``bin/`` is not on PATH works. A remote cluster has its own
+    interpreter, reached as ``python`` there (the images in ``docker/`` and
+    ``cluster/`` put it on PATH), still without a ``mabgrasp`` script.
+    """
+    from urllib.parse import urlsplit
+
+    host = (urlsplit(url).hostname or "").lower()
+    local = host == "localhost" or host == "::1" or host.startswith("127.")
+    if local and sys.executable:
+        return [sys.executable, "-m", "mabgrasp"]
+    return ["python", "-m", "mabgrasp"]
+
+
 def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
     """Yield ``(spec inside the job, working dir or None, display name)``.
 
     A local file or folder is copied into a temporary directory that lives for
     the duration of the submission (Ray uploads the working dir while submitting).
     """
-    from mabgrasp.shapes import builtin_names, dataset_files
+    from mabgrasp.shapes import builtin_names, check_image, dataset_files
 
     if spec in builtin_names():
         yield spec, None, spec
@@ -202,6 +221,8 @@ def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
     with tempfile.TemporaryDirectory(prefix="mabgrasp-job-") as tmp:
         if path.is_dir():
             files = dataset_files(path)  # raises DatasetError for an empty folder
+            for f in files:
+                check_image(f)  # nothing that is not an image leaves this machine
             name = path.resolve().name or "shapes"
             if not re.fullmatch(r"[\w.-]+", name) or name.startswith("-"):
                 name = "shapes"
@@ -210,6 +231,7 @@ def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
             for f in files:
                 shutil.copy2(f, dest / f.name)
         else:
+            check_image(path)
             name = path.name
             if name.startswith("-") or name in builtin_names():
                 # Neither an option nor a built-in shape to the job's argparse.
@@ -634,7 +656,8 @@ class Client:
             job_argv = list(argv)
             job_argv[at] = spec
             # In front: after a "--" among the user's arguments they would be positional.
-            entrypoint = shlex.join(["mabgrasp", "plan", "--json", "--no-progress", *job_argv])
+            entrypoint = shlex.join([*_job_command(self._address), "plan", "--json",
+                                     "--no-progress", *job_argv])
             kwargs = {}
             if working_dir is not None:
                 kwargs["runtime_env"] = {"working_dir": working_dir}
