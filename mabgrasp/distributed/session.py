@@ -245,8 +245,27 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
         if auth is not None and isinstance(exc, auth):
             raise AuthError(msg) from None
         raise ClusterError(msg) from None
+    if local:
+        _restrict_session_dir()
     return RaySession(started=True, address=None if local else str(address).strip(),
                       startup_s=time.perf_counter() - t0)
+
+
+def _restrict_session_dir() -> None:
+    """Owner-only modes for the session this process's local Ray created.
+
+    Ray makes its session dir, ``sockets/`` and ``runtime_resources/`` 0777 so
+    that users can share ``/tmp/ray``; this session is ours alone. ``/tmp/ray``
+    itself stays as it is (other users' Ray instances live in it).
+    """
+    from ray._private import worker
+
+    node = getattr(worker, "_global_node", None)
+    session = getattr(node, "get_session_dir_path", lambda: None)()
+    if session:
+        from mabgrasp.jobs.cluster import restrict_tree
+
+        restrict_tree(session)
 
 
 @contextlib.contextmanager

@@ -184,7 +184,6 @@ def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
     raise ConfigError(f"cannot locate the shape {args.shape!r} among the plan arguments")
 
 
-@contextlib.contextmanager
 def _job_command(url: str) -> list[str]:
     """How a job starts mabgrasp, without looking it up on PATH.
 
@@ -203,6 +202,7 @@ def _job_command(url: str) -> list[str]:
     return ["python", "-m", "mabgrasp"]
 
 
+@contextlib.contextmanager
 def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
     """Yield ``(spec inside the job, working dir or None, display name)``.
 

@@ -19,7 +19,7 @@ clusters on the machine keep their own tokens. :class:`mabgrasp.jobs.Client` sen
 the recorded token; plain Ray tools can use it with
 ``RAY_AUTH_TOKEN_PATH=<token_file>``.
 
-Process discovery reads ``/proc``, so stopping is supported on Linux only.
+Processes are found and signalled through psutil and ``os.getsid`` (no ``/proc``).
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ __all__ = [
 ]
 
 #: Version of the state-file layout; bumped when fields change meaning.
-STATE_VERSION = 1
+STATE_VERSION = 2
 LOOPBACK = "127.0.0.1"
 TOKEN_FILE_NAME = "mabgrasp_auth_token"
 _TEMP_PREFIX = "mabgrasp-ray-"
@@ -158,12 +158,12 @@ class ClusterConfig:
 class ProcessRecord:
     """One process of the cluster, as found right after start.
 
-    ``start_ticks`` (field 22 of ``/proc/<pid>/stat``) tells a recorded process
-    from a later one that got the same pid.
+    ``create_time`` (psutil's start time, seconds since the epoch) tells a
+    recorded process from a later one that got the same pid.
     """
 
     pid: int
-    start_ticks: int
+    create_time: float
     name: str
 
 
@@ -323,6 +323,25 @@ def write_state(info: ClusterInfo, path: str | os.PathLike[str] | None = None) -
     return target
 
 
+def restrict_tree(path: str | os.PathLike[str]) -> None:
+    """Make ``path`` and every directory under it 0700 (owner only).
+
+    Ray makes its temp dir, session dir, ``sockets/``, ``logs/`` and
+    ``runtime_resources/`` world-writable without a sticky bit (0777) so that
+    several users can share ``/tmp/ray``; a cluster of one user needs none of
+    that, and its temp dir holds the token file.
+    """
+    root = Path(path)
+    with contextlib.suppress(OSError):
+        os.chmod(root, 0o700)
+    for dirpath, dirnames, _ in os.walk(root):
+        for d in dirnames:
+            p = Path(dirpath) / d
+            with contextlib.suppress(OSError):
+                if not p.is_symlink() and p.stat().st_mode & 0o077:
+                    os.chmod(p, 0o700)
+
+
 def _fsync_dir(path: Path) -> None:
     # Makes the rename itself durable; not every filesystem allows it.
     with contextlib.suppress(OSError):
@@ -383,61 +402,62 @@ def _resolve(state: ClusterInfo | str | os.PathLike[str] | None) -> ClusterInfo:
     return info
 
 
-# --------------------------------------------------------------------------- /proc
+# --------------------------------------------------------------------------- processes
 
 
 @dataclass(frozen=True)
 class _Proc:
     pid: int
     name: str
-    state: str
+    status: str
     ppid: int
     sid: int
-    start_ticks: int
+    create_time: float
+
+
+def _sid(pid: int) -> int:
+    try:
+        return os.getsid(pid)
+    except OSError:
+        return -1
+
+
+def _from_psutil(p) -> _Proc | None:
+    import psutil
+
+    try:
+        with p.oneshot():
+            return _Proc(pid=p.pid, name=p.name(), status=p.status(), ppid=p.ppid(),
+                         sid=_sid(p.pid), create_time=p.create_time())
+    except (psutil.Error, OSError):
+        return None
 
 
 def _read_proc(pid: int) -> _Proc | None:
+    import psutil
+
     try:
-        with open(f"/proc/{pid}/stat", "rb") as fh:
-            raw = fh.read().decode(errors="replace")
-    except OSError:
-        return None
-    # The name is in parentheses and may itself contain spaces or parentheses.
-    lpar, rpar = raw.find("("), raw.rfind(")")
-    if lpar < 0 or rpar < 0:
-        return None
-    rest = raw[rpar + 2:].split()
-    try:
-        return _Proc(pid=pid, name=raw[lpar + 1:rpar], state=rest[0], ppid=int(rest[1]),
-                     sid=int(rest[3]), start_ticks=int(rest[19]))
-    except (IndexError, ValueError):
+        return _from_psutil(psutil.Process(pid))
+    except psutil.Error:
         return None
 
 
 def _iter_procs() -> Iterator[_Proc]:
-    try:
-        entries = os.listdir("/proc")
-    except OSError:
-        raise ClusterError("listing processes needs /proc (Linux)") from None
-    for entry in entries:
-        if entry.isdigit():
-            p = _read_proc(int(entry))
-            if p is not None:
-                yield p
+    import psutil
+
+    for p in psutil.process_iter():
+        q = _from_psutil(p)
+        if q is not None:
+            yield q
 
 
 def _environ(pid: int) -> dict[str, str]:
+    import psutil
+
     try:
-        with open(f"/proc/{pid}/environ", "rb") as fh:
-            raw = fh.read()
-    except OSError:
+        return dict(psutil.Process(pid).environ())
+    except (psutil.Error, OSError):
         return {}
-    out = {}
-    for item in raw.split(b"\0"):
-        key, sep, value = item.partition(b"=")
-        if sep:
-            out[key.decode(errors="replace")] = value.decode(errors="replace")
-    return out
 
 
 def _is_driver_of(pid: int, gcs_address: str) -> bool:
@@ -449,18 +469,22 @@ def _is_driver_of(pid: int, gcs_address: str) -> bool:
 
 def _alive(p: _Proc) -> bool:
     # A zombie has exited; it only waits for its parent to reap it.
-    return p.state not in ("Z", "X")
+    return p.status not in ("zombie", "dead")
 
 
 def _ancestors() -> set[int]:
-    out, pid = set(), os.getpid()
-    while pid > 1 and pid not in out:
-        out.add(pid)
-        p = _read_proc(pid)
-        if p is None:
-            break
-        pid = p.ppid
-    return out
+    import psutil
+
+    me = psutil.Process()
+    try:
+        return {me.pid} | {q.pid for q in me.parents()}
+    except psutil.Error:
+        return {me.pid}
+
+
+def _same(recorded: float | None, now: float) -> bool:
+    # create_time is a float of ~10 ms resolution (boot time + clock ticks).
+    return recorded is not None and abs(recorded - now) < 0.05
 
 
 def _cluster_procs(info: ClusterInfo) -> dict[int, _Proc]:
@@ -472,7 +496,7 @@ def _cluster_procs(info: ClusterInfo) -> dict[int, _Proc]:
     matches, so a recycled pid is left alone. Nothing else is matched: not a
     ``tail -f`` of the logs, nor a shell that exported the cluster's address.
     """
-    recorded = {r.pid: r.start_ticks for r in info.processes}
+    recorded = {r.pid: r.create_time for r in info.processes}
     mine = _ancestors()
     found: dict[int, _Proc] = {}
     for p in _iter_procs():
@@ -480,7 +504,7 @@ def _cluster_procs(info: ClusterInfo) -> dict[int, _Proc]:
             continue
         if (
             p.sid == info.session_id
-            or recorded.get(p.pid) == p.start_ticks
+            or _same(recorded.get(p.pid), p.create_time)
             or _is_driver_of(p.pid, info.address)
         ):
             found[p.pid] = p
@@ -491,7 +515,7 @@ def _still_alive(procs: Iterable[_Proc]) -> list[_Proc]:
     out = []
     for p in procs:
         now = _read_proc(p.pid)
-        if now is not None and now.start_ticks == p.start_ticks and _alive(now):
+        if now is not None and _same(p.create_time, now.create_time) and _alive(now):
             out.append(p)
     return out
 
@@ -752,10 +776,11 @@ def start_cluster(num_cpus: int = 2, port: int | None = None, dashboard_port: in
             output = log_path.read_text(errors="replace")
             raise ClusterError(f"ray start failed (exit {rc}): {_last_line(output)}")
         _wait_for_job_server(placeholder.dashboard_url, token, cfg.start_timeout)
+        restrict_tree(temp)
         latest = temp / "session_latest"
         session_dir = str(latest.resolve()) if latest.exists() else ""
         procs = tuple(
-            ProcessRecord(pid=p.pid, start_ticks=p.start_ticks, name=p.name)
+            ProcessRecord(pid=p.pid, create_time=p.create_time, name=p.name)
             for p in sorted(_iter_procs(), key=lambda q: q.pid)
             if p.sid == session_id and _alive(p)
         )

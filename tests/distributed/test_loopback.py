@@ -37,7 +37,9 @@ _PROBE = textwrap.dedent("""
                 continue
             listen += [[p.name(), c.laddr.ip, c.laddr.port] for c in conns
                        if c.status == psutil.CONN_LISTEN]
-        print(json.dumps({"procs": len(procs), "listen": listen,
+        session_dir = ray._private.worker._global_node.get_session_dir_path()
+        shared = [d for d, _, _ in os.walk(session_dir) if os.stat(d).st_mode & 0o077]
+        print(json.dumps({"procs": len(procs), "listen": listen, "shared_dirs": shared,
                           "node_ip": ray.util.get_node_ip_address(),
                           "env_after": os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")}))
     finally:
@@ -63,5 +65,7 @@ def test_in_process_ray_listens_on_loopback_only():
     outside = [row for row in d["listen"] if not _loopback(row[1])]
     assert not outside, outside
     assert d["node_ip"] == "127.0.0.1"
+    # The session's directories (sockets/, runtime_resources/, ...) are 0700.
+    assert d["shared_dirs"] == [], d["shared_dirs"]
     # The switch was set for ray.init only.
     assert d["env_after"] is None

@@ -257,3 +257,14 @@ def test_client_refuses_bad_plan_arguments(client):
         client.submit_argv(["fish", "--policy", "nope"])
     with pytest.raises(ConfigError, match="num_cpus"):
         client.submit("fish", num_cpus=-1)
+
+
+def test_cluster_dirs_are_private(cluster):
+    # The temp dir holds the token; Ray makes its dirs 0777 (sockets/,
+    # runtime_resources/, logs/, the session dir); start_cluster takes that back.
+    temp = Path(cluster.temp_dir)
+    shared = [d for d, _, _ in os.walk(temp) if os.stat(d).st_mode & 0o077]
+    assert shared == []
+    assert (os.stat(cluster.token_file).st_mode & 0o777) == 0o600
+    session = Path(cluster.session_dir)
+    assert (session / "sockets").is_dir() and (session / "runtime_resources").is_dir()

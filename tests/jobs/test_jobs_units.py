@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mabgrasp.errors import ClusterError, ConfigError, DatasetError
+from mabgrasp.errors import ClusterError, ConfigError, DatasetError, ShapeError
 from mabgrasp.jobs.client import (
     PlanRequest,
     _error_line,
@@ -20,6 +20,7 @@ from mabgrasp.jobs.client import (
     _staged,
 )
 from mabgrasp.jobs.cluster import (
+    STATE_VERSION,
     ClusterConfig,
     ClusterInfo,
     ProcessRecord,
@@ -111,19 +112,28 @@ def test_staged_builtin_and_unknown_need_no_working_dir():
         assert (spec, wd) == ("/on/the/cluster.png", None)
 
 
+def _image_bytes(ext: str = ".png") -> bytes:
+    import cv2
+    import numpy as np
+
+    img = np.zeros((20, 20), np.uint8)
+    img[5:15, 5:15] = 255
+    return cv2.imencode(ext, img)[1].tobytes()
+
+
 def test_staged_file_is_copied_and_removed(tmp_path):
     f = tmp_path / "shape one.png"
-    f.write_bytes(b"png")
+    f.write_bytes(_image_bytes())
     with _staged(str(f)) as (spec, wd, name):
         assert spec == "shape one.png" and name == "shape one.png"
-        assert (Path(wd) / spec).read_bytes() == b"png"
+        assert (Path(wd) / spec).read_bytes() == _image_bytes()
         assert os.listdir(wd) == ["shape one.png"]
     assert not Path(wd).exists()
 
 
 def test_staged_file_named_like_a_builtin_stays_a_file(tmp_path):
     f = tmp_path / "fish"
-    f.write_bytes(b"png")
+    f.write_bytes(_image_bytes())
     with _staged(str(f)) as (spec, wd, _):
         assert spec == "./fish" and (Path(wd) / "fish").exists()
 
@@ -131,15 +141,37 @@ def test_staged_file_named_like_a_builtin_stays_a_file(tmp_path):
 def test_staged_folder_ships_only_images(tmp_path):
     d = tmp_path / "set"
     d.mkdir()
-    for n in ("b.png", "a.gif", "readme.txt"):
-        (d / n).write_bytes(b"x")
+    for n in ("b.png", "a.bmp", "readme.txt"):
+        (d / n).write_bytes(_image_bytes(Path(n).suffix) if n != "readme.txt" else b"x")
     with _staged(str(d)) as (spec, wd, name):
         assert spec == "set" and name == "set"
-        assert sorted(os.listdir(Path(wd) / "set")) == ["a.gif", "b.png"]
+        assert sorted(os.listdir(Path(wd) / "set")) == ["a.bmp", "b.png"]
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(DatasetError), _staged(str(empty)):
         pass
+
+
+def test_staged_refuses_files_that_are_not_images(tmp_path):
+    # A mistyped shape argument (here a token file) must never be uploaded.
+    token = tmp_path / "auth_token"
+    token.write_text("secret-token\n")
+    with pytest.raises(ShapeError, match="cannot read an image"), _staged(str(token)):
+        pytest.fail("staged a file that is not an image")
+    d = tmp_path / "set"
+    d.mkdir()
+    (d / "a.png").write_bytes(_image_bytes())
+    (d / "b.png").write_text("not a png")
+    with pytest.raises(ShapeError, match="b.png"), _staged(str(d)):
+        pytest.fail("staged a folder with a file that is not an image")
+
+
+def test_job_command_does_not_depend_on_path():
+    from mabgrasp.jobs.client import _job_command
+
+    assert _job_command("http://127.0.0.1:8265") == [sys.executable, "-m", "mabgrasp"]
+    assert _job_command("http://localhost:8265")[0] == sys.executable
+    assert _job_command("http://10.0.0.5:8265") == ["python", "-m", "mabgrasp"]
 
 
 # --------------------------------------------------------------------------- logs
@@ -177,7 +209,7 @@ def test_state_file_round_trip_is_atomic_and_private(tmp_path):
     assert os.listdir(path.parent) == ["cluster.json"]  # no temp file left behind
     back = load_cluster(path)
     assert back == info
-    assert json.loads(path.read_text())["version"] == 1
+    assert json.loads(path.read_text())["version"] == STATE_VERSION == 2
 
 
 def test_load_cluster_missing_and_corrupt(tmp_path):
