@@ -113,6 +113,11 @@ def test_cli_submit_ships_a_kimia_file(cluster, cli_state, kimia, run_cli):
 
 # Ray's log-tailing websocket passes aiohttp an ssl=None that aiohttp deprecates.
 @pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
+def PlanResultFromJob(d: dict) -> dict:  # noqa: N802 - reads like the type it rebuilds
+    """What the client makes of a printed result, as a dict."""
+    return mabgrasp.PlanResult.from_dict({k: v for k, v in d.items() if k != "shape"}).to_dict()
+
+
 def test_client_builtin_shape_matches_local_plan(client):
     job = client.submit("fish", policy="thompson", grasps=GRASPS, max_pulls=PULLS, seed=1)
     assert job.id.startswith("raysubmit_")
@@ -122,7 +127,9 @@ def test_client_builtin_shape_matches_local_plan(client):
     assert job.status() == "SUCCEEDED"
     assert any(r.id == job.id and r.shape == "fish" for r in client.jobs())
     streamed = "".join(job.follow_logs())  # an ended job: the whole log, then the end
-    assert json.dumps(remote.to_dict() | {"shape": "fish"})[:40] in streamed
+    printed = json.loads([ln for ln in streamed.splitlines() if ln.startswith("{")][-1])
+    assert printed["schema"] == 2 and printed["shape"] == "fish"
+    assert PlanResultFromJob(printed) == remote.to_dict()
     assert job.logs() in streamed
 
 
