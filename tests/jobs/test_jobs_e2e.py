@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import mabgrasp
-from mabgrasp.errors import AuthError, ClusterError, ConfigError, JobError
+from mabgrasp.errors import AuthError, ClusterError, ConfigError, JobError, ShapeError
 from mabgrasp.jobs import Client
 from mabgrasp.jobs.cluster import cluster_status
 
@@ -113,7 +113,7 @@ def test_cli_submit_ships_a_kimia_file(cluster, cli_state, kimia, run_cli):
 
 # Ray's log-tailing websocket passes aiohttp an ssl=None that aiohttp deprecates.
 @pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
-def PlanResultFromJob(d: dict) -> dict:  # noqa: N802 - reads like the type it rebuilds
+def _read_back(d: dict) -> dict:
     """What the client makes of a printed result, as a dict."""
     return mabgrasp.PlanResult.from_dict({k: v for k, v in d.items() if k != "shape"}).to_dict()
 
@@ -129,7 +129,7 @@ def test_client_builtin_shape_matches_local_plan(client):
     streamed = "".join(job.follow_logs())  # an ended job: the whole log, then the end
     printed = json.loads([ln for ln in streamed.splitlines() if ln.startswith("{")][-1])
     assert printed["schema"] == 2 and printed["shape"] == "fish"
-    assert PlanResultFromJob(printed) == remote.to_dict()
+    assert _read_back(printed) == remote.to_dict()
     assert job.logs() in streamed
 
 
@@ -197,18 +197,17 @@ def test_bad_shape_fails_the_job_not_the_cluster(client, cluster, cli_state, tmp
     assert r.returncode == 0 and r.stdout.startswith("FAILED")
     assert "neither a built-in shape" in r.stdout
 
-    # A shipped file that is not an image.
+    # A local file that is not an image is refused before anything is uploaded.
     bad = tmp_path / "broken.png"
     bad.write_bytes(b"definitely not a PNG")
-    job = client.submit(bad, grasps=GRASPS, max_pulls=PULLS)
-    with pytest.raises(JobError, match="cannot read an image") as err:
-        job.result(timeout=JOB_TIMEOUT)
-    assert "\n" not in str(err.value) and job.id in str(err.value)
-    assert job.status() == "FAILED"
+    jobs_before = len(client.jobs())
+    with pytest.raises(ShapeError, match="cannot read an image"):
+        client.submit(bad, grasps=GRASPS, max_pulls=PULLS)
+    assert len(client.jobs()) == jobs_before
 
     # The cluster is still there and still plans.
     st = cluster_status(cluster)
-    assert st.reachable and st.nodes == 1 and st.jobs >= 2
+    assert st.reachable and st.nodes == 1 and st.jobs >= 1
     remote = client.submit("disc", grasps=GRASPS, max_pulls=PULLS, seed=5).result(
         timeout=JOB_TIMEOUT)
     _same_choice(remote, _local("disc", seed=5))
