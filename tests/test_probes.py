@@ -17,7 +17,7 @@ import mabgrasp
 from mabgrasp.cli import main
 from mabgrasp.errors import ConfigError, DatasetError, ShapeError
 from mabgrasp.memory import check_problem_fits, problem_bytes
-from mabgrasp.rng import check_seed, seed_key
+from mabgrasp.rng import check_seed
 from mabgrasp.shapes import binarize, read_image
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,18 +52,18 @@ def test_cli_grid_200_is_a_one_line_error(capsys):
 # --------------------------------------------------------------------------- seeds
 
 
-@pytest.mark.parametrize("seed", [2**32, 2**64 + 1, 2**70, -1])
+@pytest.mark.parametrize("seed", [2**64, 2**64 + 1, 2**70, -1])
 def test_seeds_the_generators_cannot_represent_are_refused(seed):
+    # 2**64 + 1 used to plan exactly like 1, and 2**70 like 0.
     with pytest.raises(ConfigError, match="seed"):
         check_seed(seed)
     with pytest.raises(ConfigError, match="seed"):
-        seed_key(seed)
-    with pytest.raises(ConfigError, match="seed"):
         mabgrasp.plan("disc", n_grasps=5, max_pulls=10, seed=seed)
+    assert main(["plan", "disc", "--seed", str(seed), "--grasps", "5"]) == 2
 
 
 def test_largest_seed_is_accepted():
-    assert check_seed(2**32 - 1) == 2**32 - 1
+    assert check_seed(2**64 - 1) == 2**64 - 1
     assert check_seed(np.uint32(7)) == 7
 
 
