@@ -8,13 +8,15 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
+from mabgrasp.argtypes import positive_float as _positive_float
 from mabgrasp.argtypes import positive_int as _positive_int
-from mabgrasp.errors import MabgraspError
+from mabgrasp.errors import ConfigError, MabgraspError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,7 +33,11 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help="more files or folders: every object is planned as a Ray task")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PNG", default=None,
-                   help="save the GPIS-Blur picture with the chosen grasp")
+                   help="save the GPIS-Blur picture and the input image with the chosen grasp")
+    p.add_argument("--pixel-size", metavar="METRES", type=_positive_float, default=None,
+                   help="size of one input-image pixel in metres: adds the grasp in metres")
+    p.add_argument("--top", metavar="N", type=_positive_int, default=None,
+                   help="also report the N grasps of highest posterior mean")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
                    help="run on Ray: split the arms across actors, or M arms per round")
@@ -64,30 +70,33 @@ def _plan_one(args, cfg, shape_spec, progress: bool):
         seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
         gamma=cfg.policy.gamma, progress=progress,
     )
-    return problem, result
+    return problem, result, None
 
 
 def cmd_plan(args) -> int:
     from pathlib import Path
 
     from mabgrasp.config_cli import resolve_args
+    from mabgrasp.frames import describe_frames, plan_json
 
     cfg = resolve_args(args, default_protocol="stated")
+    if args.top is not None and args.parallel != "none":
+        raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
+    if cfg.policy.name == "gittins":
+        _gittins_notice(cfg.policy.gamma)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     specs = [args.shape, *args.more_shapes]
     if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
         from mabgrasp.dataset_cli import cmd_plan_many
 
         return cmd_plan_many(args, specs, cfg)
-    problem, result = _plan_one(args, cfg, args.shape, progress)
+    problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
+    d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.plot:
-        from mabgrasp.plotting import plot_gpis_blur
+        from mabgrasp.plotting import plot_plan
 
-        plot_gpis_blur(problem.gpis, args.plot, grasps=[result.grasp] if result.grasp else None,
-                       labels=[f"{result.policy}: P_F {result.p_f:.2f}"],
-                       title=f"{problem.shape.name} ({result.pulls} pulls)")
+        plot_plan(problem, result, d.get("pixel"), args.shape, args.plot)
     if args.json:
-        d = result.to_dict()
         d["shape"] = args.shape
         print(json.dumps(d))
     else:
@@ -98,9 +107,21 @@ def cmd_plan(args) -> int:
               f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
         print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
               f"(stopped by {result.stop_reason})")
+        for line in describe_frames(d):
+            print(f"  {line}")
         if args.plot:
             print(f"  picture: {args.plot}")
     return 0
+
+
+def _gittins_notice(gamma: float, max_n: int | None = None,
+                    cache_dir: str | None = None) -> None:
+    """Say up front when a Gittins table will take long to build."""
+    from mabgrasp.bandits.gittins import build_notice
+
+    msg = build_notice(gamma, max_n, cache_dir)
+    if msg:
+        print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
 
 
 def _fmt(p) -> str:
@@ -154,8 +175,10 @@ def cmd_gittins(args) -> int:
     from mabgrasp.bandits.gittins import load_table
 
     for g in args.gamma:
+        _gittins_notice(g, args.max_n, args.cache_dir)
         t = time.perf_counter()
-        table = load_table(g, args.max_n, progress=not args.no_progress, cache_dir=args.cache_dir)
+        table = load_table(g, args.max_n, progress=False if args.no_progress else None,
+                           cache_dir=args.cache_dir)
         print(f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
               f"{time.perf_counter() - t:.1f} s")
     return 0
@@ -215,12 +238,36 @@ def _add_layer_commands(sub) -> None:
     register_experiments(sub)
 
 
+#: Commands that may compile numba kernels (the others never import numba).
+_COMPILING = frozenset({"plan", "evaluate", "blur", "gittins", "experiment"})
+
+
+def _stdout_closed() -> int:
+    """The reader of stdout went away (``mabgrasp ... | head``): end quietly, as
+    Unix tools do, with 128 + SIGPIPE. Later writes, and the flush at exit, go
+    to /dev/null instead of raising again."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    return 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mabgrasp`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command in _COMPILING:
+            from mabgrasp.compilation import compile_notice
+
+            with compile_notice():
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _stdout_closed()
     except (MabgraspError, ValueError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"mabgrasp: error: {msg}", file=sys.stderr)

@@ -37,6 +37,8 @@ def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):
     -------
     problem : GraspProblem
     result : PlanResult
+    posterior : BetaPosterior
+        Every arm's posterior at the end (for the ``--top`` grasps).
     """
     from mabgrasp.planner import Planner, build_stopping
 
@@ -47,4 +49,4 @@ def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):
     planner = Planner(problem.sampler(seed, crn=proto.sampling.crn), configured_policy(cfg),
                       build_stopping(stop.max_pulls, stop.epsilon or None, stop.rule),
                       seed=seed, progress=progress, init_pulls=proto.experiment.init_pulls)
-    return problem, planner.run()
+    return problem, planner.run(), planner.posterior

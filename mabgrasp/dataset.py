@@ -277,8 +277,10 @@ def _plan(spec: str, cfg: PlanConfig) -> dict:
     if cfg.settings is not None:
         from mabgrasp.config import resolve
         from mabgrasp.configured import plan_configured
+        from mabgrasp.frames import plan_json
 
-        return plan_configured(resolve(file=cfg.settings), spec)[1].to_dict()
+        problem, result, posterior = plan_configured(resolve(file=cfg.settings), spec)
+        return plan_json(problem, result, posterior)
 
     problem = as_problem(spec, n_grasps=cfg.n_grasps, seed=cfg.seed, grid_size=cfg.grid_size)
     policy = make_policy_with(cfg.policy, {"gamma": cfg.gamma})

@@ -33,6 +33,68 @@ _IMAGE_SUFFIXES = {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpe
 
 
 @dataclass(frozen=True)
+class ImageFrame:
+    """Where the workspace grid sits in the source image: a uniform scaling and a shift.
+
+    :func:`shape_from_mask` pads the image, crops it to the largest piece, puts the
+    centre of mass at the grid centre and scales the farthest point to
+    ``fill * M / 2`` cells; this records that map so results can be carried back.
+    Image coordinates are pixels with the origin at the image's top-left corner,
+    ``x`` to the right and ``y`` down (pixel ``(col, row)`` covers
+    ``[col, col + 1) x [row, row + 1)``); grid coordinates are ``(x, y)`` with
+    ``sdf[y, x]``. Both frames have ``y`` down. A protocol that turns the shape
+    onto its principal axes (:mod:`mabgrasp.standardise`) composes its rotation
+    into ``rotation``.
+
+    Attributes
+    ----------
+    origin : (float, float)
+        Image point of the grid point ``(centre, centre)``, in pixels.
+    centre : float
+        Grid coordinate of the workspace centre, ``(M - 1) / 2``.
+    scale : float
+        Image pixels per grid cell.
+    width, height : int
+        Size of the source image in pixels.
+    rotation : 2x2 nested tuple of float
+        Orthonormal matrix ``R`` of the map: an image point is
+        ``origin + scale R (p - centre)``. The identity unless the shape was
+        turned onto its principal axes.
+    """
+
+    origin: tuple[float, float]
+    centre: float
+    scale: float
+    width: int
+    height: int
+    rotation: tuple = ((1.0, 0.0), (0.0, 1.0))
+
+    def to_image(self, points: np.ndarray) -> np.ndarray:
+        """(..., 2) grid points -> (..., 2) image points in pixels."""
+        p = np.asarray(points, dtype=np.float64)
+        r = np.asarray(self.rotation, dtype=np.float64)
+        return np.asarray(self.origin) + ((p - self.centre) @ r.T) * self.scale
+
+    def to_grid(self, points: np.ndarray) -> np.ndarray:
+        """(..., 2) image points in pixels -> (..., 2) grid points (the inverse)."""
+        p = np.asarray(points, dtype=np.float64)
+        r = np.asarray(self.rotation, dtype=np.float64)
+        return ((p - np.asarray(self.origin)) / self.scale) @ r + self.centre
+
+    def then_grid_map(self, c: np.ndarray, rot: np.ndarray, scale: float,
+                      centre: float) -> ImageFrame:
+        """The frame after the grid itself is remapped: new grid point ``g`` shows
+        old grid point ``c + rot^T (g - centre) / scale`` (``rot`` orthonormal)."""
+        r_old = np.asarray(self.rotation, dtype=np.float64)
+        origin = self.to_image(np.asarray(c, dtype=np.float64))
+        r_new = r_old @ np.asarray(rot, dtype=np.float64).T
+        return ImageFrame(origin=(float(origin[0]), float(origin[1])), centre=float(centre),
+                          scale=self.scale / float(scale), width=self.width,
+                          height=self.height,
+                          rotation=tuple(tuple(float(x) for x in row) for row in r_new))
+
+
+@dataclass(frozen=True)
 class Shape:
     """A silhouette placed in the ``M x M`` workspace.
 
@@ -48,6 +110,8 @@ class Shape:
         Centre of mass ``(x, y)`` in grid coordinates.
     scale : float
         Source pixels per grid cell.
+    frame : ImageFrame, optional
+        The grid's place in the source image (None for shapes built otherwise).
     """
 
     name: str
@@ -55,6 +119,7 @@ class Shape:
     sdf: np.ndarray = field(repr=False)
     com: np.ndarray = field(repr=False)
     scale: float = 1.0
+    frame: ImageFrame | None = field(default=None, repr=False)
 
     @property
     def grid_size(self) -> int:
@@ -74,7 +139,9 @@ def read_image(path: str | Path) -> np.ndarray:
     """Read an image file as a 2-D grey-level array.
 
     PNG, BMP, PGM/PBM/PPM, JPEG and TIFF go through OpenCV; GIF (the MPEG-7 set)
-    falls back to Pillow when the OpenCV build cannot decode it.
+    falls back to Pillow when the OpenCV build cannot decode it. An RGBA image
+    whose colour channels are uniform gives its alpha channel (the shape is in
+    the transparency); other colour images are converted to grey.
 
     Parameters
     ----------
@@ -85,8 +152,13 @@ def read_image(path: str | Path) -> np.ndarray:
     (H, W) uint8 or uint16
     """
     p = Path(path)
+    if p.is_dir():
+        raise ShapeError(f"{p} is a folder, not an image file")
     if not p.is_file():
         raise ShapeError(f"shape file not found: {p}")
+    alpha = _alpha_mask(p)
+    if alpha is not None:
+        return alpha
     img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
     if img is None and p.suffix.lower() == ".gif":
         try:
@@ -99,6 +171,33 @@ def read_image(path: str | Path) -> np.ndarray:
     if img is None or img.ndim != 2 or img.size == 0:
         raise ShapeError(f"cannot read an image from {p}")
     return img
+
+
+def _alpha_mask(p: Path) -> np.ndarray | None:
+    """The alpha channel of an RGBA image whose colour channels are uniform.
+
+    Such images (a cut-out on a transparent background, every pixel one colour)
+    hold the shape only in alpha, and their grey levels are a single value.
+    None for any other image.
+    """
+    if p.suffix.lower() not in (".png", ".tif", ".tiff", ".webp"):
+        return None
+    raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.ndim != 3 or raw.shape[2] != 4:
+        return None
+    colour, alpha = raw[..., :3], raw[..., 3]
+    if (colour == colour[0, 0]).all() and alpha.min() != alpha.max():
+        return np.ascontiguousarray(alpha)
+    return None
+
+
+def check_image(path: str | Path) -> None:
+    """Raise :class:`ShapeError` unless ``path`` is an image file that decodes.
+
+    The job client calls it before uploading anything, so a mistyped argument
+    (a token file, a config) never leaves the machine.
+    """
+    read_image(path)
 
 
 def binarize(img: np.ndarray) -> np.ndarray:
@@ -227,7 +326,12 @@ def shape_from_mask(
     if not (sdf < 0).any():
         raise ShapeError(f"{name}: the object vanished at grid size {m_grid}")
     com = np.array([centre, centre])
-    return Shape(name=name, label=name if label is None else label, sdf=sdf, com=com, scale=scale)
+    # Padded pixel indices -> corner-origin image coordinates: undo the pad, and
+    # pixel index i is the centre i + 0.5 of its pixel.
+    frame = ImageFrame(origin=(cx - pad + 0.5, cy - pad + 0.5), centre=centre, scale=scale,
+                       width=int(mask.shape[1] - 2 * pad), height=int(mask.shape[0] - 2 * pad))
+    return Shape(name=name, label=name if label is None else label, sdf=sdf, com=com, scale=scale,
+                 frame=frame)
 
 
 def load_shape(path: str | Path, *, grid_size: int = 40, label: str | None = None) -> Shape:
@@ -363,6 +467,20 @@ def builtin_shape(name: str, *, grid_size: int = 40) -> Shape:
     return shape_from_mask(makers[name](), grid_size=grid_size, name=name, label=name)
 
 
+def source_image(spec: str | Path) -> np.ndarray:
+    """The input picture of a SHAPE argument: the image file as read, or the
+    built-in shape's raster (white object on black), for drawing results on it.
+
+    Returns
+    -------
+    (H, W) array
+    """
+    s = str(spec)
+    if s in _builtin_masks():
+        return _builtin_masks()[s]().astype(np.uint8) * 255
+    return read_image(s)
+
+
 def resolve_shape(spec: str | Path, *, grid_size: int = 40) -> Shape:
     """A built-in name or an image path, as the CLI's SHAPE argument."""
     s = str(spec)
@@ -373,4 +491,8 @@ def resolve_shape(spec: str | Path, *, grid_size: int = 40) -> Shape:
         raise ShapeError(
             f"{s!r} is neither a built-in shape ({', '.join(builtin_names())}) nor an existing file"
         )
+    if p.is_dir():
+        n = len(dataset_files(p))  # DatasetError "no image files in ..." when empty
+        raise ShapeError(f"{p} is a folder of {n} images, not one shape; plan them one by one "
+                         "(mabgrasp.load_dataset) or with the CLI's folder mode")
     return load_shape(p, grid_size=grid_size)

@@ -128,5 +128,6 @@ def standardise(shape: Shape, config: ShapeConfig) -> Shape:
                                       truncate=config.blur_radius)
     if not (new < 0).any():
         raise ConfigError(f"{shape.name}: the object vanished when standardised")
+    frame = None if shape.frame is None else shape.frame.then_grid_map(c, rot, scale, centre)
     return dataclasses.replace(shape, sdf=new, com=np.array([centre, centre]),
-                               scale=shape.scale / scale)
+                               scale=shape.scale / scale, frame=frame)
