@@ -131,7 +131,7 @@ class _ArgvParser(argparse.ArgumentParser):
 
 
 def _plan_parser() -> argparse.ArgumentParser:
-    from mabgrasp.cli import add_plan_arguments
+    from mabgrasp.plan_args import add_plan_arguments
 
     p = _ArgvParser(prog="mabgrasp plan", add_help=False)
     add_plan_arguments(p)
