@@ -263,7 +263,7 @@ def _restrict_session_dir() -> None:
     node = getattr(worker, "_global_node", None)
     session = getattr(node, "get_session_dir_path", lambda: None)()
     if session:
-        from mabgrasp.jobs.cluster import restrict_tree
+        from mabgrasp.jobs.state import restrict_tree
 
         restrict_tree(session)
 

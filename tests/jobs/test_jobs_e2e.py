@@ -13,6 +13,8 @@ import socket
 import time
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 import mabgrasp
@@ -182,25 +184,27 @@ def test_batch_folder_is_one_job_with_a_result_per_shape(client, kimia, tmp_path
 def test_folder_job_runs_objects_as_cluster_tasks_like_local_plan_many(client, kimia, tmp_path,
                                                                       cli_state, run_cli):
     """A folder job plans its objects as Ray tasks of the cluster it runs on; its
-    results (a corrupt file marked failed) equal a local plan_many's, object by object."""
+    results (an image with no object in it marked failed) equal a local plan_many's,
+    object by object. (An undecodable file never leaves this machine: the client
+    refuses the folder before uploading, tests/jobs/test_jobs_units.py.)"""
     folder = tmp_path / "mixed"
     folder.mkdir()
     names = ["trainimage2_1.png", "trainimage3_4.png", "trainimage5_2.png", "trainimage7_2.png"]
     for n in names:
         shutil.copy(kimia / n, folder / n)
-    (folder / "corrupt.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    cv2.imwrite(str(folder / "empty.png"), np.zeros((64, 64), np.uint8))
     job = client.submit(folder, grasps=60, max_pulls=500, seed=6, extra_args=["--grid", "24"])
     results = job.result(timeout=JOB_TIMEOUT)
     logs = job.logs()
     assert "Started a local Ray instance" not in logs, "the job started a Ray of its own"
-    assert "4 planned, 1 failed: corrupt.png: ShapeError" in logs
-    assert [r.extra["shape"] for r in results] == ["corrupt.png", *names]
+    assert "4 planned, 1 failed: empty.png: ShapeError" in logs
+    assert [r.extra["shape"] for r in results] == ["empty.png", *names]
     bad, *good = results
     assert bad.stop_reason == "failed" and bad.best_arm == -1
-    assert bad.extra["error_type"] == "ShapeError" and "cannot read" in bad.extra["error"]
+    assert bad.extra["error_type"] == "ShapeError" and bad.extra["error"]
     local = {Path(o.task.path).name: o for o in mabgrasp.plan_many(
         folder, n_grasps=60, max_pulls=500, seed=6, grid_size=24)}
-    assert not local["corrupt.png"].ok
+    assert not local["empty.png"].ok
     for remote in good:
         ref = local[remote.extra["shape"]].result
         assert (remote.best_arm, remote.p_f, remote.ci_low, remote.ci_high, remote.pulls) == \

@@ -167,7 +167,7 @@ def test_staged_refuses_files_that_are_not_images(tmp_path):
 
 
 def test_job_command_does_not_depend_on_path():
-    from mabgrasp.jobs.client import _job_command
+    from mabgrasp.jobs.request import _job_command
 
     assert _job_command("http://127.0.0.1:8265") == [sys.executable, "-m", "mabgrasp"]
     assert _job_command("http://localhost:8265")[0] == sys.executable

@@ -1,0 +1,209 @@
+"""A plan request for a job: its arguments checked as ``mabgrasp plan`` would
+parse them, the shape located and staged into the job's working dir, and the
+entrypoint command."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import re
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from mabgrasp.errors import (
+    ConfigError,
+    check_int,
+)
+
+# Stands in for the shape while locating it among the plan arguments.
+_PROBE = "\0mabgrasp-shape\0"
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """The arguments of one ``mabgrasp plan`` run, as :meth:`Client.submit` takes them.
+
+    Attributes
+    ----------
+    shape : str
+        Image file, folder of images, built-in shape name, or a path on the cluster.
+    policy : str
+        One of ``mabgrasp.bandits.registry.POLICY_NAMES``.
+    grasps : int
+        Candidate grasps ``K``.
+    max_pulls : int
+        Pull budget ``T_s``.
+    epsilon : float, optional
+        Also stop by the stopping rule at this width, in (0, 1).
+    seed : int
+    extra_args : tuple of str
+        More ``mabgrasp plan`` options, e.g. ``("--grid", "50")``.
+    """
+
+    shape: str
+    policy: str = "thompson"
+    grasps: int = 1000
+    max_pulls: int = 10_000
+    epsilon: float | None = None
+    seed: int = 0
+    extra_args: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        from mabgrasp.bandits.registry import POLICY_NAMES as POLICIES
+
+        if not isinstance(self.shape, str) or not self.shape:
+            raise ConfigError(f"shape must be a non-empty string, got {self.shape!r}")
+        if self.policy not in POLICIES:
+            raise ConfigError(f"policy must be one of {', '.join(POLICIES)}, got {self.policy!r}")
+        # Stored as ints: they become command-line arguments of the job.
+        for name, low in (("grasps", 1), ("max_pulls", 1), ("seed", None)):
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low))
+        if self.epsilon is not None:
+            e = self.epsilon
+            if isinstance(e, bool) or not isinstance(e, int | float) or not 0.0 < e < 1.0:
+                raise ConfigError(f"epsilon must be in (0, 1), got {e!r}")
+        if not all(isinstance(a, str) for a in self.extra_args):
+            raise ConfigError(f"extra_args must be strings, got {self.extra_args!r}")
+
+    def argv(self) -> list[str]:
+        """The ``mabgrasp plan`` arguments (without ``plan``)."""
+        out = [self.shape, "--policy", self.policy, "--grasps", str(self.grasps),
+               "--max-pulls", str(self.max_pulls), "--seed", str(self.seed)]
+        if self.epsilon is not None:
+            out += ["--epsilon", repr(float(self.epsilon))]
+        return out + list(self.extra_args)
+
+
+class _ArgvParser(argparse.ArgumentParser):
+    # Library code: report bad plan arguments as ConfigError instead of exiting.
+    def error(self, message):
+        raise ConfigError(f"plan arguments: {message}")
+
+
+def _plan_parser() -> argparse.ArgumentParser:
+    from mabgrasp.plan_args import add_plan_arguments
+
+    p = _ArgvParser(prog="mabgrasp plan", add_help=False)
+    add_plan_arguments(p)
+    return p
+
+
+def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
+    """Check ``mabgrasp plan`` arguments (SHAPE and options) as a job would get them.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        Without the leading ``plan``.
+
+    Returns
+    -------
+    argparse.Namespace
+        As ``mabgrasp plan`` parses them.
+
+    Raises
+    ------
+    ConfigError
+        Arguments ``plan`` would reject, or ``--plot`` (its picture would stay in
+        the job's discarded working dir).
+    """
+    args = _plan_parser().parse_args([str(a) for a in argv])
+    _one_shape(args)
+    if args.out is not None:
+        raise ConfigError("--out is not supported for submitted jobs: the file would stay "
+                          "in the job's working dir; read the results with `mabgrasp result`")
+    if args.plot is not None:
+        raise ConfigError("--plot is not supported for submitted jobs: the picture would "
+                          "stay in the job's working dir; plot the result locally")
+    return args
+
+
+def _one_shape(args: argparse.Namespace) -> None:
+    if args.more_shapes:
+        raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
+                          f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
+
+
+def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
+    """Parse plan arguments and find the index of the SHAPE token among them.
+
+    The token equal to the parsed shape that argparse really reads as SHAPE is
+    found by swapping each candidate for a probe, so an option value that happens
+    to equal the shape is never mistaken for it.
+    """
+    parser = _plan_parser()
+    args = parser.parse_args(list(argv))
+    _one_shape(args)
+    for i, tok in enumerate(argv):
+        if tok != args.shape:
+            continue
+        probe = list(argv)
+        probe[i] = _PROBE
+        with contextlib.suppress(ConfigError):
+            if parser.parse_args(probe).shape == _PROBE:
+                return args, i
+    raise ConfigError(f"cannot locate the shape {args.shape!r} among the plan arguments")
+
+
+def _job_command(url: str) -> list[str]:
+    """How a job starts mabgrasp, without looking it up on PATH.
+
+    A job server on this machine (a loopback address: ``mabgrasp cluster start``)
+    runs jobs on this machine, so this interpreter, by its absolute path, runs
+    them: a venv whose ``bin/`` is not on PATH works. A remote cluster has its own
+    interpreter, reached as ``python`` there (the images in ``docker/`` and
+    ``cluster/`` put it on PATH), still without a ``mabgrasp`` script.
+    """
+    from urllib.parse import urlsplit
+
+    host = (urlsplit(url).hostname or "").lower()
+    local = host == "localhost" or host == "::1" or host.startswith("127.")
+    if local and sys.executable:
+        return [sys.executable, "-m", "mabgrasp"]
+    return ["python", "-m", "mabgrasp"]
+
+
+@contextlib.contextmanager
+def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
+    """Yield ``(spec inside the job, working dir or None, display name)``.
+
+    A local file or folder is copied into a temporary directory that lives for
+    the duration of the submission (Ray uploads the working dir while submitting).
+    """
+    from mabgrasp.shapes import builtin_names, check_image, dataset_files
+
+    if spec in builtin_names():
+        yield spec, None, spec
+        return
+    path = Path(spec).expanduser()
+    if not (path.is_file() or path.is_dir()):
+        yield spec, None, spec
+        return
+    with tempfile.TemporaryDirectory(prefix="mabgrasp-job-") as tmp:
+        if path.is_dir():
+            files = dataset_files(path)  # raises DatasetError for an empty folder
+            for f in files:
+                check_image(f)  # nothing that is not an image leaves this machine
+            name = path.resolve().name or "shapes"
+            if not re.fullmatch(r"[\w.-]+", name) or name.startswith("-"):
+                name = "shapes"
+            dest = Path(tmp) / name
+            dest.mkdir()
+            for f in files:
+                shutil.copy2(f, dest / f.name)
+        else:
+            check_image(path)
+            name = path.name
+            if name.startswith("-") or name in builtin_names():
+                # Neither an option nor a built-in shape to the job's argparse.
+                name = "./" + name
+            shutil.copy2(path, Path(tmp) / path.name)
+        yield name, tmp, path.name
+        # The copy is uploaded by now; the temporary directory goes on exit.
+
+
+# --------------------------------------------------------------------------- jobs
