@@ -68,7 +68,11 @@ START_LOG_NAME = "mabgrasp_ray_start.log"
 # Unix socket paths are limited to 107 bytes, and Ray puts its sockets at
 # <temp_dir>/session_<date>_<time>_<usec>_<pid>/sockets/plasma_store (64 bytes
 # after the temp dir for a 7-digit pid).
-_MAX_TEMP_DIR_CHARS = 42
+_MAX_TEMP_DIR_CHARS = 40
+# Ray's own temp dir inside ours: Ray makes its directories 0777 (for a shared
+# /tmp/ray) whenever it creates them, also after start; inside our 0700 dir no
+# one else can reach them, whatever their modes.
+_RAY_SUBDIR = "r"
 # Ray's own minimum object store size (75 MiB).
 _MIN_OBJECT_STORE_BYTES = 75 * 1024 * 1024
 # Set by Ray's job supervisor in the environment of every job driver.
@@ -111,8 +115,9 @@ class ClusterConfig:
     dashboard_port : int, optional
         Dashboard and job-server port; a free loopback port when omitted.
     temp_dir : str, optional
-        Ray's ``--temp-dir`` (logs, sockets, session files). A new directory under
-        the system temp dir when omitted; it is then removed on stop.
+        The cluster's private (0700) directory: the token file, the start log and
+        Ray's ``--temp-dir`` (``<temp_dir>/r``: logs, sockets, session files). A new
+        directory under the system temp dir when omitted; it is then removed on stop.
     state_file : str, optional
         Where the cluster is recorded; :func:`default_state_file` when omitted.
     object_store_memory : int, optional
@@ -178,7 +183,8 @@ class ClusterInfo:
     dashboard_url : str
         ``http://127.0.0.1:<port>``: dashboard and job server.
     temp_dir, session_dir : str
-        Ray's temp dir and this run's session dir inside it.
+        The cluster's private dir (Ray's temp dir is its ``r/``) and this run's
+        session dir.
     token_file : str
         The cluster's authentication token (mode 0600).
     session_id : int
@@ -715,7 +721,7 @@ def start_cluster(num_cpus: int = 2, port: int | None = None, dashboard_port: in
     owns_temp = cfg.temp_dir is None
     if owns_temp:
         base = tempfile.gettempdir()
-        if len(base) > _MAX_TEMP_DIR_CHARS - 24:
+        if len(base) > _MAX_TEMP_DIR_CHARS - 22:
             base = "/tmp"
         temp = Path(tempfile.mkdtemp(prefix=_TEMP_PREFIX, dir=base))
     else:
@@ -743,7 +749,7 @@ def start_cluster(num_cpus: int = 2, port: int | None = None, dashboard_port: in
         sys.executable, "-m", "ray.scripts.scripts", "start", "--head",
         "--node-ip-address", LOOPBACK, "--dashboard-host", LOOPBACK,
         "--include-dashboard", "true", "--num-cpus", str(cfg.num_cpus),
-        "--temp-dir", str(temp), "--disable-usage-stats",
+        "--temp-dir", str(temp / _RAY_SUBDIR), "--disable-usage-stats",
     ]
     for flag, value in ports.items():
         cmd += [f"--{flag}", str(value)]
@@ -777,7 +783,7 @@ def start_cluster(num_cpus: int = 2, port: int | None = None, dashboard_port: in
             raise ClusterError(f"ray start failed (exit {rc}): {_last_line(output)}")
         _wait_for_job_server(placeholder.dashboard_url, token, cfg.start_timeout)
         restrict_tree(temp)
-        latest = temp / "session_latest"
+        latest = temp / _RAY_SUBDIR / "session_latest"
         session_dir = str(latest.resolve()) if latest.exists() else ""
         procs = tuple(
             ProcessRecord(pid=p.pid, create_time=p.create_time, name=p.name)

@@ -266,11 +266,14 @@ def test_client_refuses_bad_plan_arguments(client):
 
 
 def test_cluster_dirs_are_private(cluster):
-    # The temp dir holds the token; Ray makes its dirs 0777 (sockets/,
-    # runtime_resources/, logs/, the session dir); start_cluster takes that back.
+    # The cluster's dir holds the token and Ray's temp dir; Ray makes its own
+    # dirs 0777 (sockets/, runtime_resources/, logs/, session dirs), also while
+    # jobs run, so the private parent is what keeps other users out.
     temp = Path(cluster.temp_dir)
-    shared = [d for d, _, _ in os.walk(temp) if os.stat(d).st_mode & 0o077]
-    assert shared == []
+    st = os.stat(temp)
+    assert st.st_mode & 0o777 == 0o700 and st.st_uid == os.getuid()
+    assert Path(cluster.token_file).parent == temp
     assert (os.stat(cluster.token_file).st_mode & 0o777) == 0o600
     session = Path(cluster.session_dir)
-    assert (session / "sockets").is_dir() and (session / "runtime_resources").is_dir()
+    assert temp in session.parents
+    assert (session / "sockets").is_dir()
