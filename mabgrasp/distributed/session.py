@@ -56,13 +56,19 @@ class RaySession:
     address: str | None
     startup_s: float
     reused: bool = False
+    private_dir: str | None = None
 
     def shutdown(self) -> None:
-        """Disconnect if this session connected; a reused connection is kept."""
+        """Disconnect if this session connected; a reused connection is kept.
+        A local instance's private temp dir goes with it."""
+        import shutil
+
         import ray
 
         if self.started and ray.is_initialized():
             ray.shutdown()
+        if self.started and self.private_dir:
+            shutil.rmtree(self.private_dir, ignore_errors=True)
 
 
 def parse_address(address: str) -> tuple[str, int] | None:
@@ -224,9 +230,16 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
             _check_same_cluster(str(address).strip())
         return RaySession(started=False, address=None, startup_s=0.0, reused=True)
     kwargs: dict = {"include_dashboard": False, "log_to_driver": log_to_driver}
+    private = None
     if local:
+        # Ray's temp dir inside a 0700 dir of ours: Ray makes its own dirs
+        # (sockets/, runtime_resources/, ...) 0777 whenever it creates them.
+        import tempfile
+
+        private = tempfile.mkdtemp(prefix="mabgrasp-ray-", dir="/tmp" if os.path.isdir("/tmp")
+                                   else None)
         kwargs.update(address="local", num_cpus=int(num_cpus or os.cpu_count() or 1),
-                      _node_ip_address=LOOPBACK)
+                      _node_ip_address=LOOPBACK, _temp_dir=os.path.join(private, "r"))
     else:
         kwargs.update(address=str(address).strip())
     t0 = time.perf_counter()
@@ -239,6 +252,10 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
         with contextlib.suppress(Exception):
             if ray.is_initialized():
                 ray.shutdown()
+        if private:
+            import shutil
+
+            shutil.rmtree(private, ignore_errors=True)
         where = "start a local Ray instance" if local else f"join the Ray cluster at {address}"
         msg = f"cannot {where}: {type(exc).__name__}: {_one_line(exc)}"
         auth = getattr(ray.exceptions, "AuthenticationError", None)
@@ -248,7 +265,7 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
     if local:
         _restrict_session_dir()
     return RaySession(started=True, address=None if local else str(address).strip(),
-                      startup_s=time.perf_counter() - t0)
+                      startup_s=time.perf_counter() - t0, private_dir=private)
 
 
 def _restrict_session_dir() -> None:

@@ -38,8 +38,12 @@ _PROBE = textwrap.dedent("""
             listen += [[p.name(), c.laddr.ip, c.laddr.port] for c in conns
                        if c.status == psutil.CONN_LISTEN]
         session_dir = ray._private.worker._global_node.get_session_dir_path()
+        private = session.private_dir
+        private_mode = os.stat(private).st_mode & 0o777
+        inside = os.path.commonpath([private, session_dir]) == private
         shared = [d for d, _, _ in os.walk(session_dir) if os.stat(d).st_mode & 0o077]
         print(json.dumps({"procs": len(procs), "listen": listen, "shared_dirs": shared,
+                          "private": private, "private_mode": private_mode, "inside": inside,
                           "node_ip": ray.util.get_node_ip_address(),
                           "env_after": os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")}))
     finally:
@@ -67,5 +71,8 @@ def test_in_process_ray_listens_on_loopback_only():
     assert d["node_ip"] == "127.0.0.1"
     # The session's directories (sockets/, runtime_resources/, ...) are 0700.
     assert d["shared_dirs"] == [], d["shared_dirs"]
+    # ... and they live in a 0700 dir of ours, removed at shutdown.
+    assert d["private_mode"] == 0o700 and d["inside"], d
+    assert not os.path.exists(d["private"])
     # The switch was set for ray.init only.
     assert d["env_after"] is None
