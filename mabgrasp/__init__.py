@@ -44,6 +44,8 @@ _LAZY = {
     "load_shape": "mabgrasp.shapes",
     "Uncertainty": "mabgrasp.uncertainty",
     "Client": "mabgrasp.jobs.client",
+    "PlanConfig": "mabgrasp.dataset",
+    "plan_many": "mabgrasp.distributed.objects",
 }
 
 __all__ = [

@@ -14,107 +14,49 @@ import sys
 from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
-from mabgrasp.argtypes import positive_float as _positive_float
 from mabgrasp.argtypes import positive_int as _positive_int
-from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.errors import ConfigError, MabgraspError
+from mabgrasp.plan_args import ArgumentParser as _Parser
+from mabgrasp.plan_args import add_plan_arguments
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"mabgrasp: error: {message}\n")
+def _plan_one(args, cfg, shape_spec, progress: bool):
+    from mabgrasp.configured import configured_problem, plan_configured
 
+    if args.parallel == "none":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    from mabgrasp.distributed import plan_distributed
 
-def add_plan_arguments(p: argparse.ArgumentParser) -> None:
-    """Arguments of ``plan`` (shared with ``submit``)."""
-    p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
-    p.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
-    p.add_argument("--grasps", type=_positive_int, default=1000, help="candidate grasps K")
-    p.add_argument("--max-pulls", type=_positive_int, default=10_000, help="pull budget T_s")
-    p.add_argument("--epsilon", type=_open_unit, default=None,
-                   help="also stop when the stopping rule at this width fires")
-    p.add_argument("--rule", choices=("interval", "separation"), default="interval",
-                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
-    p.add_argument("--gamma", type=_open_unit, default=0.98, help="Gittins discount")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--grid", type=int, default=40, help="workspace size M")
-    p.add_argument("--independent", action="store_true",
-                   help="independent shape samples per pull instead of common random numbers")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="PNG", default=None,
-                   help="save the GPIS-Blur picture and the input image with the chosen grasp")
-    p.add_argument("--pixel-size", metavar="METRES", type=_positive_float, default=None,
-                   help="size of one input-image pixel in metres: adds the grasp in metres")
-    p.add_argument("--top", metavar="N", type=_positive_int, default=None,
-                   help="also report the N grasps of highest posterior mean")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
-                   help="run on Ray: split the arms across actors, or M arms per round")
-    p.add_argument("--workers", type=_positive_int, default=2, help="Ray sample workers")
-    p.add_argument("--arms-per-round", type=_positive_int, default=None,
-                   help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address to join (default: start a local one)")
-
-
-def _policy_obj(args):
-    from mabgrasp.bandits.registry import make_policy_with
-
-    return make_policy_with(args.policy, {"gamma": args.gamma})
-
-
-def _plan_one(args, shape_spec, progress: bool):
-    from mabgrasp.planner import Planner, as_problem, build_stopping
-
-    problem = as_problem(shape_spec, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
-    posterior = None
-    if args.parallel != "none":
-        from mabgrasp.distributed import plan_distributed
-
-        result = plan_distributed(
-            problem, args.policy, scheme=args.parallel, workers=args.workers,
-            arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
-            max_pulls=args.max_pulls,
-            epsilon=args.epsilon, rule=args.rule, seed=args.seed, address=args.address,
-            crn=not args.independent, gamma=args.gamma, progress=progress,
-        )
-    else:
-        stop = build_stopping(args.max_pulls, args.epsilon, args.rule)
-        planner = Planner(problem.sampler(args.seed, crn=not args.independent), _policy_obj(args),
-                          stop, seed=args.seed, progress=progress)
-        result = planner.run()
-        posterior = planner.posterior
-    return problem, result, posterior
+    proto, stop_cfg = cfg.protocol, cfg.stopping
+    problem = configured_problem(cfg, shape_spec)
+    result = plan_distributed(
+        problem, cfg.policy.name, scheme=args.parallel, workers=args.workers or 2,
+        arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
+        max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
+        seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
+        gamma=cfg.policy.gamma, progress=progress,
+    )
+    return problem, result, None
 
 
 def cmd_plan(args) -> int:
     from pathlib import Path
 
-    from mabgrasp.frames import SCHEMA, describe_frames, plan_json
+    from mabgrasp.config_cli import resolve_args
+    from mabgrasp.frames import describe_frames, plan_json
 
+    cfg = resolve_args(args, default_protocol="stated")
     if args.top is not None and args.parallel != "none":
         raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
-    if args.policy == "gittins":
-        _gittins_notice(args.gamma)
-
+    if cfg.policy.name == "gittins":
+        _gittins_notice(cfg.policy.gamma)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
-    target = Path(args.shape)
-    if target.is_dir():
-        from mabgrasp.shapes import dataset_files
+    specs = [args.shape, *args.more_shapes]
+    if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
+        from mabgrasp.dataset_cli import cmd_plan_many
 
-        out = []
-        for f in dataset_files(target):
-            problem, result, posterior = _plan_one(args, str(f), progress)
-            d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
-            d["shape"] = f.name
-            out.append(d)
-            if not args.json:
-                print(f"{f.name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
-                      f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
-        if args.json:
-            print(json.dumps({"schema": SCHEMA, "results": out}))
-        return 0
-    problem, result, posterior = _plan_one(args, args.shape, progress)
+        return cmd_plan_many(args, specs, cfg)
+    problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.plot:
         from mabgrasp.plotting import plot_plan
@@ -244,16 +186,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_gittins)
 
+    from mabgrasp.config_cli import register as register_config
+
+    register_config(sub)
     _add_layer_commands(sub)
     return parser
 
 
 def _add_layer_commands(sub) -> None:
     """Commands of the job and experiment layers (they import their heavy parts lazily)."""
+    from mabgrasp.dataset_cli import register as register_results
     from mabgrasp.experiments_cli import register as register_experiments
     from mabgrasp.jobs.cli import register as register_jobs
 
     register_jobs(sub)
+    register_results(sub)
     register_experiments(sub)
 
 

@@ -51,7 +51,7 @@ def grasp_in_image(grasp: dict, angle: float, frame: ImageFrame) -> dict:
         ``j1``, ``j2`` and ``contacts`` in grid coordinates, as
         :func:`mabgrasp.planner.grasp_geometry` returns them.
     angle : float
-        The candidate's axis angle (rad); unchanged by the map (no rotation).
+        The candidate's axis angle (rad) in the grid; turned by the frame's rotation.
     frame : ImageFrame
 
     Returns
@@ -59,6 +59,8 @@ def grasp_in_image(grasp: dict, angle: float, frame: ImageFrame) -> dict:
     dict
         See the module docstring; lengths in pixels.
     """
+    d = np.asarray(frame.rotation, dtype=np.float64) @ np.array([math.cos(angle), math.sin(angle)])
+    image_angle = math.atan2(d[1], d[0])
     j1 = frame.to_image(grasp["j1"])
     j2 = frame.to_image(grasp["j2"])
     contacts = grasp.get("contacts")
@@ -72,7 +74,7 @@ def grasp_in_image(grasp: dict, angle: float, frame: ImageFrame) -> dict:
         width = None
         contacts_out = None
     return {"j1": j1.tolist(), "j2": j2.tolist(), "contacts": contacts_out,
-            "center": center.tolist(), "angle_rad": float(angle % math.pi), "width": width}
+            "center": center.tolist(), "angle_rad": float(image_angle % math.pi), "width": width}
 
 
 def scaled(obj: dict, factor: float) -> dict:

@@ -42,7 +42,9 @@ class ImageFrame:
     Image coordinates are pixels with the origin at the image's top-left corner,
     ``x`` to the right and ``y`` down (pixel ``(col, row)`` covers
     ``[col, col + 1) x [row, row + 1)``); grid coordinates are ``(x, y)`` with
-    ``sdf[y, x]``. Both frames have ``y`` down, so angles are the same in both.
+    ``sdf[y, x]``. Both frames have ``y`` down. A protocol that turns the shape
+    onto its principal axes (:mod:`mabgrasp.standardise`) composes its rotation
+    into ``rotation``.
 
     Attributes
     ----------
@@ -54,6 +56,10 @@ class ImageFrame:
         Image pixels per grid cell.
     width, height : int
         Size of the source image in pixels.
+    rotation : 2x2 nested tuple of float
+        Orthonormal matrix ``R`` of the map: an image point is
+        ``origin + scale R (p - centre)``. The identity unless the shape was
+        turned onto its principal axes.
     """
 
     origin: tuple[float, float]
@@ -61,16 +67,31 @@ class ImageFrame:
     scale: float
     width: int
     height: int
+    rotation: tuple = ((1.0, 0.0), (0.0, 1.0))
 
     def to_image(self, points: np.ndarray) -> np.ndarray:
         """(..., 2) grid points -> (..., 2) image points in pixels."""
         p = np.asarray(points, dtype=np.float64)
-        return np.asarray(self.origin) + (p - self.centre) * self.scale
+        r = np.asarray(self.rotation, dtype=np.float64)
+        return np.asarray(self.origin) + ((p - self.centre) @ r.T) * self.scale
 
     def to_grid(self, points: np.ndarray) -> np.ndarray:
         """(..., 2) image points in pixels -> (..., 2) grid points (the inverse)."""
         p = np.asarray(points, dtype=np.float64)
-        return (p - np.asarray(self.origin)) / self.scale + self.centre
+        r = np.asarray(self.rotation, dtype=np.float64)
+        return ((p - np.asarray(self.origin)) / self.scale) @ r + self.centre
+
+    def then_grid_map(self, c: np.ndarray, rot: np.ndarray, scale: float,
+                      centre: float) -> ImageFrame:
+        """The frame after the grid itself is remapped: new grid point ``g`` shows
+        old grid point ``c + rot^T (g - centre) / scale`` (``rot`` orthonormal)."""
+        r_old = np.asarray(self.rotation, dtype=np.float64)
+        origin = self.to_image(np.asarray(c, dtype=np.float64))
+        r_new = r_old @ np.asarray(rot, dtype=np.float64).T
+        return ImageFrame(origin=(float(origin[0]), float(origin[1])), centre=float(centre),
+                          scale=self.scale / float(scale), width=self.width,
+                          height=self.height,
+                          rotation=tuple(tuple(float(x) for x in row) for row in r_new))
 
 
 @dataclass(frozen=True)

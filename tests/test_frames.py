@@ -131,3 +131,26 @@ def test_bad_pixel_size_and_top(fish_problem):
             plan_json(fish_problem, sampler_result, pixel_size=bad)
     with pytest.raises(ConfigError, match="posterior"):
         plan_json(fish_problem, sampler_result, top=3)
+
+
+def test_standardised_shape_keeps_the_pixel_frame(rect_png, capsys):
+    # 'original' turns the shape onto its principal axes and rescales it; the
+    # frame composes that map, so the grasp still lands on the rectangle's edges
+    # (tolerance 2 px: the standardisation resamples and blurs the SDF by 1 cell).
+    from mabgrasp.protocols import get_protocol
+    from mabgrasp.standardise import standardise
+
+    proto = get_protocol("original")
+    shape = standardise(load_shape(rect_png, grid_size=40), proto.shape)
+    f = shape.frame
+    pts = np.random.default_rng(1).uniform(-5, 45, size=(50, 2))
+    np.testing.assert_allclose(f.to_grid(f.to_image(pts)), pts, atol=1e-9)
+    # The rectangle is wider than tall: its major axis, now vertical in the grid,
+    # is horizontal in the image.
+    r = np.asarray(f.rotation)
+    assert abs(abs((r @ [0.0, 1.0])[0]) - 1.0) < 1e-6
+    assert main(["plan", str(rect_png), "--protocol", "original", "--json", "--grasps", "300",
+                 "--max-pulls", "3000", "--no-progress"]) == 0
+    pix = json.loads(capsys.readouterr().out)["pixel"]
+    for c in pix["contacts"]:
+        assert _edge_distance(c) <= 2.0, (c, _edge_distance(c))
