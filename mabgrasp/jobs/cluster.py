@@ -48,6 +48,7 @@ from mabgrasp.jobs.processes import (
 )
 from mabgrasp.jobs.state import (
     _MAX_TEMP_DIR_CHARS,
+    _RAY_SUBDIR,
     _TEMP_PREFIX,
     LOOPBACK,
     START_LOG_NAME,
@@ -211,7 +212,7 @@ def start_cluster(num_cpus: int = 2, port: int | None = None, dashboard_port: in
     owns_temp = cfg.temp_dir is None
     if owns_temp:
         base = tempfile.gettempdir()
-        if len(base) > _MAX_TEMP_DIR_CHARS - 24:
+        if len(base) > _MAX_TEMP_DIR_CHARS - 22:
             base = "/tmp"
         temp = Path(tempfile.mkdtemp(prefix=_TEMP_PREFIX, dir=base))
     else:
@@ -239,7 +240,7 @@ def start_cluster(num_cpus: int = 2, port: int | None = None, dashboard_port: in
         sys.executable, "-m", "ray.scripts.scripts", "start", "--head",
         "--node-ip-address", LOOPBACK, "--dashboard-host", LOOPBACK,
         "--include-dashboard", "true", "--num-cpus", str(cfg.num_cpus),
-        "--temp-dir", str(temp), "--disable-usage-stats",
+        "--temp-dir", str(temp / _RAY_SUBDIR), "--disable-usage-stats",
     ]
     for flag, value in ports.items():
         cmd += [f"--{flag}", str(value)]
@@ -273,7 +274,7 @@ def start_cluster(num_cpus: int = 2, port: int | None = None, dashboard_port: in
             raise ClusterError(f"ray start failed (exit {rc}): {_last_line(output)}")
         _wait_for_job_server(placeholder.dashboard_url, token, cfg.start_timeout)
         restrict_tree(temp)
-        latest = temp / "session_latest"
+        latest = temp / _RAY_SUBDIR / "session_latest"
         session_dir = str(latest.resolve()) if latest.exists() else ""
         procs = tuple(
             ProcessRecord(pid=p.pid, create_time=p.create_time, name=p.name)
