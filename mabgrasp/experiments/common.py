@@ -39,6 +39,10 @@ class PolicySpec:
     horizon: int | None = None
 
     def make(self):
+        if self.name == "ucb":  # not in the registry yet (see mabgrasp/bandits/ucb.py)
+            from mabgrasp.bandits.ucb import UCB
+
+            return UCB(**dict(self.kwargs))
         from mabgrasp.bandits.policies import make_policy
 
         return make_policy(self.name, **dict(self.kwargs))
@@ -56,6 +60,19 @@ def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None) -> 
              PolicySpec("thompson", "thompson", horizon=h)]
     specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),), horizon=h) for g in gammas]
     specs += [PolicySpec(n, n, horizon=h) for n in ("ttts", "bayes-ucb", "kl-lucb")]
+    return tuple(specs)
+
+
+def original_policies() -> tuple:
+    """The policies under the ``original`` protocol: the code's uniform
+    allocation, pruning every 1,500 pulls dropping 10% (``kehoe.m``), Thompson
+    sampling and Gittins (gamma = 0.98), then the best-arm policies and the
+    code's UCB, all with the same 40,000-pull horizon."""
+    specs = [PolicySpec("uniform", "uniform"),
+             PolicySpec("pruning", "pruning", (("period", 1500), ("fraction", 0.1))),
+             PolicySpec("thompson", "thompson"),
+             PolicySpec("gittins 0.98", "gittins", (("gamma", 0.98),))]
+    specs += [PolicySpec(n, n) for n in ("ttts", "bayes-ucb", "kl-lucb", "halving", "ucb")]
     return tuple(specs)
 
 
@@ -92,6 +109,21 @@ class StudyConfig:
         Replay order of the table (``misleading`` is the paper's Fig. 6).
     check_every : int
         Pulls between trace points.
+    protocol : {"stated", "original"}
+        Builds each run's problem (:mod:`mabgrasp.experiments.setups`).
+    shared_table : bool
+        The code's sampling: one ``(K, table_samples)`` outcome table replayed
+        in order, truth ``(S + 1) / (N + 2)`` on it, the run ends when an arm
+        has used its column (:mod:`mabgrasp.experiments.replay`). Off: the
+        hybrid replay/live source and fresh truth above.
+    table_samples : int
+        N of the shared table (the code: 1000).
+    init_pulls : int
+        Pulls of every arm before the policy decides, counted in t.
+    fresh_top : int
+        With the shared table, the ``fresh_top`` best grasps on the table (and
+        every grasp a policy holds at a checkpoint) are also judged on
+        ``table_samples`` fresh samples (0: off).
     """
 
     runs: int = 100
@@ -107,11 +139,20 @@ class StudyConfig:
     policies: tuple = field(default_factory=paper_policies)
     order: str = "natural"
     check_every: int = 100
+    protocol: str = "stated"
+    shared_table: bool = False
+    table_samples: int = 1000
+    init_pulls: int = 0
+    fresh_top: int = 100
 
     def __post_init__(self):
+        from mabgrasp.experiments.setups import check_protocol
+
+        check_protocol(self.protocol)
         for name, low in (("runs", 1), ("n_grasps", 1), ("horizon", 1), ("truth_samples", 1),
                           ("play_samples", 1), ("check_every", 1), ("refine_arms", 0),
-                          ("refine_samples", 0)):
+                          ("refine_samples", 0), ("table_samples", 1), ("init_pulls", 0),
+                          ("fresh_top", 0)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.order not in ("natural", "misleading"):
             raise ConfigError(f"order must be 'natural' or 'misleading', got {self.order!r}")
@@ -177,6 +218,22 @@ def run_seed(cfg: StudyConfig, i: int) -> int:
     return int(cfg.seed) * 100_003 + int(i)
 
 
+def run_object(cfg: StudyConfig, i: int) -> str:
+    """The object of run ``i``: drawn at random (seeded by the run) from the dataset."""
+    objects = object_list(cfg.dataset)
+    rng = np.random.default_rng([run_seed(cfg, i), 17])
+    return objects[int(rng.integers(0, len(objects)))]
+
+
+def run_problem(cfg: StudyConfig, i: int):
+    """``(spec, problem)`` of run ``i`` under the study's protocol."""
+    from mabgrasp.experiments.setups import build_run_problem
+
+    spec = run_object(cfg, i)
+    return spec, build_run_problem(cfg.protocol, spec, n_grasps=cfg.n_grasps,
+                                   seed=run_seed(cfg, i), overrides=cfg.uncertainty)
+
+
 def prepare_run(cfg: StudyConfig, i: int):
     """Problem, ground truth and replay source of run ``i``.
 
@@ -184,21 +241,8 @@ def prepare_run(cfg: StudyConfig, i: int):
     -------
     dict with ``spec``, ``problem``, ``truth`` (K,), ``truth_se`` (K,), ``source``.
     """
-    import warnings
-
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import resolve_shape
-    from mabgrasp.uncertainty import Uncertainty
-
-    objects = object_list(cfg.dataset)
+    spec, problem = run_problem(cfg, i)
     seed = run_seed(cfg, i)
-    rng = np.random.default_rng([seed, 17])
-    spec = objects[int(rng.integers(0, len(objects)))]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        shape = resolve_shape(spec)
-    problem = build_problem(shape, n_grasps=cfg.n_grasps, seed=seed,
-                            uncertainty=Uncertainty(**dict(cfg.uncertainty)))
     sampler = problem.sampler(seed)
     p_f, std_err = ground_truth(sampler, cfg.truth_samples, cfg.refine_arms, cfg.refine_samples)
     table = sampler.outcome_table(cfg.play_samples)
@@ -255,7 +299,7 @@ def _run_one(args) -> dict:
     run = prepare_run(cfg, i)
     truth = run["truth"]
     grid = checkpoints(cfg)
-    out = {"index": i, "spec": run["spec"], "truth_best": float(truth.max()),
+    out = {"index": i, "spec": run["spec"], "truth_best": float(truth.max()), "truth": truth,
            "truth_se_best": float(run["truth_se"][int(np.argmax(truth))]), "policies": {}}
     for spec in cfg.policies:
         horizon = min(spec.horizon or cfg.horizon, cfg.horizon)
@@ -342,7 +386,7 @@ class StudyPool:
 
 
 def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool = True,
-              desc: str = "runs", pool: StudyPool | None = None) -> list:
+              desc: str = "runs", pool: StudyPool | None = None, job=None) -> list:
     """All runs of a study, in run order.
 
     Parameters
@@ -355,6 +399,9 @@ def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool 
         tqdm progress bar over runs.
     pool : StudyPool, optional
         Reuse these worker processes.
+    job : callable, optional
+        ``job((cfg, i)) -> dict``, the work of one run (default: the hybrid
+        replay/live study; the shared-table study passes its own).
     """
     from tqdm.auto import tqdm
 
@@ -366,7 +413,7 @@ def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool 
     results = []
     try:
         with tqdm(total=cfg.runs, desc=desc, unit="run", disable=not progress) as bar:
-            for r in pool.map(_run_one, jobs):
+            for r in pool.map(job or _run_one, jobs):
                 results.append(r)
                 bar.update()
     finally:
@@ -387,6 +434,18 @@ def pulls_to_mean_within(grid: np.ndarray, curves: np.ndarray, tol: float = 0.03
     grid, curves = grid[keep], curves[:, keep]
     mean = curves.mean(axis=0)
     ok = mean >= 1.0 - tol
+    if not ok[-1]:
+        return math.inf
+    bad = np.flatnonzero(~ok)
+    return float(grid[0 if bad.size == 0 else bad[-1] + 1])
+
+
+def pulls_to_mean_below(grid: np.ndarray, curves: np.ndarray, eps: float = 1e-3) -> float:
+    """First checkpoint from which the mean absolute simple regret stays <= ``eps``
+    (the code's Table I criterion, ``analyze_final_regret_sensitive.m``)."""
+    keep = ~np.isnan(curves).any(axis=0)
+    grid, curves = grid[keep], curves[:, keep]
+    ok = np.abs(curves).mean(axis=0) <= eps
     if not ok[-1]:
         return math.inf
     bad = np.flatnonzero(~ok)

@@ -12,78 +12,106 @@ import argparse
 import json
 import math
 import pickle
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from mabgrasp.errors import ConfigError
 from mabgrasp.experiments.common import (
-    PolicySpec,
     StudyConfig,
     StudyPool,
     atomic_write_text,
     checkpoints,
     ensure_dir,
+    original_policies,
     paper_policies,
     per_run_within,
     prepare_run,
     pulls_to_mean_within,
+    run_problem,
     run_study,
     stack,
 )
+from mabgrasp.experiments.setups import PROTOCOLS, check_protocol
 from mabgrasp.plotting import _pyplot, save_figure
 
 #: The paper's numbers, for the side-by-side tables.
 PAPER_PULLS_3PCT = {"uniform": 40_000, "pruning": 20_000, "thompson": 4000, "gittins": 4000}
-PAPER_TABLE1 = {
-    "sigma_phi": (4230, 5431, 6432),
-    "sigma_t": (4210, 5207, 8763),
-    "sigma_mu": (4985, 4456, 4876),
-}
-TABLE1_LEVELS = {
-    "sigma_phi": (0.03, 0.12, 0.24),
-    "sigma_t": (3.0, 12.0, 24.0),
-    "sigma_mu": (0.05, 0.2, 0.4),
-}
 PAPER_MS_PER_ITER = {"uniform": 31.6, "pruning": 31.2, "thompson": 30.4, "gittins": 30.2}
 
 EXPERIMENTS = ("fig1", "fig4", "fig5", "fig6", "table1", "timing", "distributed", "all")
 
 
-def settings(quick: bool, dataset: str | None, seed: int) -> dict:
-    """Sizes of every experiment, full or ``--quick``."""
+def settings(quick: bool, dataset: str | None, seed: int, protocol: str = "original") -> dict:
+    """Sizes of every experiment, full or ``--quick``, under ``protocol``."""
+    check_protocol(protocol)
+    if protocol == "original":
+        # The code's sampling: a shared 1000-sample table, every arm once first,
+        # the same 40,000-pull horizon for every policy.
+        if quick:
+            base = StudyConfig(runs=3, n_grasps=200, horizon=4000, table_samples=1000,
+                               dataset=dataset, seed=seed, check_every=100,
+                               protocol="original", shared_table=True, init_pulls=1,
+                               fresh_top=20, policies=original_policies())
+            return {"study": base, "table1_runs": 2, "table1_horizon": 3000, "fig6_runs": 2,
+                    "timing_pulls": 1000, "dist_runs": 1, "protocol": protocol}
+        base = StudyConfig(runs=100, n_grasps=1000, horizon=40_000, table_samples=1000,
+                           dataset=dataset, seed=seed, check_every=100, protocol="original",
+                           shared_table=True, init_pulls=1, fresh_top=100,
+                           policies=original_policies())
+        return {"study": base, "table1_runs": 10, "table1_horizon": 40_000, "fig6_runs": 20,
+                "timing_pulls": 5000, "dist_runs": 3, "protocol": protocol}
     if quick:
         base = StudyConfig(runs=3, n_grasps=200, horizon=4000, truth_samples=200,
                            refine_arms=8, refine_samples=800, play_samples=100,
-                           dataset=dataset, seed=seed, check_every=100,
+                           dataset=dataset, seed=seed, check_every=100, protocol="stated",
                            policies=paper_policies((0.98, 0.99)))
         return {"study": base, "table1_runs": 2, "table1_horizon": 3000, "fig6_runs": 2,
-                "timing_pulls": 1000, "dist_runs": 1}
+                "timing_pulls": 1000, "dist_runs": 1, "protocol": protocol}
     base = StudyConfig(runs=100, n_grasps=1000, horizon=40_000, truth_samples=1000,
                        play_samples=300, dataset=dataset, seed=seed, check_every=200,
+                       protocol="stated",
                        policies=paper_policies((0.98, 0.99), adaptive_horizon=15_000))
     return {"study": base, "table1_runs": 10, "table1_horizon": 15_000, "fig6_runs": 20,
-            "timing_pulls": 5000, "dist_runs": 3}
+            "timing_pulls": 5000, "dist_runs": 3, "protocol": protocol}
 
 
-def _cached_study(cfg: StudyConfig, ctx: dict, name: str) -> list:
-    """The study's results from ``out/.name.pkl`` if made with this config, else run."""
+def study_job(cfg: StudyConfig):
+    """The work of one run of ``cfg`` (shared table or hybrid replay)."""
+    if cfg.shared_table:
+        from mabgrasp.experiments.shared_runs import run_one_shared
+
+        return run_one_shared
+    return None
+
+
+def _cached(key: str, ctx: dict, name: str, compute):
+    """``compute()``'s results from ``out/.name.pkl`` if made under ``key``, else computed
+    and stored (the cache is the experiments' own output, never user input)."""
     path = ctx["out"] / f".{name}.pkl"
     if path.exists():
         try:
             with open(path, "rb") as f:
-                key, results = pickle.load(f)
-            if key == cfg.key():
+                stored, results = pickle.load(f)
+            if stored == key:
                 return results
         except (OSError, pickle.UnpicklingError, EOFError, ValueError):
             pass
-    results = run_study(cfg, progress=ctx["progress"], desc=name, pool=ctx["pool"])
+    results = compute()
     tmp = path.with_suffix(".tmp")
     with open(tmp, "wb") as f:
-        pickle.dump((cfg.key(), results), f)
+        pickle.dump((key, results), f)
     tmp.replace(path)
     return results
+
+
+def _cached_study(cfg: StudyConfig, ctx: dict, name: str) -> list:
+    """The study's results from ``out/.name.pkl`` if made with this config, else run."""
+    return _cached(cfg.key(), ctx, name, lambda: run_study(
+        cfg, progress=ctx["progress"], desc=name, pool=ctx["pool"], job=study_job(cfg)))
 
 
 def _curve_plot(grid, curves: dict, ylabel: str, title: str, path: Path, *, ref=None,
@@ -124,58 +152,127 @@ def _write_csv(path: Path, header: list, rows: list) -> Path:
     return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
+def _landscapes(res: list) -> list:
+    """Per object: the best P_F and how many grasps lie within 3% and 10% of it."""
+    from mabgrasp.experiments.replay import landscape
+
+    return [r.get("landscape") or landscape(np.asarray(r["truth"])) for r in res]
+
+
+def _landscape_md(res: list, out: Path, name: str) -> list:
+    lands = _landscapes(res)
+    rows = [[Path(r["spec"]).stem, f"{d['best']:.4f}", d["within_3pct"], d["within_10pct"]]
+            for r, d in zip(res, lands, strict=True)]
+    _write_csv(out / f"{name}.csv", ["object", "best_pf", "within_3pct", "within_10pct"], rows)
+    best = np.array([d["best"] for d in lands])
+    w3 = np.array([d["within_3pct"] for d in lands])
+    w10 = np.array([d["within_10pct"] for d in lands])
+    return [f"P_F landscape over the {len(res)} objects (`{name}.csv`): best P_F mean "
+            f"{best.mean():.3f} (min {best.min():.3f}, max {best.max():.3f}); grasps within 3% "
+            f"of the best: median {np.median(w3):.0f} (min {w3.min()}, max {w3.max()}); "
+            f"within 10%: median {np.median(w10):.0f} (min {w10.min()}, max {w10.max()}).", ""]
+
+
 def exp_fig1(ctx) -> str:
     """Fig. 1: normalised P_F of the chosen grasp against pulls, and pulls to 3%."""
+    from mabgrasp.experiments.common import pulls_to_mean_below
+
     cfg, out = ctx["study"], ctx["out"]
     res = _cached_study(cfg, ctx, "study")
     grid = checkpoints(cfg)
     curves = {p.label: stack(res, p.label, "norm_pf") for p in cfg.policies}
-    _curve_plot(grid, curves, "P_F(chosen) / P_F(best)",
-                f"Fig. 1: {cfg.runs} runs, K={cfg.n_grasps} (mean ± s.e.)",
+    title = f"Fig. 1 ({cfg.protocol}): {cfg.runs} runs, K={cfg.n_grasps} (mean ± s.e.)"
+    _curve_plot(grid, curves, "P_F(chosen) / P_F(best)", title,
                 out / "fig1_normalized_pf.png", ref=0.97)
-    _curve_plot(grid, curves, "P_F(chosen) / P_F(best)", "Fig. 1 (log pulls)",
+    _curve_plot(grid, curves, "P_F(chosen) / P_F(best)", title + ", log pulls",
                 out / "fig1_normalized_pf_logx.png", ref=0.97, logx=True)
-    rows, table = [], []
+    shared = cfg.shared_table
+    fresh = {p.label: stack(res, p.label, "norm_pf_fresh") for p in cfg.policies} \
+        if shared and cfg.fresh_top else {}
+    regret = {p.label: stack(res, p.label, "regret") for p in cfg.policies} if shared else {}
+    if fresh:
+        _curve_plot(grid, fresh, "fresh P_F(chosen) / fresh P_F(best)",
+                    f"Fig. 1 ({cfg.protocol}) judged on fresh samples",
+                    out / "fig1_normalized_pf_fresh.png", ref=0.97)
+    rows, table, found = [], [], {}
     for label, arr in curves.items():
         mean_t = pulls_to_mean_within(grid, arr)
+        found[label] = mean_t
         per = per_run_within(grid, arr)
         fin = per[np.isfinite(per)]
         paper = PAPER_PULLS_3PCT.get(label.split()[0], "")
         last, final = _final(arr)
+        fresh_t = pulls_to_mean_within(grid, fresh[label]) if fresh else math.nan
+        fresh_final = _final(fresh[label])[1] if fresh else math.nan
+        reg_t = pulls_to_mean_below(grid, regret[label]) if regret else math.nan
+        ended = [r["policies"][label].get("ended_at") for r in res]
+        ended = [e for e in ended if e is not None]
+        end_txt = (f"{len(ended)}/{len(res)} (median {int(np.median(ended)):,})" if ended
+                   else f"0/{len(res)}")
         rows.append([label, mean_t, float(np.median(per)) if fin.size else math.inf,
-                     int(fin.size), arr.shape[0], int(grid[last]), final, paper])
+                     int(fin.size), arr.shape[0], int(grid[last]), final, fresh_t, fresh_final,
+                     reg_t, len(ended), paper])
+        extra = (f" {_fmt_pulls(fresh_t)} | {fresh_final:.3f} | {_fmt_pulls(reg_t)} | "
+                 f"{end_txt} |" if shared else "")
         table.append(f"| {label} | {_fmt_pulls(mean_t)} | "
                      f"{_fmt_pulls(float(np.median(per)))} | {fin.size}/{arr.shape[0]} | "
-                     f"{int(grid[last]):,} | {final:.3f} | {paper if paper else '—'} |")
+                     f"{int(grid[last]):,} | {final:.3f} |{extra} {paper if paper else '—'} |")
     _write_csv(out / "fig1_pulls_to_3pct.csv",
                ["policy", "mean_curve_pulls", "median_run_pulls", "runs_settled", "runs",
-                "horizon", "final_norm_pf", "paper"], rows)
+                "horizon", "final_norm_pf", "fresh_mean_curve_pulls", "fresh_final_norm_pf",
+                "regret_1e-3_pulls", "runs_ended_early", "paper"], rows)
     np.savez_compressed(out / "fig1_curves.npz", grid=grid,
                         **{k.replace(" ", "_"): v for k, v in curves.items()})
-    truth_se = float(np.mean([r["truth_se_best"] for r in res]))
     best = float(np.mean([r["truth_best"] for r in res]))
-    return "\n".join([
-        "## Fig. 1: normalised P_F of the chosen grasp",
-        "",
+    if shared:
+        setting = (f"ground truth (S + 1)/(N + 2) on the same {cfg.table_samples}-sample table "
+                   f"the policies replay (as the code), mean best P_F {best:.3f}; every arm "
+                   f"pulled {cfg.init_pulls}× first, counted in t; horizon {cfg.horizon:,} for "
+                   "every policy")
+        head = ("| policy | mean curve | median run | runs settled | horizon | final norm. P_F "
+                "| fresh truth: mean curve | fresh final | mean regret ≤ 1e-3 | runs ended "
+                "(arm out of samples) | paper |")
+        sep = "|---|---|---|---|---|---|---|---|---|---|---|"
+    else:
+        truth_se = float(np.mean([r["truth_se_best"] for r in res]))
+        setting = (f"ground truth from {cfg.truth_samples} fresh brute-force samples per "
+                   f"grasp, the {cfg.refine_arms} leading grasps re-estimated from "
+                   f"{cfg.refine_samples} more (mean best P_F {best:.3f}, its standard error "
+                   f"{truth_se:.4f})")
+        head = ("| policy | mean curve | median run | runs settled | horizon | final norm. P_F "
+                "| paper |")
+        sep = "|---|---|---|---|---|---|---|"
+    lines = [
+        f"## Fig. 1: normalised P_F of the chosen grasp (`{cfg.protocol}`)", "",
         f"{cfg.runs} runs, each on an object drawn at random from "
         f"{'the built-in shapes' if cfg.dataset is None else cfg.dataset}; K = {cfg.n_grasps}; "
-        f"ground truth from {cfg.truth_samples} brute-force samples per grasp, the "
-        f"{cfg.refine_arms} leading grasps re-estimated from {cfg.refine_samples} fresh ones "
-        f"(mean best P_F "
-        f"{best:.3f}, its standard error {truth_se:.4f}; without the refinement the maximum "
-        "of the noisy estimates overstates the best P_F, see the notes below).",
-        "",
-        "![Fig. 1](fig1_normalized_pf.png)",
-        "",
+        f"{setting}.", "",
+        "![Fig. 1](fig1_normalized_pf.png)", "",
         "Pulls until within 3% of the best grasp: *mean curve* is the first t after which the "
         "mean normalised P_F stays >= 0.97 (how the paper reads Fig. 1); *median run* is the "
-        "median over runs of the t after which that run stays within 3%.",
-        "",
-        "| policy | mean curve | median run | runs settled | horizon | final norm. P_F | paper |",
-        "|---|---|---|---|---|---|---|",
-        *table,
-        "",
-    ])
+        "median over runs of the t after which that run stays within 3%.", "",
+        head, sep, *table, ""]
+    ts, un = found.get("thompson", math.inf), found.get("uniform", math.inf)
+    if math.isfinite(ts):
+        ratio = (f"{un / ts:.1f}×" if math.isfinite(un) else
+                 f"> {grid[-1] / ts:.1f}× (uniform not reached at {int(grid[-1]):,})")
+        lines += [f"Uniform / Thompson pulls to 3%: {ratio}. Best-arm policies and UCB against "
+                  "Thompson (pulls to 3%, ratio to Thompson's): " + "; ".join(
+                      f"{k} {_fmt_pulls(v)} ({v / ts:.2f}×)" if math.isfinite(v)
+                      else f"{k} not reached"
+                      for k, v in found.items()
+                      if k in ("ttts", "bayes-ucb", "kl-lucb", "halving", "ucb")) + ".", ""]
+    if fresh:
+        fb = np.array([r["fresh"]["best"] for r in res])
+        tl = np.array([r["fresh"]["table_leader"] for r in res])
+        tt = np.array([r["fresh"]["table_leader_on_table"] for r in res])
+        lines += ["![Fig. 1, fresh truth](fig1_normalized_pf_fresh.png)", "",
+                  f"Winner's curse: the table's best grasp has P_F {tt.mean():.4f} on the table "
+                  f"and {tl.mean():.4f} on {cfg.table_samples} fresh samples (mean over objects); "
+                  f"the best of the {cfg.fresh_top} table leaders on fresh samples "
+                  f"{fb.mean():.4f}.", ""]
+    lines += _landscape_md(res, out, "landscape")
+    return "\n".join(lines)
 
 
 def exp_fig4(ctx) -> str:
@@ -218,8 +315,8 @@ def exp_fig5(ctx) -> str:
     colors = ["k", "tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan",
               "tab:olive", "tab:pink", "tab:brown"]
     for ax, r in zip(axes, res[:n], strict=False):
-        run = prepare_run(cfg, r["index"])
-        problem, truth = run["problem"], run["truth"]
+        _, problem = run_problem(cfg, r["index"])
+        truth = np.asarray(r["truth"])
         draw_blur(ax, problem.gpis)
         arms = [int(np.argmax(truth))] + [int(r["policies"][p.label]["best"][col])
                                          for p in cfg.policies]
@@ -238,7 +335,7 @@ def exp_fig5(ctx) -> str:
 def exp_fig6(ctx) -> str:
     """Fig. 6: the worst case, samples replayed in a misleading order."""
     base, out = ctx["study"], ctx["out"]
-    keep = ("uniform", "pruning", "thompson", "gittins 0.98", "ttts")
+    keep = ("uniform", "pruning", "thompson", "gittins 0.98", "ttts", "kl-lucb")
     cfg = replace(base, runs=ctx["fig6_runs"], order="misleading",
                   policies=tuple(p for p in base.policies if p.label in keep))
     res = _cached_study(cfg, ctx, "fig6")
@@ -249,10 +346,15 @@ def exp_fig6(ctx) -> str:
                 ref=0.97)
     rows = [[k, pulls_to_mean_within(grid, v), _final(v)[1]] for k, v in curves.items()]
     _write_csv(out / "fig6_worst_case.csv", ["policy", "mean_curve_pulls", "final_norm_pf"], rows)
-    lines = ["## Fig. 6: worst case", "",
-             f"The first {cfg.play_samples} samples of each of the top {cfg.n_grasps // 2} "
-             "grasps are replayed failures first, those of the bottom half successes first "
-             "(row sums unchanged); later pulls are live samples.", "",
+    if cfg.shared_table:
+        how = (f"The whole {cfg.table_samples}-sample table is sorted (as the code's "
+               f"`adverserial_sort.m`): the top {cfg.n_grasps // 2} grasps see their failures "
+               "first, the bottom half their successes first (row sums unchanged).")
+    else:
+        how = (f"The first {cfg.play_samples} samples of each of the top {cfg.n_grasps // 2} "
+               "grasps are replayed failures first, those of the bottom half successes first "
+               "(row sums unchanged); later pulls are live samples.")
+    lines = [f"## Fig. 6: worst case (`{cfg.protocol}`)", "", how, "",
              "![Fig. 6](fig6_worst_case.png)", "", "| policy | pulls to 3% (mean curve) | "
              "final norm. P_F |", "|---|---|---|"]
     lines += [f"| {r[0]} | {_fmt_pulls(r[1])} | {r[2]:.3f} |" for r in rows]
@@ -261,32 +363,9 @@ def exp_fig6(ctx) -> str:
 
 def exp_table1(ctx) -> str:
     """Table I: Thompson sampling's pulls to 3% at low, medium, high uncertainty."""
-    base, out = ctx["study"], ctx["out"]
-    ts = (PolicySpec("thompson", "thompson"),)
-    rows, md = [], []
-    for param, levels in TABLE1_LEVELS.items():
-        found = []
-        for lvl, value in zip(("low", "medium", "high"), levels, strict=True):
-            cfg = replace(base, runs=ctx["table1_runs"], horizon=ctx["table1_horizon"],
-                          policies=ts, uncertainty=((param, value),))
-            res = _cached_study(cfg, ctx, f"table1_{param}_{lvl}")
-            curve = stack(res, "thompson", "norm_pf")
-            t = pulls_to_mean_within(checkpoints(cfg), curve)
-            found.append(t)
-            rows.append([param, lvl, value, t, float(curve[:, -1].mean())])
-        paper = PAPER_TABLE1[param]
-        md.append(f"| {param} | " + " | ".join(
-            f"{v} → {_fmt_pulls(t)}" for v, t in zip(levels, found, strict=True))
-                  + f" | {paper[0]} / {paper[1]} / {paper[2]} |")
-    _write_csv(out / "table1.csv", ["parameter", "level", "value", "pulls_to_3pct",
-                                    "final_norm_pf"], rows)
-    cfg = replace(base, runs=ctx["table1_runs"], horizon=ctx["table1_horizon"])
-    return "\n".join([
-        "## Table I: Thompson sampling under low, medium and high uncertainty", "",
-        f"Pulls until the mean normalised P_F stays within 3% ({cfg.runs} runs per cell, "
-        f"horizon {cfg.horizon:,}; the other parameters at their defaults).", "",
-        "| parameter | low | medium | high | paper (low / medium / high) |",
-        "|---|---|---|---|---|", *md, ""])
+    from mabgrasp.experiments.tables import table1
+
+    return table1(ctx, _cached, _write_csv, _fmt_pulls)
 
 
 def exp_timing(ctx) -> str:
@@ -295,8 +374,7 @@ def exp_timing(ctx) -> str:
 
     base = ctx["study"]
     n = ctx["timing_pulls"]
-    run = prepare_run(replace(base, truth_samples=1, refine_arms=0, play_samples=1), 0)
-    problem = run["problem"]
+    _, problem = run_problem(base, 0)
     rows, md = [], []
     for spec in [p for p in base.policies if p.name in ("uniform", "pruning", "thompson",
                                                          "gittins")]:
@@ -314,7 +392,7 @@ def exp_timing(ctx) -> str:
     _write_csv(ctx["out"] / "timing.csv", ["policy", "decision_ms", "sampling_ms", "total_ms",
                                            "paper_ms"], rows)
     return "\n".join([
-        "## Time per iteration", "",
+        f"## Time per iteration (`{base.protocol}`)", "",
         f"One pull per iteration, {n:,} iterations, K = {problem.n_arms}, live sampler "
         "(shape grids sampled on first use and cached), on this machine (2 cores, one used).",
         "", "| policy | decision ms | sampling ms | total ms | paper ms | speed-up |",
@@ -350,7 +428,7 @@ def exp_distributed(ctx) -> str:
     # One Ray start-up for every plan (it costs 5-11 s here).
     with ray_session(num_cpus=2):
         for i in range(runs):
-            run = prepare_run(base, i)
+            run = _distributed_run(base, i)
             r = Planner(run["source"], "thompson", build_stopping(horizon), seed=i,
                         check_every=base.check_every).run()
             results = {"serial thompson": r}
@@ -382,9 +460,26 @@ def exp_distributed(ctx) -> str:
     rows = [[k, pulls_to_mean_within(grid, v), float(walls[k][-1])] for k, v in curves.items()]
     _write_csv(out / "distributed.csv", ["scheme", "pulls_to_3pct", "wall_s_at_horizon"], rows)
     md = [f"| {r[0]} | {_fmt_pulls(r[1])} | {r[2]:.2f} |" for r in rows]
-    return "\n".join(["## Distributed schemes", "", f"{runs} runs, horizon {horizon:,}, 2 workers.",
+    note = (" The shared table is replayed and an arm that has used its column is sampled live "
+            "after it (same law; a distributed run cannot end early), truth on the table."
+            if base.shared_table else "")
+    return "\n".join([f"## Distributed schemes (`{base.protocol}`)", "",
+                      f"{runs} runs, horizon {horizon:,}, 2 workers.{note}",
                       "", "![pulls](distributed_pulls.png) ![wall](distributed_wall.png)", "",
                       "| scheme | pulls to 3% | wall s at horizon |", "|---|---|---|", *md, ""])
+
+
+def _distributed_run(cfg: StudyConfig, i: int) -> dict:
+    """Source and truth of run ``i`` for the distributed schemes."""
+    if not cfg.shared_table:
+        return prepare_run(cfg, i)
+    from mabgrasp.experiments.common import HybridSource, run_seed
+    from mabgrasp.experiments.shared_runs import shared_table
+    from mabgrasp.sampler import OutcomeTable
+
+    _, problem = run_problem(cfg, i)
+    sampler, outcomes, truth = shared_table(problem, cfg, run_seed(cfg, i))
+    return {"source": HybridSource(OutcomeTable(outcomes=outcomes), sampler), "truth": truth}
 
 
 _RUNNERS = {"fig1": exp_fig1, "fig4": exp_fig4, "fig5": exp_fig5, "fig6": exp_fig6,
@@ -393,14 +488,38 @@ _RUNNERS = {"fig1": exp_fig1, "fig4": exp_fig4, "fig5": exp_fig5, "fig6": exp_fi
 
 def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
                     out: str | Path | None = None, seed: int = 0, progress: bool = True,
-                    processes: int | None = None) -> Path:
-    """Run the named experiments and write their report; returns the report path."""
-    out_dir = ensure_dir(out or ("experiments/quick" if quick else "experiments/out"))
+                    processes: int | None = None, protocol: str = "original") -> Path:
+    """Run the named experiments under ``protocol`` and write their report.
+
+    Parameters
+    ----------
+    names : list of str
+        From :data:`EXPERIMENTS` (``all``: every one).
+    quick : bool
+        Few objects and pulls (the suite's smoke test).
+    dataset : str, optional
+        Folder of silhouettes (default: the built-in shapes).
+    out : str or Path, optional
+        Output folder; default ``experiments/out/<protocol>`` (``experiments/quick/...``).
+    seed : int
+    progress : bool
+    processes : int, optional
+        Worker processes (default: the CPU count).
+    protocol : {"original", "stated"}
+        What the code did (default) or the paper's text taken literally.
+
+    Returns
+    -------
+    Path of the report (markdown).
+    """
+    check_protocol(protocol)
+    out_dir = ensure_dir(out or Path("experiments/quick" if quick else "experiments/out")
+                         / protocol)
     names = list(_RUNNERS) if "all" in names else list(names)
     sections, timings = [], {}
     with StudyPool(processes) as pool:
         ctx = {"out": out_dir, "progress": progress, "pool": pool,
-               **settings(quick, dataset, seed)}
+               **settings(quick, dataset, seed, protocol)}
         for name in names:
             t = time.perf_counter()
             sections.append(_RUNNERS[name](ctx))
@@ -409,7 +528,8 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
     header = [
         f"# mabgrasp reproduction of Laskey et al. ({'quick' if quick else 'full'} mode)", "",
         f"Generated by `mabgrasp experiment {' '.join(names)}{' --quick' if quick else ''}"
-        f"{' --dataset ' + str(dataset) if dataset else ''} --seed {seed}`; "
+        f"{' --dataset ' + str(dataset) if dataset else ''} --protocol {protocol} "
+        f"--seed {seed}`; "
         f"seconds per experiment: {json.dumps(timings)}.", "",
     ]
     report = out_dir / ("report.md" if "all" in names or len(names) > 1 else f"{names[0]}.md")
@@ -424,7 +544,11 @@ def main(argv=None) -> int:
                                      description="Reproduce the paper's experiments.")
     add_arguments(parser)
     args = parser.parse_args(argv)
-    return run_from_args(args)
+    try:
+        return run_from_args(args)
+    except ConfigError as exc:
+        print(f"mabgrasp: error: {exc}", file=sys.stderr)
+        return 2
 
 
 def add_arguments(p) -> None:
@@ -433,6 +557,9 @@ def add_arguments(p) -> None:
     p.add_argument("--dataset", default=None,
                    help="folder of silhouettes, e.g. ../shared/data/kimia99 (default: built-ins)")
     p.add_argument("--out", default=None, help="output folder")
+    p.add_argument("--protocol", default="original",
+                   help=f"{' or '.join(PROTOCOLS)}: what the paper's code did (default) or "
+                        "its text taken literally")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--processes", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
@@ -441,6 +568,6 @@ def add_arguments(p) -> None:
 def run_from_args(args) -> int:
     report = run_experiments(args.name, quick=args.quick, dataset=args.dataset, out=args.out,
                              seed=args.seed, progress=not args.no_progress,
-                             processes=args.processes)
+                             processes=args.processes, protocol=check_protocol(args.protocol))
     print(report)
     return 0
