@@ -43,7 +43,7 @@ class PolicySpec:
             from mabgrasp.bandits.ucb import UCB
 
             return UCB(**dict(self.kwargs))
-        from mabgrasp.bandits.policies import make_policy
+        from mabgrasp.bandits.registry import make_policy
 
         return make_policy(self.name, **dict(self.kwargs))
 
