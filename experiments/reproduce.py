@@ -1,29 +1,55 @@
-"""Regenerate every figure and table of the paper, and experiments/README.md.
+"""Regenerate every figure and table of the paper under both protocols, and
+experiments/README.md.
 
     python experiments/reproduce.py [--quick] [--dataset ../shared/data/kimia99]
 
-Runs ``mabgrasp experiment all`` into experiments/out/ (experiments/quick/ with
---quick), then writes experiments/README.md from README_header.md and the report.
+Runs ``mabgrasp experiment all --protocol original`` into experiments/out/original/
+and ``--protocol stated`` into experiments/out/stated/ (experiments/quick/... with
+--quick), then writes experiments/README.md from README_header.md, the
+side-by-side tables and both reports. ``--protocol P`` runs one protocol only.
 """
 
 import sys
+import time
 from pathlib import Path
 
+from mabgrasp.experiments.compare import side_by_side
 from mabgrasp.experiments.paper import main
+from mabgrasp.experiments.setups import PROTOCOLS
 
 HERE = Path(__file__).resolve().parent
+
+
+def _report(out: Path, protocol: str) -> str:
+    text = (out / protocol / "report.md").read_text()
+    # Images live in out/<protocol>/; the README sits one folder up from out/.
+    text = text.replace("](", f"](out/{protocol}/").replace(f"](out/{protocol}/http", "](http")
+    return text.split("\n", 1)[1]
+
 
 if __name__ == "__main__":
     argv = sys.argv[1:]
     quick = "--quick" in argv
     out = HERE / ("quick" if quick else "out")
-    if "--out" not in argv:
-        argv += ["--out", str(out)]
-    rc = main(["all", *argv])
-    if rc == 0 and not quick:
-        report = (out / "report.md").read_text()
-        # Images live in out/; the README sits one folder up.
-        report = report.replace("](", "](out/").replace("](out/http", "](http")
+    protocols = list(PROTOCOLS)
+    if "--protocol" in argv:
+        i = argv.index("--protocol")
+        protocols = [argv[i + 1]]
+        del argv[i : i + 2]
+    if "--out" in argv:
+        i = argv.index("--out")
+        out = Path(argv[i + 1])
+        del argv[i : i + 2]
+    walls = {}
+    for protocol in protocols:
+        t = time.perf_counter()
+        rc = main(["all", *argv, "--protocol", protocol, "--out", str(out / protocol)])
+        walls[protocol] = time.perf_counter() - t
+        if rc:
+            sys.exit(rc)
+    print("wall seconds:", {k: round(v, 1) for k, v in walls.items()})
+    if not quick and set(protocols) == set(PROTOCOLS):
         header = (HERE / "README_header.md").read_text()
-        (HERE / "README.md").write_text(header + "\n" + report.split("\n", 1)[1])
-    sys.exit(rc)
+        body = [side_by_side(out / "original", out / "stated")]
+        body += [f"# Under `{p}`\n" + _report(out, p) for p in PROTOCOLS]
+        (HERE / "README.md").write_text(header + "\n" + "\n".join(body))

@@ -1,11 +1,13 @@
-"""Smoke test of the experiments' --quick mode: files written, numbers sane."""
+"""The experiments: the --quick smoke test and the code's qualitative result."""
 
 import csv
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from mabgrasp.experiments import run_experiments
+from mabgrasp.experiments.common import PolicySpec
 
 
 @pytest.mark.slow
@@ -13,10 +15,12 @@ def test_quick_mode_writes_sane_outputs(tmp_path):
     names = ["fig1", "fig4", "fig5", "fig6", "table1", "timing"]
     report = run_experiments(names, quick=True, out=tmp_path, seed=0, progress=False)
     text = report.read_text()
-    for section in ("Fig. 1", "Fig. 4", "Fig. 5", "Fig. 6", "Table I", "Time per iteration"):
+    assert "--protocol original" in text  # the experiments' default
+    for section in ("Fig. 1", "Fig. 4", "Fig. 5", "Fig. 6", "Table I", "Time per iteration",
+                    "Winner's curse", "P_F landscape"):
         assert section in text
-    for png in ("fig1_normalized_pf.png", "fig4_ci_width.png", "fig5_grasps.png",
-                "fig6_worst_case.png"):
+    for png in ("fig1_normalized_pf.png", "fig1_normalized_pf_fresh.png", "fig4_ci_width.png",
+                "fig5_grasps.png", "fig6_worst_case.png"):
         assert (tmp_path / png).stat().st_size > 5000
     curves = np.load(tmp_path / "fig1_curves.npz")
     grid = curves["grid"]
@@ -30,6 +34,20 @@ def test_quick_mode_writes_sane_outputs(tmp_path):
     # Roughly monotone: the late quarter beats the first tenth.
     assert ts[-len(ts) // 4:].mean() > ts[: len(ts) // 10].mean()
     assert ts[-1] > 0.85
+    with open(tmp_path / "fig1_pulls_to_3pct.csv") as f:
+        fig1 = {r["policy"]: r for r in csv.DictReader(f)}
+    assert set(fig1) >= {"uniform", "pruning", "thompson", "gittins 0.98", "ttts", "bayes-ucb",
+                         "kl-lucb", "halving", "ucb"}
+    for r in fig1.values():
+        assert 0 < float(r["fresh_final_norm_pf"]) <= 1
+    # Uniform allocation spreads 4,000 pulls over 200 arms: no arm runs out.
+    assert int(fig1["uniform"]["runs_ended_early"]) == 0
+    with open(tmp_path / "landscape.csv") as f:
+        land = list(csv.DictReader(f))
+    assert len(land) == 3
+    for r in land:
+        assert 0 < float(r["best_pf"]) <= 1
+        assert 1 <= int(r["within_3pct"]) <= int(r["within_10pct"]) <= 200
     with open(tmp_path / "fig4_ci_width.csv") as f:
         widths = {r["policy"]: r for r in csv.DictReader(f)}
     # The chosen grasp's interval narrows as pulls accumulate.
@@ -37,10 +55,40 @@ def test_quick_mode_writes_sane_outputs(tmp_path):
         assert float(widths[label]["t=4000"]) < float(widths[label]["t=1000"]) < 1.0
     with open(tmp_path / "table1.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 9
+    assert len(rows) == 12  # rotation, translation (code and text), friction; 3 levels each
+    assert {r["parameter"] for r in rows} == {"rotation", "translation", "translation (text)",
+                                             "friction"}
     assert all(0 < float(r["final_norm_pf"]) <= 1 for r in rows)
+    assert all(float(r["final_regret"]) >= 0 for r in rows)
     with open(tmp_path / "timing.csv") as f:
         timing = list(csv.DictReader(f))
     assert {r["policy"].split()[0] for r in timing} == {"uniform", "pruning", "thompson",
                                                          "gittins"}
     assert all(float(r["total_ms"]) < 30 for r in timing)  # the paper's ~30 ms/iteration
+
+
+def test_original_thompson_beats_uniform_at_2000_pulls(kimia_dir):
+    """The code's qualitative result on one small shape (K = 200, shared table):
+    at 2,000 pulls Thompson sampling's normalised P_F is at least uniform
+    allocation's. Five policy seeds on the same table; tolerance 0.02 on the
+    mean (a Thompson choice within 2% of uniform's counts as a tie)."""
+    from mabgrasp.experiments.common import run_seed
+    from mabgrasp.experiments.paper import settings
+    from mabgrasp.experiments.setups import build_run_problem
+    from mabgrasp.experiments.shared_runs import play_all, shared_table
+
+    base = settings(True, str(kimia_dir), 0, "original")["study"]
+    cfg = replace(base, n_grasps=200, horizon=2000, check_every=100,
+                  policies=(PolicySpec("uniform", "uniform"),
+                            PolicySpec("thompson", "thompson")))
+    problem = build_run_problem("original", str(kimia_dir / "trainimage9_3.png"),
+                                n_grasps=200, seed=run_seed(cfg, 0))
+    _, outcomes, truth = shared_table(problem, cfg, 0)
+    assert outcomes.shape == (200, 1000)
+    at = {"uniform": [], "thompson": []}
+    for seed in range(5):
+        curves = play_all(cfg, outcomes, truth, seed)
+        for label in at:
+            at[label].append(curves[label]["norm_pf"][-1])
+    ts, un = np.mean(at["thompson"]), np.mean(at["uniform"])
+    assert ts >= un - 0.02, (ts, un)

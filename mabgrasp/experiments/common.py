@@ -48,28 +48,29 @@ class PolicySpec:
         return make_policy(self.name, **dict(self.kwargs))
 
 
-def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None) -> tuple:
+def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None,
+                   prune: tuple = ()) -> tuple:
     """The paper's four policies (Gittins at each ``gamma``) and the best-arm ones.
 
     ``adaptive_horizon`` caps the runs of the adaptive policies (everything but
     uniform allocation and pruning, which need the longest runs and cost least
-    per pull); their curves end there.
+    per pull); their curves end there. ``prune`` holds pruning's keyword
+    arguments (``period``, ``fraction``).
     """
     h = adaptive_horizon
-    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning"),
+    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning", tuple(prune)),
              PolicySpec("thompson", "thompson", horizon=h)]
     specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),), horizon=h) for g in gammas]
     specs += [PolicySpec(n, n, horizon=h) for n in ("ttts", "bayes-ucb", "kl-lucb")]
     return tuple(specs)
 
 
-def original_policies() -> tuple:
+def original_policies(prune: tuple = (("period", 1500), ("fraction", 0.1))) -> tuple:
     """The policies under the ``original`` protocol: the code's uniform
-    allocation, pruning every 1,500 pulls dropping 10% (``kehoe.m``), Thompson
+    allocation, pruning (``kehoe.m``: every 1,500 pulls, dropping 10%), Thompson
     sampling and Gittins (gamma = 0.98), then the best-arm policies and the
-    code's UCB, all with the same 40,000-pull horizon."""
-    specs = [PolicySpec("uniform", "uniform"),
-             PolicySpec("pruning", "pruning", (("period", 1500), ("fraction", 0.1))),
+    code's UCB, all with the same horizon."""
+    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning", tuple(prune)),
              PolicySpec("thompson", "thompson"),
              PolicySpec("gittins 0.98", "gittins", (("gamma", 0.98),))]
     specs += [PolicySpec(n, n) for n in ("ttts", "bayes-ucb", "kl-lucb", "halving", "ucb")]

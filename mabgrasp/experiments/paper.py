@@ -46,35 +46,46 @@ EXPERIMENTS = ("fig1", "fig4", "fig5", "fig6", "table1", "timing", "distributed"
 
 
 def settings(quick: bool, dataset: str | None, seed: int, protocol: str = "original") -> dict:
-    """Sizes of every experiment, full or ``--quick``, under ``protocol``."""
-    check_protocol(protocol)
-    if protocol == "original":
-        # The code's sampling: a shared 1000-sample table, every arm once first,
-        # the same 40,000-pull horizon for every policy.
+    """Sizes of every experiment, full or ``--quick``, under ``protocol``.
+
+    The sampling, truth, horizon, initial pulls and pruning period come from
+    :func:`mabgrasp.protocols.get_protocol`; ``--quick`` shrinks only the number
+    of objects, K and the horizon.
+    """
+    from mabgrasp.protocols import get_protocol
+
+    proto = get_protocol(protocol)
+    ex, sm, tr = proto.experiment, proto.sampling, proto.truth
+    common = {"dataset": dataset, "seed": seed, "protocol": proto.name,
+              "init_pulls": ex.init_pulls, "truth_samples": tr.fresh_samples,
+              "refine_arms": tr.refine_arms, "refine_samples": tr.refine_samples,
+              "play_samples": sm.play_samples}
+    prune = (("period", ex.prune_period), ("fraction", ex.prune_fraction))
+    if sm.table_samples:
+        # The code's sampling: a shared table, the same horizon for every policy.
+        common.update(shared_table=True, table_samples=sm.table_samples,
+                      policies=original_policies(prune))
         if quick:
-            base = StudyConfig(runs=3, n_grasps=200, horizon=4000, table_samples=1000,
-                               dataset=dataset, seed=seed, check_every=100,
-                               protocol="original", shared_table=True, init_pulls=1,
-                               fresh_top=20, policies=original_policies())
+            base = StudyConfig(runs=3, n_grasps=200, horizon=4000, check_every=100,
+                               fresh_top=20, **common)
             return {"study": base, "table1_runs": 2, "table1_horizon": 3000, "fig6_runs": 2,
                     "timing_pulls": 1000, "dist_runs": 1, "protocol": protocol}
-        base = StudyConfig(runs=100, n_grasps=1000, horizon=40_000, table_samples=1000,
-                           dataset=dataset, seed=seed, check_every=100, protocol="original",
-                           shared_table=True, init_pulls=1, fresh_top=100,
-                           policies=original_policies())
-        return {"study": base, "table1_runs": 10, "table1_horizon": 40_000, "fig6_runs": 20,
+        base = StudyConfig(runs=100, n_grasps=proto.problem.n_grasps, horizon=ex.horizon,
+                           check_every=100, fresh_top=100, **common)
+        return {"study": base, "table1_runs": 10, "table1_horizon": ex.horizon, "fig6_runs": 20,
                 "timing_pulls": 5000, "dist_runs": 3, "protocol": protocol}
     if quick:
-        base = StudyConfig(runs=3, n_grasps=200, horizon=4000, truth_samples=200,
-                           refine_arms=8, refine_samples=800, play_samples=100,
-                           dataset=dataset, seed=seed, check_every=100, protocol="stated",
-                           policies=paper_policies((0.98, 0.99)))
+        common.update(truth_samples=200, refine_arms=8, refine_samples=800, play_samples=100)
+        base = StudyConfig(runs=3, n_grasps=200, horizon=4000, check_every=100,
+                           policies=paper_policies((0.98, 0.99), prune=prune), **common)
         return {"study": base, "table1_runs": 2, "table1_horizon": 3000, "fig6_runs": 2,
                 "timing_pulls": 1000, "dist_runs": 1, "protocol": protocol}
-    base = StudyConfig(runs=100, n_grasps=1000, horizon=40_000, truth_samples=1000,
-                       play_samples=300, dataset=dataset, seed=seed, check_every=200,
-                       protocol="stated",
-                       policies=paper_policies((0.98, 0.99), adaptive_horizon=15_000))
+    # Live sampling past the replayed table makes the adaptive policies' deep
+    # pulls expensive: they stop at 15,000 to keep the reproduction in budget.
+    base = StudyConfig(runs=100, n_grasps=proto.problem.n_grasps, horizon=ex.horizon,
+                       check_every=200, **common,
+                       policies=paper_policies((0.98, 0.99), adaptive_horizon=15_000,
+                                               prune=prune))
     return {"study": base, "table1_runs": 10, "table1_horizon": 15_000, "fig6_runs": 20,
             "timing_pulls": 5000, "dist_runs": 3, "protocol": protocol}
 

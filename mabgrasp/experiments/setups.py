@@ -17,11 +17,8 @@ problem from them and adds what belongs to the experiments.
 
 from __future__ import annotations
 
-import math
 import warnings
-from dataclasses import dataclass, fields, replace
-
-from mabgrasp.errors import ConfigError
+from dataclasses import dataclass, replace
 
 PROTOCOLS = ("original", "stated")
 
@@ -65,39 +62,28 @@ _LEVELS = ("low", "medium", "high")
 
 
 def check_protocol(name: str) -> str:
-    if name not in PROTOCOLS:
-        raise ConfigError(f"unknown protocol {name!r}; choose from {', '.join(PROTOCOLS)}")
-    return name
+    """``name`` if it is a protocol (:func:`mabgrasp.protocols.get_protocol`), else
+    :class:`ConfigError`."""
+    from mabgrasp.protocols import get_protocol
 
-
-def _has_field(cls, name: str) -> bool:
-    return name in {f.name for f in fields(cls)}
+    return get_protocol(name).name
 
 
 def original_uncertainty(pose_var=ORIGINAL_POSE_VAR, mu_low: float = ORIGINAL_MU_LOW,
                          mu_width: float = ORIGINAL_MU_WIDTH) -> tuple:
-    """Uncertainty overrides for the code's noise: no approach noise, pose
-    covariance ``diag(pose_var)`` (tx, ty in cells^2, phi in rad^2), friction
-    uniform on ``[mu_low, mu_low + mu_width]``.
+    """Uncertainty fields of the code's noise: no approach noise, pose covariance
+    ``diag(pose_var)`` (tx, ty in cells², φ in rad²), friction uniform on
+    ``[mu_low, mu_low + mu_width]``.
 
     Returns
     -------
     tuple of (field, value)
     """
-    from mabgrasp.uncertainty import Uncertainty
-
     tx, ty, phi = (float(v) for v in pose_var)
-    out = [("sigma_psi", 0.0), ("sigma_y", 0.0)]
-    if _has_field(Uncertainty, "pose_cov"):
-        out += [("pose_cov", ((tx, 0.0, 0.0), (0.0, ty, 0.0), (0.0, 0.0, phi)))]
-    else:  # the library before issue 11: the same marginal variances
-        out += [("sigma_t", math.sqrt(tx)), ("sigma_phi", math.sqrt(phi))]
-    if _has_field(Uncertainty, "friction"):
-        out += [("friction", "uniform"), ("mu_low", float(mu_low)),
-                ("mu_high", float(mu_low + mu_width))]
-    else:  # same mean and variance as the uniform law
-        out += [("mu_mean", mu_low + mu_width / 2), ("sigma_mu", mu_width / math.sqrt(12))]
-    return tuple(out)
+    return (("sigma_psi", 0.0), ("sigma_y", 0.0),
+            ("pose_cov", ((tx, 0.0, 0.0), (0.0, ty, 0.0), (0.0, 0.0, phi))),
+            ("friction", "uniform"), ("mu_low", float(mu_low)),
+            ("mu_high", float(mu_low + mu_width)))
 
 
 def table1_cells(protocol: str) -> tuple:
@@ -138,9 +124,17 @@ def table1_cells(protocol: str) -> tuple:
     return tuple(cells)
 
 
+def protocol_uncertainty(protocol: str, overrides: tuple = ()):
+    """The protocol's :class:`~mabgrasp.uncertainty.Uncertainty` with ``overrides``."""
+    from mabgrasp.protocols import get_protocol
+
+    return replace(get_protocol(protocol).uncertainty, **dict(overrides))
+
+
 def build_run_problem(protocol: str, spec: str, *, n_grasps: int, seed: int,
                       overrides: tuple = ()):
-    """The grasp problem of one run under ``protocol``.
+    """The grasp problem of one run under ``protocol``
+    (:meth:`mabgrasp.protocols.Protocol.build_problem`).
 
     Parameters
     ----------
@@ -149,7 +143,7 @@ def build_run_problem(protocol: str, spec: str, *, n_grasps: int, seed: int,
         Image path or built-in shape name.
     n_grasps : int
     seed : int
-        Seeds the observation and (under ``stated``) the candidates.
+        Seeds the observation (and, unless the protocol shares them, the candidates).
     overrides : tuple of (field, value)
         Uncertainty fields set on top of the protocol's.
 
@@ -157,23 +151,19 @@ def build_run_problem(protocol: str, spec: str, *, n_grasps: int, seed: int,
     -------
     GraspProblem
     """
-    from mabgrasp.problem import build_problem
+    from mabgrasp.protocols import get_protocol
     from mabgrasp.shapes import resolve_shape
-    from mabgrasp.uncertainty import Uncertainty
 
-    check_protocol(protocol)
+    proto = get_protocol(protocol)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        shape = resolve_shape(spec)
-    base = original_uncertainty() if protocol == "original" else ()
-    unc = Uncertainty(**dict(base + tuple(overrides)))
-    return build_problem(shape, n_grasps=n_grasps, seed=seed, uncertainty=unc)
+        shape = resolve_shape(spec, grid_size=proto.problem.grid_size)
+    if overrides:
+        proto = proto.replace(uncertainty=protocol_uncertainty(protocol, overrides))
+    return proto.build_problem(shape, n_grasps=n_grasps, seed=seed)
 
 
 def with_uncertainty(problem, protocol: str, overrides: tuple):
     """``problem`` with the uncertainty of ``protocol`` plus ``overrides`` (the
     shape, GPIS and candidates do not depend on it, so a sweep builds them once)."""
-    from mabgrasp.uncertainty import Uncertainty
-
-    base = original_uncertainty() if protocol == "original" else ()
-    return replace(problem, uncertainty=Uncertainty(**dict(base + tuple(overrides))))
+    return replace(problem, uncertainty=protocol_uncertainty(protocol, overrides))
