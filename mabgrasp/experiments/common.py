@@ -90,7 +90,9 @@ class StudyConfig:
     horizon : int
         Pulls per policy run.
     truth_samples : int
-        Brute-force samples per grasp for ground truth (the paper: 100).
+        Fresh brute-force samples per grasp for ground truth when the table is
+        not shared (the paper's code: the same 1,000 samples the policies
+        replay, see ``shared_table``).
     refine_arms, refine_samples : int
         The ``refine_arms`` grasps that lead on those samples are estimated
         afresh from ``refine_samples`` more (see :func:`ground_truth`). The

@@ -81,12 +81,13 @@ def settings(quick: bool, dataset: str | None, seed: int, protocol: str = "origi
         return {"study": base, "table1_runs": 2, "table1_horizon": 3000, "fig6_runs": 2,
                 "timing_pulls": 1000, "dist_runs": 1, "protocol": protocol}
     # Live sampling past the replayed table makes the adaptive policies' deep
-    # pulls expensive: they stop at 15,000 to keep the reproduction in budget.
-    base = StudyConfig(runs=100, n_grasps=proto.problem.n_grasps, horizon=ex.horizon,
+    # pulls expensive: they stop at 15,000, and 50 objects (not 100) keep both
+    # protocols' reproduction near its time budget.
+    base = StudyConfig(runs=50, n_grasps=proto.problem.n_grasps, horizon=ex.horizon,
                        check_every=200, **common,
                        policies=paper_policies((0.98, 0.99), adaptive_horizon=15_000,
                                                prune=prune))
-    return {"study": base, "table1_runs": 10, "table1_horizon": 15_000, "fig6_runs": 20,
+    return {"study": base, "table1_runs": 10, "table1_horizon": 15_000, "fig6_runs": 10,
             "timing_pulls": 5000, "dist_runs": 3, "protocol": protocol}
 
 
@@ -298,7 +299,7 @@ def exp_fig4(ctx) -> str:
     rows = [[label, *[float(np.nanmean(arr[:, np.searchsorted(grid, t)])) for t in ts]]
             for label, arr in curves.items()]
     _write_csv(out / "fig4_ci_width.csv", ["policy", *[f"t={t}" for t in ts]], rows)
-    lines = ["## Fig. 4: width of the chosen grasp's 95% interval", "",
+    lines = [f"## Fig. 4: width of the chosen grasp's 95% interval (`{cfg.protocol}`)", "",
              "![Fig. 4](fig4_ci_width.png)", "",
              "| policy | " + " | ".join(f"t={t:,}" for t in ts) + " |",
              "|---|" + "---|" * len(ts)]
@@ -337,7 +338,7 @@ def exp_fig5(ctx) -> str:
         ax.legend(fontsize=6, loc="lower left", framealpha=0.8)
         ax.set_title(f"{Path(r['spec']).stem} (true P_F after {t_at:,} pulls)", fontsize=8)
     save_figure(fig, out / "fig5_grasps.png")
-    return "\n".join(["## Fig. 5: chosen grasps on GPIS-Blur", "",
+    return "\n".join([f"## Fig. 5: chosen grasps on GPIS-Blur (`{cfg.protocol}`)", "",
                       f"The grasp each method holds after {t_at:,} pulls, and the brute-force "
                       "best, on the first three objects; legends give the true P_F.", "",
                       "![Fig. 5](fig5_grasps.png)", ""])

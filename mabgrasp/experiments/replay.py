@@ -32,10 +32,6 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError
 
-#: Pull index at which fresh ground-truth samples start (far beyond any table).
-FRESH_START = 1 << 40
-
-
 class TableExhausted(Exception):  # noqa: N818 - a signal, not an error of the user
     """An arm asked for a sample past the end of the shared table."""
 
@@ -141,7 +137,7 @@ def replay_policy(planner, grid: np.ndarray) -> Replay:
                   decision_s=float(res.decision_s), sampling_s=float(res.sampling_s))
 
 
-def fresh_truth(sampler, arms: np.ndarray, n_samples: int) -> dict:
+def fresh_truth(sampler, arms: np.ndarray, n_samples: int, start: int) -> dict:
     """P_F of ``arms`` from ``n_samples`` samples no policy saw.
 
     Parameters
@@ -149,13 +145,17 @@ def fresh_truth(sampler, arms: np.ndarray, n_samples: int) -> dict:
     sampler : RewardSampler
     arms : (m,) int
     n_samples : int
+    start : int
+        First pull index. A run on a table of N samples never reads index N or
+        beyond, so ``start = N`` gives fresh samples (through the sampler's
+        cache of the first indices, which is much cheaper than far indices).
 
     Returns
     -------
     dict with ``arms`` (m,) and ``p_f`` (m,) ``(S + 1) / (n + 2)``.
     """
     arms = np.unique(np.asarray(arms, dtype=np.int64))
-    table = sampler.outcome_table(n_samples, arms=arms, start=FRESH_START)
+    table = sampler.outcome_table(n_samples, arms=arms, start=start)
     return {"arms": arms, "p_f": table_truth(table.outcomes)}
 
 

@@ -96,7 +96,8 @@ def run_one_shared(args) -> dict:
     if cfg.fresh_top:
         top = np.argsort(-truth, kind="stable")[: cfg.fresh_top]
         held = np.concatenate([p["best"][p["best"] >= 0] for p in policies.values()])
-        fresh = fresh_truth(sampler, np.concatenate([top, held]), cfg.table_samples)
+        fresh = fresh_truth(sampler, np.concatenate([top, held]), cfg.table_samples,
+                            start=cfg.table_samples)
         lookup = dict(zip(fresh["arms"].tolist(), fresh["p_f"].tolist(), strict=True))
         fresh_best = float(fresh["p_f"].max())
         for p in policies.values():
