@@ -274,6 +274,11 @@ def exp_fig1(ctx) -> str:
                       else f"{k} not reached"
                       for k, v in found.items()
                       if k in ("ttts", "bayes-ucb", "kl-lucb", "halving", "ucb")) + ".", ""]
+    if shared:
+        share = {p.label: np.mean([r["policies"][p.label]["top10_share"] for r in res])
+                 for p in cfg.policies}
+        lines += ["Share of all pulls spent on the 10 best grasps (the code's `top_10`), mean over "
+                  "runs: " + "; ".join(f"{k} {v:.2f}" for k, v in share.items()) + ".", ""]
     if fresh:
         fb = np.array([r["fresh"]["best"] for r in res])
         tl = np.array([r["fresh"]["table_leader"] for r in res])

@@ -32,6 +32,7 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError
 
+
 class TableExhausted(Exception):  # noqa: N818 - a signal, not an error of the user
     """An arm asked for a sample past the end of the shared table."""
 
