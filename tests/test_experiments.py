@@ -92,3 +92,13 @@ def test_original_thompson_beats_uniform_at_2000_pulls(kimia_dir):
             at[label].append(curves[label]["norm_pf"][-1])
     ts, un = np.mean(at["thompson"]), np.mean(at["uniform"])
     assert ts >= un - 0.02, (ts, un)
+
+
+def test_unknown_protocol_is_a_one_line_error(capsys):
+    from mabgrasp.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", "fig1", "--quick", "--protocol", "literal"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown protocol 'literal'" in err[0]

@@ -574,7 +574,10 @@ def add_arguments(p) -> None:
     p.add_argument("--dataset", default=None,
                    help="folder of silhouettes, e.g. ../shared/data/kimia99 (default: built-ins)")
     p.add_argument("--out", default=None, help="output folder")
-    p.add_argument("--protocol", default="original",
+    from mabgrasp.config_cli import protocol_name
+
+    # Experiments default to the code's protocol: the one the paper's figures came from.
+    p.add_argument("--protocol", type=protocol_name, default="original",
                    help=f"{' or '.join(PROTOCOLS)}: what the paper's code did (default) or "
                         "its text taken literally")
     p.add_argument("--seed", type=int, default=0)
