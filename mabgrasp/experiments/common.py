@@ -388,8 +388,59 @@ class StudyPool:
         self.close()
 
 
+def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | None = None,
+             progress: bool = True, desc: str = "runs") -> list:
+    """``fn`` over ``jobs`` on ``pool``, each result also kept in ``run_dir``.
+
+    A job whose key has a stored result is not run again, so a reproduction
+    stopped half-way resumes where it was (the store holds only the
+    experiments' own outputs, never user input).
+
+    Parameters
+    ----------
+    pool : StudyPool
+    fn : callable
+    jobs : list
+    keys : list of str
+        One stable text per job (what its result depends on).
+    run_dir : Path, optional
+        Where per-run results are kept (off when None).
+    """
+    import hashlib
+    import pickle
+
+    from tqdm.auto import tqdm
+
+    results: list = [None] * len(jobs)
+    paths = [None] * len(jobs)
+    if run_dir is not None:
+        run_dir = ensure_dir(run_dir)
+        for n, key in enumerate(keys):
+            paths[n] = run_dir / (hashlib.sha1(key.encode()).hexdigest()[:20] + ".pkl")
+            try:
+                with open(paths[n], "rb") as f:
+                    stored, r = pickle.load(f)
+                if stored == key:
+                    results[n] = r
+            except (OSError, pickle.UnpicklingError, EOFError, ValueError):
+                pass
+    todo = [n for n in range(len(jobs)) if results[n] is None]
+    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="run",
+              disable=not progress) as bar:
+        for n, r in zip(todo, pool.map(fn, [jobs[n] for n in todo]), strict=True):
+            results[n] = r
+            if paths[n] is not None:
+                tmp = paths[n].with_suffix(".tmp")
+                with open(tmp, "wb") as f:
+                    pickle.dump((keys[n], r), f)
+                tmp.replace(paths[n])
+            bar.update()
+    return results
+
+
 def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool = True,
-              desc: str = "runs", pool: StudyPool | None = None, job=None) -> list:
+              desc: str = "runs", pool: StudyPool | None = None, job=None,
+              run_dir: Path | None = None) -> list:
     """All runs of a study, in run order.
 
     Parameters
@@ -405,24 +456,23 @@ def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool 
     job : callable, optional
         ``job((cfg, i)) -> dict``, the work of one run (default: the hybrid
         replay/live study; the shared-table study passes its own).
+    run_dir : Path, optional
+        Keep each run's result there and reuse it (see :func:`map_runs`); a run
+        does not depend on ``cfg.runs``, so a longer study reuses a shorter one's.
     """
-    from tqdm.auto import tqdm
-
     _warm_gittins(cfg)
     jobs = [(cfg, i) for i in range(cfg.runs)]
+    base = replace(cfg, runs=1).key()
+    keys = [f"{base}|{i}" for i in range(cfg.runs)]
     own = pool is None
     if own:
         pool = StudyPool(min(processes or os.cpu_count() or 1, cfg.runs))
-    results = []
     try:
-        with tqdm(total=cfg.runs, desc=desc, unit="run", disable=not progress) as bar:
-            for r in pool.map(job or _run_one, jobs):
-                results.append(r)
-                bar.update()
+        return map_runs(pool, job or _run_one, jobs, keys, run_dir=run_dir, progress=progress,
+                        desc=desc)
     finally:
         if own:
             pool.close()
-    return results
 
 
 def stack(results: list, label: str, key: str) -> np.ndarray:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.experiments.common import (
     StudyConfig,
     StudyPool,
@@ -123,7 +123,8 @@ def _cached(key: str, ctx: dict, name: str, compute):
 def _cached_study(cfg: StudyConfig, ctx: dict, name: str) -> list:
     """The study's results from ``out/.name.pkl`` if made with this config, else run."""
     return _cached(cfg.key(), ctx, name, lambda: run_study(
-        cfg, progress=ctx["progress"], desc=name, pool=ctx["pool"], job=study_job(cfg)))
+        cfg, progress=ctx["progress"], desc=name, pool=ctx["pool"], job=study_job(cfg),
+        run_dir=ctx["out"] / ".runs"))
 
 
 def _curve_plot(grid, curves: dict, ylabel: str, title: str, path: Path, *, ref=None,
@@ -505,7 +506,8 @@ _RUNNERS = {"fig1": exp_fig1, "fig4": exp_fig4, "fig5": exp_fig5, "fig6": exp_fi
 
 def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
                     out: str | Path | None = None, seed: int = 0, progress: bool = True,
-                    processes: int | None = None, protocol: str = "original") -> Path:
+                    processes: int | None = None, protocol: str = "original",
+                    runs: int | None = None) -> Path:
     """Run the named experiments under ``protocol`` and write their report.
 
     Parameters
@@ -524,6 +526,10 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
         Worker processes (default: the CPU count).
     protocol : {"original", "stated"}
         What the code did (default) or the paper's text taken literally.
+    runs : int, optional
+        Objects of the main study (default: 100 under ``original``, 50 under
+        ``stated``, 3 with ``quick``); Table I and Fig. 6 use at most as many.
+        Runs already computed (``out/.runs``) are reused.
 
     Returns
     -------
@@ -537,6 +543,11 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
     with StudyPool(processes) as pool:
         ctx = {"out": out_dir, "progress": progress, "pool": pool,
                **settings(quick, dataset, seed, protocol)}
+        if runs is not None:
+            runs = check_int("runs", runs, 1)
+            ctx["study"] = replace(ctx["study"], runs=runs)
+            ctx["table1_runs"] = min(ctx["table1_runs"], runs)
+            ctx["fig6_runs"] = min(ctx["fig6_runs"], runs)
         for name in names:
             t = time.perf_counter()
             sections.append(_RUNNERS[name](ctx))
@@ -581,6 +592,8 @@ def add_arguments(p) -> None:
                    help=f"{' or '.join(PROTOCOLS)}: what the paper's code did (default) or "
                         "its text taken literally")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--runs", type=int, default=None,
+                   help="objects of the main study (default 100 original, 50 stated)")
     p.add_argument("--processes", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
 
@@ -588,6 +601,7 @@ def add_arguments(p) -> None:
 def run_from_args(args) -> int:
     report = run_experiments(args.name, quick=args.quick, dataset=args.dataset, out=args.out,
                              seed=args.seed, progress=not args.no_progress,
-                             processes=args.processes, protocol=check_protocol(args.protocol))
+                             processes=args.processes, protocol=check_protocol(args.protocol),
+                             runs=args.runs)
     print(report)
     return 0

@@ -16,6 +16,7 @@ import numpy as np
 from mabgrasp.experiments.common import (
     PolicySpec,
     checkpoints,
+    map_runs,
     pulls_to_mean_below,
     pulls_to_mean_within,
     run_study,
@@ -27,17 +28,13 @@ _TS = (PolicySpec("thompson", "thompson"),)
 
 def _sweep_shared(cfg, cells, ctx) -> list:
     """Per run, every cell on the object's one problem (:func:`run_sweep_shared`)."""
-    from tqdm.auto import tqdm
-
     from mabgrasp.experiments.shared_runs import run_sweep_shared
 
     jobs = [(cfg, i, cells) for i in range(cfg.runs)]
-    out = []
-    with tqdm(total=len(jobs), desc="table1", unit="run", disable=not ctx["progress"]) as bar:
-        for r in ctx["pool"].map(run_sweep_shared, jobs):
-            out.append(r)
-            bar.update()
-    return out
+    base = repr((replace(cfg, runs=1).key(), cells))
+    keys = [f"{base}|{i}" for i in range(cfg.runs)]
+    return map_runs(ctx["pool"], run_sweep_shared, jobs, keys, run_dir=ctx["out"] / ".runs",
+                    progress=ctx["progress"], desc="table1")
 
 
 def _cell_arrays(per_run: list) -> tuple:
@@ -87,7 +84,8 @@ def table1(ctx, cached, write_csv, fmt_pulls) -> str:
             c = replace(cfg, uncertainty=cell.overrides)
             name = f"table1_{cell.param.split()[0]}_{cell.level}"
             per_cell.append(cached(c.key(), ctx, name, lambda c=c, name=name: run_study(
-                c, progress=ctx["progress"], desc=name, pool=ctx["pool"])))
+                c, progress=ctx["progress"], desc=name, pool=ctx["pool"],
+                run_dir=ctx["out"] / ".runs")))
     rows, md = [], []
     for cell, per_run in zip(cells, per_cell, strict=True):
         norm, regret, lands = _cell_arrays(per_run)
