@@ -290,7 +290,42 @@ def exp_fig1(ctx) -> str:
                   f"the best of the {cfg.fresh_top} table leaders on fresh samples "
                   f"{fb.mean():.4f}.", ""]
     lines += _landscape_md(res, out, "landscape")
+    lines += _why_md(res, grid, curves)
     return "\n".join(lines)
+
+
+def _why_md(res: list, grid: np.ndarray, curves: dict, at: int = 5000) -> list:
+    """Which objects keep the mean curve from the 3% line at ``at`` pulls, and
+    their landscapes (the objects within 3% then against those that are not)."""
+    if at > grid[-1]:
+        return []
+    col = int(np.searchsorted(grid, at))
+    lands = _landscapes(res)
+    best = np.array([d["best"] for d in lands])
+    w3 = np.array([d["within_3pct"] for d in lands])
+    w10 = np.array([d["within_10pct"] for d in lands])
+    lines = [f"Objects within 3% at {at:,} pulls against those not, per policy (mean best "
+             "P_F; median grasps within 3% / 10% of the best; mean normalised P_F of the "
+             "objects not within 3%):", "",
+             "| policy | within 3% | best P_F | near-best 3% / 10% | not within 3% | best P_F "
+             "| near-best 3% / 10% | their norm. P_F |", "|---|---|---|---|---|---|---|---|"]
+    for label, arr in curves.items():
+        ok = arr[:, col] >= 0.97
+        if not (~ok).any() or not ok.any():
+            continue
+        lines.append(
+            f"| {label} | {ok.sum()} | {best[ok].mean():.3f} | {np.median(w3[ok]):.0f} / "
+            f"{np.median(w10[ok]):.0f} | {(~ok).sum()} | {best[~ok].mean():.3f} | "
+            f"{np.median(w3[~ok]):.0f} / {np.median(w10[~ok]):.0f} | "
+            f"{arr[~ok, col].mean():.3f} |")
+    hi = best >= 0.9
+    if hi.any() and (~hi).any():
+        lines += ["", f"Pulls to 3% (mean curve) on the {hi.sum()} objects whose best P_F is "
+                  f">= 0.9 against the {(~hi).sum()} below: " + "; ".join(
+                      f"{k} {_fmt_pulls(pulls_to_mean_within(grid, v[hi]))} / "
+                      f"{_fmt_pulls(pulls_to_mean_within(grid, v[~hi]))}"
+                      for k, v in curves.items()) + "."]
+    return lines + [""]
 
 
 def exp_fig4(ctx) -> str:
