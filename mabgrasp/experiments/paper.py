@@ -477,19 +477,23 @@ def exp_distributed(ctx) -> str:
     curves = {"serial thompson": [], "split M=2": [], "batch M=8": []}
     walls = {k: [] for k in curves}
     grid = np.arange(base.check_every, horizon + 1, base.check_every)
-    all_results = []
-    # One Ray start-up for every plan (it costs 5-11 s here).
-    with ray_session(num_cpus=2):
-        for i in range(runs):
-            run = _distributed_run(base, i)
-            r = Planner(run["source"], "thompson", build_stopping(horizon), seed=i,
-                        check_every=base.check_every).run()
-            results = {"serial thompson": r}
-            for label, scheme, m in (("split M=2", "split", 2), ("batch M=8", "batch", 8)):
-                results[label] = plan_distributed(run["source"], "thompson", scheme=scheme,
-                                                  workers=2, arms_per_round=m,
-                                                  max_pulls=horizon, seed=i)
-            all_results.append((run["truth"], results))
+    def compute() -> list:
+        out = []
+        # One Ray start-up for every plan (it costs 5-11 s here).
+        with ray_session(num_cpus=2):
+            for i in range(runs):
+                run = _distributed_run(base, i)
+                r = Planner(run["source"], "thompson", build_stopping(horizon), seed=i,
+                            check_every=base.check_every).run()
+                results = {"serial thompson": r}
+                for label, scheme, m in (("split M=2", "split", 2), ("batch M=8", "batch", 8)):
+                    results[label] = plan_distributed(run["source"], "thompson", scheme=scheme,
+                                                      workers=2, arms_per_round=m,
+                                                      max_pulls=horizon, seed=i)
+                out.append((run["truth"], results))
+        return out
+
+    all_results = _cached(repr((base.key(), runs, horizon)), ctx, "distributed", compute)
     for truth, results in all_results:
         for k, res in results.items():
             tr = res.trace
