@@ -546,7 +546,8 @@ _RUNNERS = {"fig1": exp_fig1, "fig4": exp_fig4, "fig5": exp_fig5, "fig6": exp_fi
 def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
                     out: str | Path | None = None, seed: int = 0, progress: bool = True,
                     processes: int | None = None, protocol: str = "original",
-                    runs: int | None = None) -> Path:
+                    runs: int | None = None, table1_runs: int | None = None,
+                    fig6_runs: int | None = None) -> Path:
     """Run the named experiments under ``protocol`` and write their report.
 
     Parameters
@@ -569,6 +570,8 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
         Objects of the main study (default: 100 under ``original``, 50 under
         ``stated``, 3 with ``quick``); Table I and Fig. 6 use at most as many.
         Runs already computed (``out/.runs``) are reused.
+    table1_runs, fig6_runs : int, optional
+        Objects per Table I cell (default 10) and of Fig. 6 (default 20 / 10).
 
     Returns
     -------
@@ -587,6 +590,9 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
             ctx["study"] = replace(ctx["study"], runs=runs)
             ctx["table1_runs"] = min(ctx["table1_runs"], runs)
             ctx["fig6_runs"] = min(ctx["fig6_runs"], runs)
+        for name, v in (("table1_runs", table1_runs), ("fig6_runs", fig6_runs)):
+            if v is not None:
+                ctx[name] = check_int(name, v, 1)
         for name in names:
             t = time.perf_counter()
             sections.append(_RUNNERS[name](ctx))
@@ -633,6 +639,10 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--runs", type=int, default=None,
                    help="objects of the main study (default 100 original, 50 stated)")
+    p.add_argument("--table1-runs", type=int, default=None,
+                   help="objects per Table I cell (default 10)")
+    p.add_argument("--fig6-runs", type=int, default=None,
+                   help="objects of Fig. 6 (default 20 original, 10 stated)")
     p.add_argument("--processes", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
 
@@ -641,6 +651,7 @@ def run_from_args(args) -> int:
     report = run_experiments(args.name, quick=args.quick, dataset=args.dataset, out=args.out,
                              seed=args.seed, progress=not args.no_progress,
                              processes=args.processes, protocol=check_protocol(args.protocol),
-                             runs=args.runs)
+                             runs=args.runs, table1_runs=args.table1_runs,
+                             fig6_runs=args.fig6_runs)
     print(report)
     return 0
