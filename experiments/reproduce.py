@@ -6,7 +6,8 @@ experiments/README.md.
 Runs ``mabgrasp experiment all --protocol original`` into experiments/out/original/
 and ``--protocol stated`` into experiments/out/stated/ (experiments/quick/... with
 --quick), then writes experiments/README.md from README_header.md, the
-side-by-side tables and both reports. ``--protocol P`` runs one protocol only.
+side-by-side tables and both reports. ``--protocol P`` runs one protocol only;
+``--readme-only`` rewrites README.md from the reports already in experiments/out/.
 """
 
 import sys
@@ -27,8 +28,21 @@ def _report(out: Path, protocol: str) -> str:
     return text.split("\n", 1)[1]
 
 
+def write_readme(out: Path) -> Path:
+    """experiments/README.md from the header, the side-by-side tables and both reports."""
+    header = (HERE / "README_header.md").read_text()
+    body = [side_by_side(out / "original", out / "stated")]
+    body += [f"# Under `{p}`\n" + _report(out, p) for p in PROTOCOLS]
+    path = HERE / "README.md"
+    path.write_text(header + "\n" + "\n".join(body))
+    return path
+
+
 if __name__ == "__main__":
     argv = sys.argv[1:]
+    if "--readme-only" in argv:
+        print(write_readme(HERE / "out"))
+        sys.exit(0)
     quick = "--quick" in argv
     out = HERE / ("quick" if quick else "out")
     protocols = list(PROTOCOLS)
@@ -48,8 +62,5 @@ if __name__ == "__main__":
         if rc:
             sys.exit(rc)
     print("wall seconds:", {k: round(v, 1) for k, v in walls.items()})
-    if not quick and set(protocols) == set(PROTOCOLS):
-        header = (HERE / "README_header.md").read_text()
-        body = [side_by_side(out / "original", out / "stated")]
-        body += [f"# Under `{p}`\n" + _report(out, p) for p in PROTOCOLS]
-        (HERE / "README.md").write_text(header + "\n" + "\n".join(body))
+    if not quick and all((out / p / "report.md").exists() for p in PROTOCOLS):
+        print(write_readme(out))
