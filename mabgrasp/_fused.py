@@ -23,6 +23,7 @@ result is the Python loop's. Their inputs are two named structures: the policy's
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 from mabgrasp.bandits.thompson_index import decide, reindex, start
 from mabgrasp.quality.reward import evaluate_one
@@ -68,7 +69,9 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
         The arm decided next whose reward is not cached, or -1.
     """
     seed = start(key, alpha, beta, index)
-    n = 0
+    # An int64, not the literal 0: numba would compile the whole decision chain
+    # (decide, its argmax draws, beta_draw) once more for Literal[int](0) (~4 s).
+    n = np.int64(0)
     for step in range(out_arms.shape[0]):
         arm, n = decide(seed, n, alpha, beta, index)
         j = counts[arm] - base[arm]
@@ -100,7 +103,9 @@ def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards,
         not sampled yet.
     """
     seed = start(key, alpha, beta, index)
-    n = 0
+    # An int64, not the literal 0: numba would compile the whole decision chain
+    # (decide, its argmax draws, beta_draw) once more for Literal[int](0) (~4 s).
+    n = np.int64(0)
     for step in range(out_arms.shape[0]):
         arm, n = decide(seed, n, alpha, beta, index)
         j = counts[arm]

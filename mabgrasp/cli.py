@@ -8,120 +8,61 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
 from mabgrasp.argtypes import positive_int as _positive_int
-from mabgrasp.errors import MabgraspError
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"mabgrasp: error: {message}\n")
-
-
-def add_plan_arguments(p: argparse.ArgumentParser) -> None:
-    """Arguments of ``plan`` (shared with ``submit``)."""
-    from mabgrasp.config_cli import add_config_arguments
-
-    p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="PNG", default=None,
-                   help="save the GPIS-Blur picture with the chosen grasp")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
-                   help="run on Ray: split the arms across actors, or M arms per round")
-    p.add_argument("--workers", type=_positive_int, default=2, help="Ray sample workers")
-    p.add_argument("--arms-per-round", type=_positive_int, default=None,
-                   help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address to join (default: start a local one)")
-    add_config_arguments(p)
-
-
-def _policy_obj(cfg):
-    from mabgrasp.bandits.registry import make_policy_with
-
-    exp = cfg.protocol.experiment
-    # Each policy takes the options it lists (pruning: period and fraction).
-    return make_policy_with(cfg.policy.name, {"gamma": cfg.policy.gamma,
-                                              "period": exp.prune_period,
-                                              "fraction": exp.prune_fraction})
+from mabgrasp.errors import ConfigError, MabgraspError
+from mabgrasp.plan_args import ArgumentParser as _Parser
+from mabgrasp.plan_args import add_plan_arguments
 
 
 def _plan_one(args, cfg, shape_spec, progress: bool):
-    from mabgrasp.planner import Planner, build_stopping
-    from mabgrasp.shapes import resolve_shape
+    from mabgrasp.configured import configured_problem, plan_configured
+
+    if args.parallel == "none":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    from mabgrasp.distributed import plan_distributed
 
     proto, stop_cfg = cfg.protocol, cfg.stopping
-    seed, crn = proto.problem.seed, proto.sampling.crn
-    epsilon = stop_cfg.epsilon or None
-    problem = proto.build_problem(resolve_shape(shape_spec, grid_size=proto.problem.grid_size))
-    if args.parallel != "none":
-        from mabgrasp.distributed import plan_distributed
-
-        result = plan_distributed(
-            problem, cfg.policy.name, scheme=args.parallel, workers=args.workers,
-            arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
-            max_pulls=stop_cfg.max_pulls,
-            epsilon=epsilon, rule=stop_cfg.rule, seed=seed, address=args.address,
-            crn=crn, gamma=cfg.policy.gamma, progress=progress,
-        )
-    else:
-        stop = build_stopping(stop_cfg.max_pulls, epsilon, stop_cfg.rule)
-        planner = Planner(problem.sampler(seed, crn=crn), _policy_obj(cfg), stop, seed=seed,
-                          progress=progress, **_init_pulls(cfg))
-        result = planner.run()
-    return problem, result
-
-
-def _init_pulls(cfg) -> dict:
-    import inspect
-
-    from mabgrasp.planner import Planner
-
-    n = cfg.protocol.experiment.init_pulls
-    if not n:
-        return {}
-    if "init_pulls" not in inspect.signature(Planner).parameters:
-        raise MabgraspError("init_pulls needs the planner's init_pulls option (not in this build)")
-    return {"init_pulls": n}
+    problem = configured_problem(cfg, shape_spec)
+    result = plan_distributed(
+        problem, cfg.policy.name, scheme=args.parallel, workers=args.workers or 2,
+        arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
+        max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
+        seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
+        gamma=cfg.policy.gamma, progress=progress,
+    )
+    return problem, result, None
 
 
 def cmd_plan(args) -> int:
     from pathlib import Path
 
     from mabgrasp.config_cli import resolve_args
+    from mabgrasp.frames import describe_frames, plan_json
 
     cfg = resolve_args(args, default_protocol="stated")
+    if args.top is not None and args.parallel != "none":
+        raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
+    if cfg.policy.name == "gittins":
+        _gittins_notice(cfg.policy.gamma)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
-    target = Path(args.shape)
-    if target.is_dir():
-        from mabgrasp.shapes import dataset_files
+    specs = [args.shape, *args.more_shapes]
+    if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
+        from mabgrasp.dataset_cli import cmd_plan_many
 
-        out = []
-        for f in dataset_files(target):
-            _, result = _plan_one(args, cfg, str(f), progress)
-            d = result.to_dict()
-            d["shape"] = f.name
-            out.append(d)
-            if not args.json:
-                print(f"{f.name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
-                      f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
-        if args.json:
-            print(json.dumps({"results": out}))
-        return 0
-    problem, result = _plan_one(args, cfg, args.shape, progress)
+        return cmd_plan_many(args, specs, cfg)
+    problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
+    d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.plot:
-        from mabgrasp.plotting import plot_gpis_blur
+        from mabgrasp.plotting import plot_plan
 
-        plot_gpis_blur(problem.gpis, args.plot, grasps=[result.grasp] if result.grasp else None,
-                       labels=[f"{result.policy}: P_F {result.p_f:.2f}"],
-                       title=f"{problem.shape.name} ({result.pulls} pulls)")
+        plot_plan(problem, result, d.get("pixel"), args.shape, args.plot)
     if args.json:
-        d = result.to_dict()
         d["shape"] = args.shape
         print(json.dumps(d))
     else:
@@ -132,9 +73,21 @@ def cmd_plan(args) -> int:
               f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
         print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
               f"(stopped by {result.stop_reason})")
+        for line in describe_frames(d):
+            print(f"  {line}")
         if args.plot:
             print(f"  picture: {args.plot}")
     return 0
+
+
+def _gittins_notice(gamma: float, max_n: int | None = None,
+                    cache_dir: str | None = None) -> None:
+    """Say up front when a Gittins table will take long to build."""
+    from mabgrasp.bandits.gittins import build_notice
+
+    msg = build_notice(gamma, max_n, cache_dir)
+    if msg:
+        print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
 
 
 def _fmt(p) -> str:
@@ -188,8 +141,10 @@ def cmd_gittins(args) -> int:
     from mabgrasp.bandits.gittins import load_table
 
     for g in args.gamma:
+        _gittins_notice(g, args.max_n, args.cache_dir)
         t = time.perf_counter()
-        table = load_table(g, args.max_n, progress=not args.no_progress, cache_dir=args.cache_dir)
+        table = load_table(g, args.max_n, progress=False if args.no_progress else None,
+                           cache_dir=args.cache_dir)
         print(f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
               f"{time.perf_counter() - t:.1f} s")
     return 0
@@ -240,11 +195,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_layer_commands(sub) -> None:
     """Commands of the job and experiment layers (they import their heavy parts lazily)."""
+    from mabgrasp.dataset_cli import register as register_results
     from mabgrasp.experiments_cli import register as register_experiments
     from mabgrasp.jobs.cli import register as register_jobs
 
     register_jobs(sub)
+    register_results(sub)
     register_experiments(sub)
+
+
+#: Commands that may compile numba kernels (the others never import numba).
+_COMPILING = frozenset({"plan", "evaluate", "blur", "gittins", "experiment"})
+
+
+def _stdout_closed() -> int:
+    """The reader of stdout went away (``mabgrasp ... | head``): end quietly, as
+    Unix tools do, with 128 + SIGPIPE. Later writes, and the flush at exit, go
+    to /dev/null instead of raising again."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    return 141
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -252,7 +226,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command in _COMPILING:
+            from mabgrasp.compilation import compile_notice
+
+            with compile_notice():
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _stdout_closed()
     except (MabgraspError, ValueError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"mabgrasp: error: {msg}", file=sys.stderr)

@@ -96,3 +96,13 @@ def test_cli_errors_exit_2_with_one_line(argv, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("mabgrasp: error:") and err.count("\n") == 1
+
+
+def test_plan_pruning_takes_the_protocols_period():
+    from mabgrasp.config import resolve
+    from mabgrasp.configured import configured_policy
+
+    cfg = resolve("original", overrides={"policy": {"name": "pruning"}})
+    assert configured_policy(cfg).period == 1500
+    assert configured_policy(resolve("stated", overrides={"policy": {"name": "pruning"}})
+                             ).period == 1000

@@ -27,6 +27,7 @@ import os
 import re
 import shlex
 import shutil
+import sys
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
@@ -130,7 +131,7 @@ class _ArgvParser(argparse.ArgumentParser):
 
 
 def _plan_parser() -> argparse.ArgumentParser:
-    from mabgrasp.cli import add_plan_arguments
+    from mabgrasp.plan_args import add_plan_arguments
 
     p = _ArgvParser(prog="mabgrasp plan", add_help=False)
     add_plan_arguments(p)
@@ -157,10 +158,20 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
         the job's discarded working dir).
     """
     args = _plan_parser().parse_args([str(a) for a in argv])
+    _one_shape(args)
+    if args.out is not None:
+        raise ConfigError("--out is not supported for submitted jobs: the file would stay "
+                          "in the job's working dir; read the results with `mabgrasp result`")
     if args.plot is not None:
         raise ConfigError("--plot is not supported for submitted jobs: the picture would "
                           "stay in the job's working dir; plot the result locally")
     return args
+
+
+def _one_shape(args: argparse.Namespace) -> None:
+    if args.more_shapes:
+        raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
+                          f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
 
 
 def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
@@ -172,6 +183,7 @@ def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
     """
     parser = _plan_parser()
     args = parser.parse_args(list(argv))
+    _one_shape(args)
     for i, tok in enumerate(argv):
         if tok != args.shape:
             continue
@@ -183,6 +195,24 @@ def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
     raise ConfigError(f"cannot locate the shape {args.shape!r} among the plan arguments")
 
 
+def _job_command(url: str) -> list[str]:
+    """How a job starts mabgrasp, without looking it up on PATH.
+
+    A job server on this machine (a loopback address: ``mabgrasp cluster start``)
+    runs jobs on this machine, so this interpreter, by its absolute path, runs
+    them: a venv whose ``bin/`` is not on PATH works. A remote cluster has its own
+    interpreter, reached as ``python`` there (the images in ``docker/`` and
+    ``cluster/`` put it on PATH), still without a ``mabgrasp`` script.
+    """
+    from urllib.parse import urlsplit
+
+    host = (urlsplit(url).hostname or "").lower()
+    local = host == "localhost" or host == "::1" or host.startswith("127.")
+    if local and sys.executable:
+        return [sys.executable, "-m", "mabgrasp"]
+    return ["python", "-m", "mabgrasp"]
+
+
 @contextlib.contextmanager
 def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
     """Yield ``(spec inside the job, working dir or None, display name)``.
@@ -190,7 +220,7 @@ def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
     A local file or folder is copied into a temporary directory that lives for
     the duration of the submission (Ray uploads the working dir while submitting).
     """
-    from mabgrasp.shapes import builtin_names, dataset_files
+    from mabgrasp.shapes import builtin_names, check_image, dataset_files
 
     if spec in builtin_names():
         yield spec, None, spec
@@ -202,6 +232,8 @@ def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
     with tempfile.TemporaryDirectory(prefix="mabgrasp-job-") as tmp:
         if path.is_dir():
             files = dataset_files(path)  # raises DatasetError for an empty folder
+            for f in files:
+                check_image(f)  # nothing that is not an image leaves this machine
             name = path.resolve().name or "shapes"
             if not re.fullmatch(r"[\w.-]+", name) or name.startswith("-"):
                 name = "shapes"
@@ -210,6 +242,7 @@ def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
             for f in files:
                 shutil.copy2(f, dest / f.name)
         else:
+            check_image(path)
             name = path.name
             if name.startswith("-") or name in builtin_names():
                 # Neither an option nor a built-in shape to the job's argparse.
@@ -295,6 +328,13 @@ def _result_json(logs: str) -> dict | None:
 def _plan_result(d: dict) -> PlanResult:
     d = dict(d)
     shape = d.pop("shape", None)
+    if d.get("stop_reason") == "failed":
+        from mabgrasp.dataset import failed_result
+
+        return failed_result(shape or d.get("path", ""), d.get("error_type", ""),
+                             d.get("error", ""))
+    for key in ("path", "node", "object_s"):  # a dataset item's bookkeeping
+        d.pop(key, None)
     result = PlanResult.from_dict(d)
     if shape is not None:
         result.extra.setdefault("shape", shape)
@@ -417,6 +457,10 @@ class Job:
         """
         status = self.wait(timeout)
         if status == "FAILED":
+            # A folder whose objects partly failed exits 1 with every result printed.
+            d = _result_json(self.logs())
+            if d is not None and "results" in d:
+                return d
             raise JobError(f"job {self._id} failed: {self.error()}")
         if status == "STOPPED":
             raise JobError(f"job {self._id} was stopped before it finished")
@@ -431,7 +475,9 @@ class Job:
         Returns
         -------
         PlanResult, or list of PlanResult for a folder (in the job's file order,
-        each with its file name in ``extra["shape"]``).
+        each with its file name in ``extra["shape"]``; an object that failed is
+        marked by :func:`mabgrasp.dataset.failed_result`: ``best_arm`` -1,
+        ``stop_reason`` "failed", the error in ``extra``).
 
         Raises
         ------
@@ -577,7 +623,7 @@ class Client:
     def submit(self, shape: str | os.PathLike[str], policy: str = "thompson", *,
                grasps: int = 1000, max_pulls: int = 10_000, epsilon: float | None = None,
                seed: int = 0, extra_args: Sequence[str] = (), wait: bool = False,
-               timeout: float | None = None, num_cpus: float = 1.0) -> Job:
+               timeout: float | None = None, num_cpus: float | None = None) -> Job:
         """Submit one plan as a Ray job.
 
         Parameters
@@ -595,10 +641,10 @@ class Client:
             :meth:`Job.result`).
         timeout : float, optional
             With ``wait``: seconds before :class:`JobError`.
-        num_cpus : float
+        num_cpus : float, optional
             CPUs the job reserves on the cluster; jobs beyond the free CPUs queue
-            as PENDING. Use 0 for ``--parallel`` plans, whose Ray workers need the
-            CPUs themselves.
+            as PENDING. Default 1, and 0 for a folder, whose objects run as Ray
+            tasks over all the cluster's CPUs. Use 0 for ``--parallel`` plans too.
 
         Returns
         -------
@@ -610,7 +656,7 @@ class Client:
         return self.submit_argv(req.argv(), wait=wait, timeout=timeout, num_cpus=num_cpus)
 
     def submit_argv(self, argv: Sequence[str], *, wait: bool = False,
-                    timeout: float | None = None, num_cpus: float = 1.0) -> Job:
+                    timeout: float | None = None, num_cpus: float | None = None) -> Job:
         """Submit ``mabgrasp plan ARGV... --json`` as a Ray job.
 
         ``argv`` are ``mabgrasp plan``'s arguments (SHAPE and options), checked
@@ -625,16 +671,23 @@ class Client:
             SHAPE is a local folder without images.
         """
         argv = [str(a) for a in argv]
+        args, at = _locate_shape(argv)
+        folder = Path(args.shape).expanduser().is_dir()
+        if num_cpus is None:
+            num_cpus = 0.0 if folder else 1.0
         if isinstance(num_cpus, bool) or not isinstance(num_cpus, int | float) \
                 or not math.isfinite(num_cpus) or num_cpus < 0:
             raise ConfigError(f"num_cpus must be a number >= 0, got {num_cpus!r}")
         parse_plan_argv(argv)
-        args, at = _locate_shape(argv)
         with _staged(args.shape) as (spec, working_dir, name):
             job_argv = list(argv)
             job_argv[at] = spec
             # In front: after a "--" among the user's arguments they would be positional.
-            entrypoint = shlex.join(["mabgrasp", "plan", "--json", "--no-progress", *job_argv])
+            front = [*_job_command(self._address), "plan", "--json", "--no-progress"]
+            if folder and args.address is None:
+                # The folder's objects run as tasks of the job's own cluster.
+                front += ["--address", "auto"]
+            entrypoint = shlex.join([*front, *job_argv])
             kwargs = {}
             if working_dir is not None:
                 kwargs["runtime_env"] = {"working_dir": working_dir}

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import mabgrasp
-from mabgrasp.errors import AuthError, ClusterError, ConfigError, JobError
+from mabgrasp.errors import AuthError, ClusterError, ConfigError, JobError, ShapeError
 from mabgrasp.jobs import Client
 from mabgrasp.jobs.cluster import cluster_status
 
@@ -113,6 +113,11 @@ def test_cli_submit_ships_a_kimia_file(cluster, cli_state, kimia, run_cli):
 
 # Ray's log-tailing websocket passes aiohttp an ssl=None that aiohttp deprecates.
 @pytest.mark.filterwarnings("ignore:ssl=None is deprecated:DeprecationWarning")
+def _read_back(d: dict) -> dict:
+    """What the client makes of a printed result, as a dict."""
+    return mabgrasp.PlanResult.from_dict({k: v for k, v in d.items() if k != "shape"}).to_dict()
+
+
 def test_client_builtin_shape_matches_local_plan(client):
     job = client.submit("fish", policy="thompson", grasps=GRASPS, max_pulls=PULLS, seed=1)
     assert job.id.startswith("raysubmit_")
@@ -122,7 +127,9 @@ def test_client_builtin_shape_matches_local_plan(client):
     assert job.status() == "SUCCEEDED"
     assert any(r.id == job.id and r.shape == "fish" for r in client.jobs())
     streamed = "".join(job.follow_logs())  # an ended job: the whole log, then the end
-    assert json.dumps(remote.to_dict() | {"shape": "fish"})[:40] in streamed
+    printed = json.loads([ln for ln in streamed.splitlines() if ln.startswith("{")][-1])
+    assert printed["schema"] == 2 and printed["shape"] == "fish"
+    assert _read_back(printed) == remote.to_dict()
     assert job.logs() in streamed
 
 
@@ -172,6 +179,39 @@ def test_batch_folder_is_one_job_with_a_result_per_shape(client, kimia, tmp_path
         _same_choice(remote, _local(folder / name, seed=4))
 
 
+def test_folder_job_runs_objects_as_cluster_tasks_like_local_plan_many(client, kimia, tmp_path,
+                                                                      cli_state, run_cli):
+    """A folder job plans its objects as Ray tasks of the cluster it runs on; its
+    results (a corrupt file marked failed) equal a local plan_many's, object by object."""
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    names = ["trainimage2_1.png", "trainimage3_4.png", "trainimage5_2.png", "trainimage7_2.png"]
+    for n in names:
+        shutil.copy(kimia / n, folder / n)
+    (folder / "corrupt.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    job = client.submit(folder, grasps=60, max_pulls=500, seed=6, extra_args=["--grid", "24"])
+    results = job.result(timeout=JOB_TIMEOUT)
+    logs = job.logs()
+    assert "Started a local Ray instance" not in logs, "the job started a Ray of its own"
+    assert "4 planned, 1 failed: corrupt.png: ShapeError" in logs
+    assert [r.extra["shape"] for r in results] == ["corrupt.png", *names]
+    bad, *good = results
+    assert bad.stop_reason == "failed" and bad.best_arm == -1
+    assert bad.extra["error_type"] == "ShapeError" and "cannot read" in bad.extra["error"]
+    local = {Path(o.task.path).name: o for o in mabgrasp.plan_many(
+        folder, n_grasps=60, max_pulls=500, seed=6, grid_size=24)}
+    assert not local["corrupt.png"].ok
+    for remote in good:
+        ref = local[remote.extra["shape"]].result
+        assert (remote.best_arm, remote.p_f, remote.ci_low, remote.ci_high, remote.pulls) == \
+            (ref["best_arm"], ref["p_f"], ref["ci_low"], ref["ci_high"], ref["pulls"])
+        assert remote.grasp == {k: ref[k] for k in ("j1", "j2", "contacts")}
+    r = run_cli("result", job.id, *cli_state)
+    assert r.returncode == 0
+    items = json.loads(r.stdout)["results"]
+    assert len(items) == 5 and items[0]["error_type"] == "ShapeError"
+
+
 def test_bad_shape_fails_the_job_not_the_cluster(client, cluster, cli_state, tmp_path, run_cli,
                                                  error_lines):
     # A path that exists nowhere goes to the job as is, and fails there.
@@ -190,18 +230,17 @@ def test_bad_shape_fails_the_job_not_the_cluster(client, cluster, cli_state, tmp
     assert r.returncode == 0 and r.stdout.startswith("FAILED")
     assert "neither a built-in shape" in r.stdout
 
-    # A shipped file that is not an image.
+    # A local file that is not an image is refused before anything is uploaded.
     bad = tmp_path / "broken.png"
     bad.write_bytes(b"definitely not a PNG")
-    job = client.submit(bad, grasps=GRASPS, max_pulls=PULLS)
-    with pytest.raises(JobError, match="cannot read an image") as err:
-        job.result(timeout=JOB_TIMEOUT)
-    assert "\n" not in str(err.value) and job.id in str(err.value)
-    assert job.status() == "FAILED"
+    jobs_before = len(client.jobs())
+    with pytest.raises(ShapeError, match="cannot read an image"):
+        client.submit(bad, grasps=GRASPS, max_pulls=PULLS)
+    assert len(client.jobs()) == jobs_before
 
     # The cluster is still there and still plans.
     st = cluster_status(cluster)
-    assert st.reachable and st.nodes == 1 and st.jobs >= 2
+    assert st.reachable and st.nodes == 1 and st.jobs >= 1
     remote = client.submit("disc", grasps=GRASPS, max_pulls=PULLS, seed=5).result(
         timeout=JOB_TIMEOUT)
     _same_choice(remote, _local("disc", seed=5))
@@ -257,3 +296,14 @@ def test_client_refuses_bad_plan_arguments(client):
         client.submit_argv(["fish", "--policy", "nope"])
     with pytest.raises(ConfigError, match="num_cpus"):
         client.submit("fish", num_cpus=-1)
+
+
+def test_cluster_dirs_are_private(cluster):
+    # The temp dir holds the token; Ray makes its dirs 0777 (sockets/,
+    # runtime_resources/, logs/, the session dir); start_cluster takes that back.
+    temp = Path(cluster.temp_dir)
+    shared = [d for d, _, _ in os.walk(temp) if os.stat(d).st_mode & 0o077]
+    assert shared == []
+    assert (os.stat(cluster.token_file).st_mode & 0o777) == 0o600
+    session = Path(cluster.session_dir)
+    assert (session / "sockets").is_dir() and (session / "runtime_resources").is_dir()
