@@ -38,23 +38,41 @@ class PolicySpec:
     horizon: int | None = None
 
     def make(self):
+        if self.name == "ucb":  # not in the registry yet (see mabgrasp/bandits/ucb.py)
+            from mabgrasp.bandits.ucb import UCB
+
+            return UCB(**dict(self.kwargs))
         from mabgrasp.bandits.registry import make_policy
 
         return make_policy(self.name, **dict(self.kwargs))
 
 
-def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None) -> tuple:
+def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None,
+                   prune: tuple = ()) -> tuple:
     """The paper's four policies (Gittins at each ``gamma``) and the best-arm ones.
 
     ``adaptive_horizon`` caps the runs of the adaptive policies (everything but
     uniform allocation and pruning, which need the longest runs and cost least
-    per pull); their curves end there.
+    per pull); their curves end there. ``prune`` holds pruning's keyword
+    arguments (``period``, ``fraction``).
     """
     h = adaptive_horizon
-    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning"),
+    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning", tuple(prune)),
              PolicySpec("thompson", "thompson", horizon=h)]
     specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),), horizon=h) for g in gammas]
     specs += [PolicySpec(n, n, horizon=h) for n in ("ttts", "bayes-ucb", "kl-lucb")]
+    return tuple(specs)
+
+
+def original_policies(prune: tuple = (("period", 1500), ("fraction", 0.1))) -> tuple:
+    """The policies under the ``original`` protocol: the code's uniform
+    allocation, pruning (``kehoe.m``: every 1,500 pulls, dropping 10%), Thompson
+    sampling and Gittins (gamma = 0.98), then the best-arm policies and the
+    code's UCB, all with the same horizon."""
+    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning", tuple(prune)),
+             PolicySpec("thompson", "thompson"),
+             PolicySpec("gittins 0.98", "gittins", (("gamma", 0.98),))]
+    specs += [PolicySpec(n, n) for n in ("ttts", "bayes-ucb", "kl-lucb", "halving", "ucb")]
     return tuple(specs)
 
 
@@ -71,7 +89,9 @@ class StudyConfig:
     horizon : int
         Pulls per policy run.
     truth_samples : int
-        Brute-force samples per grasp for ground truth (the paper: 100).
+        Fresh brute-force samples per grasp for ground truth when the table is
+        not shared (the paper's code: the same 1,000 samples the policies
+        replay, see ``shared_table``).
     refine_arms, refine_samples : int
         The ``refine_arms`` grasps that lead on those samples are estimated
         afresh from ``refine_samples`` more (see :func:`ground_truth`). The
@@ -91,6 +111,21 @@ class StudyConfig:
         Replay order of the table (``misleading`` is the paper's Fig. 6).
     check_every : int
         Pulls between trace points.
+    protocol : {"stated", "original"}
+        Builds each run's problem (:mod:`mabgrasp.experiments.setups`).
+    shared_table : bool
+        The code's sampling: one ``(K, table_samples)`` outcome table replayed
+        in order, truth ``(S + 1) / (N + 2)`` on it, the run ends when an arm
+        has used its column (:mod:`mabgrasp.experiments.replay`). Off: the
+        hybrid replay/live source and fresh truth above.
+    table_samples : int
+        N of the shared table (the code: 1000).
+    init_pulls : int
+        Pulls of every arm before the policy decides, counted in t.
+    fresh_top : int
+        With the shared table, the ``fresh_top`` best grasps on the table (and
+        every grasp a policy holds at a checkpoint) are also judged on
+        ``table_samples`` fresh samples (0: off).
     """
 
     runs: int = 100
@@ -106,11 +141,20 @@ class StudyConfig:
     policies: tuple = field(default_factory=paper_policies)
     order: str = "natural"
     check_every: int = 100
+    protocol: str = "stated"
+    shared_table: bool = False
+    table_samples: int = 1000
+    init_pulls: int = 0
+    fresh_top: int = 100
 
     def __post_init__(self):
+        from mabgrasp.experiments.setups import check_protocol
+
+        check_protocol(self.protocol)
         for name, low in (("runs", 1), ("n_grasps", 1), ("horizon", 1), ("truth_samples", 1),
                           ("play_samples", 1), ("check_every", 1), ("refine_arms", 0),
-                          ("refine_samples", 0)):
+                          ("refine_samples", 0), ("table_samples", 1), ("init_pulls", 0),
+                          ("fresh_top", 0)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.order not in ("natural", "misleading"):
             raise ConfigError(f"order must be 'natural' or 'misleading', got {self.order!r}")
@@ -176,6 +220,22 @@ def run_seed(cfg: StudyConfig, i: int) -> int:
     return int(cfg.seed) * 100_003 + int(i)
 
 
+def run_object(cfg: StudyConfig, i: int) -> str:
+    """The object of run ``i``: drawn at random (seeded by the run) from the dataset."""
+    objects = object_list(cfg.dataset)
+    rng = np.random.default_rng([run_seed(cfg, i), 17])
+    return objects[int(rng.integers(0, len(objects)))]
+
+
+def run_problem(cfg: StudyConfig, i: int):
+    """``(spec, problem)`` of run ``i`` under the study's protocol."""
+    from mabgrasp.experiments.setups import build_run_problem
+
+    spec = run_object(cfg, i)
+    return spec, build_run_problem(cfg.protocol, spec, n_grasps=cfg.n_grasps,
+                                   seed=run_seed(cfg, i), overrides=cfg.uncertainty)
+
+
 def prepare_run(cfg: StudyConfig, i: int):
     """Problem, ground truth and replay source of run ``i``.
 
@@ -183,21 +243,8 @@ def prepare_run(cfg: StudyConfig, i: int):
     -------
     dict with ``spec``, ``problem``, ``truth`` (K,), ``truth_se`` (K,), ``source``.
     """
-    import warnings
-
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import resolve_shape
-    from mabgrasp.uncertainty import Uncertainty
-
-    objects = object_list(cfg.dataset)
+    spec, problem = run_problem(cfg, i)
     seed = run_seed(cfg, i)
-    rng = np.random.default_rng([seed, 17])
-    spec = objects[int(rng.integers(0, len(objects)))]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        shape = resolve_shape(spec)
-    problem = build_problem(shape, n_grasps=cfg.n_grasps, seed=seed,
-                            uncertainty=Uncertainty(**dict(cfg.uncertainty)))
     sampler = problem.sampler(seed)
     p_f, std_err = ground_truth(sampler, cfg.truth_samples, cfg.refine_arms, cfg.refine_samples)
     table = sampler.outcome_table(cfg.play_samples)
@@ -254,7 +301,7 @@ def _run_one(args) -> dict:
     run = prepare_run(cfg, i)
     truth = run["truth"]
     grid = checkpoints(cfg)
-    out = {"index": i, "spec": run["spec"], "truth_best": float(truth.max()),
+    out = {"index": i, "spec": run["spec"], "truth_best": float(truth.max()), "truth": truth,
            "truth_se_best": float(run["truth_se"][int(np.argmax(truth))]), "policies": {}}
     for spec in cfg.policies:
         horizon = min(spec.horizon or cfg.horizon, cfg.horizon)
@@ -340,8 +387,59 @@ class StudyPool:
         self.close()
 
 
+def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | None = None,
+             progress: bool = True, desc: str = "runs") -> list:
+    """``fn`` over ``jobs`` on ``pool``, each result also kept in ``run_dir``.
+
+    A job whose key has a stored result is not run again, so a reproduction
+    stopped half-way resumes where it was (the store holds only the
+    experiments' own outputs, never user input).
+
+    Parameters
+    ----------
+    pool : StudyPool
+    fn : callable
+    jobs : list
+    keys : list of str
+        One stable text per job (what its result depends on).
+    run_dir : Path, optional
+        Where per-run results are kept (off when None).
+    """
+    import hashlib
+    import pickle
+
+    from tqdm.auto import tqdm
+
+    results: list = [None] * len(jobs)
+    paths = [None] * len(jobs)
+    if run_dir is not None:
+        run_dir = ensure_dir(run_dir)
+        for n, key in enumerate(keys):
+            paths[n] = run_dir / (hashlib.sha1(key.encode()).hexdigest()[:20] + ".pkl")
+            try:
+                with open(paths[n], "rb") as f:
+                    stored, r = pickle.load(f)
+                if stored == key:
+                    results[n] = r
+            except (OSError, pickle.UnpicklingError, EOFError, ValueError):
+                pass
+    todo = [n for n in range(len(jobs)) if results[n] is None]
+    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="run",
+              disable=not progress) as bar:
+        for n, r in zip(todo, pool.map(fn, [jobs[n] for n in todo]), strict=True):
+            results[n] = r
+            if paths[n] is not None:
+                tmp = paths[n].with_suffix(".tmp")
+                with open(tmp, "wb") as f:
+                    pickle.dump((keys[n], r), f)
+                tmp.replace(paths[n])
+            bar.update()
+    return results
+
+
 def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool = True,
-              desc: str = "runs", pool: StudyPool | None = None) -> list:
+              desc: str = "runs", pool: StudyPool | None = None, job=None,
+              run_dir: Path | None = None) -> list:
     """All runs of a study, in run order.
 
     Parameters
@@ -354,24 +452,26 @@ def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool 
         tqdm progress bar over runs.
     pool : StudyPool, optional
         Reuse these worker processes.
+    job : callable, optional
+        ``job((cfg, i)) -> dict``, the work of one run (default: the hybrid
+        replay/live study; the shared-table study passes its own).
+    run_dir : Path, optional
+        Keep each run's result there and reuse it (see :func:`map_runs`); a run
+        does not depend on ``cfg.runs``, so a longer study reuses a shorter one's.
     """
-    from tqdm.auto import tqdm
-
     _warm_gittins(cfg)
     jobs = [(cfg, i) for i in range(cfg.runs)]
+    base = replace(cfg, runs=1).key()
+    keys = [f"{base}|{i}" for i in range(cfg.runs)]
     own = pool is None
     if own:
         pool = StudyPool(min(processes or os.cpu_count() or 1, cfg.runs))
-    results = []
     try:
-        with tqdm(total=cfg.runs, desc=desc, unit="run", disable=not progress) as bar:
-            for r in pool.map(_run_one, jobs):
-                results.append(r)
-                bar.update()
+        return map_runs(pool, job or _run_one, jobs, keys, run_dir=run_dir, progress=progress,
+                        desc=desc)
     finally:
         if own:
             pool.close()
-    return results
 
 
 def stack(results: list, label: str, key: str) -> np.ndarray:
@@ -386,6 +486,18 @@ def pulls_to_mean_within(grid: np.ndarray, curves: np.ndarray, tol: float = 0.03
     grid, curves = grid[keep], curves[:, keep]
     mean = curves.mean(axis=0)
     ok = mean >= 1.0 - tol
+    if not ok[-1]:
+        return math.inf
+    bad = np.flatnonzero(~ok)
+    return float(grid[0 if bad.size == 0 else bad[-1] + 1])
+
+
+def pulls_to_mean_below(grid: np.ndarray, curves: np.ndarray, eps: float = 1e-3) -> float:
+    """First checkpoint from which the mean absolute simple regret stays <= ``eps``
+    (the code's Table I criterion, ``analyze_final_regret_sensitive.m``)."""
+    keep = ~np.isnan(curves).any(axis=0)
+    grid, curves = grid[keep], curves[:, keep]
+    ok = np.abs(curves).mean(axis=0) <= eps
     if not ok[-1]:
         return math.inf
     bad = np.flatnonzero(~ok)
