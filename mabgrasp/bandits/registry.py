@@ -21,6 +21,7 @@ _POLICIES = {
     "bayes-ucb": ("mabgrasp.bandits.best_arm", "BayesUCB"),
     "kl-lucb": ("mabgrasp.bandits.best_arm", "KLLUCB"),
     "halving": ("mabgrasp.bandits.policies", "SequentialHalving"),
+    "ucb": ("mabgrasp.bandits.ucb", "UCB"),
 }
 
 #: Every policy name, in the CLI's order.

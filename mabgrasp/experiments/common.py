@@ -38,10 +38,6 @@ class PolicySpec:
     horizon: int | None = None
 
     def make(self):
-        if self.name == "ucb":  # not in the registry yet (see mabgrasp/bandits/ucb.py)
-            from mabgrasp.bandits.ucb import UCB
-
-            return UCB(**dict(self.kwargs))
         from mabgrasp.bandits.registry import make_policy
 
         return make_policy(self.name, **dict(self.kwargs))
