@@ -283,6 +283,8 @@ class Planner:
         """Up to ``room`` pulls on a fused path; returns (pulls, decide s, sample s)."""
         from mabgrasp._fused import run_cached, run_live
 
+        if hasattr(self.policy, "fused_runners"):
+            run_cached, run_live = self.policy.fused_runners()
         pc = time.perf_counter
         t_a = pc()
         if self._buf is None:
@@ -332,6 +334,7 @@ class Planner:
             r = self.source.pull(arms, j)
         self.counts[arm] += 1
         self.posterior.update(arms, r)
+        self.policy.observe(arms, r, self.posterior)
 
     def _record(self) -> bool:
         best = self.policy.recommend(self.posterior, self.rng)

@@ -1,0 +1,110 @@
+"""Numba kernels of the correlated Beta-Bernoulli model (Dex-Net 1.0's update).
+
+The update (Mahler et al., ICRA 2016, Sec. V-B): a reward ``r`` on arm ``i``
+adds ``r k(i, j)`` to ``alpha_j`` and ``(1 - r) k(i, j)`` to ``beta_j`` for
+every arm ``j`` in ``i``'s neighbour row. The arm's own pulls stay in the
+planner's :class:`~mabgrasp.bandits.posterior.BetaPosterior`; here only the
+neighbours' evidence ``(ns_j, nf_j)`` (``j != i``) is kept, and the smoothed
+parameters are
+
+    ea_j = alpha_j + round(w_j ns_j),   eb_j = beta_j + round(w_j nf_j),
+    w_j = min(1, cap / (ns_j + nf_j)),
+
+so ``cap = inf`` is Dex-Net's model (``k(i, i) = 1``) and a finite ``cap``
+bounds the neighbours' evidence at ``cap`` pseudo-counts: a prior that the
+arm's own pulls overrule as they accumulate. The neighbours' part is rounded to
+whole pseudo-counts (at most half a count off): the smoothed states are then
+integers, which the grouped exact Thompson index of
+:mod:`mabgrasp.bandits._thompson` handles in a few microseconds (fractional
+states would each need a Beta draw of ~75 ns at every decision), and a state
+changes only when a rounded count does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from mabgrasp.bandits._beta import _quantile
+
+#: Rows of the packed state ``fs``: neighbours' successes and failures, then
+#: the smoothed alpha and beta.
+NS, NF, EA, EB = 0, 1, 2, 3
+
+
+def new_state(n_arms: int) -> np.ndarray:
+    """(4, K) float64: ``ns, nf`` zero, ``ea, eb`` NaN (filled by :func:`corr_rebuild`)."""
+    fs = np.zeros((4, int(n_arms)))
+    fs[EA:] = np.nan
+    return fs
+
+
+@numba.njit(inline="always", cache=True)
+def _refresh(j, own_a, own_b, fs, cap):
+    ns = fs[NS, j]
+    nf = fs[NF, j]
+    m = ns + nf
+    w = 1.0 if m <= cap else cap / m
+    fs[EA, j] = own_a[j] + math.floor(w * ns + 0.5)
+    fs[EB, j] = own_b[j] + math.floor(w * nf + 0.5)
+
+
+@numba.njit(cache=True)
+def corr_update(indptr, indices, weights, own_a, own_b, fs, arms, rewards, cap):
+    """Apply rewards on ``arms`` through the neighbour rows (in place).
+
+    Parameters
+    ----------
+    indptr, indices, weights : CSR rows (:class:`~mabgrasp.bandits.kernel.NeighbourLists`)
+    own_a, own_b : (K,) float64
+        The arms' own posterior (already updated with these rewards).
+    fs : (4, K) float64
+        ``ns, nf, ea, eb`` (updated).
+    arms : (n,) int64
+    rewards : (n,) uint8 or float
+    cap : float
+        Cap on the neighbours' pseudo-counts (``inf``: Dex-Net's model).
+    """
+    for p in range(arms.shape[0]):
+        i = arms[p]
+        r = float(rewards[p])
+        for t in range(indptr[i] + 1, indptr[i + 1]):
+            j = indices[t]
+            w = float(weights[t])
+            fs[NS, j] += r * w
+            fs[NF, j] += (1.0 - r) * w
+            _refresh(j, own_a, own_b, fs, cap)
+        _refresh(i, own_a, own_b, fs, cap)
+
+
+@numba.njit(cache=True)
+def corr_rebuild(own_a, own_b, fs, cap):
+    """Recompute every smoothed parameter from the counts (a reset or restore)."""
+    for j in range(fs.shape[1]):
+        _refresh(j, own_a, own_b, fs, cap)
+
+
+@numba.njit(cache=True)
+def lower_bound_best(ea, eb, tail, order):
+    """Arm with the highest lower ``tail`` quantile of Beta(ea, eb).
+
+    ``order`` lists the arms by decreasing mean; a lower bound never exceeds
+    the mean, so the scan stops at the first mean below the best bound found.
+
+    Returns
+    -------
+    (arm, its lower bound)
+    """
+    best, arg = -1.0, order[0]
+    for t in range(order.shape[0]):
+        i = order[t]
+        m = ea[i] / (ea[i] + eb[i])
+        if m <= best:
+            break
+        # P(p < x) = tail  <=>  P(1 - p > 1 - x) = tail, and 1 - p ~ Beta(b, a).
+        lo = 1.0 - _quantile(eb[i], ea[i], tail, 0.0, 1.0, 1.0 - m)[0]
+        if lo > best:
+            best, arg = lo, i
+    return arg, best

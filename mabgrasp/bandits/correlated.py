@@ -1,0 +1,269 @@
+"""Policies on a correlated Beta-Bernoulli model: rewards of nearby grasps inform
+each other through a kernel (Mahler et al., "Dex-Net 1.0 ... a Multi-Armed
+Bandit Model with Correlated Rewards", ICRA 2016).
+
+* ``thompson-corr`` (:class:`CorrelatedThompson`): Thompson sampling on the
+  smoothed posterior of :mod:`mabgrasp.bandits._correlated`, the angle periodic,
+  the neighbours' evidence capped (``cap`` pseudo-counts) so the arm's own pulls
+  overrule it as they accumulate; recommendation by the smoothed posterior mean
+  or by its lower bound (``recommend="mean"`` or ``"lcb"``).
+* ``ttts-corr`` (:class:`CorrelatedTopTwo`): top-two Thompson (Russo 2016) on
+  the same posterior.
+* ``dexnet`` (:class:`DexNetCorrelated`): Dex-Net 1.0's rule as a baseline:
+  its update uncapped, the angle a plain coordinate, tolerance 0.01, Thompson
+  sampling, and its recommendation, the highest lower bound of its
+  ``CorrelatedBetaBernoulliModel.lcb_prediction`` at its default ``p = 0.5``
+  (the 25% quantile).
+
+The planner's :class:`~mabgrasp.bandits.posterior.BetaPosterior` stays the
+arms' own pulls; the stopping rules' intervals therefore come from the
+recommended arm's own samples, not from the smoothed counts, which count
+each sample up to ``1 + sum_j k(i, j)`` times (the coverage study is
+``experiments/correlated.py``). The smoothed arrays are this policy's state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mabgrasp.bandits._correlated import EA, EB, corr_rebuild, corr_update, lower_bound_best
+from mabgrasp.bandits._correlated import new_state as new_corr_state
+from mabgrasp.bandits._thompson import new_state as new_index_state
+from mabgrasp.bandits._thompson import ts_choose
+from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, neighbour_lists
+from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
+from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.rng import generator_key
+
+#: The run-state arrays of a correlated policy (``state_dict``): the packed
+#: counts and the Thompson index over the smoothed states.
+_STATE = ("fs", "index_f", "index_i", "index_g")
+
+
+class CorrelatedThompson(Policy):
+    """Thompson sampling on a kernel-smoothed Beta posterior.
+
+    Parameters
+    ----------
+    kernel : KernelConfig, optional
+        The grasp kernel (default :class:`KernelConfig()`).
+    cap : float or None
+        Cap on the neighbours' evidence in pseudo-counts (``> 0``); None
+        leaves it uncapped (Dex-Net's model).
+    recommend : {"mean", "lcb"}
+        Best arm by the smoothed posterior mean, or by its lower bound at
+        ``level`` (equal-tailed).
+    level : float
+        Level of that lower bound, in (0, 1).
+    delta : float
+        Tail mass behind the Thompson index's skip bounds (the law does not
+        depend on it, only the speed; :mod:`mabgrasp.bandits._thompson`).
+    features : GraspFeatures, optional
+        Grasp centres and angles; otherwise :meth:`prepare` supplies them.
+    """
+
+    name = "thompson-corr"
+    leader_prob = 1.0
+    max_tries = 1
+
+    def __init__(self, kernel: KernelConfig | None = None, cap: float | None = 20.0,
+                 recommend: str = "mean", level: float = 0.95, delta: float = 1e-3,
+                 features: GraspFeatures | None = None) -> None:
+        self.kernel = kernel if kernel is not None else KernelConfig()
+        if not isinstance(self.kernel, KernelConfig):
+            raise ConfigError(f"kernel must be a KernelConfig, got {type(kernel).__name__}")
+        if cap is not None and not (isinstance(cap, int | float) and cap > 0
+                                    and not math.isnan(cap)):
+            raise ConfigError(f"cap must be a positive number or None, got {cap!r}")
+        if recommend not in ("mean", "lcb"):
+            raise ConfigError(f"recommend must be 'mean' or 'lcb', got {recommend!r}")
+        if not 0.0 < level < 1.0:
+            raise ConfigError(f"level must be in (0, 1), got {level!r}")
+        if not 0.0 < delta < 0.5:
+            raise ConfigError(f"delta must be in (0, 0.5), got {delta!r}")
+        self.cap = math.inf if cap is None else float(cap)
+        self.rule = recommend
+        self.level = float(level)
+        self.delta = float(delta)
+        self.lists = None
+        self._features = None
+        if features is not None:
+            self.set_features(features)
+
+    # -- problem data --------------------------------------------------------
+    def set_features(self, features) -> None:
+        """Build the neighbour lists of these grasps (once per problem)."""
+        self._features = GraspFeatures.of(features)
+        self.lists = neighbour_lists(self.kernel, self._features)
+
+    def prepare(self, context) -> None:
+        """Take the grasp centres and angles of a ``PolicyContext`` (or anything
+        with ``centers`` and ``angles``), then reset for its run."""
+        self.set_features(context)
+        budget = getattr(context, "budget", None)
+        self.reset(self._features.n_arms, budget)
+
+    def restrict(self, arms: np.ndarray) -> None:
+        """Keep only ``arms`` (global ids, sorted) as this policy's arms, in that
+        order: an arm-subset actor of the split scheme works on local ids, and
+        neighbours outside its subset are dropped."""
+        if self._features is None:
+            raise ConfigError(f"{self.name} needs grasp centres and angles")
+        arms = np.asarray(arms, dtype=np.int64)
+        f = self._features
+        self.set_features(GraspFeatures(f.centers[arms], f.angles[arms]))
+
+    # -- run state -----------------------------------------------------------
+    def reset(self, n_arms, budget=None):
+        super().reset(n_arms, budget)
+        if self.lists is not None and self.lists.n_arms != self.n_arms:
+            raise ConfigError(f"{self.name}: {self.n_arms} arms but features for "
+                              f"{self.lists.n_arms}")
+        self.fs = new_corr_state(self.n_arms)
+        self.index_f, self.index_i, self.index_g, self._ladder = new_index_state(self.n_arms)
+        self._synced = None
+
+    def state_dict(self) -> dict:
+        """Run state as plain arrays (the neighbour lists are problem data)."""
+        return {name: getattr(self, name).copy() for name in _STATE}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in _STATE:
+            if name not in state:
+                raise ConfigError(f"policy state lacks {name!r}")
+            setattr(self, name, np.array(state[name], dtype=getattr(self, name).dtype))
+        # The ladder is a pure function of each state: rebuilt on demand.
+        self._ladder = None
+        self._synced = None
+
+    def _sync(self, posterior: BetaPosterior) -> None:
+        """Bring the smoothed arrays up to date with the own counts (after a
+        reset or restore, or where a scheme updated the posterior directly)."""
+        if self.lists is None:
+            raise ConfigError(f"{self.name} needs grasp centres and angles (prepare(context) "
+                              f"or features=)")
+        if self._synced is not posterior:
+            corr_rebuild(posterior.alpha, posterior.beta, self.fs, self.cap)
+            self._synced = posterior
+
+    # -- the protocol --------------------------------------------------------
+    def select(self, posterior, rng, k=1):
+        k = check_int("k", k, 1)
+        self._sync(posterior)
+        if self._ladder is None:
+            self._ladder = new_index_state(1)[3]
+        return ts_choose(generator_key(rng), self.fs[EA], self.fs[EB], k, -1, self.index_f,
+                         self.index_i, self.index_g, self._ladder, self.delta, self.leader_prob,
+                         self.max_tries)
+
+    def observe(self, arms, rewards, posterior):
+        self._sync(posterior)
+        lists = self.lists
+        corr_update(lists.indptr, lists.indices, lists.weights, posterior.alpha, posterior.beta,
+                    self.fs, np.ascontiguousarray(arms, dtype=np.int64),
+                    np.ascontiguousarray(rewards), self.cap)
+
+    def fused_state(self, posterior) -> tuple:
+        """What the planner's fused loops need (:mod:`mabgrasp._fused_corr`): the
+        Thompson index over the smoothed states, its parameters, the neighbour
+        rows, the packed counts and the cap."""
+        self._sync(posterior)
+        if self._ladder is None:
+            self._ladder = new_index_state(1)[3]
+        lists = self.lists
+        return (self.index_f, self.index_i, self.index_g, self._ladder, self.delta,
+                self.leader_prob, self.max_tries, lists.indptr, lists.indices, lists.weights,
+                self.fs, self.cap)
+
+    @staticmethod
+    def fused_runners() -> tuple:
+        """The fused loops for this policy's ``fused_state`` (cached, live)."""
+        from mabgrasp._fused_corr import run_cached, run_live
+
+        return run_cached, run_live
+
+    def smoothed(self, posterior: BetaPosterior, capped: bool = True):
+        """The smoothed ``(alpha, beta)``: this policy's (``capped``) or Dex-Net's
+        plain sums (own pulls plus all the neighbours' evidence)."""
+        self._sync(posterior)
+        if capped:
+            return self.fs[EA].copy(), self.fs[EB].copy()
+        return posterior.alpha + self.fs[0], posterior.beta + self.fs[1]
+
+    def recommend(self, posterior, rng):
+        self._sync(posterior)
+        ea, eb = self.fs[EA], self.fs[EB]
+        mean = ea / (ea + eb)
+        if self.rule == "mean":
+            return int(argmax_random_tie(mean, rng)[0])
+        perm = rng.permutation(mean.shape[0])
+        order = perm[np.argsort(-mean[perm], kind="stable")]
+        arm, _ = lower_bound_best(ea, eb, 0.5 * (1.0 - self.level), order)
+        return int(arm)
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}(kernel={self.kernel!r}, cap={self.cap}, "
+                f"recommend={self.rule!r})")
+
+
+class CorrelatedTopTwo(CorrelatedThompson):
+    """Top-two Thompson sampling (Russo 2016) on the smoothed posterior.
+
+    Parameters
+    ----------
+    beta : float
+        Leader probability in (0, 1).
+    max_tries : int
+        Re-draws for the challenger.
+    **kwargs
+        As :class:`CorrelatedThompson`.
+    """
+
+    name = "ttts-corr"
+
+    def __init__(self, beta: float = 0.5, max_tries: int = 100, **kwargs) -> None:
+        if not 0.0 < beta < 1.0:
+            raise ConfigError(f"beta must be in (0, 1), got {beta!r}")
+        super().__init__(**kwargs)
+        self.leader_prob = float(beta)
+        self.max_tries = check_int("max_tries", max_tries, 1)
+
+
+class DexNetCorrelated(CorrelatedThompson):
+    """Dex-Net 1.0's correlated rule (baseline): the plain smoothed update, the
+    angle not periodic, tolerance 0.01, Thompson sampling, and the highest
+    lower bound at level ``p = 0.5`` as the recommendation.
+
+    Parameters
+    ----------
+    center_scale, angle_scale : float
+        Kernel length scales (the same defaults as ``thompson-corr``, so the
+        comparison is of the rules, not of the scales).
+    level : float
+        Level of the recommendation's interval (Dex-Net: 0.5).
+    """
+
+    name = "dexnet"
+
+    def __init__(self, center_scale: float | None = None, angle_scale: float | None = None,
+                 level: float = 0.5, features: GraspFeatures | None = None,
+                 kernel: KernelConfig | None = None) -> None:
+        base = KernelConfig()
+        if kernel is None:
+            kernel = KernelConfig(
+                center_scale=base.center_scale if center_scale is None else center_scale,
+                angle_scale=base.angle_scale if angle_scale is None else angle_scale,
+                tol=0.01, periodic=False)
+        super().__init__(kernel=kernel, cap=None, recommend="lcb", level=level,
+                         features=features)
+
+
+#: Registry entries of this module: name -> class.
+CORRELATED_POLICIES = {
+    "thompson-corr": CorrelatedThompson,
+    "ttts-corr": CorrelatedTopTwo,
+    "dexnet": DexNetCorrelated,
+}
