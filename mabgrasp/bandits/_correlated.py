@@ -15,7 +15,7 @@ bounds the neighbours' evidence at ``cap`` pseudo-counts: a prior that the
 arm's own pulls overrule as they accumulate. The neighbours' part is rounded to
 whole pseudo-counts (at most half a count off): the smoothed states are then
 integers, which the grouped exact Thompson index of
-:mod:`mabgrasp.bandits._thompson` handles in a few microseconds (fractional
+:mod:`mabgrasp.bandits.thompson_index` handles in a few microseconds (fractional
 states would each need a Beta draw of ~75 ns at every decision), and a state
 changes only when a rounded count does.
 """
@@ -70,13 +70,14 @@ def corr_update(indptr, indices, weights, own_a, own_b, fs, arms, rewards, cap):
     for p in range(arms.shape[0]):
         i = arms[p]
         r = float(rewards[p])
-        for t in range(indptr[i] + 1, indptr[i + 1]):
+        for t in range(indptr[i], indptr[i + 1]):
             j = indices[t]
-            w = float(weights[t])
-            fs[NS, j] += r * w
-            fs[NF, j] += (1.0 - r) * w
+            # The arm's own reward is in own_a, own_b already (k(i, i) = 1).
+            if j != i:
+                w = float(weights[t])
+                fs[NS, j] += r * w
+                fs[NF, j] += (1.0 - r) * w
             _refresh(j, own_a, own_b, fs, cap)
-        _refresh(i, own_a, own_b, fs, cap)
 
 
 @numba.njit(cache=True)

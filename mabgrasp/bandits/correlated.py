@@ -28,19 +28,36 @@ import math
 
 import numpy as np
 
+from typing import NamedTuple
+
 from mabgrasp.bandits._correlated import EA, EB, corr_rebuild, corr_update, lower_bound_best
 from mabgrasp.bandits._correlated import new_state as new_corr_state
-from mabgrasp.bandits._thompson import new_state as new_index_state
-from mabgrasp.bandits._thompson import ts_choose
-from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, neighbour_lists
+from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, NeighbourLists, neighbour_lists
 from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.thompson_index import ThompsonIndex, ts_choose
+from mabgrasp.bandits.thompson_index import new_state as new_index_state
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.rng import generator_key
 
-#: The run-state arrays of a correlated policy (``state_dict``): the packed
-#: counts and the Thompson index over the smoothed states.
-_STATE = ("fs", "index_f", "index_i", "index_g")
+
+
+class CorrelatedIndex(NamedTuple):
+    """What the fused loops of :mod:`mabgrasp._fused_corr` take: the Thompson
+    index over the smoothed states, the neighbour rows, the packed counts
+    ``(4, K)`` (``ns, nf, ea, eb``) and the cap."""
+
+    index: ThompsonIndex
+    indptr: np.ndarray
+    indices: np.ndarray
+    weights: np.ndarray
+    cfs: np.ndarray
+    cap: float
+
+
+def _identity_lists(n: int) -> NeighbourLists:
+    return NeighbourLists(indptr=np.arange(n + 1, dtype=np.int64),
+                          indices=np.arange(n, dtype=np.int32), weights=np.ones(n, np.float32))
 
 
 class CorrelatedThompson(Policy):
@@ -60,7 +77,7 @@ class CorrelatedThompson(Policy):
         Level of that lower bound, in (0, 1).
     delta : float
         Tail mass behind the Thompson index's skip bounds (the law does not
-        depend on it, only the speed; :mod:`mabgrasp.bandits._thompson`).
+        depend on it, only the speed; :mod:`mabgrasp.bandits.thompson_index`).
     features : GraspFeatures, optional
         Grasp centres and angles; otherwise :meth:`prepare` supplies them.
     """
@@ -93,58 +110,66 @@ class CorrelatedThompson(Policy):
         if features is not None:
             self.set_features(features)
 
+    #: The run state (:meth:`state_dict`): the packed counts and the Thompson
+    #: index over the smoothed states (it steers which draws are made).
+    state_keys = ("fs", "index_f", "index_i", "index_g")
+
     # -- problem data --------------------------------------------------------
     def set_features(self, features) -> None:
         """Build the neighbour lists of these grasps (once per problem)."""
         self._features = GraspFeatures.of(features)
         self.lists = neighbour_lists(self.kernel, self._features)
 
-    def prepare(self, context) -> None:
-        """Take the grasp centres and angles of a ``PolicyContext`` (or anything
-        with ``centers`` and ``angles``), then reset for its run."""
-        self.set_features(context)
-        budget = getattr(context, "budget", None)
-        self.reset(self._features.n_arms, budget)
-
     def restrict(self, arms: np.ndarray) -> None:
-        """Keep only ``arms`` (global ids, sorted) as this policy's arms, in that
-        order: an arm-subset actor of the split scheme works on local ids, and
-        neighbours outside its subset are dropped."""
+        """Keep only ``arms`` (global ids) as this policy's arms, in that order.
+
+        An arm-subset actor of the split scheme works on local ids: the kernel
+        then links only arms of its own subset (cross-subset neighbours are
+        dropped, not forwarded).
+        """
         if self._features is None:
-            raise ConfigError(f"{self.name} needs grasp centres and angles")
+            return
         arms = np.asarray(arms, dtype=np.int64)
         f = self._features
         self.set_features(GraspFeatures(f.centers[arms], f.angles[arms]))
 
-    # -- run state -----------------------------------------------------------
-    def reset(self, n_arms, budget=None):
-        super().reset(n_arms, budget)
-        if self.lists is not None and self.lists.n_arms != self.n_arms:
-            raise ConfigError(f"{self.name}: {self.n_arms} arms but features for "
-                              f"{self.lists.n_arms}")
-        self.fs = new_corr_state(self.n_arms)
-        self.index_f, self.index_i, self.index_g, self._ladder = new_index_state(self.n_arms)
+    def prepare(self, context) -> None:
+        """Start a run: the grasp centres and angles come from ``context`` when it
+        has them (the lists are rebuilt only for new features), else from the
+        features already set for the same number of arms. Without any, every
+        arm is its own only neighbour: plain Thompson sampling on its own pulls.
+        """
+        super().prepare(context)
+        n = self.n_arms
+        centers = getattr(context, "centers", None)
+        if centers is not None:
+            f = self._features
+            same = (f is not None and f.n_arms == n
+                    and np.array_equal(f.centers, centers)
+                    and np.array_equal(f.angles, context.angles))
+            if not same:
+                self.set_features(context)
+        if self.lists is None or self.lists.n_arms != n:
+            self._features = None
+            self.lists = _identity_lists(n)
+        self.fs = new_corr_state(n)
+        self.index_f, self.index_i, self.index_g, self._ladder = new_index_state(n)
         self._synced = None
 
-    def state_dict(self) -> dict:
-        """Run state as plain arrays (the neighbour lists are problem data)."""
-        return {name: getattr(self, name).copy() for name in _STATE}
+    @property
+    def correlated(self) -> bool:
+        """True when grasp features link the arms (False: plain Thompson)."""
+        return self._features is not None
 
     def load_state_dict(self, state: dict) -> None:
-        for name in _STATE:
-            if name not in state:
-                raise ConfigError(f"policy state lacks {name!r}")
-            setattr(self, name, np.array(state[name], dtype=getattr(self, name).dtype))
+        super().load_state_dict(state)
         # The ladder is a pure function of each state: rebuilt on demand.
-        self._ladder = None
+        self._ladder = new_index_state(1)[3]
         self._synced = None
 
     def _sync(self, posterior: BetaPosterior) -> None:
         """Bring the smoothed arrays up to date with the own counts (after a
         reset or restore, or where a scheme updated the posterior directly)."""
-        if self.lists is None:
-            raise ConfigError(f"{self.name} needs grasp centres and angles (prepare(context) "
-                              f"or features=)")
         if self._synced is not posterior:
             corr_rebuild(posterior.alpha, posterior.beta, self.fs, self.cap)
             self._synced = posterior
@@ -153,8 +178,6 @@ class CorrelatedThompson(Policy):
     def select(self, posterior, rng, k=1):
         k = check_int("k", k, 1)
         self._sync(posterior)
-        if self._ladder is None:
-            self._ladder = new_index_state(1)[3]
         return ts_choose(generator_key(rng), self.fs[EA], self.fs[EB], k, -1, self.index_f,
                          self.index_i, self.index_g, self._ladder, self.delta, self.leader_prob,
                          self.max_tries)
@@ -166,17 +189,14 @@ class CorrelatedThompson(Policy):
                     self.fs, np.ascontiguousarray(arms, dtype=np.int64),
                     np.ascontiguousarray(rewards), self.cap)
 
-    def fused_state(self, posterior) -> tuple:
-        """What the planner's fused loops need (:mod:`mabgrasp._fused_corr`): the
-        Thompson index over the smoothed states, its parameters, the neighbour
-        rows, the packed counts and the cap."""
+    def fused_state(self, posterior) -> CorrelatedIndex:
+        """What the planner's fused loops need (:mod:`mabgrasp._fused_corr`)."""
         self._sync(posterior)
-        if self._ladder is None:
-            self._ladder = new_index_state(1)[3]
         lists = self.lists
-        return (self.index_f, self.index_i, self.index_g, self._ladder, self.delta,
-                self.leader_prob, self.max_tries, lists.indptr, lists.indices, lists.weights,
-                self.fs, self.cap)
+        index = ThompsonIndex(self.index_f, self.index_i, self.index_g, self._ladder,
+                              float(self.delta), float(self.leader_prob), int(self.max_tries))
+        return CorrelatedIndex(index, lists.indptr, lists.indices, lists.weights, self.fs,
+                               float(self.cap))
 
     @staticmethod
     def fused_runners() -> tuple:

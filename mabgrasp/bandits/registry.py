@@ -21,6 +21,9 @@ _POLICIES = {
     "bayes-ucb": ("mabgrasp.bandits.policies", "BayesUCB"),
     "kl-lucb": ("mabgrasp.bandits.policies", "KLLUCB"),
     "halving": ("mabgrasp.bandits.policies", "SequentialHalving"),
+    "thompson-corr": ("mabgrasp.bandits.correlated", "CorrelatedThompson"),
+    "ttts-corr": ("mabgrasp.bandits.correlated", "CorrelatedTopTwo"),
+    "dexnet": ("mabgrasp.bandits.correlated", "DexNetCorrelated"),
 }
 
 #: Every policy name, in the CLI's order.
