@@ -25,21 +25,19 @@ each sample up to ``1 + sum_j k(i, j)`` times (the coverage study is
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
-
-from typing import NamedTuple
 
 from mabgrasp.bandits._correlated import EA, EB, corr_rebuild, corr_update, lower_bound_best
 from mabgrasp.bandits._correlated import new_state as new_corr_state
 from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, NeighbourLists, neighbour_lists
 from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.thompson_index import ThompsonIndex, ts_choose
 from mabgrasp.bandits.thompson_index import new_state as new_index_state
-from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.rng import generator_key
-
 
 
 class CorrelatedIndex(NamedTuple):
@@ -80,6 +78,10 @@ class CorrelatedThompson(Policy):
         depend on it, only the speed; :mod:`mabgrasp.bandits.thompson_index`).
     features : GraspFeatures, optional
         Grasp centres and angles; otherwise :meth:`prepare` supplies them.
+    split : {"angle", "random"}
+        How the split scheme divides the arms (:meth:`split_arms`): into arcs
+        of the axis angle, so kernel neighbours mostly share a subset, or
+        uniformly at random (cross-subset neighbours are then lost).
     """
 
     name = "thompson-corr"
@@ -88,7 +90,10 @@ class CorrelatedThompson(Policy):
 
     def __init__(self, kernel: KernelConfig | None = None, cap: float | None = 20.0,
                  recommend: str = "mean", level: float = 0.95, delta: float = 1e-3,
-                 features: GraspFeatures | None = None) -> None:
+                 features: GraspFeatures | None = None, split: str = "angle") -> None:
+        if split not in ("angle", "random"):
+            raise ConfigError(f"split must be 'angle' or 'random', got {split!r}")
+        self.split = split
         self.kernel = kernel if kernel is not None else KernelConfig()
         if not isinstance(self.kernel, KernelConfig):
             raise ConfigError(f"kernel must be a KernelConfig, got {type(kernel).__name__}")
@@ -132,6 +137,21 @@ class CorrelatedThompson(Policy):
         arms = np.asarray(arms, dtype=np.int64)
         f = self._features
         self.set_features(GraspFeatures(f.centers[arms], f.angles[arms]))
+
+    def split_arms(self, m: int, rng: np.random.Generator) -> list:
+        """``m`` disjoint subsets of the arms for the split scheme.
+
+        ``split="angle"``: sorted by doubled axis angle from a random origin on
+        that circle, cut into ``m`` arcs of equal counts, so neighbours (within
+        ``asin(l_psi * radius)`` in angle) share a subset except near the ``m``
+        cuts; ``"random"`` (or no features): a random permutation cut in ``m``.
+        """
+        n = self.n_arms
+        if self._features is None or self.split == "random":
+            return np.array_split(rng.permutation(n), m)
+        phase = np.mod(2.0 * self._features.angles + rng.uniform(0.0, 2.0 * math.pi),
+                       2.0 * math.pi)
+        return np.array_split(np.argsort(phase, kind="stable"), m)
 
     def prepare(self, context) -> None:
         """Start a run: the grasp centres and angles come from ``context`` when it
@@ -270,7 +290,7 @@ class DexNetCorrelated(CorrelatedThompson):
 
     def __init__(self, center_scale: float | None = None, angle_scale: float | None = None,
                  level: float = 0.5, features: GraspFeatures | None = None,
-                 kernel: KernelConfig | None = None) -> None:
+                 kernel: KernelConfig | None = None, split: str = "angle") -> None:
         base = KernelConfig()
         if kernel is None:
             kernel = KernelConfig(
@@ -278,7 +298,7 @@ class DexNetCorrelated(CorrelatedThompson):
                 angle_scale=base.angle_scale if angle_scale is None else angle_scale,
                 tol=0.01, periodic=False)
         super().__init__(kernel=kernel, cap=None, recommend="lcb", level=level,
-                         features=features)
+                         features=features, split=split)
 
 
 #: Registry entries of this module: name -> class.

@@ -277,6 +277,10 @@ class SubsetActor:
             spare.reset(1, 10)
             spare.select(BetaPosterior(1), np.random.default_rng(0), 1)
         pol = copy.copy(policy)
+        if hasattr(pol, "restrict"):
+            # Policies with per-arm problem data (the correlated ones' grasp
+            # features) keep this subset's, in local ids.
+            pol.restrict(cfg["arms"])
         pol.reset(cfg["arms"].size, int(cfg["budget"]))
         if policy_state:
             vars(pol).update(copy.deepcopy(policy_state))

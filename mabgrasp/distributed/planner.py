@@ -464,8 +464,12 @@ class DistributedPlan:
         cfg = self.cfg
         m = cfg.arms_per_round
         rng = np.random.default_rng([cfg.seed & _M32, _TAG_SPLIT])
-        perm = rng.permutation(self.n_arms)
-        self.subset_arms = [np.sort(a).astype(np.int64) for a in np.array_split(perm, m)]
+        # A policy may draw its own subsets (the correlated ones keep kernel
+        # neighbours together); otherwise they are uniformly random.
+        split = getattr(self.policy, "split_arms", None)
+        parts = (split(m, rng) if split is not None
+                 else np.array_split(rng.permutation(self.n_arms), m))
+        self.subset_arms = [np.sort(a).astype(np.int64) for a in parts]
         self._sub_batch = cfg.sub_batch_for(max(a.size for a in self.subset_arms))
         self._policy_ref = ray.put(self.policy)
         if self.warm is not None:

@@ -1,0 +1,268 @@
+"""Correlated rewards across nearby grasps (issue 15): kernel Thompson sampling
+against plain Thompson and Dex-Net 1.0's rule, with interval coverage.
+
+Runs are the reproduction's (:func:`mabgrasp.experiments.common.prepare_run`:
+a Kimia-99 shape per run, K = 1000 candidates, brute-force truth with the
+leaders refined, the first 300 pulls of every arm replayed from an outcome
+table, the rest live). Each policy plans 15,000 pulls on every run; the
+returned arm's true P_F is then re-estimated from 10,000 fresh samples (a
+block of pull indices no plan or truth used), so coverage is judged against a
+truth with standard error <= 0.005.
+
+Printed, per noise setting:
+
+* pulls to 3% of the best on the mean normalised P_F curve, and the mean
+  normalised P_F at 15,000 pulls with its standard error over runs;
+* coverage of the returned arm's 95% interval: the planner's (own pulls, what
+  the stopping rules use), and the smoothed intervals of the correlated
+  model: Dex-Net's plain sums (what Dex-Net 1.0 would have claimed) and the
+  capped ones;
+* ``--sweep``: the kernel's length scales on a few objects;
+* ``--correlation``: the empirical correlation of neighbours' rewards (same
+  pull index, common random numbers) and of their true P_F, binned by kernel
+  value, per object.
+
+    python experiments/correlated.py --runs 200 --processes 2
+    python experiments/correlated.py --runs 6 --quick      # a smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mabgrasp.experiments.common import (
+    TRUTH_START,
+    StudyConfig,
+    StudyPool,
+    atomic_write_text,
+    prepare_run,
+    pulls_to_mean_within,
+    run_seed,
+)
+
+DATASET = str(Path(__file__).resolve().parents[1].parent / "shared/data/kimia99")
+OUT = Path(__file__).resolve().parent / "out"
+
+#: Noise settings: today's defaults (the paper's stated values), and the
+#: paper's code's noise (no approach noise, small pose noise, friction
+#: U[0.5, 0.9]), standing in for the ``original`` protocol until it is on main.
+SETTINGS = {
+    "defaults": (),
+    "code-noise": (("sigma_psi", 0.0), ("sigma_y", 0.0), ("sigma_t", 1.0),
+                   ("sigma_phi", 0.17), ("friction", "uniform"), ("mu_low", 0.5),
+                   ("mu_high", 0.9)),
+}
+
+#: label -> (registry name, keyword arguments).
+POLICIES = {
+    "thompson": ("thompson", {}),
+    "thompson-corr": ("thompson-corr", {}),
+    "thompson-corr lcb": ("thompson-corr", {"recommend": "lcb"}),
+    "ttts-corr": ("ttts-corr", {}),
+    "dexnet": ("dexnet", {}),
+}
+
+#: Samples that re-estimate each returned arm's P_F, and where they start.
+CHECK_SAMPLES = 10_000
+CHECK_START = TRUTH_START + (1 << 30)
+
+
+def _make(name: str, kwargs: dict, features):
+    from mabgrasp.bandits.registry import make_policy
+
+    pol = make_policy(name, **kwargs)
+    if hasattr(pol, "set_features"):
+        pol.set_features(features)
+    return pol
+
+
+def _covers(lo: float, hi: float, p: float) -> bool:
+    return bool(lo <= p <= hi)
+
+
+def _one(args) -> dict:
+    """All policies on run ``i`` of ``cfg``; curves, returned arms, intervals."""
+    cfg, i, policies, horizon, check_every = args
+    from mabgrasp.bandits._beta import beta_interval
+    from mabgrasp.bandits.kernel import GraspFeatures
+    from mabgrasp.planner import Planner, build_stopping
+
+    t0 = time.perf_counter()
+    run = prepare_run(cfg, i)
+    truth = run["truth"]
+    cand = run["problem"].candidates
+    feats = GraspFeatures(cand.centers, cand.angles)
+    grid = np.arange(check_every, horizon + 1, check_every)
+    out = {"index": i, "spec": run["spec"], "policies": {}}
+    for label, (name, kw) in policies.items():
+        pol = _make(name, dict(kw), feats)
+        planner = Planner(run["source"], pol, build_stopping(horizon), seed=run_seed(cfg, i),
+                          check_every=check_every)
+        res = planner.run()
+        tr = res.trace
+        idx = np.searchsorted(tr["pulls"], grid)
+        best = tr["best"][idx]
+        rec = {"norm_pf": truth[best] / max(truth.max(), 1e-12), "arm": int(res.best_arm),
+               "own": (res.ci_low, res.ci_high), "own_pulls": float(planner.counts[res.best_arm]),
+               "decision_us": 1e6 * res.decision_s / res.pulls}
+        if hasattr(pol, "smoothed"):
+            for key, capped in (("smoothed_plain", False), ("smoothed_capped", True)):
+                a, b = pol.smoothed(planner.posterior, capped=capped)
+                lo, hi = beta_interval(a[[res.best_arm]], b[[res.best_arm]], 0.025)
+                rec[key] = (float(lo[0]), float(hi[0]))
+        out["policies"][label] = rec
+    arms = sorted({r["arm"] for r in out["policies"].values()})
+    check = run["problem"].sampler(run_seed(cfg, i)).brute_force(
+        CHECK_SAMPLES, arms=np.array(arms), start=CHECK_START)
+    p_check = dict(zip(arms, check.p_f.tolist(), strict=True))
+    for rec in out["policies"].values():
+        rec["p_check"] = p_check[rec["arm"]]
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def summarise(results: list, horizon: int, check_every: int) -> dict:
+    grid = np.arange(check_every, horizon + 1, check_every)
+    summary = {}
+    for label in results[0]["policies"]:
+        recs = [r["policies"][label] for r in results]
+        curves = np.stack([r["norm_pf"] for r in recs])
+        final = curves[:, -1]
+        s = {"pulls_to_3pct": pulls_to_mean_within(grid, curves, 0.03),
+             "norm_pf_final": float(final.mean()),
+             "norm_pf_final_se": float(final.std(ddof=1) / math.sqrt(len(final))),
+             "cover_own": float(np.mean([_covers(*r["own"], r["p_check"]) for r in recs])),
+             "decision_us": float(np.mean([r["decision_us"] for r in recs]))}
+        if "smoothed_plain" in recs[0]:
+            s["cover_smoothed_plain"] = float(np.mean(
+                [_covers(*r["smoothed_plain"], r["p_check"]) for r in recs]))
+            s["cover_smoothed_capped"] = float(np.mean(
+                [_covers(*r["smoothed_capped"], r["p_check"]) for r in recs]))
+        summary[label] = s
+    return summary
+
+
+def _print_summary(setting: str, n: int, summary: dict) -> None:
+    print(f"\n== {setting}: {n} runs, K = 1000, 15,000 pulls ==")
+    print(f"{'policy':20s} {'pulls to 3%':>11s} {'norm P_F @T':>16s} {'cover own':>9s} "
+          f"{'cover Dex-Net':>13s} {'cover capped':>12s} {'us/pull':>8s}")
+    for label, s in summary.items():
+        sp = s.get("cover_smoothed_plain")
+        sc = s.get("cover_smoothed_capped")
+        print(f"{label:20s} {s['pulls_to_3pct']:11.0f} {s['norm_pf_final']:9.4f} "
+              f"+-{s['norm_pf_final_se']:.4f} {s['cover_own']:9.3f} "
+              f"{'' if sp is None else f'{sp:.3f}':>13s} {'' if sc is None else f'{sc:.3f}':>12s}"
+              f" {s['decision_us']:8.1f}")
+
+
+def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) -> dict:
+    """Normalised P_F at a few budgets for a grid of length scales (first runs)."""
+    policies = {"thompson": ("thompson", {})}
+    for lc in (0.75, 1.5, 3.0):
+        for la in (0.08, 0.15, 0.3):
+            from mabgrasp.bandits.kernel import KernelConfig
+
+            policies[f"corr lc={lc} la={la}"] = (
+                "thompson-corr", {"kernel": KernelConfig(center_scale=lc, angle_scale=la)})
+    jobs = [(cfg, i, policies, horizon, check_every) for i in range(objects)]
+    res = list(pool.map(_one, jobs))
+    grid = np.arange(check_every, horizon + 1, check_every)
+    marks = [m for m in (2000, 5000, 15000) if m <= horizon]
+    print(f"\n-- length-scale sweep, {objects} objects ({[r['spec'] for r in res]}) --")
+    print("mean normalised P_F at " + ", ".join(f"{m}" for m in marks) + " pulls")
+    table = {}
+    for label in policies:
+        curves = np.stack([r["policies"][label]["norm_pf"] for r in res])
+        vals = [float(curves[:, np.searchsorted(grid, m)].mean()) for m in marks]
+        table[label] = vals
+        print(f"  {label:24s} " + "  ".join(f"{v:.4f}" for v in vals))
+    return table
+
+
+def correlation(cfg: StudyConfig, objects: int) -> dict:
+    """Empirical reward and P_F correlation of neighbours, by kernel value."""
+    from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, neighbour_lists
+
+    edges = np.array([0.05, 0.2, 0.4, 0.6, 0.8, 1.0])
+    print("\n-- neighbours: mean correlation of rewards (same pull index, 300 pulls) and "
+          "of true P_F, by kernel value --")
+    print("  object" + "".join(f"  k in [{a:.2f},{b:.2f})" for a, b in zip(edges[:-1],
+                                                                          edges[1:],
+                                                                          strict=True)))
+    out = {}
+    for i in range(objects):
+        run = prepare_run(cfg, i)
+        cand = run["problem"].candidates
+        lists = neighbour_lists(KernelConfig(), GraspFeatures(cand.centers, cand.angles))
+        x = run["source"].table.outcomes.astype(np.float64)
+        x = x - x.mean(axis=1, keepdims=True)
+        sd = np.sqrt((x * x).mean(axis=1))
+        rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
+        keep = rows != lists.indices
+        r, c, w = rows[keep], lists.indices[keep], lists.weights[keep]
+        ok = (sd[r] > 0) & (sd[c] > 0)
+        rho = np.full(r.size, np.nan)
+        rho[ok] = (x[r[ok]] * x[c[ok]]).mean(axis=1) / (sd[r[ok]] * sd[c[ok]])
+        truth = run["truth"]
+        cells = []
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            sel = (w >= a) & (w < b) & ok
+            pf = (np.corrcoef(truth[r[sel]], truth[c[sel]])[0, 1] if sel.sum() > 2
+                  else float("nan"))
+            cells.append((float(np.nanmean(rho[sel])) if sel.any() else float("nan"),
+                          float(pf), int(sel.sum())))
+        out[run["spec"]] = cells
+        name = Path(run["spec"]).stem
+        print(f"  {name:18s}" + "".join(f"  r={a:+.2f} pf={b:+.2f}  " for a, b, _ in cells))
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--horizon", type=int, default=15_000)
+    ap.add_argument("--check-every", type=int, default=100)
+    ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
+    ap.add_argument("--sweep", type=int, default=0, help="objects in the length-scale sweep")
+    ap.add_argument("--correlation", type=int, default=0, help="objects in the correlation table")
+    ap.add_argument("--quick", action="store_true", help="truth from 300 samples, no refinement")
+    ap.add_argument("--out", default=str(OUT / "correlated.json"))
+    args = ap.parse_args(argv)
+    from tqdm.auto import tqdm
+
+    report = {"args": vars(args), "settings": {}}
+    with StudyPool(args.processes) as pool:
+        for setting in args.settings:
+            kw = {"truth_samples": 300, "refine_arms": 0} if args.quick else {}
+            cfg = StudyConfig(runs=args.runs, n_grasps=1000, horizon=args.horizon,
+                              dataset=DATASET, uncertainty=SETTINGS[setting], policies=(),
+                              **kw)
+            jobs = [(cfg, i, POLICIES, args.horizon, args.check_every)
+                    for i in range(args.runs)]
+            t0 = time.perf_counter()
+            results = []
+            for r in tqdm(pool.map(_one, jobs), total=len(jobs), desc=setting, unit="run"):
+                results.append(r)
+            summary = summarise(results, args.horizon, args.check_every)
+            _print_summary(setting, len(results), summary)
+            print(f"({time.perf_counter() - t0:.0f} s)")
+            entry = {"summary": summary}
+            if args.sweep:
+                entry["sweep"] = sweep(cfg, args.sweep, args.horizon, args.check_every, pool)
+            if args.correlation:
+                entry["correlation"] = correlation(cfg, args.correlation)
+            report["settings"][setting] = entry
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
+    print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
