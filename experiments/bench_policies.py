@@ -3,6 +3,9 @@
 * policy overhead per pull at K = 1000 (decision time and bookkeeping: the arms
   are synthetic, so sampling costs next to nothing; Thompson and top-two
   Thompson run on the planner's fused path there);
+* the correlated policies (issue 15) at K = 1000 on the candidate grasps of a
+  Kimia-99 shape (the kernel's neighbours are those of a real problem), and
+  their neighbour lists' build time and memory at K = 1000 and 100,000;
 * the whole ``mabgrasp plan`` on one Kimia-99 shape, 1000 grasps, T_s = 10,000,
   as a fresh process (start-up included), against the paper's ~31 ms/iteration.
 
@@ -35,6 +38,48 @@ def policy_overhead(name: str, pulls: int = 10_000, k: int = 1000, **kw) -> floa
     return 1e6 * r.decision_s / r.pulls
 
 
+def correlated_overhead(name: str, features, pulls: int = 10_000) -> float:
+    """As :func:`policy_overhead`, the policy given the grasp features."""
+    rng = np.random.default_rng(0)
+    arms = BernoulliArms(rng.beta(2, 5, size=features.n_arms), seed=0)
+    times = []
+    for seed, budget in ((0, 500), (1, pulls)):  # the first run compiles
+        pol = make_policy(name)
+        pol.set_features(features)
+        r = Planner(arms, pol, build_stopping(budget), seed=seed).run()
+        times.append(1e6 * r.decision_s / r.pulls)
+    return times[-1]
+
+
+def correlated_section() -> None:
+    from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, neighbour_lists
+    from mabgrasp.grasps import sample_candidates
+    from mabgrasp.problem import build_problem
+    from mabgrasp.shapes import load_shape
+
+    problem = build_problem(load_shape(SHAPE), n_grasps=1000, seed=0)
+    feats = GraspFeatures(problem.candidates.centers, problem.candidates.angles)
+    print(f"correlated policies at K = 1000 on the candidates of {SHAPE.name} "
+          f"(decision + bookkeeping, 10,000 pulls):")
+    for name in ("thompson-corr", "ttts-corr", "dexnet"):
+        us = correlated_overhead(name, feats)
+        print(f"  {name:13s} {us:8.1f} us/pull  (target <= 15 us)")
+    print("neighbour lists (default kernel: l_c = 1.5 cells, l_psi = 0.15 rad, tol = 0.05):")
+    for k, cap in ((1000, None), (100_000, None), (100_000, 128)):
+        cand = sample_candidates(problem.gpis.mean, k, np.random.default_rng(1))
+        x = GraspFeatures(cand.centers, cand.angles)
+        cfg = KernelConfig(max_neighbors=cap)
+        neighbour_lists(cfg, GraspFeatures(x.centers[:50], x.angles[:50]))  # compile
+        best = np.inf
+        for _ in range(1 if k > 1000 else 5):
+            t = time.perf_counter()
+            lists = neighbour_lists(cfg, x)
+            best = min(best, time.perf_counter() - t)
+        target = "<= 0.1 s" if k == 1000 else "<= 5 s"
+        print(f"  K = {k:>7,d}, max_neighbors = {cap}: {best:.3f} s (target {target}), "
+              f"{lists.mean_degree():.1f} neighbours a row, {lists.nbytes / 2**20:.1f} MiB")
+
+
 def main() -> None:
     print(f"machine: {os.cpu_count()} cores, {platform.machine()}, python "
           f"{platform.python_version()}")
@@ -44,6 +89,8 @@ def main() -> None:
         us = policy_overhead(name)
         note = "  (target <= 10 us)" if name == "thompson" else ""
         print(f"  {name:10s} {us:8.1f} us/pull{note}")
+    if SHAPE.exists():
+        correlated_section()
     if SHAPE.exists():
         cmd = [sys.executable, "-m", "mabgrasp.cli", "plan", str(SHAPE), "--grasps", "1000",
                "--max-pulls", "10000", "--json"]

@@ -1,10 +1,16 @@
 """Correlated rewards across nearby grasps (issue 15): kernel Thompson sampling
 against plain Thompson and Dex-Net 1.0's rule, with interval coverage.
 
-Runs are the reproduction's (:func:`mabgrasp.experiments.common.prepare_run`:
-a Kimia-99 shape per run, K = 1000 candidates, brute-force truth with the
-leaders refined, the first 300 pulls of every arm replayed from an outcome
-table, the rest live). Each policy plans 15,000 pulls on every run; the
+Runs are the reproduction's objects and seeds (as
+:func:`mabgrasp.experiments.common.prepare_run`: a Kimia-99 shape per run,
+K = 1000 candidates, brute-force truth with the leaders refined), with the
+rewards drawn live from the reproducible sampler (the same rewards as the
+reproduction's table replay, which is the sampler's first pulls; live, the
+planner's fused loop evaluates them in numba). Truth here is cheaper than
+the reproduction's (400 samples a grasp, the 24 leaders refined from 4,000
+more, up to 4 rounds), so 200 runs fit the machine; normalised P_F of an arm
+outside the refined leaders carries ~0.025 of noise, unbiased, which averages
+out over runs. Each policy plans 15,000 pulls on every run; the
 returned arm's true P_F is then re-estimated from 10,000 fresh samples (a
 block of pull indices no plan or truth used), so coverage is judged against a
 truth with standard error <= 0.005.
@@ -41,7 +47,8 @@ from mabgrasp.experiments.common import (
     StudyConfig,
     StudyPool,
     atomic_write_text,
-    prepare_run,
+    ground_truth,
+    object_list,
     pulls_to_mean_within,
     run_seed,
 )
@@ -86,6 +93,30 @@ def _covers(lo: float, hi: float, p: float) -> bool:
     return bool(lo <= p <= hi)
 
 
+def prepare(cfg: StudyConfig, i: int) -> dict:
+    """Run ``i``: the object and seeds of the reproduction's run ``i``, its
+    problem, truth and a live sampler (no outcome table)."""
+    import warnings
+
+    from mabgrasp.problem import build_problem
+    from mabgrasp.shapes import resolve_shape
+    from mabgrasp.uncertainty import Uncertainty
+
+    objects = object_list(cfg.dataset)
+    seed = run_seed(cfg, i)
+    rng = np.random.default_rng([seed, 17])
+    spec = objects[int(rng.integers(0, len(objects)))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        shape = resolve_shape(spec)
+    problem = build_problem(shape, n_grasps=cfg.n_grasps, seed=seed,
+                            uncertainty=Uncertainty(**dict(cfg.uncertainty)))
+    sampler = problem.sampler(seed)
+    p_f, std_err = ground_truth(sampler, cfg.truth_samples, cfg.refine_arms, cfg.refine_samples)
+    return {"spec": spec, "problem": problem, "truth": p_f, "truth_se": std_err,
+            "source": sampler}
+
+
 def _one(args) -> dict:
     """All policies on run ``i`` of ``cfg``; curves, returned arms, intervals."""
     cfg, i, policies, horizon, check_every = args
@@ -94,7 +125,7 @@ def _one(args) -> dict:
     from mabgrasp.planner import Planner, build_stopping
 
     t0 = time.perf_counter()
-    run = prepare_run(cfg, i)
+    run = prepare(cfg, i)
     truth = run["truth"]
     cand = run["problem"].candidates
     feats = GraspFeatures(cand.centers, cand.angles)
@@ -102,7 +133,8 @@ def _one(args) -> dict:
     out = {"index": i, "spec": run["spec"], "policies": {}}
     for label, (name, kw) in policies.items():
         pol = _make(name, dict(kw), feats)
-        planner = Planner(run["source"], pol, build_stopping(horizon), seed=run_seed(cfg, i),
+        planner = Planner(run["problem"].sampler(run_seed(cfg, i)), pol,
+                          build_stopping(horizon), seed=run_seed(cfg, i),
                           check_every=check_every)
         res = planner.run()
         tr = res.trace
@@ -163,13 +195,15 @@ def _print_summary(setting: str, n: int, summary: dict) -> None:
 
 def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) -> dict:
     """Normalised P_F at a few budgets for a grid of length scales (first runs)."""
-    policies = {"thompson": ("thompson", {})}
+    from mabgrasp.bandits.kernel import KernelConfig
+
+    policies = {"thompson": ("thompson", {}), "dexnet": ("dexnet", {})}
     for lc in (0.75, 1.5, 3.0):
         for la in (0.08, 0.15, 0.3):
-            from mabgrasp.bandits.kernel import KernelConfig
-
             policies[f"corr lc={lc} la={la}"] = (
                 "thompson-corr", {"kernel": KernelConfig(center_scale=lc, angle_scale=la)})
+    for cap in (5.0, 60.0, None):
+        policies[f"corr cap={cap}"] = ("thompson-corr", {"cap": cap})
     jobs = [(cfg, i, policies, horizon, check_every) for i in range(objects)]
     res = list(pool.map(_one, jobs))
     grid = np.arange(check_every, horizon + 1, check_every)
@@ -197,10 +231,10 @@ def correlation(cfg: StudyConfig, objects: int) -> dict:
                                                                           strict=True)))
     out = {}
     for i in range(objects):
-        run = prepare_run(cfg, i)
+        run = prepare(cfg, i)
         cand = run["problem"].candidates
         lists = neighbour_lists(KernelConfig(), GraspFeatures(cand.centers, cand.angles))
-        x = run["source"].table.outcomes.astype(np.float64)
+        x = run["source"].outcome_table(300).outcomes.astype(np.float64)
         x = x - x.mean(axis=1, keepdims=True)
         sd = np.sqrt((x * x).mean(axis=1))
         rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
@@ -225,14 +259,15 @@ def correlation(cfg: StudyConfig, objects: int) -> dict:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--runs", type=int, default=200, help="0: only --sweep/--correlation")
     ap.add_argument("--horizon", type=int, default=15_000)
     ap.add_argument("--check-every", type=int, default=100)
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
     ap.add_argument("--sweep", type=int, default=0, help="objects in the length-scale sweep")
     ap.add_argument("--correlation", type=int, default=0, help="objects in the correlation table")
-    ap.add_argument("--quick", action="store_true", help="truth from 300 samples, no refinement")
+    ap.add_argument("--quick", action="store_true", help="truth from 200 samples, no refinement")
+    ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
     ap.add_argument("--out", default=str(OUT / "correlated.json"))
     args = ap.parse_args(argv)
     from tqdm.auto import tqdm
@@ -240,20 +275,27 @@ def main(argv=None) -> None:
     report = {"args": vars(args), "settings": {}}
     with StudyPool(args.processes) as pool:
         for setting in args.settings:
-            kw = {"truth_samples": 300, "refine_arms": 0} if args.quick else {}
+            kw = ({"truth_samples": 200, "refine_arms": 0} if args.quick else
+                  {"truth_samples": 400, "refine_samples": 4000})
             cfg = StudyConfig(runs=args.runs, n_grasps=1000, horizon=args.horizon,
                               dataset=DATASET, uncertainty=SETTINGS[setting], policies=(),
                               **kw)
-            jobs = [(cfg, i, POLICIES, args.horizon, args.check_every)
+            pols = {k: POLICIES[k] for k in args.policies}
+            jobs = [(cfg, i, pols, args.horizon, args.check_every)
                     for i in range(args.runs)]
             t0 = time.perf_counter()
-            results = []
-            for r in tqdm(pool.map(_one, jobs), total=len(jobs), desc=setting, unit="run"):
-                results.append(r)
-            summary = summarise(results, args.horizon, args.check_every)
-            _print_summary(setting, len(results), summary)
-            print(f"({time.perf_counter() - t0:.0f} s)")
-            entry = {"summary": summary}
+            entry = {}
+            if jobs:
+                results = []
+                for r in tqdm(pool.map(_one, jobs), total=len(jobs), desc=setting, unit="run"):
+                    results.append(r)
+                summary = summarise(results, args.horizon, args.check_every)
+                _print_summary(setting, len(results), summary)
+                print(f"({time.perf_counter() - t0:.0f} s)")
+                entry["summary"] = summary
+                entry["runs"] = [{"spec": r["spec"], "seconds": r["seconds"], "policies": {
+                    k: {kk: vv for kk, vv in v.items() if kk != "norm_pf"}
+                    for k, v in r["policies"].items()}} for r in results]
             if args.sweep:
                 entry["sweep"] = sweep(cfg, args.sweep, args.horizon, args.check_every, pool)
             if args.correlation:

@@ -60,8 +60,10 @@ class KernelConfig:
         1.0 used 0.01). The cut-off radius in the embedding is
         ``sqrt(-2 log tol)``.
     max_neighbors : int or None
-        Keep at most this many neighbours per row (the largest weights; the arm
-        itself always), bounding the memory at large ``K``; None keeps all.
+        At most this many entries a row (the arm itself included): the cut-off
+        is raised until rows average at most this many, and longer rows keep
+        their largest weights (see :func:`neighbour_lists`); bounds time and
+        memory at large ``K``. None keeps every pair with ``k >= tol``.
     periodic : bool
         Angle distance ``sin(psi_i - psi_j)`` (True) or the plain difference
         ``psi_i - psi_j`` without wrap-around (Dex-Net 1.0's treatment, kept for
@@ -180,11 +182,14 @@ class NeighbourLists:
     indices : (nnz,) int32
     weights : (nnz,) float32
         Memory: ``8 (K + 1) + 8 nnz`` bytes.
+    tol : float
+        The cut-off used (``KernelConfig.tol``, or higher under ``max_neighbors``).
     """
 
     indptr: np.ndarray = field(repr=False)
     indices: np.ndarray = field(repr=False)
     weights: np.ndarray = field(repr=False)
+    tol: float = 0.0
 
     @property
     def n_arms(self) -> int:
@@ -314,30 +319,46 @@ def _truncate(indptr, indices, weights, m):
     return new_ptr, out_i, out_w
 
 
-def neighbour_lists(cfg: KernelConfig, x: GraspFeatures) -> NeighbourLists:
-    """All pairs with ``k >= cfg.tol``, as CSR rows (built once per problem).
+@numba.njit(cache=True)
+def _count_rows(es, r2, key, start, nx, ny, nb, sub, bins_wrap, rows):
+    """Row lengths (the arm itself included) of the sorted positions ``rows``."""
+    span = sub if nb > 1 else 0
+    out = np.zeros(rows.shape[0], np.int64)
+    for q in range(rows.shape[0]):
+        s = rows[q]
+        b = key[s]
+        ab = b % nb
+        cy = (b // nb) % ny
+        cx = b // (nb * ny)
+        n = 0
+        for gx in range(max(cx - sub, 0), min(cx + sub + 1, nx)):
+            for gy in range(max(cy - sub, 0), min(cy + sub + 1, ny)):
+                for db in range(-span, span + 1):
+                    gb = ab + db
+                    if bins_wrap:
+                        gb %= nb
+                    elif gb < 0 or gb >= nb:
+                        continue
+                    bucket = (gx * ny + gy) * nb + gb
+                    for t in range(start[bucket], start[bucket + 1]):
+                        d2 = 0.0
+                        for c in range(4):
+                            d = es[s, c] - es[t, c]
+                            d2 += d * d
+                        n += d2 <= r2
+        out[q] = n
+    return out
 
-    A cell list over the scaled centres (cells of side ``radius``) and, in the
-    periodic case, angle bins on the circle of doubled angles (bins at least as
-    wide as the largest angle difference within the radius) give each arm the
-    few buckets its neighbours can be in. Two passes (count, then fill) make
-    the memory exactly ``8 (K + 1) + 8 nnz`` bytes plus ``O(K)`` scratch.
 
-    Parameters
-    ----------
-    cfg : KernelConfig
-    x : GraspFeatures
+#: Cells and bins are 1/_SUB of the reach, scanned +-_SUB: fewer candidates
+#: than cells of the whole reach scanned +-1 (25/4 against 9 reach^2 in area).
+_SUB = 2
 
-    Returns
-    -------
-    NeighbourLists
-    """
-    emb = _embed(cfg, x)
-    r = cfg.radius
+
+def _buckets(cfg: KernelConfig, x: GraspFeatures, emb: np.ndarray, r: float) -> tuple:
+    """The cell list at reach ``r``: sorted embedding, keys, bucket starts, grid."""
     k = x.n_arms
-    # Cells and bins of 1/sub of the reach, scanned +-sub: fewer candidates
-    # than cells of the whole reach scanned +-1 (25/4 against 9 reach^2 in area).
-    sub = 2
+    sub = _SUB
     cell = r / sub
     nx = max(1, min(int(np.ptp(emb[:, 0]) / cell) + 1, 4096))
     ny = max(1, min(int(np.ptp(emb[:, 1]) / cell) + 1, 4096))
@@ -361,6 +382,52 @@ def neighbour_lists(cfg: KernelConfig, x: GraspFeatures) -> NeighbourLists:
     key, order, start = _cell_lists(emb, cell, nx, ny, nb, bin_of)
     es = np.ascontiguousarray(emb[order])
     key_s = np.ascontiguousarray(key[order])
+    return es, key_s, order, start, nx, ny, nb, sub, wrap
+
+
+def neighbour_lists(cfg: KernelConfig, x: GraspFeatures) -> NeighbourLists:
+    """All pairs with ``k >= cfg.tol``, as CSR rows (built once per problem).
+
+    A cell list over the scaled centres and, in the periodic case, angle bins
+    on the circle of doubled angles (cells and bins half the reach, scanned
+    two either side) give each arm the few buckets its neighbours can be in;
+    each pair of buckets, and of arms, is visited once. Two passes (count,
+    then fill) make the memory exactly ``8 (K + 1) + 8 nnz`` bytes plus
+    ``O(K)`` scratch.
+
+    With ``cfg.max_neighbors = m`` the cost and memory stay linear in ``K``:
+    the cut-off is raised (``tol`` up, the reach down) until a sample of 2,000
+    rows averages at most ``m``, and rows still longer keep their ``m``
+    largest weights; memory is then at most ``8 (K + 1) + 8 K m`` bytes. The
+    tolerance used is :attr:`NeighbourLists.tol`.
+
+    Parameters
+    ----------
+    cfg : KernelConfig
+    x : GraspFeatures
+
+    Returns
+    -------
+    NeighbourLists
+    """
+    emb = _embed(cfg, x)
+    r = cfg.radius
+    k = x.n_arms
+    m = cfg.max_neighbors
+    grid = _buckets(cfg, x, emb, r)
+    if m is not None and k > m:
+        rows = np.random.default_rng(0).permutation(k)[: min(k, 2000)]
+        for _ in range(8):
+            es, key_s, order, start, nx, ny, nb, sub, wrap = grid
+            mean = float(_count_rows(es, r * r, key_s, start, nx, ny, nb, sub, wrap,
+                                     rows).mean())
+            if mean <= m:
+                break
+            # Row lengths grow about as the cube of the reach (centres on an
+            # area, angles on a circle).
+            r *= 0.97 * (m / mean) ** (1.0 / 3.0)
+            grid = _buckets(cfg, x, emb, r)
+    es, key_s, order, start, nx, ny, nb, sub, wrap = grid
     counts = np.ones(k, np.int64)  # the arm itself
     r2 = r * r
     dummy_i, dummy_w = np.empty(0, np.int32), np.empty(0, np.float32)
@@ -374,6 +441,7 @@ def neighbour_lists(cfg: KernelConfig, x: GraspFeatures) -> NeighbourLists:
     weights[indptr[:-1]] = 1.0
     cursor = indptr[:-1] + 1
     _scan(es, r2, key_s, start, nx, ny, nb, sub, wrap, True, cursor, indices, weights, order)
-    if cfg.max_neighbors is not None and np.diff(indptr).max() > cfg.max_neighbors:
-        indptr, indices, weights = _truncate(indptr, indices, weights, int(cfg.max_neighbors))
-    return NeighbourLists(indptr=indptr, indices=indices, weights=weights)
+    if m is not None and np.diff(indptr).max() > m:
+        indptr, indices, weights = _truncate(indptr, indices, weights, int(m))
+    return NeighbourLists(indptr=indptr, indices=indices, weights=weights,
+                          tol=float(math.exp(-0.5 * r * r)))
