@@ -267,6 +267,7 @@ def main(argv=None) -> None:
     ap.add_argument("--sweep", type=int, default=0, help="objects in the length-scale sweep")
     ap.add_argument("--correlation", type=int, default=0, help="objects in the correlation table")
     ap.add_argument("--quick", action="store_true", help="truth from 200 samples, no refinement")
+    ap.add_argument("--truth-samples", type=int, default=400)
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
     ap.add_argument("--out", default=str(OUT / "correlated.json"))
     args = ap.parse_args(argv)
@@ -276,8 +277,8 @@ def main(argv=None) -> None:
     with StudyPool(args.processes) as pool:
         for setting in args.settings:
             kw = ({"truth_samples": 200, "refine_arms": 0} if args.quick else
-                  {"truth_samples": 400, "refine_samples": 4000})
-            cfg = StudyConfig(runs=args.runs, n_grasps=1000, horizon=args.horizon,
+                  {"truth_samples": args.truth_samples, "refine_samples": 4000})
+            cfg = StudyConfig(runs=max(1, args.runs), n_grasps=1000, horizon=args.horizon,
                               dataset=DATASET, uncertainty=SETTINGS[setting], policies=(),
                               **kw)
             pols = {k: POLICIES[k] for k in args.policies}
@@ -289,6 +290,12 @@ def main(argv=None) -> None:
                 results = []
                 for r in tqdm(pool.map(_one, jobs), total=len(jobs), desc=setting, unit="run"):
                     results.append(r)
+                    if len(results) % 5 == 0 and len(results) < len(jobs):
+                        # Partial results on disk: a long study can be cut short.
+                        part = {"args": vars(args), "runs_done": len(results),
+                                "summary": summarise(results, args.horizon, args.check_every)}
+                        atomic_write_text(args.out + ".partial",
+                                          json.dumps(part, indent=1, default=float))
                 summary = summarise(results, args.horizon, args.check_every)
                 _print_summary(setting, len(results), summary)
                 print(f"({time.perf_counter() - t0:.0f} s)")

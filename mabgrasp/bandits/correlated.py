@@ -257,14 +257,18 @@ class CorrelatedTopTwo(CorrelatedThompson):
     beta : float
         Leader probability in (0, 1).
     max_tries : int
-        Re-draws for the challenger.
+        Re-draws for the challenger before one draw over the other arms
+        (default 10, not top-two Thompson's 100: each re-draw is a whole
+        argmax, and the smoothed states of the leader's neighbours change at
+        every pull, so they are drawn in full rather than skipped by a bound;
+        100 re-draws cost 15-25x plain Thompson's decision here).
     **kwargs
         As :class:`CorrelatedThompson`.
     """
 
     name = "ttts-corr"
 
-    def __init__(self, beta: float = 0.5, max_tries: int = 100, **kwargs) -> None:
+    def __init__(self, beta: float = 0.5, max_tries: int = 10, **kwargs) -> None:
         if not 0.0 < beta < 1.0:
             raise ConfigError(f"beta must be in (0, 1), got {beta!r}")
         super().__init__(**kwargs)
