@@ -7,8 +7,8 @@ K = 1000 candidates, brute-force truth with the leaders refined), with the
 rewards drawn live from the reproducible sampler (the same rewards as the
 reproduction's table replay, which is the sampler's first pulls; live, the
 planner's fused loop evaluates them in numba). Truth here is cheaper than
-the reproduction's (400 samples a grasp, the 24 leaders refined from 4,000
-more, up to 4 rounds), so 200 runs fit the machine; normalised P_F of an arm
+the reproduction's (``--truth-samples``, default 400, samples a grasp, the
+24 leaders refined from 4,000 more, up to 4 rounds); normalised P_F of an arm
 outside the refined leaders carries ~0.025 of noise, unbiased, which averages
 out over runs. Each policy plans 15,000 pulls on every run; the
 returned arm's true P_F is then re-estimated from 10,000 fresh samples (a
