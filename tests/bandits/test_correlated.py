@@ -282,3 +282,22 @@ def test_split_subsets_keep_neighbours_together():
     assert abs(parts[0].size - parts[1].size) <= 1
     rand = np.array_split(np.random.default_rng(0).permutation(600), 2)
     assert kept(parts) > 0.8 and kept(rand) < 0.6
+
+
+def test_own_interval_of_the_returned_arm_covers_its_true_mean():
+    # Coverage, statistical: 30 runs (seeds 0..29) on a smooth landscape (a
+    # peak of 0.8 over a floor of 0.3, wider than the kernel). The planner's
+    # interval is the returned arm's own pulls' 95% interval; a calibrated
+    # 95% interval covers fewer than 27 of 30 with probability 0.06, so the
+    # tolerance is 27 of 30.
+    x = _features(200, seed=0)
+    d2 = ((x.centers - [22.0, 20.0]) ** 2).sum(1) / 9 + np.sin(x.angles - 1.0) ** 2 / 0.09
+    means = 0.3 + 0.5 * np.exp(-0.5 * d2)
+    own = 0
+    for seed in range(30):
+        pol = CorrelatedThompson(features=x)
+        p = Planner(BernoulliArms(means, seed=seed), pol, build_stopping(1500), seed=seed)
+        res = p.run()
+        b = res.best_arm
+        own += res.ci_low <= means[b] <= res.ci_high
+    assert own >= 27
