@@ -125,19 +125,6 @@ class CorrelatedThompson(Policy):
         self._features = GraspFeatures.of(features)
         self.lists = neighbour_lists(self.kernel, self._features)
 
-    def restrict(self, arms: np.ndarray) -> None:
-        """Keep only ``arms`` (global ids) as this policy's arms, in that order.
-
-        An arm-subset actor of the split scheme works on local ids: the kernel
-        then links only arms of its own subset (cross-subset neighbours are
-        dropped, not forwarded).
-        """
-        if self._features is None:
-            return
-        arms = np.asarray(arms, dtype=np.int64)
-        f = self._features
-        self.set_features(GraspFeatures(f.centers[arms], f.angles[arms]))
-
     def split_arms(self, m: int, rng: np.random.Generator) -> list:
         """``m`` disjoint subsets of the arms for the split scheme.
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mabgrasp.distributed.coordinator import Coordinator, policy_state
-from mabgrasp.distributed.planner import DistributedConfig, resolve_source
+from mabgrasp.distributed.config import DistributedConfig, resolve_source
+from mabgrasp.distributed.coordinator import Coordinator
 from mabgrasp.errors import ConfigError
 from mabgrasp.planner import build_stopping
 
@@ -16,19 +16,19 @@ def test_coordinator_applies_each_batch_once_and_stops_globally():
     arms = np.array([2, 2, 2, 2, 2, 2, 2, 2, 1, 0])
     rewards = np.array([1, 1, 1, 1, 1, 1, 1, 1, 0, 0], dtype=np.uint8)
     v = coord.sync(0, [((0, 0), arms, rewards)])
-    assert v["applied"] == 10 and v["best"] == 2 and v["pulls"] == 10
-    assert v["stop"] is None
+    assert v.applied == 10 and v.best == 2 and v.pulls == 10
+    assert v.stop is None
     # A retried sync with the same key changes nothing.
     v = coord.sync(0, [((0, 0), arms, rewards)])
-    assert v["applied"] == 0 and v["duplicates"] == 1 and v["pulls"] == 10
+    assert v.applied == 0 and v.duplicates == 1 and v.pulls == 10
     assert float(coord.posterior.pulls.sum()) == 10
     # Eq. 5 fires once the best arm's interval is narrow enough.
     many = np.full(40, 2)
     v = coord.sync(1, [((1, 0), many, np.ones(40, dtype=np.uint8))])
-    assert v["stop"] == "interval" and coord.stop_round == 1
+    assert v.stop == "interval" and coord.stop_round == 1
     # With leaders, the best is chosen among them only.
     v = coord.sync(2, [], leaders=np.array([0, 1]), check=False)
-    assert v["best"] in (0, 1)
+    assert v.best in (0, 1)
     res = coord.result()
     assert res["counted"] == 50 and res["updates"] == 2
     assert list(res["trace"]["pulls"]) == [10, 10, 50, 50]
@@ -43,24 +43,6 @@ def test_posterior_digest_tells_apart_the_same_counts_on_other_arms():
     assert a.posterior_digest() == b.posterior_digest()
     assert a.posterior_digest() != c.posterior_digest()
     assert a.result()["counted"] == c.result()["counted"] == 2
-
-
-def test_policy_state_leaves_out_the_shared_gittins_table():
-    from mabgrasp.bandits.policies import GittinsIndexPolicy, IterativePruning
-
-    pol = GittinsIndexPolicy(0.9, table=object())
-    pol.reset(5, 100)
-    state = policy_state(pol)
-    assert "table" not in state and state["n_arms"] == 5
-    # A copy by default; the live values on request (for a return value that
-    # Ray serialises at once).
-    live = policy_state(pol, copy_values=False)
-    assert live.keys() == state.keys()
-    assert all(live[k] is getattr(pol, k) for k in live)
-    pruning = IterativePruning(period=10)
-    pruning.reset(5, 100)
-    assert policy_state(pruning)["alive"] is not pruning.alive
-    assert policy_state(pruning, copy_values=False)["alive"] is pruning.alive
 
 
 @pytest.mark.parametrize("kw", [
