@@ -8,102 +8,61 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from collections.abc import Sequence
 
 from mabgrasp.argtypes import open_unit as _open_unit
 from mabgrasp.argtypes import positive_int as _positive_int
-from mabgrasp.bandits.registry import POLICY_NAMES
-from mabgrasp.errors import MabgraspError
+from mabgrasp.errors import ConfigError, MabgraspError
+from mabgrasp.plan_args import ArgumentParser as _Parser
+from mabgrasp.plan_args import add_plan_arguments
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"mabgrasp: error: {message}\n")
+def _plan_one(args, cfg, shape_spec, progress: bool):
+    from mabgrasp.configured import configured_problem, plan_configured
 
+    if args.parallel == "none":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    from mabgrasp.distributed import plan_distributed
 
-def add_plan_arguments(p: argparse.ArgumentParser) -> None:
-    """Arguments of ``plan`` (shared with ``submit``)."""
-    p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
-    p.add_argument("more_shapes", nargs="*", metavar="SHAPE",
-                   help="more files or folders: every object is planned as a Ray task")
-    p.add_argument("--policy", choices=POLICY_NAMES, default="thompson")
-    p.add_argument("--grasps", type=_positive_int, default=1000, help="candidate grasps K")
-    p.add_argument("--max-pulls", type=_positive_int, default=10_000, help="pull budget T_s")
-    p.add_argument("--epsilon", type=_open_unit, default=None,
-                   help="also stop when the stopping rule at this width fires")
-    p.add_argument("--rule", choices=("interval", "separation"), default="interval",
-                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
-    p.add_argument("--gamma", type=_open_unit, default=0.98, help="Gittins discount")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--grid", type=int, default=40, help="workspace size M")
-    p.add_argument("--independent", action="store_true",
-                   help="independent shape samples per pull instead of common random numbers")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="PNG", default=None,
-                   help="save the GPIS-Blur picture with the chosen grasp")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
-                   help="run on Ray: split the arms across actors, or M arms per round")
-    p.add_argument("--workers", type=_positive_int, default=None,
-                   help="Ray sample workers of --parallel (default 2); with many objects, "
-                        "objects planned at once (default: the cluster's CPUs)")
-    p.add_argument("--out", metavar="JSONL", default=None,
-                   help="with many objects: append one line per object here; a rerun skips "
-                        "the objects already in it")
-    p.add_argument("--arms-per-round", type=_positive_int, default=None,
-                   help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address to join (default: start a local one)")
-
-
-def _policy_obj(args):
-    from mabgrasp.bandits.registry import make_policy_with
-
-    return make_policy_with(args.policy, {"gamma": args.gamma})
-
-
-def _plan_one(args, shape_spec, progress: bool):
-    from mabgrasp.planner import Planner, as_problem, build_stopping
-
-    problem = as_problem(shape_spec, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
-    if args.parallel != "none":
-        from mabgrasp.distributed import plan_distributed
-
-        result = plan_distributed(
-            problem, args.policy, scheme=args.parallel, workers=args.workers or 2,
-            arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
-            max_pulls=args.max_pulls,
-            epsilon=args.epsilon, rule=args.rule, seed=args.seed, address=args.address,
-            crn=not args.independent, gamma=args.gamma, progress=progress,
-        )
-    else:
-        stop = build_stopping(args.max_pulls, args.epsilon, args.rule)
-        planner = Planner(problem.sampler(args.seed, crn=not args.independent), _policy_obj(args),
-                          stop, seed=args.seed, progress=progress)
-        result = planner.run()
-    return problem, result
+    proto, stop_cfg = cfg.protocol, cfg.stopping
+    problem = configured_problem(cfg, shape_spec)
+    result = plan_distributed(
+        problem, cfg.policy.name, scheme=args.parallel, workers=args.workers or 2,
+        arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
+        max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
+        seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
+        gamma=cfg.policy.gamma, progress=progress,
+    )
+    return problem, result, None
 
 
 def cmd_plan(args) -> int:
     from pathlib import Path
 
+    from mabgrasp.config_cli import resolve_args
+    from mabgrasp.frames import describe_frames, plan_json
+
+    cfg = resolve_args(args, default_protocol="stated")
+    if args.top is not None and args.parallel != "none":
+        raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
+    if cfg.policy.name == "gittins":
+        _gittins_notice(cfg.policy.gamma)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     specs = [args.shape, *args.more_shapes]
     if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
         from mabgrasp.dataset_cli import cmd_plan_many
 
-        return cmd_plan_many(args, specs)
-    problem, result = _plan_one(args, args.shape, progress)
+        return cmd_plan_many(args, specs, cfg)
+    problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
+    d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.plot:
-        from mabgrasp.plotting import plot_gpis_blur
+        from mabgrasp.plotting import plot_plan
 
-        plot_gpis_blur(problem.gpis, args.plot, grasps=[result.grasp] if result.grasp else None,
-                       labels=[f"{result.policy}: P_F {result.p_f:.2f}"],
-                       title=f"{problem.shape.name} ({result.pulls} pulls)")
+        plot_plan(problem, result, d.get("pixel"), args.shape, args.plot)
     if args.json:
-        d = result.to_dict()
         d["shape"] = args.shape
         print(json.dumps(d))
     else:
@@ -114,9 +73,21 @@ def cmd_plan(args) -> int:
               f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
         print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
               f"(stopped by {result.stop_reason})")
+        for line in describe_frames(d):
+            print(f"  {line}")
         if args.plot:
             print(f"  picture: {args.plot}")
     return 0
+
+
+def _gittins_notice(gamma: float, max_n: int | None = None,
+                    cache_dir: str | None = None) -> None:
+    """Say up front when a Gittins table will take long to build."""
+    from mabgrasp.bandits.gittins import build_notice
+
+    msg = build_notice(gamma, max_n, cache_dir)
+    if msg:
+        print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
 
 
 def _fmt(p) -> str:
@@ -170,8 +141,10 @@ def cmd_gittins(args) -> int:
     from mabgrasp.bandits.gittins import load_table
 
     for g in args.gamma:
+        _gittins_notice(g, args.max_n, args.cache_dir)
         t = time.perf_counter()
-        table = load_table(g, args.max_n, progress=not args.no_progress, cache_dir=args.cache_dir)
+        table = load_table(g, args.max_n, progress=False if args.no_progress else None,
+                           cache_dir=args.cache_dir)
         print(f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
               f"{time.perf_counter() - t:.1f} s")
     return 0
@@ -213,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_gittins)
 
+    from mabgrasp.config_cli import register as register_config
+
+    register_config(sub)
     _add_layer_commands(sub)
     return parser
 
@@ -228,12 +204,36 @@ def _add_layer_commands(sub) -> None:
     register_experiments(sub)
 
 
+#: Commands that may compile numba kernels (the others never import numba).
+_COMPILING = frozenset({"plan", "evaluate", "blur", "gittins", "experiment"})
+
+
+def _stdout_closed() -> int:
+    """The reader of stdout went away (``mabgrasp ... | head``): end quietly, as
+    Unix tools do, with 128 + SIGPIPE. Later writes, and the flush at exit, go
+    to /dev/null instead of raising again."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    return 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mabgrasp`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command in _COMPILING:
+            from mabgrasp.compilation import compile_notice
+
+            with compile_notice():
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _stdout_closed()
     except (MabgraspError, ValueError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"mabgrasp: error: {msg}", file=sys.stderr)

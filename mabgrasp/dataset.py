@@ -59,6 +59,11 @@ class PlanConfig:
         Workspace size ``M``.
     crn : bool
         Common random numbers in the sampler.
+    settings : dict, optional
+        The whole resolved configuration (protocol, observation, GPIS,
+        candidates, uncertainty, policy, stopping) as ``mabgrasp config show``
+        prints it, parsed; when given it decides every object's problem and
+        plan, and the fields above are its summary (:meth:`from_resolved`).
     """
 
     policy: str = "thompson"
@@ -70,6 +75,21 @@ class PlanConfig:
     seed: int = 0
     grid_size: int = 40
     crn: bool = True
+    settings: dict | None = None
+
+    @classmethod
+    def from_resolved(cls, cfg) -> PlanConfig:
+        """The plan config of a :class:`~mabgrasp.config.ResolvedConfig`."""
+        import tomllib
+
+        from mabgrasp.config import to_toml
+
+        p, stop = cfg.protocol, cfg.stopping
+        return cls(policy=cfg.policy.name, n_grasps=p.problem.n_grasps,
+                   max_pulls=stop.max_pulls, epsilon=stop.epsilon or None, rule=stop.rule,
+                   gamma=cfg.policy.gamma, seed=p.problem.seed,
+                   grid_size=p.problem.grid_size, crn=p.sampling.crn,
+                   settings=tomllib.loads(to_toml(cfg)))
 
     def __post_init__(self) -> None:
         from mabgrasp.bandits.registry import POLICY_NAMES
@@ -253,6 +273,14 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
 def _plan(spec: str, cfg: PlanConfig) -> dict:
     from mabgrasp.bandits.registry import make_policy_with
     from mabgrasp.planner import Planner, as_problem, build_stopping
+
+    if cfg.settings is not None:
+        from mabgrasp.config import resolve
+        from mabgrasp.configured import plan_configured
+        from mabgrasp.frames import plan_json
+
+        problem, result, posterior = plan_configured(resolve(file=cfg.settings), spec)
+        return plan_json(problem, result, posterior)
 
     problem = as_problem(spec, n_grasps=cfg.n_grasps, seed=cfg.seed, grid_size=cfg.grid_size)
     policy = make_policy_with(cfg.policy, {"gamma": cfg.gamma})

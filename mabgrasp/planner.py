@@ -308,16 +308,17 @@ class Planner:
 
 
 def grasp_geometry(problem, arm: int) -> dict:
-    """Jaw start points and contacts of ``arm`` on the GPIS mean shape (grid units)."""
-    from mabgrasp.quality.contacts import MARCH_STEP, contacts_batch
+    """Jaw start points and contacts of ``arm`` on the GPIS mean shape (grid units).
+
+    In numpy (:mod:`mabgrasp.quality.geometry`): one grasp needs no compiled kernel.
+    """
+    from mabgrasp.quality.geometry import grasp_contacts
 
     cand = problem.candidates
     j1, j2 = cand.jaws(np.array([arm]))
-    ok, c1, _, c2, _ = contacts_batch(
-        problem.gpis.mean[None].astype(np.float64), np.zeros(1, np.int64),
-        cand.centers[[arm]], cand.angles[[arm]], cand.start_radius, MARCH_STEP,
-    )
-    contacts = [c1[0].tolist(), c2[0].tolist()] if ok[0] else None
+    ok, c1, _, c2, _ = grasp_contacts(problem.gpis.mean, cand.centers[arm],
+                                      float(cand.angles[arm]), cand.start_radius)
+    contacts = [c1.tolist(), c2.tolist()] if ok else None
     return {"j1": j1[0].tolist(), "j2": j2[0].tolist(), "contacts": contacts}
 
 

@@ -13,7 +13,8 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.gpis import GPIS, GPISConfig, fit_gpis
-from mabgrasp.grasps import CandidateGrasps, sample_candidates
+from mabgrasp.grasps import CandidateConfig, CandidateGrasps, make_candidates
+from mabgrasp.memory import check_problem_fits
 from mabgrasp.observation import Observation, ObservationConfig, observe
 from mabgrasp.rng import TAG_PROBLEM, check_seed, generator
 from mabgrasp.sampler import RewardSampler
@@ -68,6 +69,7 @@ def build_problem(
     uncertainty: Uncertainty | None = None,
     observation: ObservationConfig | None = None,
     gpis: GPISConfig | None = None,
+    candidates: CandidateConfig | None = None,
     jaw_width: float | None = None,
 ) -> GraspProblem:
     """Observe ``shape``, fit its GPIS and draw ``n_grasps`` candidates.
@@ -83,22 +85,31 @@ def build_problem(
         The paper's defaults when omitted.
     observation : ObservationConfig, optional
     gpis : GPISConfig, optional
+    candidates : CandidateConfig, optional
+        How the grasps are drawn (default: the paper's text, inside the shape).
     jaw_width : float, optional
         ``w_g`` in cells; default ``M`` (the whole workspace side).
 
     Returns
     -------
     GraspProblem
+
+    Raises
+    ------
+    ConfigError
+        A parameter is out of range, or the problem would not fit in memory
+        (:func:`~mabgrasp.memory.check_problem_fits`).
     """
     n_grasps = check_int("n_grasps", n_grasps, 1)
     m = shape.grid_size
+    check_problem_fits(m, n_grasps)
     width = float(m) if jaw_width is None else float(jaw_width)
     if not math.isfinite(width) or width <= 0:
         raise ConfigError(f"jaw_width must be a finite number > 0, got {jaw_width!r}")
     rng = generator(check_seed(seed), TAG_PROBLEM)
     obs = observe(shape, observation or ObservationConfig(), rng)
     model = fit_gpis(obs, gpis)
-    cands = sample_candidates(model.mean, int(n_grasps), rng)
+    cands = make_candidates(model.mean, n_grasps, candidates or CandidateConfig(), rng)
     inside = model.mean < 0
     if inside.any():
         ys, xs = np.nonzero(inside)

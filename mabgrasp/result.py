@@ -118,5 +118,8 @@ class PlanResult:
         d = dict(d)
         grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
         trace = d.pop("trace", None) or {}
-        return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()},
+        # Schema 2's additions (mabgrasp.frames) ride along in extra.
+        extra = dict(d.pop("extra", None) or {})
+        extra.update({k: d.pop(k) for k in ("schema", "pixel", "metric", "top") if k in d})
+        return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()}, extra=extra,
                    grasp=grasp if any(v is not None for v in grasp.values()) else None)
