@@ -22,6 +22,9 @@ _POLICIES = {
     "kl-lucb": ("mabgrasp.bandits.best_arm", "KLLUCB"),
     "halving": ("mabgrasp.bandits.policies", "SequentialHalving"),
     "ucb": ("mabgrasp.bandits.ucb", "UCB"),
+    "thompson-corr": ("mabgrasp.bandits.correlated", "CorrelatedThompson"),
+    "ttts-corr": ("mabgrasp.bandits.correlated", "CorrelatedTopTwo"),
+    "dexnet": ("mabgrasp.bandits.correlated", "DexNetCorrelated"),
 }
 
 #: Every policy name, in the CLI's order.

@@ -1,0 +1,86 @@
+"""Fused planning loops for the correlated policies (``thompson-corr``,
+``ttts-corr``, ``dexnet``): as :mod:`mabgrasp._fused`, with the Thompson
+decision on the kernel-smoothed posterior and, after each reward, the
+correlated update through the pulled arm's neighbour row.
+
+The call signatures are those of :func:`mabgrasp._fused.run_cached` and
+:func:`~mabgrasp._fused.run_live`, the last argument being the policy's
+``fused_state`` (a :class:`~mabgrasp.bandits.correlated.CorrelatedIndex`), so
+the planner calls either pair alike. With one decision per stretch the run is
+the Python loop's, pull for pull (tested).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from mabgrasp.bandits._correlated import EA, EB, NF, NS, _refresh
+from mabgrasp.bandits.thompson_index import decide, start
+from mabgrasp.quality.reward import evaluate_one
+
+
+@numba.njit(cache=True)
+def _apply_corr(arm, r, step, alpha, beta, counts, out_arms, out_rewards, state):
+    """Count pull ``step``, spread it over the arm's row, re-index what moved."""
+    alpha[arm] += r
+    beta[arm] += 1 - r
+    counts[arm] += 1
+    out_arms[step] = arm
+    out_rewards[step] = r
+    rf = float(r)
+    cfs, cap = state.cfs, state.cap
+    indices, weights = state.indices, state.weights
+    for t in range(state.indptr[arm], state.indptr[arm + 1]):
+        j = indices[t]
+        if j != arm:
+            w = float(weights[t])
+            cfs[NS, j] += rf * w
+            cfs[NF, j] += (1.0 - rf) * w
+        _refresh(j, alpha, beta, cfs, cap)
+    # Re-file the arms whose (rounded) state moved as select() would find them
+    # (one compare of the (K,) arrays, in arm order), so the index, and with
+    # it the draws, are the Python loop's.
+    start(np.uint64(0), cfs[EA], cfs[EB], state.index)
+
+
+@numba.njit(cache=True)
+def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, state):
+    """:func:`mabgrasp._fused.run_cached` on the smoothed posterior.
+
+    Parameters
+    ----------
+    state : CorrelatedIndex
+        The policy's index over ``(ea, eb)``, neighbour rows, counts and cap
+        (:class:`~mabgrasp.bandits.correlated.CorrelatedIndex`; updated).
+    The rest as in :func:`mabgrasp._fused.run_cached`.
+    """
+    ea = state.cfs[EA]
+    eb = state.cfs[EB]
+    seed = start(key, ea, eb, state.index)
+    n = 0
+    for step in range(out_arms.shape[0]):
+        arm, n = decide(seed, n, ea, eb, state.index)
+        j = counts[arm] - base[arm]
+        if j >= avail[arm]:
+            return step, arm
+        _apply_corr(arm, cache[arm, j], step, alpha, beta, counts, out_arms, out_rewards, state)
+    return out_arms.shape[0], -1
+
+
+@numba.njit(cache=True)
+def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards, state):
+    """:func:`mabgrasp._fused.run_live` on the smoothed posterior (``state`` as
+    in :func:`run_cached` here)."""
+    ea = state.cfs[EA]
+    eb = state.cfs[EB]
+    seed = start(key, ea, eb, state.index)
+    n = 0
+    for step in range(out_arms.shape[0]):
+        arm, n = decide(seed, n, ea, eb, state.index)
+        j = counts[arm]
+        if j >= have.shape[0] or not have[j]:
+            return step, arm
+        r = evaluate_one(grids[j], arm, j, kern)
+        _apply_corr(arm, r, step, alpha, beta, counts, out_arms, out_rewards, state)
+    return out_arms.shape[0], -1
