@@ -44,7 +44,7 @@ class DistributedConfig:
         row); default ``ceil(64 / M)``.
     round_pulls : int, optional
         Split scheme: pulls per round over all subsets (a sync, a stopping
-        check and a trace row each); default ``max(2 M sub_batch, budget / 100)``.
+        check and a trace row each); default ``max(2 M sub_batch, budget / 25)``.
     sub_batch : int, optional
         Split scheme: arms a subset draws per decision;
         default ``max(32, n_s // 32)`` for subsets of ``n_s`` arms (see

@@ -128,7 +128,7 @@ class SplitScheme:
         cfg = self.cfg
         m = len(self.subsets)
         main_budget = self._main_budget()
-        per_round = cfg.round_pulls or max(2 * m * self._sub_batch, main_budget // 100)
+        per_round = cfg.round_pulls or max(2 * m * self._sub_batch, main_budget // 25)
         per_round = max(m, min(per_round, main_budget))
         self._policy_states = [None] * m
         leaders = np.zeros(m, dtype=np.int64)
