@@ -43,6 +43,10 @@ class PolicySpec:
         return make_policy(self.name, **dict(self.kwargs))
 
 
+#: The correlated-reward policies (issue 15) and Dex-Net 1.0's rule as their baseline.
+CORRELATED = ("thompson-corr", "ttts-corr", "dexnet")
+
+
 def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None,
                    prune: tuple = ()) -> tuple:
     """The paper's four policies (Gittins at each ``gamma``) and the best-arm ones.
@@ -57,6 +61,7 @@ def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None,
              PolicySpec("thompson", "thompson", horizon=h)]
     specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),), horizon=h) for g in gammas]
     specs += [PolicySpec(n, n, horizon=h) for n in ("ttts", "bayes-ucb", "kl-lucb")]
+    specs += [PolicySpec(n, n, horizon=h) for n in CORRELATED]
     return tuple(specs)
 
 
@@ -69,6 +74,7 @@ def original_policies(prune: tuple = (("period", 1500), ("fraction", 0.1))) -> t
              PolicySpec("thompson", "thompson"),
              PolicySpec("gittins 0.98", "gittins", (("gamma", 0.98),))]
     specs += [PolicySpec(n, n) for n in ("ttts", "bayes-ucb", "kl-lucb", "halving", "ucb")]
+    specs += [PolicySpec(n, n) for n in CORRELATED]
     return tuple(specs)
 
 
@@ -179,6 +185,12 @@ class HybridSource:
     @property
     def n_arms(self) -> int:
         return self.table.n_arms
+
+    @property
+    def problem(self):
+        """The grasp problem behind the sampler (its candidates are the grasp
+        features of the correlated policies), or None."""
+        return getattr(self.sampler, "problem", None)
 
     def pull(self, arms, pulls):
         arms = np.asarray(arms, dtype=np.int64)

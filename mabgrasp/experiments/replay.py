@@ -44,9 +44,13 @@ class SharedTableSource:
     ----------
     outcomes : (K, N) bool
         ``outcomes[k, j]`` is arm ``k``'s ``j``-th sample.
+    problem : GraspProblem, optional
+        The problem the table was sampled from: its candidates are the grasp
+        features that the correlated policies share evidence by.
     """
 
-    def __init__(self, outcomes: np.ndarray) -> None:
+    def __init__(self, outcomes: np.ndarray, problem=None) -> None:
+        self.problem = problem
         outcomes = np.asarray(outcomes)
         if outcomes.ndim != 2 or outcomes.shape[1] < 1:
             raise ConfigError(f"outcomes must be a (K, N) table, got shape {outcomes.shape}")

@@ -49,14 +49,17 @@ def shared_table(problem, cfg: StudyConfig, seed: int):
     return sampler, table.outcomes, truth
 
 
-def play_all(cfg: StudyConfig, outcomes: np.ndarray, truth: np.ndarray, seed: int) -> dict:
-    """Every policy of ``cfg`` on one table; curves on the checkpoint grid."""
+def play_all(cfg: StudyConfig, outcomes: np.ndarray, truth: np.ndarray, seed: int,
+             problem=None) -> dict:
+    """Every policy of ``cfg`` on one table (of ``problem``: its grasp features reach
+    the policies); curves on the checkpoint grid."""
     grid = checkpoints(cfg)
     best_pf = float(truth.max())
     out = {}
     for spec in cfg.policies:
         horizon = min(spec.horizon or cfg.horizon, cfg.horizon)
-        planner = make_planner(SharedTableSource(outcomes), spec.make(), horizon, seed=seed,
+        planner = make_planner(SharedTableSource(outcomes, problem), spec.make(), horizon,
+                               seed=seed,
                                check_every=cfg.check_every, init_pulls=cfg.init_pulls)
         rep = replay_policy(planner, grid[grid <= horizon])
         valid = grid <= horizon
@@ -90,7 +93,7 @@ def run_one_shared(args) -> dict:
     seed = run_seed(cfg, i)
     spec, problem = run_problem(cfg, i)
     sampler, outcomes, truth = shared_table(problem, cfg, seed)
-    policies = play_all(cfg, outcomes, truth, seed)
+    policies = play_all(cfg, outcomes, truth, seed, problem)
     out = {"index": i, "spec": spec, "truth": truth, "truth_best": float(truth.max()),
            "landscape": landscape(truth), "policies": policies}
     if cfg.fresh_top:
@@ -128,6 +131,6 @@ def run_sweep_shared(args) -> dict:
         p = with_uncertainty(problem, cfg.protocol, cell.overrides)
         _, outcomes, truth = shared_table(p, cfg, seed)
         out["cells"].append({"landscape": landscape(truth),
-                             "policies": play_all(cfg, outcomes, truth, seed)})
+                             "policies": play_all(cfg, outcomes, truth, seed, p)})
     out["seconds"] = time.perf_counter() - t0
     return out

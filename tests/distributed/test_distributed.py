@@ -8,6 +8,8 @@ its own actors, to check that nothing is left behind.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -284,9 +286,13 @@ def test_a_plan_kills_the_actors_it_started(ray_session, clear_arms, scheme):
     r = _plan(clear_arms, scheme=scheme, workers=1, arms_per_round=2, max_pulls=400,
               on_round=grab, actor_options={"worker": {"num_cpus": 0}})
     assert r.pulls == 400 and started
+    # ray.kill is asynchronous: an actor may answer a call or two before it goes.
     for actor in started:
+        deadline = time.monotonic() + 60
         with pytest.raises(RayActorError):
-            ray_session.get(actor.node_id.remote(), timeout=60)
+            while time.monotonic() < deadline:
+                ray_session.get(actor.node_id.remote(), timeout=60)
+                time.sleep(0.2)
 
 
 @pytest.mark.parametrize("policy", ["thompson", "pruning", "kl-lucb"])
