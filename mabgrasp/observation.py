@@ -17,7 +17,10 @@ Two models (``ObservationConfig.model``):
     probability ``interior_keep``, and a square block occludes every
     near-surface or interior point inside it (``../shared/paper-protocol.md``,
     read from ``add_noise_to_tsdf.m`` and ``shape_params_from_tsdf_quadtree.m``
-    of jeffmahler/GPIS, commit 38a95ae).
+    of jeffmahler/GPIS, commit 38a95ae). The fine grid's SDF is the bilinear
+    interpolation of the workspace SDF (the code computed its 80-grid TSDF
+    from the image itself), so near-surface and interior points are classified
+    as the code did, on an approximation of its grid.
 
 All lengths are in cells of the ``M x M`` workspace and all variances in
 cells^2. The code worked on an 80-cell grid and sampled on the 40-cell one, so
