@@ -27,13 +27,20 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     from mabgrasp.config_cli import add_config_arguments
 
     p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
+    p.add_argument("more_shapes", nargs="*", metavar="SHAPE",
+                   help="more files or folders: every object is planned as a Ray task")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="save the GPIS-Blur picture with the chosen grasp")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
                    help="run on Ray: split the arms across actors, or M arms per round")
-    p.add_argument("--workers", type=_positive_int, default=2, help="Ray sample workers")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="Ray sample workers of --parallel (default 2); with many objects, "
+                        "objects planned at once (default: the cluster's CPUs)")
+    p.add_argument("--out", metavar="JSONL", default=None,
+                   help="with many objects: append one line per object here; a rerun skips "
+                        "the objects already in it")
     p.add_argument("--arms-per-round", type=_positive_int, default=None,
                    help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
     p.add_argument("--address", default=None,
@@ -41,39 +48,22 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     add_config_arguments(p)
 
 
-def _policy_obj(cfg):
-    from mabgrasp.bandits.registry import make_policy_with
-
-    exp = cfg.protocol.experiment
-    # Each policy takes the options it lists (pruning: period and fraction).
-    return make_policy_with(cfg.policy.name, {"gamma": cfg.policy.gamma,
-                                              "period": exp.prune_period,
-                                              "fraction": exp.prune_fraction})
-
-
 def _plan_one(args, cfg, shape_spec, progress: bool):
-    from mabgrasp.planner import Planner, build_stopping
-    from mabgrasp.shapes import resolve_shape
+    from mabgrasp.configured import configured_problem, plan_configured
+
+    if args.parallel == "none":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    from mabgrasp.distributed import plan_distributed
 
     proto, stop_cfg = cfg.protocol, cfg.stopping
-    seed, crn = proto.problem.seed, proto.sampling.crn
-    epsilon = stop_cfg.epsilon or None
-    problem = proto.build_problem(resolve_shape(shape_spec, grid_size=proto.problem.grid_size))
-    if args.parallel != "none":
-        from mabgrasp.distributed import plan_distributed
-
-        result = plan_distributed(
-            problem, cfg.policy.name, scheme=args.parallel, workers=args.workers,
-            arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
-            max_pulls=stop_cfg.max_pulls,
-            epsilon=epsilon, rule=stop_cfg.rule, seed=seed, address=args.address,
-            crn=crn, gamma=cfg.policy.gamma, progress=progress,
-        )
-    else:
-        stop = build_stopping(stop_cfg.max_pulls, epsilon, stop_cfg.rule)
-        planner = Planner(problem.sampler(seed, crn=crn), _policy_obj(cfg), stop, seed=seed,
-                          progress=progress, init_pulls=cfg.protocol.experiment.init_pulls)
-        result = planner.run()
+    problem = configured_problem(cfg, shape_spec)
+    result = plan_distributed(
+        problem, cfg.policy.name, scheme=args.parallel, workers=args.workers or 2,
+        arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
+        max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
+        seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
+        gamma=cfg.policy.gamma, progress=progress,
+    )
     return problem, result
 
 
@@ -84,22 +74,11 @@ def cmd_plan(args) -> int:
 
     cfg = resolve_args(args, default_protocol="stated")
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
-    target = Path(args.shape)
-    if target.is_dir():
-        from mabgrasp.shapes import dataset_files
+    specs = [args.shape, *args.more_shapes]
+    if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
+        from mabgrasp.dataset_cli import cmd_plan_many
 
-        out = []
-        for f in dataset_files(target):
-            _, result = _plan_one(args, cfg, str(f), progress)
-            d = result.to_dict()
-            d["shape"] = f.name
-            out.append(d)
-            if not args.json:
-                print(f"{f.name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
-                      f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
-        if args.json:
-            print(json.dumps({"results": out}))
-        return 0
+        return cmd_plan_many(args, specs, cfg)
     problem, result = _plan_one(args, cfg, args.shape, progress)
     if args.plot:
         from mabgrasp.plotting import plot_gpis_blur
@@ -227,10 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_layer_commands(sub) -> None:
     """Commands of the job and experiment layers (they import their heavy parts lazily)."""
+    from mabgrasp.dataset_cli import register as register_results
     from mabgrasp.experiments_cli import register as register_experiments
     from mabgrasp.jobs.cli import register as register_jobs
 
     register_jobs(sub)
+    register_results(sub)
     register_experiments(sub)
 
 

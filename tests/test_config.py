@@ -98,11 +98,11 @@ def test_cli_errors_exit_2_with_one_line(argv, capsys):
     assert err.startswith("mabgrasp: error:") and err.count("\n") == 1
 
 
-@pytest.mark.xfail(strict=True, reason="IterativePruning must list period and fraction in its "
-                   "options for make_policy_with to pass them (bandits/policies.py, lead)")
 def test_plan_pruning_takes_the_protocols_period():
-    from mabgrasp.cli import _policy_obj
     from mabgrasp.config import resolve
+    from mabgrasp.configured import configured_policy
 
     cfg = resolve("original", overrides={"policy": {"name": "pruning"}})
-    assert _policy_obj(cfg).period == 1500
+    assert configured_policy(cfg).period == 1500
+    assert configured_policy(resolve("stated", overrides={"policy": {"name": "pruning"}})
+                             ).period == 1000
