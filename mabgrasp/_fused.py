@@ -29,14 +29,20 @@ from mabgrasp.bandits.thompson_index import decide, reindex, start
 from mabgrasp.quality.reward import evaluate_one
 
 
-@numba.njit(cache=True)
-def _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index):
-    """Count pull ``step`` (arm ``arm``, reward ``r``) and re-index the arm."""
+@numba.njit(inline="always", cache=True)
+def count_pull(arm, r, step, alpha, beta, counts, out_arms, out_rewards):
+    """Count pull ``step`` (arm ``arm``, reward ``r``) in the posterior and the outputs."""
     alpha[arm] += r
     beta[arm] += 1 - r
     counts[arm] += 1
     out_arms[step] = arm
     out_rewards[step] = r
+
+
+@numba.njit(cache=True)
+def _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index):
+    """Count pull ``step`` and re-index the arm."""
+    count_pull(arm, r, step, alpha, beta, counts, out_arms, out_rewards)
     reindex(arm, alpha, beta, index)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from mabgrasp._fused import count_pull
 from mabgrasp.bandits._correlated import EA, EB, NF, NS, _refresh
 from mabgrasp.bandits.thompson_index import decide, start
 from mabgrasp.quality.reward import evaluate_one
@@ -23,11 +24,7 @@ from mabgrasp.quality.reward import evaluate_one
 @numba.njit(cache=True)
 def _apply_corr(arm, r, step, alpha, beta, counts, out_arms, out_rewards, state):
     """Count pull ``step``, spread it over the arm's row, re-index what moved."""
-    alpha[arm] += r
-    beta[arm] += 1 - r
-    counts[arm] += 1
-    out_arms[step] = arm
-    out_rewards[step] = r
+    count_pull(arm, r, step, alpha, beta, counts, out_arms, out_rewards)
     rf = float(r)
     cfs, cap = state.cfs, state.cap
     indices, weights = state.indices, state.weights
@@ -58,7 +55,8 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
     ea = state.cfs[EA]
     eb = state.cfs[EB]
     seed = start(key, ea, eb, state.index)
-    n = 0
+    # An int64, not the literal 0, as in mabgrasp._fused: one compiled decision chain.
+    n = np.int64(0)
     for step in range(out_arms.shape[0]):
         arm, n = decide(seed, n, ea, eb, state.index)
         j = counts[arm] - base[arm]
@@ -75,7 +73,8 @@ def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards,
     ea = state.cfs[EA]
     eb = state.cfs[EB]
     seed = start(key, ea, eb, state.index)
-    n = 0
+    # An int64, not the literal 0, as in mabgrasp._fused: one compiled decision chain.
+    n = np.int64(0)
     for step in range(out_arms.shape[0]):
         arm, n = decide(seed, n, ea, eb, state.index)
         j = counts[arm]

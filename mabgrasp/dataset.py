@@ -26,7 +26,7 @@ import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from mabgrasp.errors import ConfigError, check_int, one_line
+from mabgrasp.errors import ConfigError, check_int, check_real, one_line
 
 __all__ = ["PlanConfig", "ObjectTask", "ObjectOutcome", "plan_object", "file_sha256",
            "expand_paths", "make_task", "failed_result"]
@@ -101,11 +101,9 @@ class PlanConfig:
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         for name in ("epsilon", "gamma"):
             v = getattr(self, name)
-            if v is None and name == "epsilon":
-                continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 < v < 1.0:
-                raise ConfigError(f"{name} must be in (0, 1), got {v!r}")
-            object.__setattr__(self, name, float(v))
+            if v is not None or name == "gamma":
+                object.__setattr__(self, name, check_real(name, v, 0.0, 1.0, low_open=True,
+                                                          high_open=True))
         if self.rule not in _RULES:
             raise ConfigError(f"rule must be 'interval' or 'separation', got {self.rule!r}")
         if not isinstance(self.crn, bool):
@@ -271,22 +269,23 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
 
 
 def _plan(spec: str, cfg: PlanConfig) -> dict:
-    from mabgrasp.bandits.registry import make_policy_with
-    from mabgrasp.planner import Planner, as_problem, build_stopping
+    from mabgrasp.config import resolve
+    from mabgrasp.configured import plan_configured
+    from mabgrasp.frames import plan_json
 
     if cfg.settings is not None:
-        from mabgrasp.config import resolve
-        from mabgrasp.configured import plan_configured
-        from mabgrasp.frames import plan_json
-
-        problem, result, posterior = plan_configured(resolve(file=cfg.settings), spec)
-        return plan_json(problem, result, posterior)
-
-    problem = as_problem(spec, n_grasps=cfg.n_grasps, seed=cfg.seed, grid_size=cfg.grid_size)
-    policy = make_policy_with(cfg.policy, {"gamma": cfg.gamma})
-    planner = Planner(problem.sampler(cfg.seed, crn=cfg.crn), policy,
-                      build_stopping(cfg.max_pulls, cfg.epsilon, cfg.rule), seed=cfg.seed)
-    return planner.run().to_dict()
+        resolved = resolve(file=cfg.settings)
+    else:
+        # The summary fields alone: the stated protocol with them applied, so a
+        # dataset plans every object through the one configured path.
+        resolved = resolve("stated", overrides={
+            "problem": {"n_grasps": cfg.n_grasps, "seed": cfg.seed, "grid_size": cfg.grid_size},
+            "sampling": {"crn": cfg.crn},
+            "policy": {"name": cfg.policy, "gamma": cfg.gamma},
+            "stopping": {"max_pulls": cfg.max_pulls, "epsilon": cfg.epsilon or 0.0,
+                         "rule": cfg.rule}})
+    problem, result, posterior = plan_configured(resolved, spec)
+    return plan_json(problem, result, posterior)
 
 
 def failed_result(shape: str, error_type: str, error: str, *, policy: str = "", seed: int = 0):

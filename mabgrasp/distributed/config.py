@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.errors import ConfigError, check_int, check_real
 from mabgrasp.planner import build_stopping
 from mabgrasp.rng import check_seed
 
@@ -94,14 +93,11 @@ class DistributedConfig:
             if not (optional and v is None):
                 object.__setattr__(self, name, check_int(name, v, low))
         object.__setattr__(self, "seed", check_seed(self.seed))
-        if not (isinstance(self.contest_fraction, int | float)
-                and 0.0 <= self.contest_fraction <= 0.5):
-            raise ConfigError(
-                f"contest_fraction must be in [0, 0.5], got {self.contest_fraction!r}")
+        object.__setattr__(self, "contest_fraction",
+                           check_real("contest_fraction", self.contest_fraction, 0.0, 0.5))
         for name in ("recovery_timeout_s", "setup_timeout_s", "min_batch_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be a number > 0, got {v!r}")
+            object.__setattr__(self, name, check_real(name, getattr(self, name), 0.0,
+                                                      low_open=True))
         # build_stopping validates epsilon and rule.
         build_stopping(self.max_pulls, self.epsilon, self.rule)
 

@@ -9,12 +9,10 @@ criterion), and the normalised P_F on fresh samples (the winner's curse shown).
 
 from __future__ import annotations
 
-import inspect
 import time
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError
 from mabgrasp.experiments.common import StudyConfig, checkpoints, run_problem, run_seed
 from mabgrasp.experiments.replay import (
     SharedTableSource,
@@ -30,13 +28,8 @@ def make_planner(source, policy, horizon: int, *, seed: int, check_every: int,
     """A planner with ``init_pulls`` pulls of every arm first, counted in t."""
     from mabgrasp.planner import Planner, build_stopping
 
-    kwargs = {}
-    if init_pulls:
-        if "init_pulls" not in inspect.signature(Planner).parameters:
-            raise ConfigError("init_pulls needs Planner(..., init_pulls=) (mabgrasp main)")
-        kwargs["init_pulls"] = int(init_pulls)
     return Planner(source, policy, build_stopping(horizon), seed=seed, check_every=check_every,
-                   **kwargs)
+                   init_pulls=int(init_pulls))
 
 
 def shared_table(problem, cfg: StudyConfig, seed: int):
