@@ -22,6 +22,8 @@ result is the Python loop's. Their inputs are two named structures: the policy's
 
 from __future__ import annotations
 
+import time
+
 import numba
 import numpy as np
 
@@ -89,7 +91,7 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
 
 
 @numba.njit(cache=True)
-def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards, index):
+def run_live(key, alpha, beta, counts, grids, have, kern, ids, out_arms, out_rewards, index):
     """Decisions with rewards from the live sampler (common random numbers).
 
     Parameters
@@ -100,6 +102,10 @@ def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards,
         Which of them are sampled.
     kern : RewardKernel
         The sampler's kernel inputs.
+    ids : (K,) int64
+        The sampler's arm id of each decided arm (``arange(K)`` for a whole
+        problem; a subset's global ids in the split scheme), so a reward is
+        that of (global arm, pull) wherever it is decided.
     The rest as in :func:`run_cached`.
 
     Returns
@@ -117,6 +123,129 @@ def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards,
         j = counts[arm]
         if j >= have.shape[0] or not have[j]:
             return step, arm
-        r = evaluate_one(grids[j], arm, j, kern)
+        r = evaluate_one(grids[j], ids[arm], j, kern)
         _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index)
     return out_arms.shape[0], -1
+
+
+def fused_mode(source, policy) -> str | None:
+    """Which fused loop can serve ``policy`` on ``source``: ``"cached"`` (the
+    source looks rewards up ahead), ``"live"`` (a common-random-numbers
+    sampler), or None (the policy decides in Python, or the source has neither)."""
+    if not hasattr(policy, "fused_state"):
+        return None
+    if hasattr(source, "rewards_ahead"):
+        return "cached"
+    if getattr(source, "live_grids", lambda: None)() is not None:
+        return "live"
+    return None
+
+
+class FusedLoop:
+    """Stretches of fused decisions of one policy on one reward source.
+
+    The one driver of :func:`run_cached` / :func:`run_live` (or a policy's own
+    pair, ``policy.fused_runners()``): the serial planner and the split
+    scheme's arm subsets both pull through it. It keeps the per-arm reward
+    cache of the cached path and the output buffers, and pulls in Python the
+    one arm a loop stops at.
+
+    Parameters
+    ----------
+    source : reward source
+        ``n_arms``, ``pull(arms, j)`` and ``rewards_ahead`` or
+        ``live_grids()``/``kernel``; an optional ``arm_ids`` ((K,) int64) maps
+        its arms to the sampler's (an arm subset's view).
+    policy : Policy
+        A prepared policy with ``fused_state``.
+    mode : {"cached", "live"}
+        From :func:`fused_mode`.
+    cache_width : int
+        Rewards cached ahead per arm on the cached path.
+    """
+
+    def __init__(self, source, policy, mode: str, cache_width: int = 64) -> None:
+        self.source = source
+        self.policy = policy
+        self.mode = mode
+        self.cache_width = int(cache_width)
+        runners = policy.fused_runners() if hasattr(policy, "fused_runners") else None
+        self._run_cached, self._run_live = runners or (run_cached, run_live)
+        ids = getattr(source, "arm_ids", None)
+        n = int(source.n_arms)
+        self._ids = (np.arange(n, dtype=np.int64) if ids is None
+                     else np.ascontiguousarray(ids, dtype=np.int64))
+        self._cache = None
+        self._buf = (np.empty(0, np.int64), np.empty(0, np.uint8))
+
+    def run(self, key, posterior, counts: np.ndarray, room: int):
+        """Up to ``room`` pulls (at least one), updating ``posterior``, ``counts``
+        and the policy.
+
+        Parameters
+        ----------
+        key : uint64
+            Stream key of this stretch's decisions.
+        posterior : BetaPosterior
+        counts : (K,) int64
+            Pulls so far per arm (updated); arm ``k``'s next pull index.
+        room : int
+            Most pulls to make.
+
+        Returns
+        -------
+        arms : (n,) int64
+            The arms pulled, in order (a view of a buffer reused by the next call).
+        rewards : (n,) uint8
+        decide_s, sample_s : float
+            Seconds in the loop, and preparing or pulling in Python.
+        """
+        pc = time.perf_counter
+        t_a = pc()
+        if self._buf[0].shape[0] < room:
+            self._buf = (np.empty(room, np.int64), np.empty(room, np.uint8))
+        if self.mode == "cached" and self._cache is None:
+            n = posterior.n_arms
+            rewards, lengths = self.source.rewards_ahead(
+                np.arange(n), counts.copy(), self.cache_width)
+            self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8), counts.copy(),
+                           np.asarray(lengths, dtype=np.int64).copy())
+        out_arms, out_rewards = self._buf[0][:room], self._buf[1][:room]
+        state = self.policy.fused_state(posterior)
+        t_b = pc()
+        if self.mode == "cached":
+            done, pending = self._run_cached(key, posterior.alpha, posterior.beta, counts,
+                                             *self._cache, out_arms, out_rewards, state)
+        else:
+            grids, have = self.source.live_grids()
+            done, pending = self._run_live(key, posterior.alpha, posterior.beta, counts,
+                                           grids, have, self.source.kernel, self._ids,
+                                           out_arms, out_rewards, state)
+        t_c = pc()
+        sample = t_b - t_a
+        if pending >= 0:
+            out_arms[done] = pending
+            out_rewards[done] = self._pull_pending(int(pending), posterior, counts)
+            done += 1
+            sample += pc() - t_c
+        return out_arms[:done], out_rewards[:done], t_c - t_b, sample
+
+    def _pull_pending(self, arm: int, posterior, counts: np.ndarray) -> int:
+        """Pull ``arm`` in Python (refilling its cache row where there is one)."""
+        arms = np.array([arm], dtype=np.int64)
+        j = counts[arms]
+        r = None
+        if self.mode == "cached":
+            rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
+            if lengths[0] > 0:
+                cache, base, avail = self._cache
+                cache[arm, : lengths[0]] = rewards[0, : lengths[0]]
+                base[arm] = j[0]
+                avail[arm] = lengths[0]
+                r = np.ascontiguousarray(rewards[0, :1], dtype=np.uint8)
+        if r is None:
+            r = np.asarray(self.source.pull(arms, j), dtype=np.uint8)
+        counts[arm] += 1
+        posterior.update(arms, r)
+        self.policy.observe(arms, r, posterior)
+        return int(r[0])

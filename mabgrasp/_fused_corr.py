@@ -67,7 +67,7 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
 
 
 @numba.njit(cache=True)
-def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards, state):
+def run_live(key, alpha, beta, counts, grids, have, kern, ids, out_arms, out_rewards, state):
     """:func:`mabgrasp._fused.run_live` on the smoothed posterior (``state`` as
     in :func:`run_cached` here)."""
     ea = state.cfs[EA]
@@ -80,6 +80,6 @@ def run_live(key, alpha, beta, counts, grids, have, kern, out_arms, out_rewards,
         j = counts[arm]
         if j >= have.shape[0] or not have[j]:
             return step, arm
-        r = evaluate_one(grids[j], arm, j, kern)
+        r = evaluate_one(grids[j], ids[arm], j, kern)
         _apply_corr(arm, r, step, alpha, beta, counts, out_arms, out_rewards, state)
     return out_arms.shape[0], -1

@@ -33,6 +33,7 @@ import time
 
 import numpy as np
 
+from mabgrasp._fused import FusedLoop, fused_mode
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
@@ -128,14 +129,8 @@ class Planner:
         self._t_sample = 0.0
         self._t0 = None
         self._elapsed = 0.0
-        self._fused = None
-        if fused and hasattr(self.policy, "fused_state"):
-            if hasattr(source, "rewards_ahead"):
-                self._fused = "cached"
-            elif getattr(source, "live_grids", lambda: None)() is not None:
-                self._fused = "live"
-        self._cache = None
-        self._buf = None
+        self._fused = fused_mode(source, self.policy) if fused else None
+        self._loop = None
 
     #: Rewards cached ahead per arm on the fused path.
     cache_width = 64
@@ -169,61 +164,11 @@ class Planner:
 
     def _fused_step(self, room: int) -> tuple[int, float, float]:
         """Up to ``room`` pulls on a fused path; returns (pulls, decide s, sample s)."""
-        from mabgrasp._fused import run_cached, run_live
-
-        if hasattr(self.policy, "fused_runners"):
-            run_cached, run_live = self.policy.fused_runners()
-        pc = time.perf_counter
-        t_a = pc()
-        if self._buf is None:
-            self._buf = (np.empty(self.check_every, np.int64),
-                         np.empty(self.check_every, np.uint8))
-        if self._fused == "cached" and self._cache is None:
-            n = self.posterior.n_arms
-            rewards, lengths = self.source.rewards_ahead(
-                np.arange(n), np.zeros(n, np.int64), self.cache_width)
-            self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8),
-                           np.zeros(n, np.int64), np.asarray(lengths, dtype=np.int64).copy())
-        arms_buf, rewards_buf = self._buf
-        if room < arms_buf.shape[0]:
-            arms_buf, rewards_buf = arms_buf[:room], rewards_buf[:room]
-        post = self.posterior
-        key = generator_key(self.rng)
-        state = self.policy.fused_state(post)
-        t_b = pc()
-        if self._fused == "cached":
-            done, pending = run_cached(key, post.alpha, post.beta, self.counts, *self._cache,
-                                       arms_buf, rewards_buf, state)
-        else:
-            grids, have = self.source.live_grids()
-            done, pending = run_live(key, post.alpha, post.beta, self.counts, grids, have,
-                                     self.source.kernel, arms_buf, rewards_buf, state)
-        t_c = pc()
-        sample = t_b - t_a
-        if pending >= 0:
-            self._pull_pending(int(pending))
-            done += 1
-            sample += pc() - t_c
-        return int(done), t_c - t_b, sample
-
-    def _pull_pending(self, arm: int) -> None:
-        """Pull ``arm`` in Python (refilling its cache row where there is one)."""
-        arms = np.array([arm], dtype=np.int64)
-        j = self.counts[arms]
-        r = None
-        if self._fused == "cached":
-            rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
-            if lengths[0] > 0:
-                cache, base, avail = self._cache
-                cache[arm, : lengths[0]] = rewards[0, : lengths[0]]
-                base[arm] = j[0]
-                avail[arm] = lengths[0]
-                r = rewards[0, :1]
-        if r is None:
-            r = self.source.pull(arms, j)
-        self.counts[arm] += 1
-        self.posterior.update(arms, r)
-        self.policy.observe(arms, r, self.posterior)
+        if self._loop is None:
+            self._loop = FusedLoop(self.source, self.policy, self._fused, self.cache_width)
+        arms, _, t_dec, t_smp = self._loop.run(generator_key(self.rng), self.posterior,
+                                               self.counts, room)
+        return int(arms.size), t_dec, t_smp
 
     def _recommend_rng(self) -> np.random.Generator:
         # Tie-breaks of recommendations have a stream of their own, a function of

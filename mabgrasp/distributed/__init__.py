@@ -4,13 +4,7 @@ two parallel schemes (``split`` arm subsets and ``batch`` rounds).
 Importing this package imports Ray; the serial planner does not need it.
 """
 
-from mabgrasp.distributed.coordinator import (
-    Coordinator,
-    CoordinatorActor,
-    StaleStateError,
-    SubsetActor,
-    SubsetActorActor,
-)
+from mabgrasp.distributed.coordinator import Coordinator, CoordinatorActor
 from mabgrasp.distributed.planner import (
     DistributedBruteForce,
     DistributedConfig,
@@ -22,6 +16,7 @@ from mabgrasp.distributed.planner import (
 )
 from mabgrasp.distributed.pool import SamplePool
 from mabgrasp.distributed.session import RaySession, connect, probe_address, ray_session
+from mabgrasp.distributed.subset import StaleStateError, SubsetActor, SubsetActorActor
 from mabgrasp.distributed.workers import (
     SampleWorker,
     SampleWorkerActor,

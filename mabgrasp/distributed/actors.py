@@ -5,10 +5,8 @@ from __future__ import annotations
 import ray
 from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-from mabgrasp.distributed.coordinator import (
-    CoordinatorActor,
-    SubsetActorActor,
-)
+from mabgrasp.distributed.coordinator import CoordinatorActor
+from mabgrasp.distributed.subset import SubsetActorActor
 from mabgrasp.distributed.workers import (
     start_workers,
 )

@@ -11,7 +11,7 @@ import ray
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.distributed.actors import new_subsets
-from mabgrasp.distributed.coordinator import (
+from mabgrasp.distributed.subset import (
     StaleStateError,
     SubsetConfig,
 )
