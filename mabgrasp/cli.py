@@ -36,6 +36,11 @@ def _plan_one(args, cfg, shape_spec, progress: bool):
         seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
         gamma=cfg.policy.gamma, progress=progress,
     )
+    if stop_cfg.verify_pulls:
+        from mabgrasp.verify import verify
+
+        result.verified = verify(problem.sampler(proto.problem.seed, crn=proto.sampling.crn),
+                                 result.best_arm, stop_cfg.verify_pulls)
     return problem, result, None
 
 
@@ -68,7 +73,12 @@ def cmd_plan(args) -> int:
     else:
         g = result.grasp or {}
         print(f"shape {problem.shape.name}: best grasp {result.best_arm} of {problem.n_arms}")
-        print(f"  P_F {result.p_f:.3f}  95% CI [{result.ci_low:.3f}, {result.ci_high:.3f}]")
+        print(f"  P_F {result.p_f:.3f}  95% CI [{result.ci_low:.3f}, {result.ci_high:.3f}]"
+              " (its own pulls)")
+        v = result.verified
+        if v is not None:
+            print(f"  verified P_F {v.p_f:.3f}  {100 * v.level:.0f}% CI [{v.ci_low:.3f}, "
+                  f"{v.ci_high:.3f}] from {v.pulls} fresh samples (Clopper-Pearson)")
         print(f"  jaws {_fmt(g.get('j1'))} -> {_fmt(g.get('j2'))}  contacts "
               f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
         print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "

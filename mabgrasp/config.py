@@ -82,14 +82,21 @@ class StoppingSettings:
         Also stop when ``rule`` fires at this width, in (0, 1); 0 (default) = off.
     rule : {"interval", "separation"}
         Eq. 5's interval width, or separation of the leader.
+    verify_pulls : int
+        After the plan, this many fresh samples of the returned grasp give its
+        Clopper-Pearson interval (``verified`` in the result; not counted in
+        ``max_pulls``; :mod:`mabgrasp.verify`); 0 (default) = off.
     """
 
     max_pulls: int = 10_000
     epsilon: float = 0.0
     rule: str = "interval"
+    verify_pulls: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "max_pulls", check_int("max_pulls", self.max_pulls, 1))
+        object.__setattr__(self, "verify_pulls",
+                           check_int("verify_pulls", self.verify_pulls, 0))
         e = self.epsilon
         if isinstance(e, bool) or not isinstance(e, int | float) or not 0.0 <= e < 1.0:
             raise ConfigError(f"epsilon must be in [0, 1) (0 = off), got {e!r}")

@@ -27,6 +27,7 @@ PLAN_FLAGS = {
     "max_pulls": ("stopping", "max_pulls"),
     "epsilon": ("stopping", "epsilon"),
     "rule": ("stopping", "rule"),
+    "verify": ("stopping", "verify_pulls"),
     "crn": ("sampling", "crn"),
     "init_pulls": ("experiment", "init_pulls"),
     "sigma_psi": ("uncertainty", "sigma_psi"),
@@ -92,6 +93,9 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
                    help="also stop when the stopping rule at this width fires")
     g.add_argument("--rule", choices=("interval", "separation"), default=None,
                    help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
+    g.add_argument("--verify", metavar="N", type=_int, default=None,
+                   help="N fresh samples of the returned grasp give its calibrated (Clopper-"
+                        "Pearson) 95%% interval; not counted in --max-pulls (default 0: off)")
     g.add_argument("--gamma", type=open_unit, default=None, help="Gittins discount (0.98)")
     g.add_argument("--seed", type=_int, default=None, help="seed (0)")
     g.add_argument("--grid", type=_int, default=None, help="workspace size M (40)")

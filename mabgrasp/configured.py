@@ -48,5 +48,6 @@ def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):
     seed = proto.problem.seed
     planner = Planner(problem.sampler(seed, crn=proto.sampling.crn), configured_policy(cfg),
                       build_stopping(stop.max_pulls, stop.epsilon or None, stop.rule),
-                      seed=seed, progress=progress, init_pulls=proto.experiment.init_pulls)
+                      seed=seed, progress=progress, init_pulls=proto.experiment.init_pulls,
+                      verify_pulls=stop.verify_pulls)
     return problem, planner.run(), planner.posterior

@@ -97,12 +97,18 @@ class Planner:
         Pull every arm this many times first, in arm order, before the policy
         decides (the authors' code pulled each arm once); these pulls count
         towards the budget and the trace.
+    verify_pulls : int
+        After the plan, pull the returned grasp this many times at fresh pull
+        indices and attach their Clopper-Pearson interval
+        (:func:`mabgrasp.verify.verify`; ``PlanResult.verified``): a 95% interval
+        that selection does not bias, unlike the own-pull ``ci_low, ci_high``.
+        Not counted in ``pulls``. 0 (default): off.
     """
 
     def __init__(self, source, policy: Policy | str, stopping: StoppingRule, *, seed: int = 0,
                  check_every: int | None = None, progress: bool = False,
                  alpha0: float = 1.0, beta0: float = 1.0, fused: bool = True,
-                 init_pulls: int = 0) -> None:
+                 init_pulls: int = 0, verify_pulls: int = 0) -> None:
         self.source = source
         self.policy = make_policy(policy) if isinstance(policy, str) else policy
         self.stopping = stopping
@@ -120,6 +126,8 @@ class Planner:
             raise ConfigError(f"check_every must be >= 1, got {check_every!r}")
         self.progress = progress
         self.init_pulls = check_int("init_pulls", init_pulls, 0)
+        self.verify_pulls = check_int("verify_pulls", verify_pulls, 0)
+        self._verified: dict = {}
         self._init_total = min(self.init_pulls * n, budget)
         self.policy.prepare(PolicyContext.for_source(source, budget, self.seed))
         self.trace = Trace()
@@ -243,12 +251,19 @@ class Planner:
         problem = getattr(self.source, "problem", None)
         if problem is not None:
             grasp = grasp_geometry(problem, best)
+        verified = None
+        if self.verify_pulls:
+            if best not in self._verified:
+                from mabgrasp.verify import verify
+
+                self._verified[best] = verify(self.source, int(best), self.verify_pulls)
+            verified = self._verified[best]
         return PlanResult(
             best_arm=int(best), p_f=float(self.posterior.mean(best)), ci_low=float(lo),
             ci_high=float(hi), pulls=int(self.pulls), wall_s=float(self._elapsed),
             decision_s=float(self._t_decide), sampling_s=float(self._t_sample),
             policy=self.policy.name, seed=self.seed, stop_reason=self.stop_reason,
-            trace=self.trace.arrays(), grasp=grasp,
+            trace=self.trace.arrays(), grasp=grasp, verified=verified,
         )
 
 
@@ -270,7 +285,8 @@ def grasp_geometry(problem, arm: int) -> dict:
 def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int = 1000,
          max_pulls: int = 10_000, epsilon: float | None = None, rule: str = "interval",
          seed: int = 0, crn: bool = True, check_every: int | None = None,
-         progress: bool = False, init_pulls: int = 0, **problem_kwargs) -> PlanResult:
+         progress: bool = False, init_pulls: int = 0, verify_pulls: int = 0,
+         **problem_kwargs) -> PlanResult:
     """Plan a grasp in this process.
 
     Parameters
@@ -295,6 +311,9 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
         tqdm progress bar.
     init_pulls : int
         Pull every arm this many times before the policy decides (see :class:`Planner`).
+    verify_pulls : int
+        Fresh samples of the returned grasp for ``PlanResult.verified`` (see
+        :class:`Planner`; 0: off).
     **problem_kwargs
         Passed to :func:`~mabgrasp.problem.build_problem`.
 
@@ -305,7 +324,8 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
     problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
     stop = build_stopping(max_pulls, epsilon, rule)
     planner = Planner(problem.sampler(seed, crn=crn), policy, stop, seed=seed,
-                      check_every=check_every, progress=progress, init_pulls=init_pulls)
+                      check_every=check_every, progress=progress, init_pulls=init_pulls,
+                      verify_pulls=verify_pulls)
     return planner.run()
 
 

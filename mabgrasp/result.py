@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from mabgrasp.verify import Verification
+
 
 @dataclass
 class Trace:
@@ -83,6 +85,11 @@ class PlanResult:
         in grid units, when the source is a grasp problem.
     extra : dict
         Scheme-specific details (the distributed planner puts its own here).
+    verified : Verification or None
+        Fresh samples of ``best_arm`` and their Clopper-Pearson interval, when
+        the plan was asked for them (:mod:`mabgrasp.verify`): unlike
+        ``ci_low, ci_high`` (the arm's own pulls, which selection biases
+        upward), its coverage holds for the arm the plan chose.
     """
 
     best_arm: int
@@ -99,6 +106,7 @@ class PlanResult:
     trace: dict = field(repr=False, default_factory=dict)
     grasp: dict | None = None
     extra: dict = field(default_factory=dict)
+    verified: Verification | None = None
 
     def to_dict(self, *, trace: bool = False) -> dict:
         """Plain JSON-able dict (the CLI's ``--json`` object)."""
@@ -121,5 +129,9 @@ class PlanResult:
         # Schema 2's additions (mabgrasp.frames) ride along in extra.
         extra = dict(d.pop("extra", None) or {})
         extra.update({k: d.pop(k) for k in ("schema", "pixel", "metric", "top") if k in d})
+        verified = d.pop("verified", None)
+        if verified is not None:
+            verified = Verification(**verified)
         return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()}, extra=extra,
+                   verified=verified,
                    grasp=grasp if any(v is not None for v in grasp.values()) else None)

@@ -40,6 +40,10 @@ class RewardSampler:
         kept (a leader pulled thousands of times asks for j, j + 1, ... next).
     """
 
+    #: Rewards are pure functions of (seed, arm, pull) for any pull index, so
+    #: pulls at indices a plan never used are fresh samples (:mod:`mabgrasp.verify`).
+    fresh_pulls = True
+
     #: Blocks of grids kept for pull indices beyond ``max_cached_shapes``.
     far_blocks = 4
 

@@ -27,6 +27,10 @@ class BernoulliArms:
     seed : int
     """
 
+    #: Rewards are pure functions of (seed, arm, pull) for any pull index, so
+    #: pulls at indices a plan never used are fresh samples (:mod:`mabgrasp.verify`).
+    fresh_pulls = True
+
     def __init__(self, means, seed: int = 0) -> None:
         means = np.asarray(means, dtype=np.float64)
         if means.ndim != 1 or means.size < 1:
