@@ -1,12 +1,14 @@
 """Correlated rewards across nearby grasps (issue 15): kernel Thompson sampling
 against plain Thompson and Dex-Net 1.0's rule, with interval coverage.
 
-Runs are the reproduction's objects and seeds (as
-:func:`mabgrasp.experiments.common.prepare_run`: a Kimia-99 shape per run,
-K = 1000 candidates, brute-force truth with the leaders refined), with the
-rewards drawn live from the reproducible sampler (the same rewards as the
-reproduction's table replay, which is the sampler's first pulls; live, the
-planner's fused loop evaluates them in numba). Truth here is cheaper than
+Runs are the reproduction's objects and seeds under each protocol of the
+paper issue (:mod:`mabgrasp.protocols`: ``original``, what the paper's code
+did, and ``stated``, its text; as :func:`mabgrasp.experiments.common.run_problem`:
+a Kimia-99 shape per run, K = 1000 candidates, brute-force truth with the
+leaders refined, every arm pulled ``init_pulls`` times first as the protocol
+says), with the rewards drawn live from the protocol's reproducible sampler
+(under ``original`` the reproduction replays a shared table of these
+rewards; live, the planner's fused loop evaluates them in numba). Truth here is cheaper than
 the reproduction's (``--truth-samples``, default 400, samples a grasp, the
 24 leaders refined from 4,000 more, up to 4 rounds); normalised P_F of an arm
 outside the refined leaders carries ~0.025 of noise, unbiased, which averages
@@ -20,15 +22,19 @@ Printed, per noise setting:
 * pulls to 3% of the best on the mean normalised P_F curve, and the mean
   normalised P_F at 15,000 pulls with its standard error over runs;
 * coverage of the returned arm's 95% interval: the planner's (own pulls, what
-  the stopping rules use), and the smoothed intervals of the correlated
-  model: Dex-Net's plain sums (what Dex-Net 1.0 would have claimed) and the
-  capped ones;
+  the stopping rules use), the same with a Bonferroni correction over the K
+  arms (level 1 - 0.05 / K), the verified interval (Clopper-Pearson from
+  ``--verify`` fresh samples of the returned arm, :mod:`mabgrasp.verify`),
+  and the smoothed intervals of the correlated model: Dex-Net's plain sums
+  (what Dex-Net 1.0 would have claimed) and the capped ones; and each one's
+  mean width;
 * ``--sweep``: the kernel's length scales on a few objects;
 * ``--correlation``: the empirical correlation of neighbours' rewards (same
   pull index, common random numbers) and of their true P_F, binned by kernel
   value, per object.
 
     python experiments/correlated.py --runs 200 --processes 2
+    python experiments/correlated.py --runs 0 --sweep 6 --correlation 6
     python experiments/correlated.py --runs 6 --quick      # a smoke run
 """
 
@@ -48,23 +54,16 @@ from mabgrasp.experiments.common import (
     StudyPool,
     atomic_write_text,
     ground_truth,
-    object_list,
     pulls_to_mean_within,
+    run_problem,
     run_seed,
 )
 
 DATASET = str(Path(__file__).resolve().parents[1].parent / "shared/data/kimia99")
 OUT = Path(__file__).resolve().parent / "out"
 
-#: Noise settings: today's defaults (the paper's stated values), and the
-#: paper's code's noise (no approach noise, small pose noise, friction
-#: U[0.5, 0.9]), standing in for the ``original`` protocol until it is on main.
-SETTINGS = {
-    "defaults": (),
-    "code-noise": (("sigma_psi", 0.0), ("sigma_y", 0.0), ("sigma_t", 1.0),
-                   ("sigma_phi", 0.17), ("friction", "uniform"), ("mu_low", 0.5),
-                   ("mu_high", 0.9)),
-}
+#: The protocols of the paper issue (:mod:`mabgrasp.protocols`).
+PROTOCOLS = ("original", "stated")
 
 #: label -> (registry name, keyword arguments).
 POLICIES = {
@@ -74,6 +73,9 @@ POLICIES = {
     "ttts-corr": ("ttts-corr", {}),
     "dexnet": ("dexnet", {}),
 }
+
+#: Fresh samples of the returned arm behind its verified interval.
+VERIFY_SAMPLES = 500
 
 #: Samples that re-estimate each returned arm's P_F, and where they start.
 CHECK_SAMPLES = 10_000
@@ -94,24 +96,14 @@ def _covers(lo: float, hi: float, p: float) -> bool:
 
 
 def prepare(cfg: StudyConfig, i: int) -> dict:
-    """Run ``i``: the object and seeds of the reproduction's run ``i``, its
-    problem, truth and a live sampler (no outcome table)."""
+    """Run ``i``: the object, seeds and problem of the reproduction's run ``i``
+    under ``cfg.protocol``, its truth and a live sampler (no outcome table)."""
     import warnings
 
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import resolve_shape
-    from mabgrasp.uncertainty import Uncertainty
-
-    objects = object_list(cfg.dataset)
-    seed = run_seed(cfg, i)
-    rng = np.random.default_rng([seed, 17])
-    spec = objects[int(rng.integers(0, len(objects)))]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        shape = resolve_shape(spec)
-    problem = build_problem(shape, n_grasps=cfg.n_grasps, seed=seed,
-                            uncertainty=Uncertainty(**dict(cfg.uncertainty)))
-    sampler = problem.sampler(seed)
+        spec, problem = run_problem(cfg, i)
+    sampler = problem.sampler(run_seed(cfg, i))
     p_f, std_err = ground_truth(sampler, cfg.truth_samples, cfg.refine_arms, cfg.refine_samples)
     return {"spec": spec, "problem": problem, "truth": p_f, "truth_se": std_err,
             "source": sampler}
@@ -119,13 +111,15 @@ def prepare(cfg: StudyConfig, i: int) -> dict:
 
 def _one(args) -> dict:
     """All policies on run ``i`` of ``cfg``; curves, returned arms, intervals."""
-    cfg, i, policies, horizon, check_every = args
+    cfg, i, policies, horizon, check_every, n_verify = args
     from mabgrasp.bandits._beta import beta_interval
     from mabgrasp.bandits.kernel import GraspFeatures
     from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.verify import verify
 
     t0 = time.perf_counter()
     run = prepare(cfg, i)
+    times = {"prepare": time.perf_counter() - t0}
     truth = run["truth"]
     cand = run["problem"].candidates
     feats = GraspFeatures(cand.centers, cand.angles)
@@ -133,9 +127,11 @@ def _one(args) -> dict:
     out = {"index": i, "spec": run["spec"], "policies": {}}
     for label, (name, kw) in policies.items():
         pol = _make(name, dict(kw), feats)
-        planner = Planner(run["problem"].sampler(run_seed(cfg, i)), pol,
+        # One sampler for every policy of the run: rewards are pure functions
+        # of (seed, arm, pull), and its shape-grid cache is then sampled once.
+        planner = Planner(run["source"], pol,
                           build_stopping(horizon), seed=run_seed(cfg, i),
-                          check_every=check_every)
+                          check_every=check_every, init_pulls=cfg.init_pulls)
         res = planner.run()
         tr = res.trace
         idx = np.searchsorted(tr["pulls"], grid)
@@ -143,19 +139,28 @@ def _one(args) -> dict:
         rec = {"norm_pf": truth[best] / max(truth.max(), 1e-12), "arm": int(res.best_arm),
                "own": (res.ci_low, res.ci_high), "own_pulls": float(planner.counts[res.best_arm]),
                "decision_us": 1e6 * res.decision_s / res.pulls}
+        k = planner.posterior.n_arms
+        lo, hi = beta_interval(planner.posterior.alpha[[res.best_arm]],
+                               planner.posterior.beta[[res.best_arm]], 0.025 / k)
+        rec["own_bonferroni"] = (float(lo[0]), float(hi[0]))
+        if n_verify:
+            v = verify(planner.source, res.best_arm, n_verify)
+            rec["verified"] = (v.ci_low, v.ci_high)
         if hasattr(pol, "smoothed"):
             for key, capped in (("smoothed_plain", False), ("smoothed_capped", True)):
                 a, b = pol.smoothed(planner.posterior, capped=capped)
                 lo, hi = beta_interval(a[[res.best_arm]], b[[res.best_arm]], 0.025)
                 rec[key] = (float(lo[0]), float(hi[0]))
         out["policies"][label] = rec
+    times["policies"] = time.perf_counter() - t0 - times["prepare"]
     arms = sorted({r["arm"] for r in out["policies"].values()})
-    check = run["problem"].sampler(run_seed(cfg, i)).brute_force(
+    check = run["source"].brute_force(
         CHECK_SAMPLES, arms=np.array(arms), start=CHECK_START)
     p_check = dict(zip(arms, check.p_f.tolist(), strict=True))
     for rec in out["policies"].values():
         rec["p_check"] = p_check[rec["arm"]]
     out["seconds"] = time.perf_counter() - t0
+    out["times"] = {**times, "check": out["seconds"] - sum(times.values())}
     return out
 
 
@@ -169,28 +174,32 @@ def summarise(results: list, horizon: int, check_every: int) -> dict:
         s = {"pulls_to_3pct": pulls_to_mean_within(grid, curves, 0.03),
              "norm_pf_final": float(final.mean()),
              "norm_pf_final_se": float(final.std(ddof=1) / math.sqrt(len(final))),
-             "cover_own": float(np.mean([_covers(*r["own"], r["p_check"]) for r in recs])),
              "decision_us": float(np.mean([r["decision_us"] for r in recs]))}
-        if "smoothed_plain" in recs[0]:
-            s["cover_smoothed_plain"] = float(np.mean(
-                [_covers(*r["smoothed_plain"], r["p_check"]) for r in recs]))
-            s["cover_smoothed_capped"] = float(np.mean(
-                [_covers(*r["smoothed_capped"], r["p_check"]) for r in recs]))
+        for key in INTERVALS:
+            if key in recs[0]:
+                s[f"cover_{key}"] = float(np.mean([_covers(*r[key], r["p_check"])
+                                                   for r in recs]))
+                s[f"width_{key}"] = float(np.mean([r[key][1] - r[key][0] for r in recs]))
         summary[label] = s
     return summary
 
 
-def _print_summary(setting: str, n: int, summary: dict) -> None:
-    print(f"\n== {setting}: {n} runs, K = 1000, 15,000 pulls ==")
-    print(f"{'policy':20s} {'pulls to 3%':>11s} {'norm P_F @T':>16s} {'cover own':>9s} "
-          f"{'cover Dex-Net':>13s} {'cover capped':>12s} {'us/pull':>8s}")
+#: The intervals of the returned arm whose coverage is reported: key -> column.
+INTERVALS = {"own": "own", "own_bonferroni": "own/K", "verified": "verified",
+             "smoothed_plain": "Dex-Net", "smoothed_capped": "capped"}
+
+
+def _print_summary(setting: str, n: int, summary: dict, horizon: int) -> None:
+    print(f"\n== {setting}: {n} runs, K = 1000, {horizon:,} pulls; coverage (mean width) "
+          "of the returned arm's 95% interval ==")
+    print(f"{'policy':18s} {'to 3%':>6s} {'norm P_F @T':>16s} "
+          + "".join(f"{c:>15s}" for c in INTERVALS.values()) + f" {'us/pull':>8s}")
     for label, s in summary.items():
-        sp = s.get("cover_smoothed_plain")
-        sc = s.get("cover_smoothed_capped")
-        print(f"{label:20s} {s['pulls_to_3pct']:11.0f} {s['norm_pf_final']:9.4f} "
-              f"+-{s['norm_pf_final_se']:.4f} {s['cover_own']:9.3f} "
-              f"{'' if sp is None else f'{sp:.3f}':>13s} {'' if sc is None else f'{sc:.3f}':>12s}"
-              f" {s['decision_us']:8.1f}")
+        cells = "".join(
+            f"{s[f'cover_{k}']:8.3f} ({s[f'width_{k}']:.3f})" if f"cover_{k}" in s
+            else f"{'':15s}" for k in INTERVALS)
+        print(f"{label:18s} {s['pulls_to_3pct']:6.0f} {s['norm_pf_final']:9.4f} "
+              f"+-{s['norm_pf_final_se']:.4f} {cells} {s['decision_us']:8.1f}")
 
 
 def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) -> dict:
@@ -204,7 +213,7 @@ def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) 
                 "thompson-corr", {"kernel": KernelConfig(center_scale=lc, angle_scale=la)})
     for cap in (5.0, 60.0, None):
         policies[f"corr cap={cap}"] = ("thompson-corr", {"cap": cap})
-    jobs = [(cfg, i, policies, horizon, check_every) for i in range(objects)]
+    jobs = [(cfg, i, policies, horizon, check_every, 0) for i in range(objects)]
     res = list(pool.map(_one, jobs))
     grid = np.arange(check_every, horizon + 1, check_every)
     marks = [m for m in (2000, 5000, 15000) if m <= horizon]
@@ -263,7 +272,9 @@ def main(argv=None) -> None:
     ap.add_argument("--horizon", type=int, default=15_000)
     ap.add_argument("--check-every", type=int, default=100)
     ap.add_argument("--processes", type=int, default=2)
-    ap.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
+    ap.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS)
+    ap.add_argument("--verify", type=int, default=VERIFY_SAMPLES,
+                    help="fresh samples of each returned arm for its verified interval")
     ap.add_argument("--sweep", type=int, default=0, help="objects in the length-scale sweep")
     ap.add_argument("--correlation", type=int, default=0, help="objects in the correlation table")
     ap.add_argument("--quick", action="store_true", help="truth from 200 samples, no refinement")
@@ -273,16 +284,18 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     from tqdm.auto import tqdm
 
-    report = {"args": vars(args), "settings": {}}
+    from mabgrasp.protocols import get_protocol
+
+    report = {"args": vars(args), "protocols": {}}
     with StudyPool(args.processes) as pool:
-        for setting in args.settings:
+        for setting in args.protocols:
             kw = ({"truth_samples": 200, "refine_arms": 0} if args.quick else
                   {"truth_samples": args.truth_samples, "refine_samples": 4000})
             cfg = StudyConfig(runs=max(1, args.runs), n_grasps=1000, horizon=args.horizon,
-                              dataset=DATASET, uncertainty=SETTINGS[setting], policies=(),
-                              **kw)
+                              dataset=DATASET, protocol=setting, policies=(),
+                              init_pulls=get_protocol(setting).experiment.init_pulls, **kw)
             pols = {k: POLICIES[k] for k in args.policies}
-            jobs = [(cfg, i, pols, args.horizon, args.check_every)
+            jobs = [(cfg, i, pols, args.horizon, args.check_every, args.verify)
                     for i in range(args.runs)]
             t0 = time.perf_counter()
             entry = {}
@@ -297,7 +310,7 @@ def main(argv=None) -> None:
                         atomic_write_text(args.out + ".partial",
                                           json.dumps(part, indent=1, default=float))
                 summary = summarise(results, args.horizon, args.check_every)
-                _print_summary(setting, len(results), summary)
+                _print_summary(setting, len(results), summary, args.horizon)
                 print(f"({time.perf_counter() - t0:.0f} s)")
                 entry["summary"] = summary
                 entry["runs"] = [{"spec": r["spec"], "seconds": r["seconds"], "policies": {
@@ -307,7 +320,7 @@ def main(argv=None) -> None:
                 entry["sweep"] = sweep(cfg, args.sweep, args.horizon, args.check_every, pool)
             if args.correlation:
                 entry["correlation"] = correlation(cfg, args.correlation)
-            report["settings"][setting] = entry
+            report["protocols"][setting] = entry
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
     print(f"\nwrote {args.out}")
