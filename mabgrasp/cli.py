@@ -83,7 +83,7 @@ def cmd_plan(args) -> int:
 def _gittins_notice(gamma: float, max_n: int | None = None,
                     cache_dir: str | None = None) -> None:
     """Say up front when a Gittins table will take long to build."""
-    from mabgrasp.bandits.gittins import build_notice
+    from mabgrasp.bandits.gittins.cache import build_notice
 
     msg = build_notice(gamma, max_n, cache_dir)
     if msg:
@@ -138,7 +138,7 @@ def cmd_blur(args) -> int:
 def cmd_gittins(args) -> int:
     import time
 
-    from mabgrasp.bandits.gittins import load_table
+    from mabgrasp.bandits.gittins.cache import load_table
 
     for g in args.gamma:
         _gittins_notice(g, args.max_n, args.cache_dir)

@@ -171,7 +171,8 @@ def test_unwritable_package_dir_caches_per_user(tmp_path):
 
 
 def test_gittins_build_time_is_said_up_front(tmp_path):
-    from mabgrasp.bandits.gittins import build_notice, build_seconds
+    from mabgrasp.bandits.gittins.cache import build_notice
+    from mabgrasp.bandits.gittins.params import build_seconds
 
     assert build_seconds(0.9999) > 60 * build_seconds(0.99)
     msg = build_notice(0.9999, cache_dir=tmp_path)
@@ -180,12 +181,12 @@ def test_gittins_build_time_is_said_up_front(tmp_path):
 
 
 def test_slow_gittins_builds_show_a_bar_by_default(tmp_path, monkeypatch, capsys):
-    from mabgrasp.bandits import gittins
+    from mabgrasp.bandits.gittins import cache
 
-    monkeypatch.setattr(gittins, "SLOW_BUILD_S", 0.0)  # every build counts as slow
-    gittins.load_table(0.9, 8, cache_dir=tmp_path)
+    monkeypatch.setattr(cache, "SLOW_BUILD_S", 0.0)  # every build counts as slow
+    cache.load_table(0.9, 8, cache_dir=tmp_path)
     err = capsys.readouterr().err
     assert "Gittins gamma=0.9" in err and "rate" in err
-    monkeypatch.setattr(gittins, "SLOW_BUILD_S", 1e9)
-    gittins.load_table(0.91, 8, cache_dir=tmp_path)
+    monkeypatch.setattr(cache, "SLOW_BUILD_S", 1e9)
+    cache.load_table(0.91, 8, cache_dir=tmp_path)
     assert "Gittins" not in capsys.readouterr().err

@@ -285,7 +285,7 @@ class GittinsIndexPolicy(Policy):
     def prepare(self, context):
         super().prepare(context)
         if self.table is None:
-            from mabgrasp.bandits.gittins import load_table
+            from mabgrasp.bandits.gittins.cache import load_table
 
             self.table = load_table(self.gamma, cache_dir=self.cache_dir)
         self._index = None

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from scipy.special import betainc
 
-from mabgrasp.bandits import gittins
 from mabgrasp.bandits.gittins import (
     ALGORITHM_VERSION,
     GittinsTable,
     brezzi_lai_index,
     build_table,
+    cache,
     default_cache_dir,
     default_max_n,
     gittins_index,
@@ -246,7 +246,7 @@ def test_cache_round_trip(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> No
     def no_build(*args: object, **kwargs: object) -> GittinsTable:
         raise AssertionError("cached table should have been loaded")
 
-    monkeypatch.setattr(gittins, "build_table", no_build)
+    monkeypatch.setattr(cache, "build_table", no_build)
     second = load_table(0.9, 12, cache_dir=tmp_path, build=False)
     np.testing.assert_array_equal(first.table, second.table)
     assert second.error_bound == first.error_bound
@@ -279,7 +279,7 @@ def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
         assert Path(dst).parent.exists() and not Path(dst).exists()
         real_replace(src, dst)
 
-    monkeypatch.setattr(gittins.os, "replace", recording_replace)
+    monkeypatch.setattr(cache.os, "replace", recording_replace)
     load_table(0.8, 8, cache_dir=tmp_path)
     ((src, dst),) = moves
     assert Path(src).parent == Path(dst).parent == tmp_path
@@ -293,7 +293,7 @@ def test_failed_write_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyP
         real_savez(fh, **arrays)  # the temp file is complete ...
         raise OSError("disk full")  # ... but the write still fails
 
-    monkeypatch.setattr(gittins.np, "savez", failing_savez)
+    monkeypatch.setattr(cache.np, "savez", failing_savez)
     with pytest.warns(UserWarning, match="disk full"):
         tab = load_table(0.8, 8, cache_dir=tmp_path)
     assert np.isfinite(tab.table[1, 1])  # still usable
