@@ -2,7 +2,7 @@
 against plain Thompson and Dex-Net 1.0's rule, with interval coverage.
 
 Runs are the reproduction's objects and seeds (as
-:func:`mabgrasp.experiments.common.prepare_run`: a Kimia-99 shape per run,
+:func:`mabgrasp.experiments.runs.prepare_run`: a Kimia-99 shape per run,
 K = 1000 candidates, brute-force truth with the leaders refined), with the
 rewards drawn live from the reproducible sampler (the same rewards as the
 reproduction's table replay, which is the sampler's first pulls; live, the
@@ -42,16 +42,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mabgrasp.experiments.common import (
-    TRUTH_START,
-    StudyConfig,
-    StudyPool,
-    atomic_write_text,
-    ground_truth,
-    object_list,
-    pulls_to_mean_within,
-    run_seed,
-)
+from mabgrasp.experiments.curves import pulls_to_mean_within
+from mabgrasp.experiments.output import atomic_write_text
+from mabgrasp.experiments.pool import StudyPool
+from mabgrasp.experiments.runs import TRUTH_START, ground_truth, object_list, run_seed
+from mabgrasp.experiments.study import StudyConfig
 
 DATASET = str(Path(__file__).resolve().parents[1].parent / "shared/data/kimia99")
 OUT = Path(__file__).resolve().parent / "out"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mabgrasp.experiments import run_experiments
-from mabgrasp.experiments.common import PolicySpec
+from mabgrasp.experiments.study import PolicySpec
 
 
 @pytest.mark.slow
@@ -72,8 +72,8 @@ def test_original_thompson_beats_uniform_at_2000_pulls(kimia_dir):
     at 2,000 pulls Thompson sampling's normalised P_F is at least uniform
     allocation's. Five policy seeds on the same table; tolerance 0.02 on the
     mean (a Thompson choice within 2% of uniform's counts as a tie)."""
-    from mabgrasp.experiments.common import run_seed
     from mabgrasp.experiments.paper import settings
+    from mabgrasp.experiments.runs import run_seed
     from mabgrasp.experiments.setups import build_run_problem
     from mabgrasp.experiments.shared_runs import play_all, shared_table
 

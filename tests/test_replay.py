@@ -6,7 +6,7 @@ import pytest
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.ucb import UCB
 from mabgrasp.errors import ConfigError
-from mabgrasp.experiments.common import pulls_to_mean_below, pulls_to_mean_within
+from mabgrasp.experiments.curves import pulls_to_mean_below, pulls_to_mean_within
 from mabgrasp.experiments.replay import (
     SharedTableSource,
     TableExhausted,

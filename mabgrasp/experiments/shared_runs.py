@@ -13,7 +13,6 @@ import time
 
 import numpy as np
 
-from mabgrasp.experiments.common import StudyConfig, checkpoints, run_problem, run_seed
 from mabgrasp.experiments.replay import (
     SharedTableSource,
     fresh_truth,
@@ -21,6 +20,8 @@ from mabgrasp.experiments.replay import (
     replay_policy,
     table_truth,
 )
+from mabgrasp.experiments.runs import checkpoints, run_problem, run_seed
+from mabgrasp.experiments.study import StudyConfig
 
 
 def make_planner(source, policy, horizon: int, *, seed: int, check_every: int,

@@ -13,15 +13,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from mabgrasp.experiments.common import (
-    PolicySpec,
-    checkpoints,
-    map_runs,
-    pulls_to_mean_below,
-    pulls_to_mean_within,
-    run_study,
-)
+from mabgrasp.experiments.curves import pulls_to_mean_below, pulls_to_mean_within
+from mabgrasp.experiments.pool import map_runs, run_study
+from mabgrasp.experiments.runs import checkpoints
 from mabgrasp.experiments.setups import table1_cells
+from mabgrasp.experiments.study import PolicySpec
 
 _TS = (PolicySpec("thompson", "thompson"),)
 

@@ -128,7 +128,9 @@ def test_kill_9_of_the_driver_then_resume_gives_one_line_per_object(kimia_dir, t
 
 
 def test_study_units_identical_for_one_and_two_workers(ray_session):
-    from mabgrasp.experiments.common import PolicySpec, StudyConfig, StudyPool, _run_one
+    from mabgrasp.experiments.pool import StudyPool
+    from mabgrasp.experiments.runs import _run_one
+    from mabgrasp.experiments.study import PolicySpec, StudyConfig
 
     cfg = StudyConfig(runs=3, n_grasps=30, horizon=300, truth_samples=40, refine_arms=0,
                       play_samples=50, check_every=50, seed=4,
