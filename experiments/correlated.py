@@ -3,7 +3,7 @@ against plain Thompson and Dex-Net 1.0's rule, with interval coverage.
 
 Runs are the reproduction's objects and seeds under each protocol of the
 paper issue (:mod:`mabgrasp.protocols`: ``original``, what the paper's code
-did, and ``stated``, its text; as :func:`mabgrasp.experiments.common.run_problem`:
+did, and ``stated``, its text; as :func:`mabgrasp.experiments.runs.run_problem`:
 a Kimia-99 shape per run, K = 1000 candidates, brute-force truth with the
 leaders refined, every arm pulled ``init_pulls`` times first as the protocol
 says), with the rewards drawn live from the protocol's reproducible sampler
@@ -48,16 +48,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mabgrasp.experiments.common import (
-    TRUTH_START,
-    StudyConfig,
-    StudyPool,
-    atomic_write_text,
-    ground_truth,
-    pulls_to_mean_within,
-    run_problem,
-    run_seed,
-)
+from mabgrasp.experiments.curves import pulls_to_mean_within
+from mabgrasp.experiments.output import atomic_write_text
+from mabgrasp.experiments.pool import StudyPool
+from mabgrasp.experiments.runs import TRUTH_START, ground_truth, run_problem, run_seed
+from mabgrasp.experiments.study import StudyConfig
 
 DATASET = str(Path(__file__).resolve().parents[1].parent / "shared/data/kimia99")
 OUT = Path(__file__).resolve().parent / "out"
