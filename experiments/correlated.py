@@ -44,6 +44,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -208,6 +209,9 @@ def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) 
                 "thompson-corr", {"kernel": KernelConfig(center_scale=lc, angle_scale=la)})
     for cap in (5.0, 60.0, None):
         policies[f"corr cap={cap}"] = ("thompson-corr", {"cap": cap})
+    policies["corr angle not periodic"] = ("thompson-corr",
+                                           {"kernel": KernelConfig(periodic=False)})
+    policies["corr tol=0.01"] = ("thompson-corr", {"kernel": KernelConfig(tol=0.01)})
     jobs = [(cfg, i, policies, horizon, check_every, 0) for i in range(objects)]
     res = list(pool.map(_one, jobs))
     grid = np.arange(check_every, horizon + 1, check_every)
@@ -261,6 +265,82 @@ def correlation(cfg: StudyConfig, objects: int) -> dict:
     return out
 
 
+def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int) -> dict:
+    """The split scheme's subsets for thompson-corr: arcs of the axis angle
+    (neighbours share a subset) against random subsets (cross-subset
+    neighbours' evidence is lost), M = 2 and 4, on the first ``objects`` runs;
+    serial thompson-corr and plain Thompson beside them."""
+    from mabgrasp.bandits.correlated import CorrelatedThompson
+    from mabgrasp.distributed import plan_distributed, ray_session
+    from mabgrasp.planner import Planner, build_stopping
+
+    grid = np.arange(check_every, horizon + 1, check_every)
+    labels = ["thompson (serial)", "thompson-corr (serial)"] + [
+        f"split M={m} {how}" for m in (2, 4) for how in ("angle", "random")]
+    curves = {k: [] for k in labels}
+    kept = {k: [] for k in labels[2:]}
+    with ray_session(num_cpus=2):
+        for i in range(objects):
+            run = prepare(cfg, i)
+            truth, seed = run["truth"], run_seed(cfg, i)
+            plans = {
+                "thompson (serial)": Planner(run["source"], "thompson", build_stopping(horizon),
+                                             seed=seed, check_every=check_every,
+                                             init_pulls=cfg.init_pulls).run(),
+                "thompson-corr (serial)": Planner(
+                    run["source"], CorrelatedThompson(), build_stopping(horizon), seed=seed,
+                    check_every=check_every, init_pulls=cfg.init_pulls).run()}
+            for m in (2, 4):
+                for how in ("angle", "random"):
+                    pol = CorrelatedThompson(split=how)
+                    label = f"split M={m} {how}"
+                    plans[label] = res = plan_distributed(
+                        run["source"], pol, scheme="split", arms_per_round=m,
+                        max_pulls=horizon, seed=seed)
+                    kept[label].append(_weight_kept(run["source"], how, m, seed, horizon))
+            for label, res in plans.items():
+                tr = res.trace
+                idx = np.minimum(np.searchsorted(tr["pulls"], grid), len(tr["pulls"]) - 1)
+                curves[label].append(truth[tr["best"][idx]] / max(truth.max(), 1e-12))
+    marks = [m for m in (2000, 5000, 15000) if m <= horizon]
+    print(f"\n-- split scheme subsets for thompson-corr, {objects} objects --")
+    print(f"{'':24s} {'to 3%':>6s} " + " ".join(f"{'@' + str(m):>7s}" for m in marks)
+          + "  kernel weight inside subsets")
+    table = {}
+    for label, cs in curves.items():
+        c = np.stack(cs)
+        vals = [float(c[:, np.searchsorted(grid, m)].mean()) for m in marks]
+        w = kept.get(label)
+        table[label] = {"pulls_to_3pct": pulls_to_mean_within(grid, c, 0.03),
+                        "norm_pf": vals, "weight_kept": None if not w else float(np.mean(w))}
+        print(f"  {label:22s} {table[label]['pulls_to_3pct']:6.0f} "
+              + " ".join(f"{v:7.4f}" for v in vals)
+              + ("" if not w else f"  {np.mean(w):.2f}"))
+    return table
+
+
+def _weight_kept(source, how: str, m: int, seed: int, horizon: int) -> float:
+    """Share of the kernel weight between distinct arms that stays inside a
+    subset, for the subsets the split scheme draws (``split_arms`` on the
+    scheme's ``(seed, TAG_SPLIT)`` stream, as :mod:`mabgrasp.distributed.split`)."""
+    from mabgrasp.bandits.context import PolicyContext
+    from mabgrasp.bandits.correlated import CorrelatedThompson
+    from mabgrasp.rng import TAG_SPLIT, generator
+
+    pol = CorrelatedThompson(split=how)
+    pol.prepare(PolicyContext.for_source(source, horizon, seed))
+    subsets = pol.split_arms(m, generator(seed, TAG_SPLIT))
+    lists = pol.lists
+    which = np.empty(lists.n_arms, np.int64)
+    for s, arms in enumerate(subsets):
+        which[np.asarray(arms)] = s
+    rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
+    off = rows != lists.indices
+    w = lists.weights[off].astype(np.float64)
+    same = which[rows[off]] == which[lists.indices[off]]
+    return float(w[same].sum() / max(w.sum(), 1e-300))
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200, help="0: only --sweep/--correlation")
@@ -271,7 +351,12 @@ def main(argv=None) -> None:
     ap.add_argument("--verify", type=int, default=VERIFY_SAMPLES,
                     help="fresh samples of each returned arm for its verified interval")
     ap.add_argument("--sweep", type=int, default=0, help="objects in the length-scale sweep")
+    ap.add_argument("--sweep-seed", type=int, default=1,
+                    help="study seed of the sweep's runs (1: objects and seeds held out from "
+                         "the main study's seed 0)")
     ap.add_argument("--correlation", type=int, default=0, help="objects in the correlation table")
+    ap.add_argument("--split", type=int, default=0,
+                    help="objects in the split-scheme subsets comparison (starts Ray)")
     ap.add_argument("--quick", action="store_true", help="truth from 200 samples, no refinement")
     ap.add_argument("--truth-samples", type=int, default=400)
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
@@ -312,9 +397,12 @@ def main(argv=None) -> None:
                     k: {kk: vv for kk, vv in v.items() if kk != "norm_pf"}
                     for k, v in r["policies"].items()}} for r in results]
             if args.sweep:
-                entry["sweep"] = sweep(cfg, args.sweep, args.horizon, args.check_every, pool)
+                entry["sweep"] = sweep(replace(cfg, seed=args.sweep_seed), args.sweep,
+                                       args.horizon, args.check_every, pool)
             if args.correlation:
                 entry["correlation"] = correlation(cfg, args.correlation)
+            if args.split:
+                entry["split"] = split_effect(cfg, args.split, args.horizon, args.check_every)
             report["protocols"][setting] = entry
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
