@@ -142,28 +142,35 @@ class SplitScheme:
         while pending is not None:
             results = self._collect_split_round(r, pending, sizes)
             t0 = pc()
-            updates = []
             for s in sorted(results):
                 res = results[s]
                 assigned += int(res.arms.size)
                 leaders[s] = res.leader
                 self._policy_states[s] = res.policy_state
+            self.timing.decide_s += pc() - t0
+            # Act on the previous round's verdict (it had a whole round to
+            # arrive): one round runs after the one where a rule fired, always.
+            if previous is not None and self._verdict(previous).stop:
+                stop = True
+            pending = None
+            if not stop and assigned < main_budget:
+                # The next round first, so the subsets work while this one is
+                # packed and synced (the coordinator still sees rounds in order).
+                sizes_next = self._round_sizes(min(per_round, main_budget - assigned))
+                pending = self._submit_split_round(r + 1, sizes_next)
+            t0 = pc()
+            updates = []
+            for s in sorted(results):
+                res = results[s]
                 self.timing.subset_decide_s += res.decide_s
                 self.timing.subset_sample_s += res.sample_s
                 self.timing.subset_steps += res.steps
                 updates.append(((r, s), compact_indices(res.arms), res.rewards))
             self.timing.decide_s += pc() - t0
-            vref = self._sync(r, updates, leaders.copy())
+            previous = self._sync(r, updates, leaders.copy())
             self.timing.rounds += 1
-            # Act on the previous round's verdict (it had a whole round to
-            # arrive): one round runs after the one where a rule fired, always.
-            if previous is not None and self._verdict(previous).stop:
-                stop = True
-            previous = vref
-            pending = None
-            if not stop and assigned < main_budget:
-                sizes = self._round_sizes(min(per_round, main_budget - assigned))
-                pending = self._submit_split_round(r + 1, sizes)
+            if pending is not None:
+                sizes = sizes_next
             r += 1
         self._verdict(previous)
         self._contest(r, leaders)
