@@ -309,18 +309,32 @@ def bench_overhead(ctx: dict, quick: bool) -> None:
     budget = 5000 if quick else 10_000
     section(f"Coordinator overhead (fish, K=1000, Thompson, {budget} pulls, 2 workers)")
     problem = build_problem(builtin_shape("fish"), n_grasps=1000, seed=0)
-    r0 = Planner(problem.sampler(0), "thompson", build_stopping(budget), seed=0).run()
-    print(f"serial: {r0.wall_s:.2f} s ({budget / r0.wall_s:,.0f} pulls/s)  [{load()}]")
-    worst = 0.0
     plan_distributed(problem, "thompson", scheme="split", arms_per_round=2, max_pulls=budget,
                      seed=1, actors=ctx["warm"])  # warm the subsets' caches and kernels
-    for scheme, m in (("batch", 8), ("split", 2)):
-        r = plan_distributed(problem, "thompson", scheme=scheme, workers=2, arms_per_round=m,
+    # Serial and split alternate, best of 3 each: on a shared machine one
+    # measurement of either can be off by 2x, and the ratio of two single
+    # measurements with it.
+    serial, split = [], []
+    for _ in range(3):
+        serial.append(Planner(problem.sampler(0), "thompson", build_stopping(budget),
+                              seed=0).run())
+        split.append(plan_distributed(problem, "thompson", scheme="split", workers=2,
+                                      arms_per_round=2, max_pulls=budget, seed=0,
+                                      actors=ctx["warm"]))
+    r0 = min(serial, key=lambda r: r.wall_s)
+    print(f"serial: {r0.wall_s:.2f} s ({budget / r0.wall_s:,.0f} pulls/s; best of 3: "
+          f"{', '.join(f'{r.wall_s:.2f}' for r in serial)})  [{load()}]")
+    worst = 0.0
+    batch = plan_distributed(problem, "thompson", scheme="batch", workers=2, arms_per_round=8,
                              max_pulls=budget, seed=0, actors=ctx["warm"])
+    for scheme, m, r in (("batch", 8, batch),
+                         ("split", 2, min(split, key=lambda r: r.wall_s))):
         x = r.extra
         over = x["coordinator_overhead_ms_per_round"]
         worst = max(worst, over)
-        print(f"{scheme} M={m}: {r.wall_s:.2f} s ({budget / r.wall_s:,.0f} pulls/s), "
+        tries = "" if scheme == "batch" else (
+            f" (best of 3: {', '.join(f'{q.wall_s:.2f}' for q in split)})")
+        print(f"{scheme} M={m}: {r.wall_s:.2f} s{tries} ({budget / r.wall_s:,.0f} pulls/s), "
               f"{x['rounds']} rounds ({1e3 * r.wall_s / x['rounds']:.2f} ms each), "
               f"{x['syncs']} syncs; coordinator: {over:.3f} ms/round seen by the driver, "
               f"{x['coordinator_busy_ms_per_sync']:.3f} ms/sync inside the actor; "

@@ -35,9 +35,12 @@ class DistributedConfig:
     rule : {"interval", "separation"}
     seed : int
     rounds_in_flight : int
-        Batch scheme: rounds pipelined (1 = plain batch law). With more, the
-        schedule-based policies (pruning, halving) also see rewards one round
-        late.
+        Rounds pipelined (default 2). Batch scheme: 1 = plain batch law; with
+        more, the schedule-based policies (pruning, halving) also see rewards
+        one round late. Split scheme: rounds queued at each subset, so it
+        starts the next as it finishes one; the rounds in flight when a
+        stopping rule fires still run (results under a budget alone do not
+        depend on it).
     sync_every : int, optional
         Batch scheme: rounds per coordinator sync (stopping check and trace
         row); default ``ceil(64 / M)``.

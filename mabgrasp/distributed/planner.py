@@ -300,7 +300,7 @@ class DistributedPlan(BatchScheme, SplitScheme):
         extra = {
             "scheme": cfg.scheme, "workers": cfg.workers, "arms_per_round": cfg.arms_per_round,
             "rounds": tm.rounds, "syncs": tm.syncs,
-            "rounds_in_flight": cfg.rounds_in_flight if cfg.scheme == "batch" else 1,
+            "rounds_in_flight": cfg.rounds_in_flight,
             "coordinator_busy_ms_per_sync": 1e3 * final["busy_s"] / max(1, tm.syncs),
             "coordinator_overhead_ms_per_round": 1e3 * (
                 tm.coord_wait_s + tm.coord_submit_s) / max(1, tm.rounds),

@@ -5,6 +5,7 @@ the leaders (see :mod:`mabgrasp.distributed.planner`)."""
 from __future__ import annotations
 
 import time
+from collections import deque
 
 import numpy as np
 import ray
@@ -132,46 +133,44 @@ class SplitScheme:
         per_round = max(m, min(per_round, main_budget))
         self._policy_states = [None] * m
         leaders = np.zeros(m, dtype=np.int64)
-        assigned = 0
+        # Up to ``rounds_in_flight`` rounds are queued at each subset, so it
+        # starts the next round as soon as it finishes one, while the driver
+        # packs and syncs. A round's size is fixed when it is submitted.
+        depth = cfg.rounds_in_flight
+        inflight: deque = deque()
+        assigned = r_next = 0
         stop = False
-        r = 0
-        sizes = self._round_sizes(min(per_round, main_budget))
-        pending = self._submit_split_round(0, sizes)
         previous = None
         pc = time.perf_counter
-        while pending is not None:
-            results = self._collect_split_round(r, pending, sizes)
-            t0 = pc()
-            for s in sorted(results):
-                res = results[s]
-                assigned += int(res.arms.size)
-                leaders[s] = res.leader
-                self._policy_states[s] = res.policy_state
-            self.timing.decide_s += pc() - t0
-            # Act on the previous round's verdict (it had a whole round to
-            # arrive): one round runs after the one where a rule fired, always.
-            if previous is not None and self._verdict(previous).stop:
-                stop = True
-            pending = None
-            if not stop and assigned < main_budget:
-                # The next round first, so the subsets work while this one is
-                # packed and synced (the coordinator still sees rounds in order).
-                sizes_next = self._round_sizes(min(per_round, main_budget - assigned))
-                pending = self._submit_split_round(r + 1, sizes_next)
+        while True:
+            while not stop and len(inflight) < depth and assigned < main_budget:
+                sizes = self._round_sizes(min(per_round, main_budget - assigned))
+                inflight.append((r_next, self._submit_split_round(r_next, sizes), sizes))
+                assigned += sum(sizes)
+                r_next += 1
+            if not inflight:
+                break
+            r, refs, sizes = inflight.popleft()
+            results = self._collect_split_round(r, refs, sizes)
             t0 = pc()
             updates = []
             for s in sorted(results):
                 res = results[s]
+                leaders[s] = res.leader
+                self._policy_states[s] = res.policy_state
                 self.timing.subset_decide_s += res.decide_s
                 self.timing.subset_sample_s += res.sample_s
                 self.timing.subset_steps += res.steps
                 updates.append(((r, s), compact_indices(res.arms), res.rewards))
             self.timing.decide_s += pc() - t0
+            # Act on the previous round's verdict (it had a whole round to
+            # arrive): the rounds in flight when a rule fires still run and count,
+            # so which rounds run is fixed by the round sequence, not by timing.
+            if previous is not None and self._verdict(previous).stop:
+                stop = True
             previous = self._sync(r, updates, leaders.copy())
             self.timing.rounds += 1
-            if pending is not None:
-                sizes = sizes_next
-            r += 1
+        r = r_next
         self._verdict(previous)
         self._contest(r, leaders)
 
