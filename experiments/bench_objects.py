@@ -161,9 +161,9 @@ def _write_builtin_images(folder: Path, n: int) -> None:
     import cv2
     import numpy as np
 
-    from mabgrasp.shapes import _builtin_masks
+    from mabgrasp.builtin_shapes import builtin_masks
 
-    masks = [(m() * 255).astype(np.uint8) for m in _builtin_masks().values()]
+    masks = [(m() * 255).astype(np.uint8) for m in builtin_masks().values()]
     folder.mkdir(parents=True, exist_ok=True)
     for i in range(n):
         m = masks[i % len(masks)]

@@ -17,6 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from mabgrasp.builtin_shapes import builtin_masks
 from mabgrasp.errors import ConfigError, DatasetError, ShapeError, check_int
 
 #: Smallest grid on which a grasp problem makes sense.
@@ -25,9 +26,6 @@ MIN_GRID = 8
 #: Fraction of the half-width that the object's farthest point from its centre of
 #: mass is scaled to, so that pose perturbations rarely push it off the grid.
 DEFAULT_FILL = 0.85
-
-#: Side, in pixels, of the canvas on which the built-in shapes are rasterised.
-_CANVAS = 512
 
 _IMAGE_SUFFIXES = {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpeg", ".tif", ".tiff"}
 
@@ -398,57 +396,9 @@ def load_dataset(folder: str | Path, *, grid_size: int = 40) -> list[Shape]:
     return [load_shape(p, grid_size=grid_size) for p in dataset_files(folder)]
 
 
-# --- built-in procedural shapes -------------------------------------------------
-
-
-def _polygon_mask(points: np.ndarray) -> np.ndarray:
-    canvas = np.zeros((_CANVAS, _CANVAS), np.uint8)
-    pts = np.round(points * _CANVAS).astype(np.int32).reshape(-1, 1, 2)
-    cv2.fillPoly(canvas, [pts], 1, lineType=cv2.LINE_8)
-    return canvas.astype(bool)
-
-
-def _implicit_mask(f) -> np.ndarray:
-    t = (np.arange(_CANVAS) + 0.5) / _CANVAS
-    x, y = np.meshgrid(t, t)
-    return f(x - 0.5, y - 0.5)
-
-
-def _star(n: int = 5, r_out: float = 0.4, r_in: float = 0.18) -> np.ndarray:
-    ang = np.pi / 2 + np.arange(2 * n) * np.pi / n
-    r = np.where(np.arange(2 * n) % 2 == 0, r_out, r_in)
-    return _polygon_mask(np.stack([0.5 + r * np.cos(ang), 0.5 - r * np.sin(ang)], axis=1))
-
-
-def _fish() -> np.ndarray:
-    body = _implicit_mask(lambda x, y: (x / 0.3) ** 2 + (y / 0.15) ** 2 < 1.0)
-    tail = _polygon_mask(np.array([[0.72, 0.5], [0.92, 0.32], [0.92, 0.68]]))
-    return body | tail
-
-
-def _builtin_masks() -> dict:
-    return {
-        "disc": lambda: _implicit_mask(lambda x, y: x**2 + y**2 < 0.3**2),
-        "ellipse": lambda: _implicit_mask(lambda x, y: (x / 0.38) ** 2 + (y / 0.2) ** 2 < 1.0),
-        "box": lambda: _polygon_mask(np.array([[0.2, 0.3], [0.8, 0.3], [0.8, 0.7], [0.2, 0.7]])),
-        "triangle": lambda: _polygon_mask(np.array([[0.5, 0.15], [0.85, 0.8], [0.15, 0.8]])),
-        "star": _star,
-        "ell": lambda: _polygon_mask(
-            np.array([[0.2, 0.15], [0.45, 0.15], [0.45, 0.6], [0.8, 0.6], [0.8, 0.85], [0.2, 0.85]])
-        ),
-        "cross": lambda: _polygon_mask(
-            np.array(
-                [[0.4, 0.1], [0.6, 0.1], [0.6, 0.4], [0.9, 0.4], [0.9, 0.6], [0.6, 0.6],
-                 [0.6, 0.9], [0.4, 0.9], [0.4, 0.6], [0.1, 0.6], [0.1, 0.4], [0.4, 0.4]]
-            )
-        ),
-        "fish": _fish,
-    }
-
-
 def builtin_names() -> list[str]:
     """Names of the built-in procedural shapes (no image files needed)."""
-    return list(_builtin_masks())
+    return list(builtin_masks())
 
 
 def builtin_shape(name: str, *, grid_size: int = 40) -> Shape:
@@ -461,7 +411,7 @@ def builtin_shape(name: str, *, grid_size: int = 40) -> Shape:
     grid_size : int
         Workspace size ``M``.
     """
-    makers = _builtin_masks()
+    makers = builtin_masks()
     if name not in makers:
         raise ShapeError(f"unknown built-in shape {name!r}; choose from {', '.join(makers)}")
     return shape_from_mask(makers[name](), grid_size=grid_size, name=name, label=name)
@@ -476,15 +426,15 @@ def source_image(spec: str | Path) -> np.ndarray:
     (H, W) array
     """
     s = str(spec)
-    if s in _builtin_masks():
-        return _builtin_masks()[s]().astype(np.uint8) * 255
+    if s in builtin_masks():
+        return builtin_masks()[s]().astype(np.uint8) * 255
     return read_image(s)
 
 
 def resolve_shape(spec: str | Path, *, grid_size: int = 40) -> Shape:
     """A built-in name or an image path, as the CLI's SHAPE argument."""
     s = str(spec)
-    if s in _builtin_masks():
+    if s in builtin_masks():
         return builtin_shape(s, grid_size=grid_size)
     p = Path(s)
     if not p.exists():
