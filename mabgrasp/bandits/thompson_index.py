@@ -16,7 +16,8 @@ with the same ``u``.
   ``m`` i.i.d. Beta(a, b) variates whose maximum exceeds ``x*`` with
   probability ``1 - (1 - g)^m``, ``g = P(p > x*)`` a binomial tail. The bound
   ``B = m 2^-j`` comes from a lazily built per-state ladder of quantiles at
-  tails ``2^-j``. A winning group's maximum goes to a uniformly random member.
+  tails ``2^-j``: the one rung looked at is the lowest ``j`` with ``B <= u``.
+  A winning group's maximum goes to a uniformly random member.
 * **Arms with a state of their own** keep ``q_k``, an upper bound on their
   ``1 - delta`` quantile, refreshed when they change: an arm with ``q_k >= x*``
   is drawn in full, otherwise ``B = delta``.
@@ -84,8 +85,9 @@ def new_state(n_arms: int) -> tuple:
         Kind, group links (next, previous), solo list and positions, scratch,
         and the decision count at the arm's last change.
     gs : (6, S*S) int64
-        Group heads and sizes, active groups and positions, each state's last
-        ladder rung, and a meta row.
+        Group heads and sizes, active groups and positions, a row no longer
+        used (it held each state's last ladder rung; kept so that saved states
+        keep their shape), and a meta row.
     ladder : (S*S, 48) float64
         Per state, upper bounds on the quantiles at tails ``2^-j`` (NaN until
         needed; rung 0 is 0).
@@ -235,6 +237,17 @@ def _rung(ladder, s, a, b, j):
     return x
 
 
+@numba.njit(inline="always", cache=True)
+def _skip_rung(m, u):
+    """The smallest ``j >= 0`` with ``m 2^-j <= u`` (exact: ``ldexp`` is)."""
+    j = max(0, int(math.ceil(math.log2(m / u))))
+    while j > 0 and math.ldexp(m, 1 - j) <= u:
+        j -= 1
+    while math.ldexp(m, -j) > u:
+        j += 1
+    return j
+
+
 @numba.njit(cache=True)
 def _pick_member(gs, ist, s, r, start, exclude):
     """The ``r``-th member of group ``s``, not counting ``start`` or ``exclude``."""
@@ -293,21 +306,17 @@ def _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude):
             continue
         a = float(s // _S + 1)
         b = float(s % _S + 1)
-        # Highest rung j at or below best: P(p > best) <= 2^-j for one member.
-        j = gs[_RUNG, s]
-        while j + 1 < _LADDER:
-            x = ladder[s, j + 1]
-            if x != x:
-                x = _rung(ladder, s, a, b, j + 1)
-            if x > best:
-                break
-            j += 1
-        while j > 0 and _rung(ladder, s, a, b, j) > best:
-            j -= 1
-        gs[_RUNG, s] = j
         u = _u(seed, n)
         n += 1
-        if u >= math.ldexp(m, -j):
+        # Skip when P(max > best) <= m 2^-j <= u for a rung j at or below best
+        # (exact for any such rung). One look at the lowest j with m 2^-j <= u
+        # decides as the former search for the highest rung at or below best
+        # did, the rungs being non-decreasing in j (tested; bar <= 1e-10 at
+        # rungs 46-47 of three states). That search walked ~12 rungs per group
+        # and call when best jumped, as between a top-two leader's draw and a
+        # challenger's draw without the leader: 4x the argmax's own cost.
+        j = _skip_rung(m, u)
+        if j < _LADDER and _rung(ladder, s, a, b, j) <= best:
             continue
         g = upper_tail(a, b, best)
         # The group's maximum beats best with probability 1 - (1 - g)^m.
@@ -326,7 +335,8 @@ def _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob, max_t
     """One Thompson decision (``leader_prob >= 1``) or one top-two Thompson
     decision (Russo 2016): the leader with probability ``leader_prob``, else
     the first re-draw whose argmax differs (after ``max_tries`` re-draws, the
-    argmax of one more draw over the other arms)."""
+    argmax of one more draw over the other arms; ``max_tries = 0`` goes straight
+    to it)."""
     arg, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, _NO_ARM)
     gs[_META, _LAST] = arg
     if leader_prob >= 1.0 or alpha.shape[0] == 1:

@@ -6,7 +6,7 @@ from scipy import special, stats
 
 from mabgrasp.bandits import BernoulliArms, make_policy
 from mabgrasp.bandits._beta import upper_quantile, upper_tail
-from mabgrasp.bandits.thompson_index import new_state, ts_choose
+from mabgrasp.bandits.thompson_index import _LADDER, _S, _rung, _skip_rung, new_state, ts_choose
 from mabgrasp.planner import Planner, build_stopping
 from mabgrasp.sampler import OutcomeTable
 
@@ -76,6 +76,80 @@ def test_top_two_challenger_differs_from_leader():
     arms = ts_choose(np.uint64(4), a, b, 4000, -1, *new_state(3), 1e-3, 0.5, 100)
     share = np.mean(arms != 0)
     assert 0.45 < share < 0.55
+
+
+def _argmax_law(alpha, beta):
+    """P(argmax = i) of independent Beta draws, by numerical integration."""
+    x = np.linspace(0.0, 1.0, 20_001)[1:-1]
+    cdf = np.clip(special.betainc(alpha[:, None], beta[:, None], x[None, :]), 1e-300, None)
+    pdf = stats.beta.pdf(x[None, :], alpha[:, None], beta[:, None])
+    others = np.exp(np.log(cdf).sum(axis=0)[None, :] - np.log(cdf))
+    p = np.trapezoid(pdf * others, x, axis=1)
+    return p / p.sum()
+
+
+@pytest.mark.parametrize("max_tries", [0, 1, 3])
+def test_top_two_decisions_have_the_capped_law(max_tries):
+    # Leader I with P(beta); else up to max_tries re-draws, the first argmax
+    # != I (Russo's challenger, P(j) = a_j / (1 - a_I)), and after that many
+    # failures the argmax over the arms != I of one more draw:
+    # P(j | I) = a_j (1 - a_I^m) / (1 - a_I) + a_I^m f_I(j).
+    # Arm 1 is close to the leader 0 but concentrated, arm 2 far but wide:
+    # Russo's challenger favours 2 (likelier to beat 0), the fallback 1.
+    a = np.array([80.0, 20.0, 2.0])
+    b = np.array([20.0, 8.0, 1.0])
+    law = _argmax_law(a, b)
+    lead_p, n = 0.5, 100_000
+    expected = lead_p * law
+    exact = lead_p * law
+    for i in range(3):
+        rest = np.array([j for j in range(3) if j != i])
+        fallback = np.zeros(3)
+        fallback[rest] = _argmax_law(a[rest], b[rest])
+        redraw = np.zeros(3)
+        redraw[rest] = law[rest] / (1.0 - law[i])
+        fail = law[i] ** max_tries
+        expected += (1.0 - lead_p) * law[i] * ((1.0 - fail) * redraw + fail * fallback)
+        exact += (1.0 - lead_p) * law[i] * redraw
+    got = np.bincount(ts_choose(np.uint64(11), a, b, n, -1, *new_state(3), 1e-3, lead_p,
+                                max_tries), minlength=3)
+    assert stats.chisquare(got, n * expected).pvalue > 1e-3
+    # The fallback is not Russo's challenger: this problem tells them apart.
+    assert stats.chisquare(got, n * exact).pvalue < 1e-6
+
+
+def test_skip_rung_is_the_lowest_rung_whose_bound_u_clears():
+    rng = np.random.default_rng(5)
+    cases = [(1, 1.0), (1, 0.5), (3, 3 / 32), (7, 2.0 ** -60), (64, 0.999999)]
+    cases += [(int(m), float(u)) for m, u in zip(rng.integers(1, 1000, 500),
+                                                 rng.random(500) ** 4, strict=True)]
+    for m, u in cases:
+        j = _skip_rung(m, u)
+        assert m * 2.0 ** -j <= u
+        assert j == 0 or m * 2.0 ** -(j - 1) > u
+
+
+def test_ladder_rungs_are_non_decreasing():
+    # The group skip looks at one rung, the lowest j with m 2^-j <= u: the
+    # skip the former search for the highest rung at or below the running
+    # maximum made where the rungs are non-decreasing in j. Every group
+    # state, all 48 rungs.
+    ladder = np.full((_S * _S, _LADDER), np.nan)
+    ladder[:, 0] = 0.0
+    states = [(a, b) for a in range(1, _S) for b in range(1, _S + 1 - a)]
+    for a, b in states:
+        s = (a - 1) * _S + (b - 1)
+        for j in range(1, _LADDER):
+            _rung(ladder, s, float(a), float(b), j)
+    ids = [(a - 1) * _S + (b - 1) for a, b in states]
+    rows = ladder[ids]
+    assert np.isfinite(rows).all()
+    # Non-decreasing but for rungs 46 and 47 of states (49, 2), (50, 2) and
+    # (54, 2), within 3e-9 of 1, which the quantiles' accuracy there puts up
+    # to 1e-10 the wrong way round.
+    drops = -np.diff(rows, axis=1)
+    assert (drops <= 1e-10).all()
+    assert (drops > 0.0).sum() <= 3
 
 
 def test_tails_and_quantiles_match_scipy():
