@@ -8,7 +8,7 @@ Bandit Model with Correlated Rewards", ICRA 2016).
   overrule it as they accumulate; recommendation by the smoothed posterior mean
   or by its lower bound (``recommend="mean"`` or ``"lcb"``).
 * ``ttts-corr`` (:class:`CorrelatedTopTwo`): top-two Thompson (Russo 2016) on
-  the same posterior.
+  the same posterior, its challenger re-sampling capped at one re-draw.
 * ``dexnet`` (:class:`DexNetCorrelated`): Dex-Net 1.0's rule as a baseline:
   its update uncapped, the angle a plain coordinate, tolerance 0.01, Thompson
   sampling, and its recommendation, the highest lower bound of its
@@ -237,30 +237,54 @@ class CorrelatedThompson(Policy):
 
 
 class CorrelatedTopTwo(CorrelatedThompson):
-    """Top-two Thompson sampling (Russo 2016) on the smoothed posterior.
+    """Top-two Thompson sampling (Russo, "Simple Bayesian algorithms for
+    best-arm identification", COLT 2016) on the smoothed posterior, its
+    re-sampling capped.
+
+    Each decision draws the Thompson leader ``I`` (the argmax of one draw of
+    the smoothed posterior) and pulls it with probability ``beta``. Otherwise
+    it re-draws up to ``max_tries`` times and pulls the first argmax other than
+    ``I``: Russo's challenger, ``P(J = j) = a_j / (1 - a_I)`` with ``a_j`` the
+    posterior probability that arm ``j`` is best. When every re-draw returns
+    ``I`` again (probability ``a_I ** max_tries``) it pulls the argmax over
+    the arms other than ``I`` of one fresh draw. That law, ``P(argmax_{k != I}
+    p_k = j)``, ignores how likely ``j`` is to beat ``I``; Russo's is it with
+    each draw weighted by ``P(p_I < max_{k != I} p_k)``, which favours a far
+    but uncertain arm over a close but concentrated one (tested). The
+    challenger's law is therefore Russo's within total variation ``a_I **
+    max_tries``; ``max_tries = 0`` always takes the fallback. All draws come
+    from the decision's counter stream.
+
+    Re-sampling needs ``1 / (1 - a_I)`` draws on average, and ``a_I`` nears 1
+    as the posterior concentrates, which is why Shang et al. ("Fixed-confidence
+    guarantees for Bayesian best-arm identification", AISTATS 2020) propose
+    T3C, a challenger minimising a transportation cost to ``I``; this is not
+    T3C. On ``experiments/bench_policies.py``'s problem (K = 1000, 10,000
+    pulls) the fallback served ~4,000 of the ~5,000 challengers with
+    ``max_tries = 1``, ~3,700 with 10 and ~3,000 with 100, at 1.9, 5.3 and 35
+    argmax draws a pull.
 
     Parameters
     ----------
     beta : float
         Leader probability in (0, 1).
     max_tries : int
-        Re-draws for the challenger before one draw over the other arms
-        (default 10, not top-two Thompson's 100: each re-draw is a whole
-        argmax, and the smoothed states of the leader's neighbours change at
-        every pull, so they are drawn in full rather than skipped by a bound;
-        100 re-draws cost 15-25x plain Thompson's decision here).
+        Re-draws for the challenger before the fallback, ``>= 0`` (default 1;
+        top-two Thompson's ``ttts`` uses 100: here each re-draw is a whole
+        argmax whose leader neighbours, changed at every pull, are drawn in
+        full, and 10 re-draws cost ~28 us a pull against ~13 us for one).
     **kwargs
         As :class:`CorrelatedThompson`.
     """
 
     name = "ttts-corr"
 
-    def __init__(self, beta: float = 0.5, max_tries: int = 10, **kwargs) -> None:
+    def __init__(self, beta: float = 0.5, max_tries: int = 1, **kwargs) -> None:
         if not 0.0 < beta < 1.0:
             raise ConfigError(f"beta must be in (0, 1), got {beta!r}")
         super().__init__(**kwargs)
         self.leader_prob = float(beta)
-        self.max_tries = check_int("max_tries", max_tries, 1)
+        self.max_tries = check_int("max_tries", max_tries, 0)
 
 
 class DexNetCorrelated(CorrelatedThompson):

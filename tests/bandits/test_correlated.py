@@ -4,6 +4,7 @@ correlated policies (issue 15)."""
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 import pytest
@@ -106,8 +107,10 @@ def test_bad_policy_parameters_are_config_errors():
                {"split": "grid"}, {"kernel": {"center_scale": 1.0}}):
         with pytest.raises(ConfigError):
             CorrelatedThompson(**kw)
-    with pytest.raises(ConfigError):
-        CorrelatedTopTwo(beta=1.0)
+    for kw in ({"beta": 1.0}, {"max_tries": -1}, {"max_tries": 1.5}):
+        with pytest.raises(ConfigError):
+            CorrelatedTopTwo(**kw)
+    assert CorrelatedTopTwo().max_tries == 1 and CorrelatedTopTwo(max_tries=0).max_tries == 0
     with pytest.raises(ConfigError):
         GraspFeatures(np.zeros((3, 2)), np.zeros(4))
 
@@ -167,13 +170,15 @@ def test_features_come_from_the_context_and_survive_a_reset():
     assert not pol.correlated and pol.lists.indices.size == 5
 
 
-@pytest.mark.parametrize("cls", [CorrelatedThompson, CorrelatedTopTwo, DexNetCorrelated])
-def test_fused_and_python_paths_give_the_same_run(cls):
+@pytest.mark.parametrize("make", [CorrelatedThompson, CorrelatedTopTwo, DexNetCorrelated,
+                                  partial(CorrelatedTopTwo, max_tries=0),
+                                  partial(CorrelatedTopTwo, max_tries=5)])
+def test_fused_and_python_paths_give_the_same_run(make):
     x = _features(150, seed=1)
     means = np.random.default_rng(2).beta(2, 4, size=150)
     runs = []
     for fused in (True, False):
-        pol = cls(features=x)
+        pol = make(features=x)
         p = Planner(BernoulliArms(means, seed=3), pol, build_stopping(1500), seed=4,
                     check_every=1, fused=fused)
         assert p._fused == ("cached" if fused else None)
