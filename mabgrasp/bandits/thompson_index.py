@@ -237,13 +237,22 @@ def _rung(ladder, s, a, b, j):
     return x
 
 
+#: 2^j, j = 0 ... 63: ``u 2^j`` is exact, so comparisons with it are too.
+_POW2 = np.ldexp(1.0, np.arange(64))
+
+
 @numba.njit(inline="always", cache=True)
 def _skip_rung(m, u):
-    """The smallest ``j >= 0`` with ``m 2^-j <= u`` (exact: ``ldexp`` is)."""
-    j = max(0, int(math.ceil(math.log2(m / u))))
-    while j > 0 and math.ldexp(m, 1 - j) <= u:
+    """The smallest ``j`` in 0 ... 63 with ``m 2^-j <= u`` (63 if none below).
+
+    ``frexp`` gives it to within one; exact comparisons settle it (~7 ns,
+    against ~19 ns through ``log2`` and ``ldexp``, which are library calls:
+    this runs once per group and draw).
+    """
+    j = min(max(math.frexp(m / u)[1], 0), 63)
+    while j > 0 and u * _POW2[j - 1] >= m:
         j -= 1
-    while math.ldexp(m, -j) > u:
+    while j < 63 and u * _POW2[j] < m:
         j += 1
     return j
 

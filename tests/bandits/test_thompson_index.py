@@ -123,10 +123,13 @@ def test_skip_rung_is_the_lowest_rung_whose_bound_u_clears():
     cases = [(1, 1.0), (1, 0.5), (3, 3 / 32), (7, 2.0 ** -60), (64, 0.999999)]
     cases += [(int(m), float(u)) for m, u in zip(rng.integers(1, 1000, 500),
                                                  rng.random(500) ** 4, strict=True)]
+    cases += [(5000, 2.0 ** -54), (1, 2.0 ** -54)]  # none below 63; 2^-54 needs 54
     for m, u in cases:
         j = _skip_rung(m, u)
-        assert m * 2.0 ** -j <= u
+        assert 0 <= j <= 63
+        assert m * 2.0 ** -j <= u or j == 63
         assert j == 0 or m * 2.0 ** -(j - 1) > u
+    assert _skip_rung(5000, 2.0 ** -54) == 63 and _skip_rung(1, 2.0 ** -54) == 54
 
 
 def test_ladder_rungs_are_non_decreasing():
