@@ -300,12 +300,12 @@ def _fill_block(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, order, indptr,
 def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = None) -> tuple:
     """The CSR rows of every arm.
 
-    Blocks of rows go to ``workers`` threads (default: the CPUs this process
-    may use) as each thread comes free, so a thread stalled by other work on
-    a shared machine holds up one block, not a fixed half of the rows: numba's
-    ``prange`` splits the rows evenly up front, and under load that made two
-    threads up to 2.5x slower than one here (measured). Rows are
-    independent, so the lists do not depend on the split.
+    Blocks of rows go to ``workers`` threads as each thread comes free, so a
+    thread stalled by other work on a shared machine holds up one block, not a
+    fixed half of the rows: numba's ``prange`` splits the rows evenly up
+    front, and under load that made two threads up to 2.5x slower than one
+    here (measured). Rows are independent, so the lists do not depend on the
+    split.
 
     Parameters
     ----------
@@ -316,6 +316,8 @@ def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = 
     indptr : (K + 1,) int64
         Row pointers, from :func:`count_all`.
     workers : int, optional
+        Threads; by default one below 10^6 entries, else the CPUs this
+        process may use.
 
     Returns
     -------
@@ -329,8 +331,10 @@ def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = 
     step = max(256, -(-k // 64))
     blocks = [(p0, min(p0 + step, k)) for p0 in range(0, k, step)]
     if workers is None:
-        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
-            os.cpu_count() or 1)
+        # Small builds stay on this thread: a pool costs ~1 ms to start.
+        workers = 1 if idx.shape[0] < 1_000_000 else (
+            len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+            else os.cpu_count() or 1)
 
     def run(block):
         _fill_block(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, order, indptr, idx,
