@@ -207,23 +207,26 @@ def _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, mode, idx, d2s, o
             base = (gx * ny + gy) * nb
             if base > b or mode == _BOTH:
                 break
-            # Bins in ascending order: wrapped past nb - 1 (now lowest), in
-            # range, wrapped below 0 (now highest); nb > 2 sub, so the first
-            # and the last never both occur, and the bins are distinct.
+            # Bins in ascending order: the offsets wrapped past nb - 1 (now
+            # lowest), those in range, those wrapped below 0 (now highest);
+            # nb > 2 sub, so the bins are distinct and these runs ascend.
             for phase in range(3):
-                for db in range(-span, span + 1):
-                    gb = ab + db
-                    if (phase == 0) != (gb >= nb) or (phase == 2) != (gb < 0):
+                if phase == 1:
+                    lo_db, hi_db, shift = max(-span, -ab), min(span, nb - 1 - ab), 0
+                elif not wrap:
+                    continue
+                elif phase == 0:
+                    lo_db, hi_db, shift = max(-span, nb - ab), span, -nb
+                else:
+                    lo_db, hi_db, shift = -span, min(span, -ab - 1), nb
+                for db in range(lo_db, hi_db + 1):
+                    bucket = base + ab + db + shift
+                    if bucket > b:
                         continue
-                    if gb < 0 or gb >= nb:
-                        if not wrap:
-                            continue
-                        gb %= nb
-                    bucket = base + gb
-                    if bucket > b or _far(es, r2, p, boxes, bucket):
-                        continue
-                    hi = p if bucket == b else start[bucket + 1]
-                    n = _pairs(es, r2, p, start[bucket], hi, n, mode, idx, d2s, order, both)
+                    t0, t1 = start[bucket], p if bucket == b else start[bucket + 1]
+                    # Empty buckets first: at small K most are.
+                    if t0 < t1 and not _far(es, r2, p, boxes, bucket):
+                        n = _pairs(es, r2, p, t0, t1, n, mode, idx, d2s, order, both)
     for gx in range(max(cx - sub, 0), min(cx + sub + 1, nx)):
         for gy in range(max(cy - sub, 0), min(cy + sub + 1, ny)):
             for db in range(-span, span + 1):
@@ -233,10 +236,11 @@ def _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, mode, idx, d2s, o
                 elif gb < 0 or gb >= nb:
                     continue
                 bucket = (gx * ny + gy) * nb + gb
-                if bucket < b or _far(es, r2, p, boxes, bucket):
+                if bucket < b:
                     continue
-                t0 = p + 1 if bucket == b else start[bucket]
-                n = _pairs(es, r2, p, t0, start[bucket + 1], n, mode, idx, d2s, order, both)
+                t0, t1 = p + 1 if bucket == b else start[bucket], start[bucket + 1]
+                if t0 < t1 and not _far(es, r2, p, boxes, bucket):
+                    n = _pairs(es, r2, p, t0, t1, n, mode, idx, d2s, order, both)
     return n
 
 
