@@ -272,7 +272,8 @@ class CorrelatedTopTwo(CorrelatedThompson):
         Re-draws for the challenger before the fallback, ``>= 0`` (default 1;
         top-two Thompson's ``ttts`` uses 100: here each re-draw is a whole
         argmax whose leader neighbours, changed at every pull, are drawn in
-        full, and 10 re-draws cost ~28 us a pull against ~13 us for one).
+        full: on that problem 10 re-draws cost 20 us a pull, 2 cost 11.8, 1
+        10.5 and 0 10.3, best of 3 at load ~1 on 2 vCPUs).
     **kwargs
         As :class:`CorrelatedThompson`.
     """
