@@ -15,7 +15,9 @@ the round with identical arms, pull indices and rewards.
 from __future__ import annotations
 
 import copy
+import pickle
 import time
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +38,20 @@ __all__ = ["StaleStateError", "SubsetActor", "SubsetActorActor", "SubsetConfig",
 class StaleStateError(MabgraspError):
     """An arm-subset actor was asked for a round its state does not start from
     (it was restarted); the driver re-sends the checkpoint and asks again."""
+
+
+def pack_state(state: dict) -> bytes:
+    """A policy's ``state_dict()`` as compressed bytes, the subsets' checkpoint on
+    the wire: Thompson's index state is ~240 KB at 500 arms, mostly constant,
+    which Ray would move through the object store every round (~3 ms a round
+    here); compressed it is ~6 KB and travels inline. Only this package's own
+    actors produce it (no user input is unpickled)."""
+    return zlib.compress(pickle.dumps(state, protocol=5), 1)
+
+
+def unpack_state(blob: bytes) -> dict:
+    """The inverse of :func:`pack_state`."""
+    return pickle.loads(zlib.decompress(blob))
 
 
 def _cat(parts: list, dtype) -> np.ndarray:
@@ -107,7 +123,7 @@ class SubsetActor:
         self.samples = 0
 
     def restore(self, version: int, config: SubsetConfig, policy: Policy,
-                state: tuple[np.ndarray, np.ndarray], policy_state: dict | None) -> int:
+                state: tuple[np.ndarray, np.ndarray], policy_state: bytes | None) -> int:
         """Load a configuration and a checkpoint: the state after rounds ``< version``.
 
         Parameters
@@ -119,8 +135,9 @@ class SubsetActor:
             A prepared policy; the actor works on a shallow copy.
         state : ((n_s,) alpha, (n_s,) beta)
             This subset's posterior slice (from the coordinator).
-        policy_state : dict or None
-            ``policy.state_dict()`` after round ``version - 1``; None for a fresh start.
+        policy_state : bytes or None
+            ``pack_state(policy.state_dict())`` after round ``version - 1``
+            (:attr:`SubsetRound.policy_state`); None for a fresh start.
         """
         cfg = config
         if self.source is None or self._source_version != cfg.source_version:
@@ -144,7 +161,7 @@ class SubsetActor:
         pol = copy.copy(policy)
         pol.prepare(cfg.context)
         if policy_state:
-            pol.load_state_dict(policy_state)
+            pol.load_state_dict(unpack_state(policy_state))
         self.policy = pol
         view = SubsetSource(self.source, cfg.arms)
         mode = fused_mode(view, pol)
@@ -220,7 +237,8 @@ class SubsetActor:
         return SubsetRound(
             subset=sid, round=int(round_index), arms=_cat(arms_out, np.int64),
             rewards=_cat(rewards_out, np.uint8), leader=int(arms_s[leader]),
-            policy_state=policy.state_dict(), decide_s=decide, sample_s=sample, steps=steps)
+            policy_state=pack_state(policy.state_dict()), decide_s=decide, sample_s=sample,
+            steps=steps)
 
     def stats(self) -> dict:
         """Samples evaluated since the source was loaded."""
@@ -283,8 +301,9 @@ class SubsetRound:
     rewards : (n,) uint8
     leader : int
         The subset's best-arm estimate (global id).
-    policy_state : dict
-        ``policy.state_dict()`` after the round: the checkpoint the driver keeps.
+    policy_state : bytes
+        ``pack_state(policy.state_dict())`` after the round: the checkpoint the
+        driver keeps and sends back with a restore.
     decide_s, sample_s : float
         Seconds deciding and sampling.
     steps : int
@@ -296,7 +315,7 @@ class SubsetRound:
     arms: np.ndarray
     rewards: np.ndarray
     leader: int
-    policy_state: dict
+    policy_state: bytes
     decide_s: float
     sample_s: float
     steps: int

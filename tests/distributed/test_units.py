@@ -80,3 +80,36 @@ def test_compact_indices_round_trip_at_every_width():
         out = compact_indices(arr)
         assert out.dtype == dtype
         np.testing.assert_array_equal(out.astype(np.int64), arr)
+
+
+def test_packed_policy_state_round_trips_and_travels_inline():
+    # The subsets' checkpoint on the wire: Thompson's index state at 500 arms
+    # mid-run is ~240 KB as arrays; packed it must fit under Ray's 100 KiB
+    # inline limit and load back to the same state (same next decisions).
+    from mabgrasp.bandits import make_policy
+    from mabgrasp.bandits.context import PolicyContext
+    from mabgrasp.bandits.posterior import BetaPosterior
+    from mabgrasp.distributed.subset import pack_state, unpack_state
+    from mabgrasp.rng import generator
+
+    pol = make_policy("thompson")
+    pol.prepare(PolicyContext(500, 5000, seed=0))
+    post = BetaPosterior(500)
+    rng = generator(0, 1)
+    for i in range(1500):
+        a = pol.select(post, rng, 1)
+        r = np.array([i % 3 == 0], np.uint8)
+        post.update(a, r)
+        pol.observe(a, r, post)
+    state = pol.state_dict()
+    blob = pack_state(state)
+    assert sum(v.nbytes for v in state.values()) > 200_000 and len(blob) < 100 * 1024
+    back = unpack_state(blob)
+    assert set(back) == set(state)
+    for k, v in state.items():
+        np.testing.assert_array_equal(back[k], v)
+    twin = make_policy("thompson")
+    twin.prepare(PolicyContext(500, 5000, seed=0))
+    twin.load_state_dict(back)
+    draws = [pol.select(post, generator(5, i), 1)[0] for i in range(20)]
+    assert draws == [twin.select(post, generator(5, i), 1)[0] for i in range(20)]
