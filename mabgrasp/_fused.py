@@ -205,10 +205,14 @@ class FusedLoop:
         if self._buf[0].shape[0] < room:
             self._buf = (np.empty(room, np.int64), np.empty(room, np.uint8))
         if self.mode == "cached" and self._cache is None:
+            # Rows start at pull 0 whatever the counts: an arm already past its
+            # row is refilled when it is decided. Where the rows end decides
+            # where a stretch stops (and the next draws a new stream key), so
+            # this geometry is part of what a seed produces: keep it.
             n = posterior.n_arms
             rewards, lengths = self.source.rewards_ahead(
-                np.arange(n), counts.copy(), self.cache_width)
-            self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8), counts.copy(),
+                np.arange(n), np.zeros(n, np.int64), self.cache_width)
+            self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8), np.zeros(n, np.int64),
                            np.asarray(lengths, dtype=np.int64).copy())
         out_arms, out_rewards = self._buf[0][:room], self._buf[1][:room]
         state = self.policy.fused_state(posterior)
