@@ -3,8 +3,11 @@
 Eight policies, each on synthetic Bernoulli arms and on a real shape (Kimia-99
 ``trainimage9_3``, live sampler), with the Python loop and the fused paths as
 the planner chooses. Prints one MD5 per run (of the trace arrays and the result
-fields that a seed determines) and one over all sixteen. Run it before and after
-a change: the same seed must give the same digests.
+fields that a seed determines) and one over all sixteen. Then, apart (the
+sixteen's digest stays comparable with earlier ones), four runs of the
+``original`` protocol's kind: a replayed table with every arm pulled once first
+(the fused cached path entered with counts already non-zero). Run it before and
+after a change: the same seed must give the same digests.
 
     python experiments/digest_runs.py
 """
@@ -56,7 +59,29 @@ def main() -> int:
             total.update(d.encode())
             print(f"{label:14s} {name:10s} {d}")
     print(f"all 16         {total.hexdigest()}")
+    replay = hashlib.md5()
+    for name, result in replay_runs():
+        d = _digest(result)
+        replay.update(d.encode())
+        print(f"{'replay, init 1':14s} {name:10s} {d}")
+    print(f"all 4 replays  {replay.hexdigest()}")
     return 0
+
+
+def replay_runs():
+    """Thompson, top-two, Gittins and thompson-corr on a (300, 1000) outcome table
+    replayed in order (:class:`~mabgrasp.experiments.replay.SharedTableSource`),
+    every arm pulled once first, 2,000 pulls."""
+    from mabgrasp.experiments.replay import SharedTableSource
+    from mabgrasp.problem import build_problem
+    from mabgrasp.shapes import load_shape
+
+    problem = build_problem(load_shape(SHAPE), n_grasps=300, seed=5)
+    table = problem.sampler(5).outcome_table(1000).outcomes
+    for name in ("thompson", "ttts", "gittins", "thompson-corr"):
+        planner = Planner(SharedTableSource(table, problem), make_policy(name),
+                          build_stopping(2000), seed=5, check_every=50, init_pulls=1)
+        yield name, planner.run()
 
 
 if __name__ == "__main__":
