@@ -321,15 +321,15 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int)
 
 def _weight_kept(source, how: str, m: int, seed: int, horizon: int) -> float:
     """Share of the kernel weight between distinct arms that stays inside a
-    subset, for the subsets the split scheme draws (``split_arms`` on the
-    scheme's ``(seed, TAG_SPLIT)`` stream, as :mod:`mabgrasp.distributed.split`)."""
+    subset, for the subsets the split scheme draws
+    (:func:`mabgrasp.distributed.split.draw_subsets`)."""
     from mabgrasp.bandits.context import PolicyContext
     from mabgrasp.bandits.correlated import CorrelatedThompson
-    from mabgrasp.rng import TAG_SPLIT, generator
+    from mabgrasp.distributed.split import draw_subsets
 
     pol = CorrelatedThompson(split=how)
     pol.prepare(PolicyContext.for_source(source, horizon, seed))
-    subsets = pol.split_arms(m, generator(seed, TAG_SPLIT))
+    subsets = draw_subsets(pol, pol.n_arms, m, seed)
     lists = pol.lists
     which = np.empty(lists.n_arms, np.int64)
     for s, arms in enumerate(subsets):

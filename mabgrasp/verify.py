@@ -3,8 +3,9 @@
 A plan picks the grasp whose posterior looks best, so the grasp's own-pull
 interval inherits the winner's curse: among many grasps of similar P_F the one
 that happened to draw lucky samples is picked, and its interval sits too high.
-In ``experiments/correlated.py`` the own-pull 95% interval of the returned arm
-covered its P_F in 85-90% of runs. The fix here is the one a test engineer
+In ``experiments/correlated.py`` (200 runs under each protocol) the own-pull
+95% interval of the returned arm covered its P_F in 45-91% of runs, this one in
+96-98%. The fix here is the one a test engineer
 would make: after the plan has chosen, pull the chosen grasp ``n`` more times
 at pull indices no plan uses, and report the Clopper-Pearson interval of those
 samples alone. Their outcomes are independent of the choice (the choice was

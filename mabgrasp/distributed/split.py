@@ -24,6 +24,19 @@ from mabgrasp.errors import ClusterError
 from mabgrasp.rng import TAG_SPLIT, generator
 
 
+def draw_subsets(policy, n_arms: int, m: int, seed: int) -> list[np.ndarray]:
+    """The split scheme's ``m`` disjoint arm subsets, each sorted ``(n_s,) int64``.
+
+    A prepared policy may draw its own (``split_arms``: the correlated ones keep
+    kernel neighbours together); otherwise they are uniformly random. Both draw
+    from the ``(seed, TAG_SPLIT)`` stream.
+    """
+    rng = generator(seed, TAG_SPLIT)
+    split = getattr(policy, "split_arms", None)
+    parts = split(m, rng) if split is not None else np.array_split(rng.permutation(n_arms), m)
+    return [np.sort(a).astype(np.int64) for a in parts]
+
+
 class SplitScheme:
     """The split loop of :class:`~mabgrasp.distributed.planner.DistributedPlan`."""
 
@@ -44,13 +57,7 @@ class SplitScheme:
     def _start_subsets(self) -> None:
         cfg = self.cfg
         m = cfg.arms_per_round
-        rng = generator(cfg.seed, TAG_SPLIT)
-        # A policy may draw its own subsets (the correlated ones keep kernel
-        # neighbours together); otherwise they are uniformly random.
-        split = getattr(self.policy, "split_arms", None)
-        parts = (split(m, rng) if split is not None
-                 else np.array_split(rng.permutation(self.n_arms), m))
-        self.subset_arms = [np.sort(a).astype(np.int64) for a in parts]
+        self.subset_arms = draw_subsets(self.policy, self.n_arms, m, cfg.seed)
         self._sub_batch = cfg.sub_batch_for(max(a.size for a in self.subset_arms))
         self._policy_ref = ray.put(self.policy)
         if self.warm is not None:
