@@ -53,13 +53,11 @@ from mabgrasp.experiments.curves import pulls_to_mean_within
 from mabgrasp.experiments.output import atomic_write_text
 from mabgrasp.experiments.pool import StudyPool
 from mabgrasp.experiments.runs import TRUTH_START, ground_truth, run_problem, run_seed
+from mabgrasp.experiments.setups import PROTOCOLS
 from mabgrasp.experiments.study import StudyConfig
 
 DATASET = str(Path(__file__).resolve().parents[1].parent / "shared/data/kimia99")
 OUT = Path(__file__).resolve().parent / "out"
-
-#: The protocols of the paper issue (:mod:`mabgrasp.protocols`).
-PROTOCOLS = ("original", "stated")
 
 #: label -> (registry name, keyword arguments).
 POLICIES = {
@@ -76,15 +74,6 @@ VERIFY_SAMPLES = 500
 #: Samples that re-estimate each returned arm's P_F, and where they start.
 CHECK_SAMPLES = 10_000
 CHECK_START = TRUTH_START + (1 << 30)
-
-
-def _make(name: str, kwargs: dict, features):
-    from mabgrasp.bandits.registry import make_policy
-
-    pol = make_policy(name, **kwargs)
-    if hasattr(pol, "set_features"):
-        pol.set_features(features)
-    return pol
 
 
 def _covers(lo: float, hi: float, p: float) -> bool:
@@ -109,7 +98,7 @@ def _one(args) -> dict:
     """All policies on run ``i`` of ``cfg``; curves, returned arms, intervals."""
     cfg, i, policies, horizon, check_every, n_verify = args
     from mabgrasp.bandits._beta import beta_interval
-    from mabgrasp.bandits.kernel import GraspFeatures
+    from mabgrasp.bandits.registry import make_policy
     from mabgrasp.planner import Planner, build_stopping
     from mabgrasp.verify import verify
 
@@ -117,12 +106,12 @@ def _one(args) -> dict:
     run = prepare(cfg, i)
     times = {"prepare": time.perf_counter() - t0}
     truth = run["truth"]
-    cand = run["problem"].candidates
-    feats = GraspFeatures(cand.centers, cand.angles)
     grid = np.arange(check_every, horizon + 1, check_every)
     out = {"index": i, "spec": run["spec"], "policies": {}}
     for label, (name, kw) in policies.items():
-        pol = _make(name, dict(kw), feats)
+        # The planner's prepare gives the policy the grasp features (the
+        # sampler's problem): the correlated policies build their lists there.
+        pol = make_policy(name, **kw)
         # One sampler for every policy of the run: rewards are pure functions
         # of (seed, arm, pull), and its shape-grid cache is then sampled once.
         planner = Planner(run["source"], pol,

@@ -142,8 +142,8 @@ def check_real(name: str, value: object, low: float | None = None, high: float |
     raise ConfigError(f"{name} must be {what}, got {value!r}")
 
 
-def one_line(text: object, limit: int) -> str:
+def one_line(text: object, limit: int = 300) -> str:
     """``text`` with its whitespace collapsed, cut to at most ``limit`` characters
-    (error messages from Ray and the Jobs API can span pages)."""
+    (default 300; error messages from Ray and the Jobs API can span pages)."""
     flat = " ".join(str(text).split())
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."

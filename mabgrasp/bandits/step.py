@@ -111,3 +111,16 @@ def _assign(counts, arms):
         out[i] = counts[k]
         counts[k] += 1
     return out
+
+
+def warm_up(policy: Policy, n_arms: int = 1) -> None:
+    """Make one draw on a throw-away copy of ``policy`` (``n_arms`` arms).
+
+    The first draw in a process loads the policy's numba kernels (seconds in a
+    fresh process); a scheme does it at set-up so that it is not charged to a plan.
+    """
+    import copy
+
+    spare = copy.copy(policy)
+    spare.reset(n_arms, 10)
+    spare.select(BetaPosterior(n_arms), np.random.default_rng(0), 1)

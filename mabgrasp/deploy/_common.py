@@ -11,12 +11,6 @@ from typing import Any
 
 from mabgrasp.errors import ConfigError, one_line
 
-_MAX_MESSAGE = 300
-
-
-def _one_line(text: object) -> str:
-    return one_line(text, _MAX_MESSAGE)
-
 
 def _format_path(path: Iterable[Any]) -> str:
     """Render a JSON path such as ``['spec', 'workerGroupSpecs', 0]`` readably.
@@ -73,7 +67,7 @@ def load_yaml_document(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         docs = [d for d in yaml.safe_load_all(text) if d is not None]
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {_one_line(str(exc))}") from None
+        raise ConfigError(f"{p}: not valid YAML: {one_line(str(exc))}") from None
     if len(docs) != 1:
         raise ConfigError(f"{p}: expected one YAML document, found {len(docs)}")
     if not isinstance(docs[0], dict):

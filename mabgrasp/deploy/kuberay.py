@@ -13,8 +13,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from mabgrasp.deploy._common import _format_path, _one_line
-from mabgrasp.errors import ConfigError
+from mabgrasp.deploy._common import _format_path
+from mabgrasp.errors import ConfigError, one_line
 
 # Schema keywords whose value is a mapping from names to sub-schemas.
 _SCHEMA_MAP_KEYWORDS = ("properties", "patternProperties", "definitions", "$defs")
@@ -164,6 +164,6 @@ def validate_kuberay_manifest(
     if errors:
         first = errors[0]
         raise ConfigError(
-            f"{label}: {_format_path(first.absolute_path)}: {_one_line(first.message)}"
+            f"{label}: {_format_path(first.absolute_path)}: {one_line(first.message)}"
             f" ({len(errors)} error{'s' if len(errors) != 1 else ''})"
         )

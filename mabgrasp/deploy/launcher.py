@@ -11,8 +11,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from mabgrasp.deploy._common import _format_path, _one_line, load_yaml_document
-from mabgrasp.errors import ConfigError
+from mabgrasp.deploy._common import _format_path, load_yaml_document
+from mabgrasp.errors import ConfigError, one_line
 
 #: The Ray release whose private launcher functions this module was written against.
 PINNED_RAY = "2.61.0"
@@ -37,7 +37,7 @@ def ray_launcher_checks():
 
         raise ConfigError(f"Ray {ray.__version__} has no ray.autoscaler._private.util."
                           f"prepare_config/validate_config (written against Ray {PINNED_RAY}): "
-                          f"{_one_line(exc)}") from None
+                          f"{one_line(exc)}") from None
     return prepare_config, validate_config
 
 
@@ -86,13 +86,13 @@ def validate_launcher_config(path: str | os.PathLike[str]) -> dict[str, Any]:
     except Exception as exc:  # Ray signals bad configs with many exception types.
         # Local-provider errors come through cli_logger.abort as click exceptions,
         # wrong types as TypeError, unknown providers as NotImplementedError, ...
-        detail = _one_line(getattr(exc, "message", None) or str(exc) or type(exc).__name__)
+        detail = one_line(getattr(exc, "message", None) or str(exc) or type(exc).__name__)
         raise ConfigError(f"{p}: Ray's prepare_config rejected the config: {detail}") from exc
     try:
         validate_config(prepared)
     except jsonschema.ValidationError as exc:
         where = _format_path(exc.absolute_path)
-        raise ConfigError(f"{p}: Ray's schema rejects {where}: {_one_line(exc.message)}") from exc
+        raise ConfigError(f"{p}: Ray's schema rejects {where}: {one_line(exc.message)}") from exc
     except (ValueError, RuntimeError) as exc:
-        raise ConfigError(f"{p}: Ray's validate_config failed: {_one_line(str(exc))}") from exc
+        raise ConfigError(f"{p}: Ray's validate_config failed: {one_line(str(exc))}") from exc
     return prepared

@@ -42,18 +42,16 @@ round.
 
 from __future__ import annotations
 
-import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
 import ray
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
-from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.registry import make_policy_with
+from mabgrasp.bandits.step import warm_up
 from mabgrasp.distributed.actors import (
     WarmActors,
     acquire_workers,
@@ -147,11 +145,6 @@ class DistributedPlan(BatchScheme, SplitScheme):
         self._sub_batch = 0
 
     # -- set-up and tear-down ---------------------------------------------
-    def _options(self, role: str, base: dict) -> dict:
-        opts = dict(base)
-        opts.update(self.actor_options.get(role, {}))
-        return opts
-
     def setup(self) -> None:
         """Put the source in the object store once, start (or reuse) and load the actors."""
         t0 = time.perf_counter()
@@ -181,18 +174,10 @@ class DistributedPlan(BatchScheme, SplitScheme):
         if cfg.scheme == "split":
             self._start_subsets()
         else:
-            self._warm_policy()
+            warm_up(self.policy, min(2, self.n_arms))
         self._wait_ready(loads + ready + warmups + [self.coordinator.start.remote()],
                          "actors to start")
         self.setup_s = time.perf_counter() - t0
-
-    def _warm_policy(self) -> None:
-        # The first draw loads the policy's numba kernels (seconds in a fresh
-        # process); do it on a throw-away copy so it is not charged to the plan.
-        pol = copy.copy(self.policy)
-        n = min(2, self.n_arms)
-        pol.reset(n, 10)
-        pol.select(BetaPosterior(n), np.random.default_rng(0), 1)
 
     def _wait_ready(self, refs: list, what: str) -> list:
         _, pending = ray.wait(refs, num_returns=len(refs), timeout=self.cfg.setup_timeout_s)

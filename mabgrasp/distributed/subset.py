@@ -27,7 +27,7 @@ from mabgrasp._fused import FusedLoop, fused_mode
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
+from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step, warm_up
 from mabgrasp.errors import ConfigError, MabgraspError, check_int
 from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator, generator_key
 
@@ -153,11 +153,8 @@ class SubsetActor:
         # round asks for exactly the (arm, pull) pairs of the lost attempt.
         self.counts = np.rint(self.posterior.pulls).astype(np.int64)
         if self.policy is None:
-            # The first draw in this process loads the numba kernels (seconds);
-            # take it here, on a throw-away copy, not inside the first round.
-            spare = copy.copy(policy)
-            spare.reset(1, 10)
-            spare.select(BetaPosterior(1), np.random.default_rng(0), 1)
+            # Load the numba kernels here, not inside the first round.
+            warm_up(policy)
         pol = copy.copy(policy)
         pol.prepare(cfg.context)
         if policy_state:

@@ -38,8 +38,7 @@ def _landscapes(res: list) -> list:
     return [r.get("landscape") or landscape(np.asarray(r["truth"])) for r in res]
 
 
-def _landscape_md(res: list, out: Path, name: str) -> list:
-    lands = _landscapes(res)
+def _landscape_md(res: list, lands: list, out: Path, name: str) -> list:
     rows = [[Path(r["spec"]).stem, f"{d['best']:.4f}", d["within_3pct"], d["within_10pct"]]
             for r, d in zip(res, lands, strict=True)]
     _write_csv(out / f"{name}.csv", ["object", "best_pf", "within_3pct", "within_10pct"], rows)
@@ -153,18 +152,18 @@ def exp_fig1(ctx) -> str:
                   f"and {tl.mean():.4f} on {cfg.table_samples} fresh samples (mean over objects); "
                   f"the best of the {cfg.fresh_top} table leaders on fresh samples "
                   f"{fb.mean():.4f}.", ""]
-    lines += _landscape_md(res, out, "landscape")
-    lines += _why_md(res, grid, curves)
+    lands = _landscapes(res)
+    lines += _landscape_md(res, lands, out, "landscape")
+    lines += _why_md(res, lands, grid, curves)
     return "\n".join(lines)
 
 
-def _why_md(res: list, grid: np.ndarray, curves: dict, at: int = 5000) -> list:
+def _why_md(res: list, lands: list, grid: np.ndarray, curves: dict, at: int = 5000) -> list:
     """Which objects keep the mean curve from the 3% line at ``at`` pulls, and
     their landscapes (the objects within 3% then against those that are not)."""
     if at > grid[-1]:
         return []
     col = int(np.searchsorted(grid, at))
-    lands = _landscapes(res)
     best = np.array([d["best"] for d in lands])
     w3 = np.array([d["within_3pct"] for d in lands])
     w10 = np.array([d["within_10pct"] for d in lands])

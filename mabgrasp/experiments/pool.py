@@ -91,7 +91,6 @@ def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | Non
         Where per-run results are kept (off when None).
     """
     import hashlib
-    import pickle
 
     from tqdm.auto import tqdm
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 from mabgrasp.errors import ConfigError, check_int
 
@@ -146,6 +146,3 @@ class StudyConfig:
         d["policies"] = [(p.label, p.name, list(p.kwargs)) for p in self.policies]
         return repr(sorted(d.items()))
 
-
-def with_overrides(cfg: StudyConfig, **kw) -> StudyConfig:
-    return replace(cfg, **kw)

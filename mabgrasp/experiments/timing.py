@@ -29,10 +29,10 @@ def exp_timing(ctx) -> str:
                           check_every=n)
         r = planner.run()
         dec, smp = 1e3 * r.decision_s / r.pulls, 1e3 * r.sampling_s / r.pulls
-        paper = PAPER_MS_PER_ITER.get(spec.name, "")
+        paper = PAPER_MS_PER_ITER[spec.name]
         rows.append([spec.label, dec, smp, dec + smp, paper])
         md.append(f"| {spec.label} | {dec:.4f} | {smp:.4f} | {dec + smp:.4f} | "
-                  f"{paper} (≈30 sampling) | {paper / (dec + smp):,.0f}× |" if paper else "")
+                  f"{paper} (≈30 sampling) | {paper / (dec + smp):,.0f}× |")
     _write_csv(ctx["out"] / "timing.csv", ["policy", "decision_ms", "sampling_ms", "total_ms",
                                            "paper_ms"], rows)
     return "\n".join([
@@ -40,7 +40,7 @@ def exp_timing(ctx) -> str:
         f"One pull per iteration, {n:,} iterations, K = {problem.n_arms}, live sampler "
         "(shape grids sampled on first use and cached), on this machine (2 cores, one used).",
         "", "| policy | decision ms | sampling ms | total ms | paper ms | speed-up |",
-        "|---|---|---|---|---|---|", *[m for m in md if m], ""])
+        "|---|---|---|---|---|---|", *md, ""])
 
 
 class _OnePerCall:

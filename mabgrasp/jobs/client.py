@@ -32,6 +32,7 @@ from mabgrasp.errors import (
     ConfigError,
     JobError,
     MabgraspError,
+    one_line,
 )
 from mabgrasp.jobs.logs import (
     _SHAPE_KEY,
@@ -39,7 +40,6 @@ from mabgrasp.jobs.logs import (
     TERMINAL_STATUSES,
     JobRecord,
     _error_line,
-    _one_line,
     _plan_result,
     _result_json,
 )
@@ -48,6 +48,7 @@ from mabgrasp.jobs.request import (
     _job_command,
     _locate_shape,
     _staged,
+    check_job_args,
     parse_plan_argv,
 )
 from mabgrasp.result import PlanResult
@@ -120,7 +121,7 @@ class Job:
                     return
                 except aiohttp.ClientError as exc:
                     raise ClusterError(f"lost the log stream of job {self._id}: "
-                                       f"{_one_line(exc)}") from None
+                                       f"{one_line(exc)}") from None
                 yield chunk
         finally:
             with contextlib.suppress(Exception):
@@ -175,10 +176,11 @@ class Job:
         status = self.wait(timeout)
         if status == "FAILED":
             # A folder whose objects partly failed exits 1 with every result printed.
-            d = _result_json(self.logs())
+            logs = self.logs()
+            d = _result_json(logs)
             if d is not None and "results" in d:
                 return d
-            raise JobError(f"job {self._id} failed: {self.error()}")
+            raise JobError(f"job {self._id} failed: {_error_line(logs, self.info().message)}")
         if status == "STOPPED":
             raise JobError(f"job {self._id} was stopped before it finished")
         d = _result_json(self.logs())
@@ -210,7 +212,7 @@ class Job:
             return PlanResult.from_dict(d)
         except (TypeError, ValueError, KeyError) as exc:
             raise JobError(f"job {self._id} printed an unreadable result: "
-                           f"{_one_line(exc)}") from None
+                           f"{one_line(exc)}") from None
 
 
 # --------------------------------------------------------------------------- client
@@ -333,7 +335,7 @@ class Client:
                 raise JobError(f"no job {job_id!r} on the cluster at {self._address}") from None
             if job_id is None and "404" in text:
                 raise ClusterError(f"{self._address} is not a Ray job server") from None
-            raise JobError(_one_line(text)) from None
+            raise JobError(one_line(text)) from None
 
     # -- submitting
 
@@ -395,7 +397,7 @@ class Client:
         if isinstance(num_cpus, bool) or not isinstance(num_cpus, int | float) \
                 or not math.isfinite(num_cpus) or num_cpus < 0:
             raise ConfigError(f"num_cpus must be a number >= 0, got {num_cpus!r}")
-        parse_plan_argv(argv)
+        check_job_args(args)
         with _staged(args.shape) as (spec, working_dir, name):
             job_argv = list(argv)
             job_argv[at] = spec

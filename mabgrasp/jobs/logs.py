@@ -17,13 +17,9 @@ DEFAULT_ADDRESS = "http://127.0.0.1:8265"
 TERMINAL_STATUSES = frozenset({"SUCCEEDED", "FAILED", "STOPPED"})
 # Metadata key under which a job remembers the shape it was submitted for.
 _SHAPE_KEY = "mabgrasp_shape"
-_MAX_MESSAGE = 300
 # How mabgrasp's command line reports an error (see mabgrasp.cli.main).
 _CLI_ERROR = "mabgrasp: error: "
 
-
-def _one_line(text: object) -> str:
-    return one_line(text, _MAX_MESSAGE)
 
 
 # --------------------------------------------------------------------------- requests
@@ -65,7 +61,7 @@ class JobRecord:
         status = getattr(d.status, "value", d.status)
         return cls(id=d.submission_id, status=str(status), entrypoint=d.entrypoint or "",
                    shape=meta.get(_SHAPE_KEY, ""), submitted_at=secs(d.start_time),
-                   ended_at=secs(d.end_time), message=_one_line(d.message or ""))
+                   ended_at=secs(d.end_time), message=one_line(d.message or ""))
 
 
 def _error_line(logs: str, message: str) -> str:
@@ -74,14 +70,14 @@ def _error_line(logs: str, message: str) -> str:
     lines = [ln.strip() for ln in logs.splitlines() if ln.strip()]
     for ln in reversed(lines):
         if ln.startswith(_CLI_ERROR):
-            return _one_line(ln[len(_CLI_ERROR):])
+            return one_line(ln[len(_CLI_ERROR):])
     for ln in reversed(lines):
         if re.match(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt)\b", ln):
-            return _one_line(ln)
+            return one_line(ln)
     first = next((ln for ln in message.splitlines() if ln.strip()), "")
     if first:
-        return _one_line(first)
-    return _one_line(lines[-1]) if lines else "no output"
+        return one_line(first)
+    return one_line(lines[-1]) if lines else "no output"
 
 
 def _result_json(logs: str) -> dict | None:

@@ -113,13 +113,18 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
     """
     args = _plan_parser().parse_args([str(a) for a in argv])
     _one_shape(args)
+    check_job_args(args)
+    return args
+
+
+def check_job_args(args: argparse.Namespace) -> None:
+    """Refuse the parsed plan options a job cannot honour (``--out``, ``--plot``)."""
     if args.out is not None:
         raise ConfigError("--out is not supported for submitted jobs: the file would stay "
                           "in the job's working dir; read the results with `mabgrasp result`")
     if args.plot is not None:
         raise ConfigError("--plot is not supported for submitted jobs: the picture would "
                           "stay in the job's working dir; plot the result locally")
-    return args
 
 
 def _one_shape(args: argparse.Namespace) -> None:
