@@ -27,6 +27,7 @@ import time
 import numba
 import numpy as np
 
+from mabgrasp.bandits.step import apply, assign_pull_indices
 from mabgrasp.bandits.thompson_index import decide, reindex, start
 from mabgrasp.quality.reward import evaluate_one
 
@@ -237,7 +238,7 @@ class FusedLoop:
     def _pull_pending(self, arm: int, posterior, counts: np.ndarray) -> int:
         """Pull ``arm`` in Python (refilling its cache row where there is one)."""
         arms = np.array([arm], dtype=np.int64)
-        j = counts[arms]
+        j = assign_pull_indices(counts, arms)
         r = None
         if self.mode == "cached":
             rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
@@ -249,7 +250,5 @@ class FusedLoop:
                 r = np.ascontiguousarray(rewards[0, :1], dtype=np.uint8)
         if r is None:
             r = np.asarray(self.source.pull(arms, j), dtype=np.uint8)
-        counts[arm] += 1
-        posterior.update(arms, r)
-        self.policy.observe(arms, r, posterior)
+        apply(self.policy, posterior, arms, r)
         return int(r[0])

@@ -24,10 +24,9 @@ def configured_policy(cfg):
 
 def configured_problem(cfg, shape_spec):
     """The grasp problem of ``shape_spec`` (an image path or a built-in name)."""
-    from mabgrasp.shapes import resolve_shape
+    from mabgrasp.protocols import build_problem
 
-    proto = cfg.protocol
-    return proto.build_problem(resolve_shape(shape_spec, grid_size=proto.problem.grid_size))
+    return build_problem(shape_spec, cfg.protocol)
 
 
 def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):

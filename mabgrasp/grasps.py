@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.rng import TAG_CANDIDATES, generator
 
 GENERATORS = ("inside", "gaussian")
 
@@ -204,7 +205,7 @@ def make_candidates(
     CandidateGrasps
     """
     if config.shared:
-        rng = np.random.default_rng([config.seed, 0x63616E64])
+        rng = generator(config.seed, TAG_CANDIDATES)
     m = mean_sdf.shape[0]
     if config.generator == "gaussian":
         return gaussian_candidates(m, n_grasps, config, rng)

@@ -145,28 +145,25 @@ class Planner:
 
     def _python_step(self, room: int, t_a: float) -> None:
         """One decision (a batch of up to ``room`` pulls where the policy allows)."""
-        pc = time.perf_counter
         k = batch_size(self.policy, self.posterior, room)
         arms, j = step(self.policy, self.posterior, self.counts, self.rng, k)
+        self._pull(arms, j, t_a)
+
+    def _init_step(self, room: int, t_a: float) -> None:
+        """Pulls of the initial sweep (``init_pulls`` per arm, in arm order)."""
+        k = min(room, self._init_total - self.pulls)
+        arms = np.arange(self.pulls, self.pulls + k, dtype=np.int64) % self.posterior.n_arms
+        self._pull(arms, assign_pull_indices(self.counts, arms), t_a)
+
+    def _pull(self, arms: np.ndarray, j: np.ndarray, t_a: float) -> None:
+        """Pull decided ``arms`` at pull indices ``j`` and learn; time since ``t_a``
+        outside the sampler counts as deciding."""
+        pc = time.perf_counter
         t_b = pc()
         rewards = self.source.pull(arms, j)
         t_c = pc()
         apply(self.policy, self.posterior, arms, rewards)
         self.pulls += int(arms.size)
-        self._t_decide += (t_b - t_a) + (pc() - t_c)
-        self._t_sample += t_c - t_b
-
-    def _init_step(self, room: int, t_a: float) -> None:
-        """Pulls of the initial sweep (``init_pulls`` per arm, in arm order)."""
-        pc = time.perf_counter
-        k = min(room, self._init_total - self.pulls)
-        arms = np.arange(self.pulls, self.pulls + k, dtype=np.int64) % self.posterior.n_arms
-        j = assign_pull_indices(self.counts, arms)
-        t_b = pc()
-        rewards = self.source.pull(arms, j)
-        t_c = pc()
-        apply(self.policy, self.posterior, arms, rewards)
-        self.pulls += int(k)
         self._t_decide += (t_b - t_a) + (pc() - t_c)
         self._t_sample += t_c - t_b
 

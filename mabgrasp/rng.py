@@ -36,6 +36,7 @@ TAG_SPLIT = 0x73706C74  # the split scheme's assignment of arms to subsets
 TAG_COORD = 0x636F6F72  # the coordinator's batch decisions
 TAG_SUBSET = 0x73756273  # a subset's decisions
 TAG_LEADER = 0x6C656164  # a subset's leader tie-breaks
+TAG_CANDIDATES = 0x63616E64  # the code's candidates, one set for every shape (grasps.py, shared)
 
 #: Seeds are integers in [0, SEED_LIMIT): what the 64-bit stream key represents exactly.
 SEED_LIMIT = 1 << 64

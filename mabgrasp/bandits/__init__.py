@@ -1,19 +1,27 @@
-"""Bernoulli bandits: posteriors, policies, Gittins indices and stopping rules."""
+"""Bernoulli bandits: posteriors, policies, Gittins indices and stopping rules.
 
-from mabgrasp.bandits.best_arm import KLLUCB, BayesUCB
-from mabgrasp.bandits.context import PolicyContext
-from mabgrasp.bandits.policies import (
-    GittinsIndexPolicy,
-    IterativePruning,
-    Policy,
-    SequentialHalving,
-    UniformAllocation,
-)
-from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
-from mabgrasp.bandits.registry import POLICY_NAMES, make_policy, make_policy_with
-from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
-from mabgrasp.bandits.synthetic import BernoulliArms
-from mabgrasp.bandits.thompson import ThompsonSampling, TopTwoThompson
+The names below load on first use (PEP 562), so that importing one light
+module of the package (``bandits.registry``, which the command-line parser
+reads for its ``--policy`` choices) does not load numba and every policy.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+#: Public name -> the module that defines it.
+_LAZY = {
+    "KLLUCB": "best_arm", "BayesUCB": "best_arm",
+    "PolicyContext": "context",
+    "GittinsIndexPolicy": "policies", "IterativePruning": "policies", "Policy": "policies",
+    "SequentialHalving": "policies", "UniformAllocation": "policies",
+    "BetaPosterior": "posterior", "argmax_random_tie": "posterior",
+    "POLICY_NAMES": "registry", "make_policy": "registry", "make_policy_with": "registry",
+    "AnyOf": "stopping", "Budget": "stopping", "IntervalWidth": "stopping",
+    "Separation": "stopping", "StoppingRule": "stopping",
+    "BernoulliArms": "synthetic",
+    "ThompsonSampling": "thompson", "TopTwoThompson": "thompson",
+}
 
 
 def gittins_index(alpha, beta, gamma, **kwargs):
@@ -23,10 +31,17 @@ def gittins_index(alpha, beta, gamma, **kwargs):
     return _gi(alpha, beta, gamma, **kwargs)
 
 
-__all__ = [
-    "BetaPosterior", "argmax_random_tie", "KLLUCB", "POLICY_NAMES", "BayesUCB",
-    "GittinsIndexPolicy", "IterativePruning", "Policy", "SequentialHalving", "ThompsonSampling",
-    "TopTwoThompson", "UniformAllocation", "make_policy", "AnyOf", "Budget", "IntervalWidth",
-    "Separation", "StoppingRule", "BernoulliArms", "gittins_index", "PolicyContext",
-    "make_policy_with",
-]
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])
+
+
+__all__ = [*_LAZY, "gittins_index"]

@@ -315,11 +315,3 @@ class DexNetCorrelated(CorrelatedThompson):
                 tol=0.01, periodic=False)
         super().__init__(kernel=kernel, cap=None, recommend="lcb", level=level,
                          features=features, split=split)
-
-
-#: Registry entries of this module: name -> class.
-CORRELATED_POLICIES = {
-    "thompson-corr": CorrelatedThompson,
-    "ttts-corr": CorrelatedTopTwo,
-    "dexnet": DexNetCorrelated,
-}
