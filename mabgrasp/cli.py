@@ -21,16 +21,24 @@ from mabgrasp.plan_args import add_plan_arguments
 
 
 def _plan_one(args, cfg, shape_spec, progress: bool):
-    from mabgrasp.configured import configured_problem, plan_configured
+    from mabgrasp.configured import configured_policy, configured_problem, plan_configured
 
     if args.parallel == "none":
         return plan_configured(cfg, shape_spec, progress=progress)
+    proto, stop_cfg = cfg.protocol, cfg.stopping
+    if proto.experiment.init_pulls:
+        # The distributed schemes have no initial sweep; planning without it
+        # would silently be another experiment than the protocol names.
+        raise ConfigError(f"init_pulls = {proto.experiment.init_pulls} (protocol "
+                          f"{proto.name!r}) needs the serial planner: drop --parallel "
+                          "or set --init-pulls 0")
     from mabgrasp.distributed import plan_distributed
 
-    proto, stop_cfg = cfg.protocol, cfg.stopping
     problem = configured_problem(cfg, shape_spec)
+    # The configured policy, not its name: the protocol's pruning period and
+    # fraction are options of the policy object.
     result = plan_distributed(
-        problem, cfg.policy.name, scheme=args.parallel, workers=args.workers or 2,
+        problem, configured_policy(cfg), scheme=args.parallel, workers=args.workers or 2,
         arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
         max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
         seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
