@@ -204,6 +204,14 @@ class RewardSampler:
                        self.kernel, out)
         return out
 
+    @property
+    def shape_block(self) -> int:
+        """Pull indices whose shape grids are sampled together (aligned blocks of
+        this many, one GEMM each): work split by pull index should cut at its
+        multiples, or both sides pay for the block they share. 1 without common
+        random numbers (every pull has its own sample)."""
+        return _BLOCK if self.crn else 1
+
     def live_grids(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The cached shape grids, for :func:`mabgrasp._fused.run_live` to
         evaluate rewards inside numba with :attr:`kernel`: ``(grids, have)``,

@@ -46,7 +46,17 @@ class DistributedConfig:
         row); default ``ceil(64 / M)``.
     round_pulls : int, optional
         Split scheme: pulls per round over all subsets (a sync, a stopping
-        check and a trace row each); default ``max(2 M sub_batch, budget / 25)``.
+        check and a trace row each); default
+        ``max(2 M sub_batch, M min_round_pulls, budget / 25)``.
+    min_round_pulls : int
+        Split scheme, default rounds: at least this many pulls per subset a
+        round (default 500). The driver spends ~5 ms a round here (two
+        submissions, a wait, a get, a sync); a subset's round must carry more
+        work than that or the subsets wait for the driver: at K = 1000 (~7 us a
+        pull) 190-pull rounds left them idle ~40% of a plan, 500-pull rounds
+        keep them busy (``experiments/bench_distributed.py --only overhead``).
+        Fewer rounds mean coarser stopping checks: a rule fires at most two
+        rounds late (one round in flight, one for the verdict).
     sub_batch : int, optional
         Split scheme: arms a subset draws per decision;
         default ``max(32, n_s // 32)`` for subsets of ``n_s`` arms (see
@@ -76,6 +86,7 @@ class DistributedConfig:
     rounds_in_flight: int = 2
     sync_every: int | None = None
     round_pulls: int | None = None
+    min_round_pulls: int = 500
     sub_batch: int | None = None
     contest_fraction: float = 0.05
     min_batch_s: float = 0.005
@@ -89,7 +100,7 @@ class DistributedConfig:
             raise ConfigError(f"scheme must be 'batch' or 'split', got {self.scheme!r}")
         for name, low, optional in (
                 ("workers", 1, False), ("arms_per_round", 1, False), ("max_pulls", 1, False),
-                ("rounds_in_flight", 1, False),
+                ("rounds_in_flight", 1, False), ("min_round_pulls", 1, False),
                 ("sync_every", 1, True), ("round_pulls", 1, True), ("sub_batch", 1, True),
                 ("target_batch_samples", 1, False), ("max_in_flight_per_worker", 1, False)):
             v = getattr(self, name)

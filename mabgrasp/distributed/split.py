@@ -37,6 +37,67 @@ def draw_subsets(policy, n_arms: int, m: int, seed: int) -> list[np.ndarray]:
     return [np.sort(a).astype(np.int64) for a in parts]
 
 
+def contest_shares(leaders: np.ndarray, starts: np.ndarray, n: int, m: int,
+                   block: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The final contest's pulls, shared among ``m`` subsets by pull index.
+
+    Leader ``l`` is pulled at indices ``starts[l] .. starts[l] + n - 1`` (its
+    next ``n`` pulls, as if its own subset pulled it). Rewards are pure
+    functions of (seed, arm, pull), so who evaluates a pair changes no answer;
+    under common random numbers one shape grid serves every leader's pull of
+    that index, so each subset takes a contiguous share of the distinct pull
+    indices, cut at multiples of ``block`` (the sampler's
+    :attr:`~mabgrasp.sampler.RewardSampler.shape_block`): every grid is then
+    sampled by one subset, instead of each subset sampling its leader's
+    ``n`` grids, most of which the other leaders also need.
+
+    Parameters
+    ----------
+    leaders : (L,) int
+        Global arm ids.
+    starts : (L,) int
+        Each leader's pulls so far.
+    n : int
+        Contest pulls per leader.
+    m : int
+        Subsets.
+    block : int
+        Grid block size (1: cut anywhere).
+
+    Returns
+    -------
+    list of m ((n_s,) int64 arms, (n_s,) int64 pulls)
+        Together, exactly the ``L * n`` pairs, each once.
+    """
+    leaders = np.asarray(leaders, dtype=np.int64)
+    starts = np.asarray(starts, dtype=np.int64)
+    arms = np.repeat(leaders, n)
+    pulls = (starts[:, None] + np.arange(n, dtype=np.int64)[None, :]).ravel()
+    blocks = np.unique(pulls // block)
+    # Contiguous runs of blocks of near-equal length, one per subset.
+    cuts = [chunk[0] for chunk in np.array_split(blocks, m)[1:] if chunk.size]
+    owner = np.searchsorted(np.asarray(cuts, dtype=np.int64), pulls // block, side="right")
+    return [(arms[owner == s], pulls[owner == s]) for s in range(m)]
+
+
+def _get_each(refs: list) -> list:
+    """``ray.get`` of each ref, a failure (a stale subset, a lost actor) in
+    place of its value: one call when none failed (~0.25 ms of driver CPU a
+    call), one per ref otherwise."""
+    failures = (StaleStateError, *SYSTEM_FAILURES)
+    try:
+        return ray.get(refs)
+    except failures:
+        pass
+    out = []
+    for ref in refs:
+        try:
+            out.append(ray.get(ref))
+        except failures as exc:
+            out.append(exc)
+    return out
+
+
 class SplitScheme:
     """The split loop of :class:`~mabgrasp.distributed.planner.DistributedPlan`."""
 
@@ -75,16 +136,18 @@ class SplitScheme:
         base, extra = divmod(n_total, m)
         return [base + (1 if s < extra else 0) for s in range(m)]
 
-    def _submit_split_round(self, r: int, sizes: list[int], arms=None) -> dict:
-        refs = {}
-        for s, sub in enumerate(self.subsets):
-            if sizes[s] > 0:
-                arm = None if arms is None else int(arms[s])
-                refs[sub.run_round.remote(r, sizes[s], arm)] = s
+    def _submit_split_round(self, r: int, calls: dict) -> dict:
+        """Send round ``r``: ``calls[s](actor)`` submits subset ``s``'s share."""
+        refs = {call(self.subsets[s]): s for s, call in calls.items()}
         self._hook(r)
         return refs
 
-    def _collect_split_round(self, r: int, refs: dict, sizes: list[int], arms=None) -> dict:
+    @staticmethod
+    def _pull_calls(r: int, sizes: list[int]) -> dict:
+        return {s: (lambda sub, n=n: sub.run_round.remote(r, n))
+                for s, n in enumerate(sizes) if n > 0}
+
+    def _collect_split_round(self, r: int, refs: dict, calls: dict) -> dict:
         """Results of round ``r`` by subset, restoring and re-running failed subsets."""
         cfg = self.cfg
         results: dict = {}
@@ -96,17 +159,17 @@ class SplitScheme:
             for s, when in list(retry_at.items()):
                 if now >= when:
                     del retry_at[s]
-                    arm = None if arms is None else int(arms[s])
-                    waiting[self._restore_and_run(s, r, sizes[s], arm)] = s
+                    waiting[self._restore_and_run(s, r, calls[s])] = s
             if not waiting:
                 time.sleep(0.05)
                 continue
-            ready, _ = ray.wait(list(waiting), num_returns=1, timeout=0.2)
-            for ref in ready:
+            # All at once: a wait and a get for the round, not one of each per
+            # subset (the driver's calls pace the rounds; see _get_each).
+            ready, _ = ray.wait(list(waiting), num_returns=len(waiting), timeout=0.2)
+            for ref, res in zip(ready, _get_each(ready), strict=True):
                 s = waiting.pop(ref)
-                try:
-                    res = ray.get(ref)
-                except (StaleStateError, *SYSTEM_FAILURES) as exc:
+                if isinstance(res, BaseException):
+                    exc = res
                     t_fail = first_failure.setdefault(s, time.monotonic())
                     if time.monotonic() - t_fail > cfg.recovery_timeout_s:
                         raise ClusterError(f"arm-subset actor {s} did not recover within "
@@ -124,22 +187,25 @@ class SplitScheme:
                 results[s] = res
         return results
 
-    def _restore_and_run(self, s: int, r: int, n: int, arm: int | None = None):
+
+    def _restore_and_run(self, s: int, r: int, call):
         sub = self.subsets[s]
         self.timing.restores += 1
         state = self.coordinator.slice.remote(self.subset_arms[s])
         sub.restore.remote(r, self._subset_config(s), self._policy_ref, state,
                            self._policy_states[s])
-        return sub.run_round.remote(r, n, arm)
+        return call(sub)
 
     def _run_split(self) -> None:
         cfg = self.cfg
         m = len(self.subsets)
         main_budget = self._main_budget()
-        per_round = cfg.round_pulls or max(2 * m * self._sub_batch, main_budget // 25)
+        per_round = cfg.round_pulls or max(2 * m * self._sub_batch, m * cfg.min_round_pulls,
+                                           main_budget // 25)
         per_round = max(m, min(per_round, main_budget))
         self._policy_states = [None] * m
         leaders = np.zeros(m, dtype=np.int64)
+        leader_pulls = np.zeros(m, dtype=np.int64)
         # Up to ``rounds_in_flight`` rounds are queued at each subset, so it
         # starts the next round as soon as it finishes one, while the driver
         # packs and syncs. A round's size is fixed when it is submitted.
@@ -152,18 +218,20 @@ class SplitScheme:
         while True:
             while not stop and len(inflight) < depth and assigned < main_budget:
                 sizes = self._round_sizes(min(per_round, main_budget - assigned))
-                inflight.append((r_next, self._submit_split_round(r_next, sizes), sizes))
+                calls = self._pull_calls(r_next, sizes)
+                inflight.append((r_next, self._submit_split_round(r_next, calls), calls))
                 assigned += sum(sizes)
                 r_next += 1
             if not inflight:
                 break
-            r, refs, sizes = inflight.popleft()
-            results = self._collect_split_round(r, refs, sizes)
+            r, refs, calls = inflight.popleft()
+            results = self._collect_split_round(r, refs, calls)
             t0 = pc()
             updates = []
             for s in sorted(results):
                 res = results[s]
                 leaders[s] = res.leader
+                leader_pulls[s] = res.leader_pulls
                 self._policy_states[s] = res.policy_state
                 self.timing.subset_decide_s += res.decide_s
                 self.timing.subset_sample_s += res.sample_s
@@ -179,16 +247,20 @@ class SplitScheme:
             self.timing.rounds += 1
         r = r_next
         self._verdict(previous)
-        self._contest(r, leaders)
+        self._contest(r, leaders, leader_pulls)
 
-    def _contest(self, r: int, leaders: np.ndarray) -> None:
-        """The final contest: each subset pulls its own leader, as one more round."""
+    def _contest(self, r: int, leaders: np.ndarray, leader_pulls: np.ndarray) -> None:
+        """The final contest, as one more round: every leader's next
+        ``total / m`` pulls, shared among the subsets by pull index
+        (:func:`contest_shares`)."""
         total = self._contest_total()
         if total == 0:
             return
-        sizes = [total // leaders.size] * leaders.size
-        results = self._collect_split_round(
-            r, self._submit_split_round(r, sizes, leaders), sizes, leaders)
+        shares = contest_shares(leaders, leader_pulls, total // leaders.size, len(self.subsets),
+                                int(getattr(self.source, "shape_block", 1)))
+        calls = {s: (lambda sub, a=a, p=p: sub.evaluate.remote(r, a, p))
+                 for s, (a, p) in enumerate(shares) if a.size}
+        results = self._collect_split_round(r, self._submit_split_round(r, calls), calls)
         updates = []
         for s in sorted(results):
             res = results[s]

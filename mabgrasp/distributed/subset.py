@@ -40,18 +40,54 @@ class StaleStateError(MabgraspError):
     (it was restarted); the driver re-sends the checkpoint and asks again."""
 
 
+@dataclass(frozen=True)
+class _Narrowed:
+    """An integer array stored in the narrowest signed type that holds it."""
+
+    dtype: str
+    data: np.ndarray
+
+
+#: Integer arrays smaller than this are packed as they are.
+_NARROW_MIN = 1024
+
+
+def _narrow(v):
+    if isinstance(v, dict):
+        return {k: _narrow(x) for k, x in v.items()}
+    if (isinstance(v, np.ndarray) and v.dtype.kind == "i" and v.size >= _NARROW_MIN
+            and v.dtype.itemsize > 1):
+        lo, hi = int(v.min()), int(v.max())
+        for t in (np.int8, np.int16, np.int32):
+            info = np.iinfo(t)
+            if info.bits < 8 * v.dtype.itemsize and info.min <= lo and hi <= info.max:
+                return _Narrowed(v.dtype.str, v.astype(t))
+    return v
+
+
+def _widen(v):
+    if isinstance(v, dict):
+        return {k: _widen(x) for k, x in v.items()}
+    if isinstance(v, _Narrowed):
+        return v.data.astype(np.dtype(v.dtype))
+    return v
+
+
 def pack_state(state: dict) -> bytes:
     """A policy's ``state_dict()`` as compressed bytes, the subsets' checkpoint on
     the wire: Thompson's index state is ~240 KB at 500 arms, mostly constant,
     which Ray would move through the object store every round (~3 ms a round
-    here); compressed it is ~6 KB and travels inline. Only this package's own
+    here); compressed it is ~6 KB and travels inline. Integer arrays are first
+    stored in the narrowest type that holds their values (Thompson's are small
+    indices in int64): lossless, and zlib then has a quarter of the bytes to
+    compress (0.5 ms -> ~0.1 ms a round at 500 arms). Only this package's own
     actors produce it (no user input is unpickled)."""
-    return zlib.compress(pickle.dumps(state, protocol=5), 1)
+    return zlib.compress(pickle.dumps(_narrow(state), protocol=5), 1)
 
 
 def unpack_state(blob: bytes) -> dict:
-    """The inverse of :func:`pack_state`."""
-    return pickle.loads(zlib.decompress(blob))
+    """The inverse of :func:`pack_state` (every array back in its own dtype)."""
+    return _widen(pickle.loads(zlib.decompress(blob)))
 
 
 def _cat(parts: list, dtype) -> np.ndarray:
@@ -166,6 +202,12 @@ class SubsetActor:
         self.version = int(version)
         return self.version
 
+    def _check_round(self, round_index: int) -> None:
+        if self.config is None or self.version != round_index:
+            raise StaleStateError(
+                f"arm-subset actor holds the state before round {self.version}, "
+                f"asked for round {round_index}")
+
     def run_round(self, round_index: int, n_pulls: int, arm: int | None = None) -> SubsetRound:
         """Pull ``n_pulls`` times on this subset.
 
@@ -175,18 +217,15 @@ class SubsetActor:
         n_pulls : int
         arm : int, optional
             A global arm of this subset to pull ``n_pulls`` times instead of
-            asking the policy (the split scheme's final contest of the leaders).
+            asking the policy.
 
         Raises
         ------
         StaleStateError
             The actor does not hold the state this round starts from.
         """
+        self._check_round(round_index)
         cfg = self.config
-        if cfg is None or self.version != round_index:
-            raise StaleStateError(
-                f"arm-subset actor holds the state before round {self.version}, "
-                f"asked for round {round_index}")
         sid, seed, arms_s = cfg.subset_id, cfg.seed, cfg.arms
         sub_batch = cfg.sub_batch
         rng = generator(seed, TAG_SUBSET, sid, int(round_index))
@@ -235,7 +274,32 @@ class SubsetActor:
             subset=sid, round=int(round_index), arms=_cat(arms_out, np.int64),
             rewards=_cat(rewards_out, np.uint8), leader=int(arms_s[leader]),
             policy_state=pack_state(policy.state_dict()), decide_s=decide, sample_s=sample,
-            steps=steps)
+            steps=steps, leader_pulls=int(self.counts[leader]))
+
+    def evaluate(self, round_index: int, arms: np.ndarray, pulls: np.ndarray) -> SubsetRound:
+        """Rewards of given (global arm, pull index) pairs, of any subset: the
+        split scheme's final contest (:func:`~mabgrasp.distributed.split.contest_shares`).
+
+        Nothing is learnt: the subset's posterior and policy are untouched (the
+        contest is the plan's last round; the coordinator applies its rewards).
+
+        Raises
+        ------
+        StaleStateError
+            The actor does not hold the state this round starts from.
+        """
+        self._check_round(round_index)
+        arms = np.asarray(arms, dtype=np.int64)
+        pulls = np.asarray(pulls, dtype=np.int64)
+        t0 = time.perf_counter()
+        rewards = self.source.pull(arms, pulls)
+        sample = time.perf_counter() - t0
+        self.samples += int(arms.size)
+        self.version = int(round_index) + 1
+        return SubsetRound(
+            subset=self.config.subset_id, round=int(round_index), arms=arms, rewards=rewards,
+            leader=-1, policy_state=b"", decide_s=0.0, sample_s=sample, steps=0,
+            leader_pulls=0)
 
     def stats(self) -> dict:
         """Samples evaluated since the source was loaded."""
@@ -297,14 +361,17 @@ class SubsetRound:
         Global arm ids pulled, in order.
     rewards : (n,) uint8
     leader : int
-        The subset's best-arm estimate (global id).
+        The subset's best-arm estimate (global id; -1 from :meth:`SubsetActor.evaluate`).
     policy_state : bytes
-        ``pack_state(policy.state_dict())`` after the round: the checkpoint the
+        ``pack_state(policy.state_dict())`` after the round (empty from
+        :meth:`SubsetActor.evaluate`, which changes no state): the checkpoint the
         driver keeps and sends back with a restore.
     decide_s, sample_s : float
         Seconds deciding and sampling.
     steps : int
         Decisions made.
+    leader_pulls : int
+        The leader's pulls so far (where its contest pulls start).
     """
 
     subset: int
@@ -316,6 +383,7 @@ class SubsetRound:
     decide_s: float
     sample_s: float
     steps: int
+    leader_pulls: int
 
 
 #: The arm-subset actor class. It computes, but asks Ray for no CPU so that warm

@@ -113,3 +113,44 @@ def test_packed_policy_state_round_trips_and_travels_inline():
     twin.load_state_dict(back)
     draws = [pol.select(post, generator(5, i), 1)[0] for i in range(20)]
     assert draws == [twin.select(post, generator(5, i), 1)[0] for i in range(20)]
+
+
+def test_contest_shares_cover_every_leader_pull_once_and_split_grids():
+    from mabgrasp.distributed.split import contest_shares
+
+    n = 250
+    for m, block in ((2, 32), (3, 32), (2, 1), (5, 64)):
+        # One leader per subset, pulled about equally often so far (as leaders are).
+        leaders = np.arange(m) * 97 + 7
+        starts = np.array([121, 88, 140, 97, 130][:m])
+        shares = contest_shares(leaders, starts, n, m, block)
+        assert len(shares) == m
+        got = sorted((int(a), int(p)) for arms, pulls in shares for a, p in zip(arms, pulls,
+                                                                               strict=True))
+        want = sorted((int(a), int(s) + i) for a, s in zip(leaders, starts, strict=True)
+                      for i in range(n))
+        assert got == want  # exactly each leader's next n pulls, each once
+        owned = [set((pulls // block).tolist()) for _, pulls in shares]
+        for i in range(m):
+            for j in range(i + 1, m):
+                assert not owned[i] & owned[j]  # a grid block is sampled by one subset
+        # Under CRN, each subset samples fewer grid blocks than pulling its own
+        # leader would (at least n / block blocks).
+        own = min(len(set(((s + np.arange(n)) // block).tolist())) for s in starts)
+        assert max(len(o) for o in owned) < own
+
+
+def test_packed_state_keeps_each_arrays_dtype():
+    from mabgrasp.distributed.subset import pack_state, unpack_state
+
+    state = {"small": np.arange(5000, dtype=np.int64) % 100,
+             "mid": np.arange(5000, dtype=np.int64) * 10,
+             "wide": np.arange(5000, dtype=np.int64) << 40,
+             "floats": np.linspace(0, 1, 5000), "nested": {"x": np.full(2000, -1, np.int64)},
+             "scalar": 3}
+    back = unpack_state(pack_state(state))
+    for k in ("small", "mid", "wide", "floats"):
+        assert back[k].dtype == state[k].dtype
+        np.testing.assert_array_equal(back[k], state[k])
+    assert back["nested"]["x"].dtype == np.int64 and (back["nested"]["x"] == -1).all()
+    assert back["scalar"] == 3
