@@ -289,12 +289,24 @@ def bench_split20k(ctx: dict, quick: bool) -> None:
     walls: dict = {1: [], 2: []}
     for _ in range(3):
         for m_s in (1, 2):
+            c0 = cpu_snapshot()
             r = plan_distributed(problem, UniformAllocation(), scheme="split",
                                  arms_per_round=m_s, max_pulls=budget, round_pulls=k,
                                  contest_fraction=0.0, seed=0, actors=warm)
+            cpu = cpu_delta(c0, cpu_snapshot())
             walls[m_s].append(r.wall_s)
+            # CPU seconds of the plan (set-up included) by role, from /proc.
+            ours = {key: v for key, v in cpu.items() if key not in ("busy", "idle", "steal")}
+            subs = ours.get("ray::SubsetActor", 0.0)
             print(f"split, {m_s} subset(s): {r.wall_s:.2f} s, {r.extra['rounds']} rounds, "
-                  f"{1e6 * r.sampling_s / r.pulls:.2f} us of subset time a sample  [{load()}]")
+                  f"{1e6 * r.sampling_s / r.pulls:.2f} us of subset time a sample; CPU s: "
+                  f"subsets {subs:.2f}, everything else {sum(ours.values()) - subs:.2f}  "
+                  f"[{load()}]")
+            if m_s == 2 and ours:
+                # Two subsets keep both vCPUs busy, so the wall time cannot be
+                # below all the plan's CPU over two; one subset's wall against that:
+                bound = walls[1][-1] / (sum(ours.values()) / 2)
+                print(f"   bound on 2 vs 1 subsets on 2 vCPUs from this pair: {bound:.2f}x")
     sp_d = min(walls[1]) / min(walls[2])
     print(f"speed-up 2 vs 1 subsets (best of 3 each): {sp_d:.2f}x (target >= 1.6x)")
     ctx["summary"]["20k-grasp split plan, CRN, 2 vs 1 subsets"] = f"{sp_d:.2f}x"

@@ -18,7 +18,6 @@ from mabgrasp.distributed.subset import (
 )
 from mabgrasp.distributed.workers import (
     SYSTEM_FAILURES,
-    compact_indices,
 )
 from mabgrasp.errors import ClusterError
 from mabgrasp.rng import TAG_SPLIT, generator
@@ -236,7 +235,7 @@ class SplitScheme:
                 self.timing.subset_decide_s += res.decide_s
                 self.timing.subset_sample_s += res.sample_s
                 self.timing.subset_steps += res.steps
-                updates.append(((r, s), compact_indices(res.arms), res.rewards))
+                updates.append(((r, s), res.arms, res.rewards))
             self.timing.decide_s += pc() - t0
             # Act on the previous round's verdict (it had a whole round to
             # arrive): the rounds in flight when a rule fires still run and count,
@@ -265,7 +264,7 @@ class SplitScheme:
         for s in sorted(results):
             res = results[s]
             self.timing.subset_sample_s += res.sample_s
-            updates.append((("contest", s), compact_indices(res.arms), res.rewards))
+            updates.append((("contest", s), res.arms, res.rewards))
         self._verdict(self._sync(r, updates, leaders.copy(), check=False))
         self._leaders = leaders.copy()
 

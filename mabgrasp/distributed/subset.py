@@ -28,6 +28,7 @@ from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step, warm_up
+from mabgrasp.distributed.workers import compact_indices
 from mabgrasp.errors import ConfigError, MabgraspError, check_int
 from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator, generator_key
 
@@ -271,7 +272,7 @@ class SubsetActor:
         leader = int(policy.recommend(post, lrng))
         self.version = int(round_index) + 1
         return SubsetRound(
-            subset=sid, round=int(round_index), arms=_cat(arms_out, np.int64),
+            subset=sid, round=int(round_index), arms=compact_indices(_cat(arms_out, np.int64)),
             rewards=_cat(rewards_out, np.uint8), leader=int(arms_s[leader]),
             policy_state=pack_state(policy.state_dict()), decide_s=decide, sample_s=sample,
             steps=steps, leader_pulls=int(self.counts[leader]))
@@ -297,7 +298,8 @@ class SubsetActor:
         self.samples += int(arms.size)
         self.version = int(round_index) + 1
         return SubsetRound(
-            subset=self.config.subset_id, round=int(round_index), arms=arms, rewards=rewards,
+            subset=self.config.subset_id, round=int(round_index), arms=compact_indices(arms),
+            rewards=rewards,
             leader=-1, policy_state=b"", decide_s=0.0, sample_s=sample, steps=0,
             leader_pulls=0)
 
@@ -357,8 +359,11 @@ class SubsetRound:
     Attributes
     ----------
     subset, round : int
-    arms : (n,) int64
-        Global arm ids pulled, in order.
+    arms : (n,) uint16, int32 or int64
+        Global arm ids pulled, in order, in the narrowest of those types
+        (:func:`~mabgrasp.distributed.workers.compact_indices`): a 10,000-pull
+        round is then 20 KB of ids and travels inline, not through the object
+        store, and goes on to the coordinator as it came.
     rewards : (n,) uint8
     leader : int
         The subset's best-arm estimate (global id; -1 from :meth:`SubsetActor.evaluate`).
