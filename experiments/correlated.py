@@ -35,6 +35,7 @@ Printed, per noise setting:
 
     python experiments/correlated.py --runs 200 --processes 2
     python experiments/correlated.py --runs 0 --sweep 6 --correlation 6
+    python experiments/correlated.py --runs 0 --ablation 100 --protocols original
     python experiments/correlated.py --runs 6 --quick      # a smoke run
 """
 
@@ -216,6 +217,49 @@ def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) 
     return table
 
 
+def ablation(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool) -> dict:
+    """Dex-Net's rule against ``thompson-corr`` one difference at a time (its
+    cap, recommendation, periodic angle, tolerance), on held-out runs: pulls
+    to 3% of the best on the mean curve and mean normalised P_F at 15,000."""
+    from mabgrasp.bandits.kernel import KernelConfig
+
+    plain = KernelConfig(tol=0.01, periodic=False)
+    policies = {
+        "thompson": ("thompson", {}),
+        "dexnet": ("dexnet", {}),
+        "dexnet, angle periodic": ("dexnet", {"kernel": KernelConfig(tol=0.01)}),
+        "dexnet, tol 0.05": ("dexnet", {"kernel": KernelConfig(periodic=False)}),
+        "dexnet, mean": ("thompson-corr", {"kernel": plain, "cap": None}),
+        "corr uncapped, lcb 0.5": ("thompson-corr", {"cap": None, "recommend": "lcb",
+                                                     "level": 0.5}),
+        "corr uncapped": ("thompson-corr", {"cap": None}),
+        "corr, lcb 0.5": ("thompson-corr", {"recommend": "lcb", "level": 0.5}),
+        "thompson-corr": ("thompson-corr", {}),
+        **{f"corr cap {c:g}": ("thompson-corr", {"cap": c}) for c in (60.0, 200.0, 1000.0)},
+        "ttts-corr uncapped": ("ttts-corr", {"cap": None}),
+        "ttts-corr": ("ttts-corr", {}),
+    }
+    jobs = [(cfg, i, policies, horizon, check_every, 0) for i in range(runs)]
+    from tqdm.auto import tqdm
+
+    res = list(tqdm(pool.map(_one, jobs), total=runs, desc="ablation", unit="run"))
+    grid = np.arange(check_every, horizon + 1, check_every)
+    print(f"\n-- ablation, {runs} held-out runs (study seed {cfg.seed}) --")
+    print(f"{'policy':26s} {'to 3%':>6s} {'@2,000':>8s} {'@15,000':>17s}")
+    table = {}
+    for label in policies:
+        curves = np.stack([r["policies"][label]["norm_pf"] for r in res])
+        final = curves[:, -1]
+        row = {"pulls_to_3pct": pulls_to_mean_within(grid, curves, 0.03),
+               "at_2000": float(curves[:, np.searchsorted(grid, 2000)].mean()),
+               "final": float(final.mean()),
+               "final_se": float(final.std(ddof=1) / math.sqrt(len(final)))}
+        table[label] = row
+        print(f"  {label:24s} {row['pulls_to_3pct']:6.0f} {row['at_2000']:8.4f} "
+              f"{row['final']:9.4f} +-{row['final_se']:.4f}")
+    return table
+
+
 def correlation(cfg: StudyConfig, objects: int) -> dict:
     """Empirical reward and P_F correlation of neighbours, by kernel value."""
     from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, neighbour_lists
@@ -344,6 +388,9 @@ def main(argv=None) -> None:
                     help="study seed of the sweep's runs (1: objects and seeds held out from "
                          "the main study's seed 0)")
     ap.add_argument("--correlation", type=int, default=0, help="objects in the correlation table")
+    ap.add_argument("--ablation", type=int, default=0,
+                    help="held-out runs (--sweep-seed) of Dex-Net's rule against thompson-corr, "
+                         "one difference at a time")
     ap.add_argument("--split", type=int, default=0,
                     help="objects in the split-scheme subsets comparison (starts Ray)")
     ap.add_argument("--quick", action="store_true", help="truth from 200 samples, no refinement")
@@ -388,6 +435,9 @@ def main(argv=None) -> None:
             if args.sweep:
                 entry["sweep"] = sweep(replace(cfg, seed=args.sweep_seed), args.sweep,
                                        args.horizon, args.check_every, pool)
+            if args.ablation:
+                entry["ablation"] = ablation(replace(cfg, seed=args.sweep_seed), args.ablation,
+                                             args.horizon, args.check_every, pool)
             if args.correlation:
                 entry["correlation"] = correlation(cfg, args.correlation)
             if args.split:

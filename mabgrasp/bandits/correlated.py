@@ -4,8 +4,8 @@ Bandit Model with Correlated Rewards", ICRA 2016).
 
 * ``thompson-corr`` (:class:`CorrelatedThompson`): Thompson sampling on the
   smoothed posterior of :mod:`mabgrasp.bandits._correlated`, the angle periodic,
-  the neighbours' evidence capped (``cap`` pseudo-counts) so the arm's own pulls
-  overrule it as they accumulate; recommendation by the smoothed posterior mean
+  the neighbours' evidence capped (``cap`` pseudo-counts, default 1000) so the
+  arm's own pulls overrule it as they accumulate; recommendation by the smoothed posterior mean
   or by its lower bound (``recommend="mean"`` or ``"lcb"``).
 * ``ttts-corr`` (:class:`CorrelatedTopTwo`): top-two Thompson (Russo 2016) on
   the same posterior, its challenger re-sampling capped at one re-draw.
@@ -66,8 +66,16 @@ class CorrelatedThompson(Policy):
     kernel : KernelConfig, optional
         The grasp kernel (default :class:`KernelConfig()`).
     cap : float or None
-        Cap on the neighbours' evidence in pseudo-counts (``> 0``); None
-        leaves it uncapped (Dex-Net's model).
+        Cap on the neighbours' evidence in pseudo-counts (``> 0``; default
+        1000); None leaves it uncapped (Dex-Net's model). Under a Gaussian
+        reading, neighbours whose mean is off the arm's by ``b`` are worth at
+        most ``p (1 - p) / b**2`` pseudo-counts, so the cap is that bound:
+        1000 is ``b`` ~ 0.013 at ``p`` ~ 0.9. Chosen on 100 held-out runs
+        (``python experiments/correlated.py --runs 0 --ablation 100
+        --protocols original``, study seed 1, never the reported runs): cap
+        20 reached 3% of the best at 2,100 pulls, 60 at 1,800, 200, 1000 and
+        uncapped at 1,700; at 15,000 pulls 1000 was the best (normalised P_F
+        0.9975 against 0.9955 uncapped and 0.9966 at cap 20).
     recommend : {"mean", "lcb"}
         Best arm by the smoothed posterior mean, or by its lower bound at
         ``level`` (equal-tailed).
@@ -88,7 +96,7 @@ class CorrelatedThompson(Policy):
     leader_prob = 1.0
     max_tries = 1
 
-    def __init__(self, kernel: KernelConfig | None = None, cap: float | None = 20.0,
+    def __init__(self, kernel: KernelConfig | None = None, cap: float | None = 1000.0,
                  recommend: str = "mean", level: float = 0.95, delta: float = 1e-3,
                  features: GraspFeatures | None = None, split: str = "angle") -> None:
         if split not in ("angle", "random"):
