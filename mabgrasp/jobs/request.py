@@ -172,23 +172,31 @@ def _job_command(url: str) -> list[str]:
     return ["python", "-m", "mabgrasp"]
 
 
+#: The name a ``--config`` file is shipped under, in the job's working dir.
+STAGED_CONFIG = "mabgrasp-config.toml"
+
+
 @contextlib.contextmanager
-def _staged(spec: str) -> Iterator[tuple[str, str | None, str]]:
+def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | None, str]]:
     """Yield ``(spec inside the job, working dir or None, display name)``.
 
     A local file or folder is copied into a temporary directory that lives for
-    the duration of the submission (Ray uploads the working dir while submitting).
+    the duration of the submission (Ray uploads the working dir while
+    submitting); so is the ``config`` file, as :data:`STAGED_CONFIG`.
     """
     from mabgrasp.shapes import builtin_names, check_image, dataset_files
 
-    if spec in builtin_names():
-        yield spec, None, spec
-        return
     path = Path(spec).expanduser()
-    if not (path.is_file() or path.is_dir()):
+    local = spec not in builtin_names() and (path.is_file() or path.is_dir())
+    if not local and config is None:
         yield spec, None, spec
         return
     with tempfile.TemporaryDirectory(prefix="mabgrasp-job-") as tmp:
+        if config is not None:
+            shutil.copyfile(Path(config).expanduser(), Path(tmp) / STAGED_CONFIG)
+        if not local:
+            yield spec, tmp, spec
+            return
         if path.is_dir():
             files = dataset_files(path)  # raises DatasetError for an empty folder
             for f in files:

@@ -135,6 +135,24 @@ def test_client_builtin_shape_matches_local_plan(client):
     assert job.logs() in streamed
 
 
+def test_a_config_file_travels_with_the_job(client, tmp_path):
+    # The job reads its own copy: the local file is gone before the job runs,
+    # and a remote cluster would never have had it.
+    toml = tmp_path / "small.toml"
+    toml.write_text("[problem]\nn_grasps = 60\n\n[stopping]\nmax_pulls = 700\n")
+    job = client.submit_argv(["box", "--seed", "2", "--config", str(toml)])
+    toml.unlink()
+    remote = job.result(timeout=JOB_TIMEOUT)
+    local = mabgrasp.plan("box", n_grasps=60, max_pulls=700, seed=2)
+    assert remote.pulls == 700
+    _same_choice(remote, local)
+    # A bad file is refused at submission, before anything reaches the cluster.
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[nonsense]\nx = 1\n")
+    with pytest.raises(ConfigError, match="nonsense"):
+        client.submit_argv(["box", "--config", str(bad)])
+
+
 def test_eight_jobs_at_once(client, kimia):
     specs = [("fish", 0, "thompson"), ("star", 1, "thompson"), ("cross", 2, "uniform"),
              ("box", 3, "bayes-ucb"), ("ell", 4, "thompson"), ("triangle", 5, "gittins"),
