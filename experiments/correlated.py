@@ -36,6 +36,7 @@ Printed, per noise setting:
     python experiments/correlated.py --runs 200 --processes 2
     python experiments/correlated.py --runs 0 --sweep 6 --correlation 6
     python experiments/correlated.py --runs 0 --ablation 100 --protocols original
+    python experiments/correlated.py --runs 0 --scales 100 --protocols original
     python experiments/correlated.py --runs 6 --quick      # a smoke run
 """
 
@@ -217,35 +218,17 @@ def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) 
     return table
 
 
-def ablation(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool) -> dict:
-    """Dex-Net's rule against ``thompson-corr`` one difference at a time (its
-    cap, recommendation, periodic angle, tolerance), on held-out runs: pulls
-    to 3% of the best on the mean curve and mean normalised P_F at 15,000."""
-    from mabgrasp.bandits.kernel import KernelConfig
-
-    plain = KernelConfig(tol=0.01, periodic=False)
-    policies = {
-        "thompson": ("thompson", {}),
-        "dexnet": ("dexnet", {}),
-        "dexnet, angle periodic": ("dexnet", {"kernel": KernelConfig(tol=0.01)}),
-        "dexnet, tol 0.05": ("dexnet", {"kernel": KernelConfig(periodic=False)}),
-        "dexnet, mean": ("thompson-corr", {"kernel": plain, "cap": None}),
-        "corr uncapped, lcb 0.5": ("thompson-corr", {"cap": None, "recommend": "lcb",
-                                                     "level": 0.5}),
-        "corr uncapped": ("thompson-corr", {"cap": None}),
-        "corr, lcb 0.5": ("thompson-corr", {"recommend": "lcb", "level": 0.5}),
-        "thompson-corr": ("thompson-corr", {}),
-        **{f"corr cap {c:g}": ("thompson-corr", {"cap": c}) for c in (60.0, 200.0, 1000.0)},
-        "ttts-corr uncapped": ("ttts-corr", {"cap": None}),
-        "ttts-corr": ("ttts-corr", {}),
-    }
-    jobs = [(cfg, i, policies, horizon, check_every, 0) for i in range(runs)]
+def _held_out_table(title: str, cfg: StudyConfig, runs: int, policies: dict, horizon: int,
+                    check_every: int, pool) -> dict:
+    """Pulls to 3% on the mean curve, mean normalised P_F at 2,000 and at the
+    horizon, for ``policies`` on ``runs`` runs of ``cfg`` (held out: its seed)."""
     from tqdm.auto import tqdm
 
-    res = list(tqdm(pool.map(_one, jobs), total=runs, desc="ablation", unit="run"))
+    jobs = [(cfg, i, policies, horizon, check_every, 0) for i in range(runs)]
+    res = list(tqdm(pool.map(_one, jobs), total=runs, desc=title, unit="run"))
     grid = np.arange(check_every, horizon + 1, check_every)
-    print(f"\n-- ablation, {runs} held-out runs (study seed {cfg.seed}) --")
-    print(f"{'policy':26s} {'to 3%':>6s} {'@2,000':>8s} {'@15,000':>17s}")
+    print(f"\n-- {title}, {runs} held-out runs (study seed {cfg.seed}) --")
+    print(f"{'policy':26s} {'to 3%':>6s} {'@2,000':>8s} {f'@{horizon:,}':>17s}")
     table = {}
     for label in policies:
         curves = np.stack([r["policies"][label]["norm_pf"] for r in res])
@@ -258,6 +241,42 @@ def ablation(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool) 
         print(f"  {label:24s} {row['pulls_to_3pct']:6.0f} {row['at_2000']:8.4f} "
               f"{row['final']:9.4f} +-{row['final_se']:.4f}")
     return table
+
+
+def ablation(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool) -> dict:
+    """Dex-Net's rule against ``thompson-corr`` one difference at a time (its
+    cap, recommendation, periodic angle, tolerance), and caps, on held-out runs."""
+    from mabgrasp.bandits.kernel import KernelConfig
+
+    plain = KernelConfig(tol=0.01, periodic=False)
+    policies = {
+        "thompson": ("thompson", {}),
+        "dexnet": ("dexnet", {}),
+        "dexnet, angle periodic": ("dexnet", {"kernel": KernelConfig(tol=0.01)}),
+        "dexnet, tol 0.05": ("dexnet", {"kernel": KernelConfig(periodic=False)}),
+        "dexnet, mean": ("thompson-corr", {"kernel": plain, "cap": None}),
+        "corr uncapped, lcb 0.5": ("thompson-corr", {"cap": None, "recommend": "lcb",
+                                                     "level": 0.5}),
+        "corr uncapped": ("thompson-corr", {"cap": None}),
+        "corr cap 20, lcb 0.5": ("thompson-corr", {"cap": 20.0, "recommend": "lcb",
+                                                   "level": 0.5}),
+        **{f"corr cap {c:g}": ("thompson-corr", {"cap": c}) for c in (20.0, 60.0, 200.0, 1000.0)},
+        "ttts-corr uncapped": ("ttts-corr", {"cap": None}),
+        "ttts-corr cap 20": ("ttts-corr", {"cap": 20.0}),
+    }
+    return _held_out_table("ablation", cfg, runs, policies, horizon, check_every, pool)
+
+
+def scales(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool) -> dict:
+    """``thompson-corr``'s kernel length scales (at its default cap) on held-out runs."""
+    from mabgrasp.bandits.kernel import KernelConfig
+
+    policies = {"thompson": ("thompson", {}), "dexnet": ("dexnet", {})}
+    for lc in (1.0, 1.5, 2.5):
+        for la in (0.1, 0.15, 0.25):
+            policies[f"corr lc={lc} la={la}"] = (
+                "thompson-corr", {"kernel": KernelConfig(center_scale=lc, angle_scale=la)})
+    return _held_out_table("length scales", cfg, runs, policies, horizon, check_every, pool)
 
 
 def correlation(cfg: StudyConfig, objects: int) -> dict:
@@ -390,7 +409,9 @@ def main(argv=None) -> None:
     ap.add_argument("--correlation", type=int, default=0, help="objects in the correlation table")
     ap.add_argument("--ablation", type=int, default=0,
                     help="held-out runs (--sweep-seed) of Dex-Net's rule against thompson-corr, "
-                         "one difference at a time")
+                         "one difference at a time, and caps")
+    ap.add_argument("--scales", type=int, default=0,
+                    help="held-out runs (--sweep-seed) of thompson-corr's length scales")
     ap.add_argument("--split", type=int, default=0,
                     help="objects in the split-scheme subsets comparison (starts Ray)")
     ap.add_argument("--quick", action="store_true", help="truth from 200 samples, no refinement")
@@ -438,6 +459,9 @@ def main(argv=None) -> None:
             if args.ablation:
                 entry["ablation"] = ablation(replace(cfg, seed=args.sweep_seed), args.ablation,
                                              args.horizon, args.check_every, pool)
+            if args.scales:
+                entry["scales"] = scales(replace(cfg, seed=args.sweep_seed), args.scales,
+                                         args.horizon, args.check_every, pool)
             if args.correlation:
                 entry["correlation"] = correlation(cfg, args.correlation)
             if args.split:

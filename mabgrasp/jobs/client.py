@@ -44,13 +44,13 @@ from mabgrasp.jobs.logs import (
     _result_json,
 )
 from mabgrasp.jobs.request import (
-    STAGED_CONFIG,
     PlanRequest,
     _job_command,
     _locate_shape,
     _staged,
     check_job_args,
     parse_plan_argv,
+    staged_argv,
 )
 from mabgrasp.result import PlanResult
 
@@ -399,20 +399,8 @@ class Client:
                 or not math.isfinite(num_cpus) or num_cpus < 0:
             raise ConfigError(f"num_cpus must be a number >= 0, got {num_cpus!r}")
         check_job_args(args)
-        if args.config is not None:
-            from mabgrasp.config_cli import resolve_args
-
-            # The file is read here (a bad one is a ConfigError now, not a
-            # failed job) and shipped with the job: the cluster has no copy.
-            resolve_args(args)
         with _staged(args.shape, args.config) as (spec, working_dir, name):
-            job_argv = list(argv)
-            job_argv[at] = spec
-            if args.config is not None:
-                # The last --config wins; before any "--", after which options
-                # would be read as positionals.
-                cut = job_argv.index("--") if "--" in job_argv else len(job_argv)
-                job_argv[cut:cut] = ["--config", STAGED_CONFIG]
+            job_argv = staged_argv(argv, at, spec, args.config)
             # In front: after a "--" among the user's arguments they would be positional.
             front = [*_job_command(self._address), "plan", "--json", "--no-progress"]
             if folder and args.address is None:

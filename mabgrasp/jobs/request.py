@@ -22,6 +22,9 @@ from mabgrasp.errors import (
 # Stands in for the shape while locating it among the plan arguments.
 _PROBE = "\0mabgrasp-shape\0"
 
+#: The name a ``--config`` file is shipped under, in the job's working dir.
+STAGED_CONFIG = "mabgrasp-config.toml"
+
 
 @dataclass(frozen=True)
 class PlanRequest:
@@ -118,13 +121,33 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def check_job_args(args: argparse.Namespace) -> None:
-    """Refuse the parsed plan options a job cannot honour (``--out``, ``--plot``)."""
+    """Refuse the parsed plan options a job cannot honour (``--out``, ``--plot``),
+    and read a ``--config`` file here: a bad one is a ConfigError now, not a
+    failed job (the file is shipped with the job, see :func:`staged_argv`)."""
+    if args.config is not None:
+        from mabgrasp.config_cli import resolve_args
+
+        resolve_args(args)
     if args.out is not None:
         raise ConfigError("--out is not supported for submitted jobs: the file would stay "
                           "in the job's working dir; read the results with `mabgrasp result`")
     if args.plot is not None:
         raise ConfigError("--plot is not supported for submitted jobs: the picture would "
                           "stay in the job's working dir; plot the result locally")
+
+
+def staged_argv(argv: Sequence[str], at: int, spec: str, config: str | None) -> list[str]:
+    """The job's plan arguments: ``argv`` with the SHAPE token (index ``at``)
+    replaced by its name inside the job, and, with a ``config`` file, a
+    ``--config`` naming its shipped copy (:data:`STAGED_CONFIG`). The last
+    ``--config`` wins, so it goes last, but before any ``--`` (options after it
+    would be read as positionals)."""
+    out = [str(a) for a in argv]
+    out[at] = spec
+    if config is not None:
+        cut = out.index("--") if "--" in out else len(out)
+        out[cut:cut] = ["--config", STAGED_CONFIG]
+    return out
 
 
 def _one_shape(args: argparse.Namespace) -> None:
@@ -170,10 +193,6 @@ def _job_command(url: str) -> list[str]:
     if local and sys.executable:
         return [sys.executable, "-m", "mabgrasp"]
     return ["python", "-m", "mabgrasp"]
-
-
-#: The name a ``--config`` file is shipped under, in the job's working dir.
-STAGED_CONFIG = "mabgrasp-config.toml"
 
 
 @contextlib.contextmanager
