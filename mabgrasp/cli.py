@@ -42,13 +42,8 @@ def _plan_one(args, cfg, shape_spec, progress: bool):
         arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
         max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
         seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
-        gamma=cfg.policy.gamma, progress=progress,
+        gamma=cfg.policy.gamma, progress=progress, verify_pulls=stop_cfg.verify_pulls,
     )
-    if stop_cfg.verify_pulls:
-        from mabgrasp.verify import verify
-
-        result.verified = verify(problem.sampler(proto.problem.seed, crn=proto.sampling.crn),
-                                 result.best_arm, stop_cfg.verify_pulls)
     return problem, result, None
 
 

@@ -70,7 +70,7 @@ from mabgrasp.distributed.split import SplitScheme
 from mabgrasp.distributed.workers import (
     SYSTEM_FAILURES,
 )
-from mabgrasp.errors import ClusterError, ConfigError
+from mabgrasp.errors import ClusterError, ConfigError, check_int
 from mabgrasp.planner import build_stopping, grasp_geometry
 from mabgrasp.result import PlanResult
 
@@ -327,7 +327,7 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
                      progress: bool = False, source=None,
                      on_round: Callable[[DistributedPlan, int], None] | None = None,
                      actor_options: dict | None = None, actors: WarmActors | None = None,
-                     **options) -> PlanResult:
+                     verify_pulls: int = 0, **options) -> PlanResult:
     """Plan a grasp on a Ray cluster.
 
     Parameters
@@ -368,6 +368,10 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
         "coordinator": {...}}`` (e.g. custom ``resources``).
     actors : WarmActors, optional
         Reuse these actors (and leave them running) instead of starting new ones.
+    verify_pulls : int
+        After the plan, this many fresh samples of the returned grasp, in this
+        process, give ``result.verified`` (:func:`mabgrasp.verify.verify`;
+        default 0: none). Not counted in ``pulls``.
     **options
         Further :class:`DistributedConfig` fields (``rounds_in_flight``,
         ``sync_every``, ``round_pulls``, ``sub_batch``, ``contest_fraction``, ...).
@@ -390,6 +394,9 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
                             max_pulls=max_pulls, epsilon=epsilon, rule=rule, seed=seed, **options)
     src = resolve_source(problem, seed=seed, crn=crn, source=source)
     cfg.check_arms(int(src.n_arms))
+    verify_pulls = check_int("verify_pulls", verify_pulls, 0)
+    if verify_pulls and not getattr(src, "fresh_pulls", False):
+        raise ConfigError(f"verify_pulls: {type(src).__name__} cannot draw fresh samples")
     pol = _make_policy(policy, gamma)
     # Prepared here once, so tables (Gittins') load in the driver and travel with
     # the policy, instead of each actor looking for a disk cache other nodes lack.
@@ -410,4 +417,8 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
         session.shutdown()
     result.extra["ray_startup_s"] = session.startup_s
     result.extra["ray_started"] = session.started
+    if verify_pulls:
+        from mabgrasp.verify import verify
+
+        result.verified = verify(src, result.best_arm, verify_pulls)
     return result

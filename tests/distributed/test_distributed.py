@@ -313,3 +313,16 @@ def test_batch_of_one_arm_reproduces_the_serial_planner_pull_for_pull(warm, clea
               rounds_in_flight=1, max_pulls=600, actors=warm)
     assert r.pulls == 600
     assert r.extra["posterior_sha256"] == h.hexdigest()
+
+
+def test_distributed_plan_verifies_its_grasp_with_fresh_samples(warm, clear_arms):
+    from mabgrasp.verify import verify
+
+    r = _plan(clear_arms, scheme="split", arms_per_round=2, max_pulls=1000, actors=warm,
+              verify_pulls=300)
+    assert r.verified is not None and r.verified.pulls == 300
+    assert r.verified == verify(clear_arms, r.best_arm, 300)  # the same fresh samples
+    assert r.pulls == 1000  # not counted in the plan's pulls
+    with pytest.raises(ConfigError):
+        _plan(clear_arms, scheme="split", arms_per_round=2, max_pulls=100, actors=warm,
+              verify_pulls=-1)
