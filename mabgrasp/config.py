@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mabgrasp.bandits.registry import POLICY_NAMES
-from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.errors import ConfigError, check_int, check_real
 from mabgrasp.protocols import PROTOCOL_NAMES, Protocol, get_protocol
 
 #: Policies ``mabgrasp plan`` can run.
@@ -64,10 +64,8 @@ class PolicySettings:
     def __post_init__(self) -> None:
         if self.name not in POLICIES:
             raise ConfigError(f"name must be one of {', '.join(POLICIES)}, got {self.name!r}")
-        g = self.gamma
-        if isinstance(g, bool) or not isinstance(g, int | float) or not 0.0 < g < 1.0:
-            raise ConfigError(f"gamma must be in (0, 1), got {g!r}")
-        object.__setattr__(self, "gamma", float(g))
+        object.__setattr__(self, "gamma", check_real("gamma", self.gamma, 0.0, 1.0,
+                                                     low_open=True, high_open=True))
 
 
 @dataclass(frozen=True)
@@ -97,10 +95,9 @@ class StoppingSettings:
         object.__setattr__(self, "max_pulls", check_int("max_pulls", self.max_pulls, 1))
         object.__setattr__(self, "verify_pulls",
                            check_int("verify_pulls", self.verify_pulls, 0))
-        e = self.epsilon
-        if isinstance(e, bool) or not isinstance(e, int | float) or not 0.0 <= e < 1.0:
-            raise ConfigError(f"epsilon must be in [0, 1) (0 = off), got {e!r}")
-        object.__setattr__(self, "epsilon", float(e))
+        # 0 turns the interval rule off.
+        object.__setattr__(self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0,
+                                                       high_open=True))
         if self.rule not in RULES:
             raise ConfigError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
 

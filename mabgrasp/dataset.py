@@ -26,7 +26,7 @@ import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from mabgrasp.errors import ConfigError, check_int, check_real, one_line
+from mabgrasp.errors import ConfigError, check_bool, check_int, check_real, one_line
 
 __all__ = ["PlanConfig", "ObjectTask", "ObjectOutcome", "plan_object", "file_sha256",
            "expand_paths", "make_task", "failed_result"]
@@ -106,8 +106,7 @@ class PlanConfig:
                                                           high_open=True))
         if self.rule not in _RULES:
             raise ConfigError(f"rule must be 'interval' or 'separation', got {self.rule!r}")
-        if not isinstance(self.crn, bool):
-            raise ConfigError(f"crn must be True or False, got {self.crn!r}")
+        check_bool("crn", self.crn)
 
     def to_dict(self) -> dict:
         return asdict(self)

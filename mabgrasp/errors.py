@@ -142,6 +142,15 @@ def check_real(name: str, value: object, low: float | None = None, high: float |
     raise ConfigError(f"{name} must be {what}, got {value!r}")
 
 
+def check_bool(name: str, value: object) -> bool:
+    """``value`` if it is a ``bool``, or :class:`ConfigError` naming ``name``
+    (``1``, ``"true"`` and numpy booleans are refused: a configuration says
+    ``true`` or ``false``)."""
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
+    return value
+
+
 def one_line(text: object, limit: int = 300) -> str:
     """``text`` with its whitespace collapsed, cut to at most ``limit`` characters
     (default 300; error messages from Ray and the Jobs API can span pages)."""

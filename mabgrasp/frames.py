@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.errors import ConfigError, check_int, check_real
 from mabgrasp.shapes import ImageFrame
 
 #: Version of the ``--json`` object: 2 added ``pixel``, ``metric``, ``top`` and ``schema``.
@@ -36,10 +36,7 @@ def check_pixel_size(value: float | None) -> float | None:
     """``value`` (metres per pixel) as a float, or :class:`ConfigError`."""
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, int | float) \
-            or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"pixel_size must be a number of metres > 0, got {value!r}")
-    return float(value)
+    return check_real("pixel_size (metres)", value, 0.0, low_open=True)
 
 
 def grasp_in_image(grasp: dict, angle: float, frame: ImageFrame) -> dict:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy import linalg
 
-from mabgrasp.errors import ConfigError, MabgraspError
+from mabgrasp.errors import ConfigError, MabgraspError, check_bool, check_real
 from mabgrasp.observation import Observation
 
 
@@ -79,19 +79,16 @@ class GPISConfig:
 
     def __post_init__(self) -> None:
         for name in ("length_scale", "signal_var", "noise_floor", "jitter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
-                    or v <= 0:
-                raise ConfigError(f"{name} must be a finite number > 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, check_real(name, getattr(self, name), 0.0,
+                                                      low_open=True))
         t = self.truncation
-        if isinstance(t, bool) or not isinstance(t, int | float) or math.isnan(t) or t <= 0:
-            raise ConfigError(f"truncation must be a number > 0 (inf = off), got {t!r}")
+        # inf turns truncation off, which check_real (finite numbers only) refuses.
+        if not (isinstance(t, int | float) and not isinstance(t, bool) and t == math.inf):
+            t = check_real("truncation", t, 0.0, low_open=True)
         object.__setattr__(self, "truncation", float(t))
         if self.prior not in ("disc", "zero"):
             raise ConfigError(f"prior must be 'disc' or 'zero', got {self.prior!r}")
-        if not isinstance(self.gradients, bool):
-            raise ConfigError(f"gradients must be true or false, got {self.gradients!r}")
+        check_bool("gradients", self.gradients)
         if self.gradients and self.prior != "zero":
             raise ConfigError("gradients needs prior = 'zero'")
 

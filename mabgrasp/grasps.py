@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.errors import ConfigError, check_bool, check_int, check_real
 from mabgrasp.rng import TAG_CANDIDATES, generator
 
 GENERATORS = ("inside", "gaussian")
@@ -70,17 +70,10 @@ class CandidateConfig:
         if self.generator not in GENERATORS:
             raise ConfigError(
                 f"generator must be one of {', '.join(GENERATORS)}, got {self.generator!r}")
-        for name in ("center_sd", "center_offset", "radius_factor"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ConfigError(f"{name} must be a finite number, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        for name in ("center_sd", "radius_factor"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name, low in (("center_sd", 0.0), ("center_offset", None), ("radius_factor", 0.0)):
+            object.__setattr__(self, name, check_real(name, getattr(self, name), low))
         for name in ("diagonal", "shared"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
+            check_bool(name, getattr(self, name))
         object.__setattr__(self, "seed", check_int("seed", self.seed, 0))
 
 

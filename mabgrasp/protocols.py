@@ -30,7 +30,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.errors import ConfigError, check_bool, check_int
 from mabgrasp.gpis import GPISConfig
 from mabgrasp.grasps import CandidateConfig
 from mabgrasp.observation import ObservationConfig
@@ -39,11 +39,6 @@ from mabgrasp.uncertainty import Uncertainty
 
 #: Ground-truth sources.
 TRUTH_SOURCES = ("table", "fresh")
-
-
-def _check_bool(name: str, v: object) -> None:
-    if not isinstance(v, bool):
-        raise ConfigError(f"{name} must be true or false, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -101,7 +96,7 @@ class SamplingSettings:
     play_samples: int = 300
 
     def __post_init__(self) -> None:
-        _check_bool("crn", self.crn)
+        check_bool("crn", self.crn)
         object.__setattr__(self, "table_samples",
                            check_int("table_samples", self.table_samples, 0))
         object.__setattr__(self, "play_samples", check_int("play_samples", self.play_samples, 1))

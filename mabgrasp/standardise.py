@@ -17,13 +17,12 @@ beyond it, as :func:`mabgrasp.shapes.shape_from_mask` does.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
-from mabgrasp.errors import ConfigError
+from mabgrasp.errors import ConfigError, check_bool, check_real
 from mabgrasp.shapes import Shape
 
 
@@ -56,18 +55,13 @@ class ShapeConfig:
     blur_radius: float = 1.5
 
     def __post_init__(self) -> None:
-        if not isinstance(self.standardise, bool):
-            raise ConfigError(f"standardise must be true or false, got {self.standardise!r}")
-        for name in ("fill", "center_offset", "blur_sigma", "blur_radius"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ConfigError(f"{name} must be a finite number, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        if not 0.0 < self.fill <= 1.0:
-            raise ConfigError(f"fill must be in (0, 1], got {self.fill!r}")
-        if self.blur_sigma < 0 or self.blur_radius <= 0:
-            raise ConfigError("blur_sigma must be >= 0 and blur_radius > 0, got "
-                              f"{self.blur_sigma!r}, {self.blur_radius!r}")
+        check_bool("standardise", self.standardise)
+        for name, low, high, low_open in (("fill", 0.0, 1.0, True),
+                                          ("center_offset", None, None, False),
+                                          ("blur_sigma", 0.0, None, False),
+                                          ("blur_radius", 0.0, None, True)):
+            object.__setattr__(self, name, check_real(name, getattr(self, name), low, high,
+                                                      low_open=low_open))
 
 
 def principal_axis(points: np.ndarray) -> np.ndarray:

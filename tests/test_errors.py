@@ -49,3 +49,24 @@ def test_check_positive_and_one_line():
         check_positive("sigma", 0)
     assert one_line("a\n  b\tc", 100) == "a b c"
     assert one_line("x" * 50, 10) == "xxxxxxx..."
+
+
+def test_check_bool_takes_only_booleans():
+    from mabgrasp.errors import check_bool
+
+    assert check_bool("crn", True) is True and check_bool("crn", False) is False
+    for bad in (1, 0, "true", None, np.bool_(True)):
+        with pytest.raises(ConfigError, match="crn must be true or false"):
+            check_bool("crn", bad)
+
+
+def test_gpis_truncation_takes_inf_but_no_other_non_finite_value():
+    import math
+
+    from mabgrasp.gpis import GPISConfig
+
+    assert GPISConfig(truncation=math.inf).truncation == math.inf
+    assert GPISConfig(truncation=3).truncation == 3.0
+    for bad in (math.nan, -math.inf, 0.0, -1.0, True, "3"):
+        with pytest.raises(ConfigError, match="truncation"):
+            GPISConfig(truncation=bad)

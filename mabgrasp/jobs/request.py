@@ -14,10 +14,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from mabgrasp.errors import (
-    ConfigError,
-    check_int,
-)
+from mabgrasp.errors import ConfigError, check_int, check_real
 
 # Stands in for the shape while locating it among the plan arguments.
 _PROBE = "\0mabgrasp-shape\0"
@@ -66,9 +63,7 @@ class PlanRequest:
         for name, low in (("grasps", 1), ("max_pulls", 1), ("seed", None)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.epsilon is not None:
-            e = self.epsilon
-            if isinstance(e, bool) or not isinstance(e, int | float) or not 0.0 < e < 1.0:
-                raise ConfigError(f"epsilon must be in (0, 1), got {e!r}")
+            check_real("epsilon", self.epsilon, 0.0, 1.0, low_open=True, high_open=True)
         if not all(isinstance(a, str) for a in self.extra_args):
             raise ConfigError(f"extra_args must be strings, got {self.extra_args!r}")
 
