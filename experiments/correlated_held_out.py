@@ -1,0 +1,80 @@
+"""Held-out tables of the correlated-rewards study (issue 15), for
+``experiments/correlated.py --ablation N`` and ``--scales N``: Dex-Net's rule
+against ``thompson-corr`` one difference at a time, the cap, and the kernel's
+length scales, on runs of another study seed than the reported ones (model
+selection never sees the runs it is judged on)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mabgrasp.experiments.curves import pulls_to_mean_within
+from mabgrasp.experiments.study import StudyConfig
+
+
+def _held_out_table(title: str, cfg: StudyConfig, runs: int, policies: dict, horizon: int,
+                    check_every: int, pool, run_one) -> dict:
+    """Pulls to 3% on the mean curve, mean normalised P_F at 2,000 and at the
+    horizon, for ``policies`` on ``runs`` runs of ``cfg`` (held out: its seed);
+    ``run_one`` is ``correlated._one`` (every policy on one run)."""
+    from tqdm.auto import tqdm
+
+    jobs = [(cfg, i, policies, horizon, check_every, 0) for i in range(runs)]
+    res = list(tqdm(pool.map(run_one, jobs), total=runs, desc=title, unit="run"))
+    grid = np.arange(check_every, horizon + 1, check_every)
+    print(f"\n-- {title}, {runs} held-out runs (study seed {cfg.seed}) --")
+    print(f"{'policy':26s} {'to 3%':>6s} {'@2,000':>8s} {f'@{horizon:,}':>17s}")
+    table = {}
+    for label in policies:
+        curves = np.stack([r["policies"][label]["norm_pf"] for r in res])
+        final = curves[:, -1]
+        row = {"pulls_to_3pct": pulls_to_mean_within(grid, curves, 0.03),
+               "at_2000": float(curves[:, np.searchsorted(grid, 2000)].mean()),
+               "final": float(final.mean()),
+               "final_se": float(final.std(ddof=1) / math.sqrt(len(final)))}
+        table[label] = row
+        print(f"  {label:24s} {row['pulls_to_3pct']:6.0f} {row['at_2000']:8.4f} "
+              f"{row['final']:9.4f} +-{row['final_se']:.4f}")
+    return table
+
+
+def ablation(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool,
+             run_one) -> dict:
+    """Dex-Net's rule against ``thompson-corr`` one difference at a time (its
+    cap, recommendation, periodic angle, tolerance), and caps, on held-out runs."""
+    from mabgrasp.bandits.kernel import KernelConfig
+
+    plain = KernelConfig(tol=0.01, periodic=False)
+    policies = {
+        "thompson": ("thompson", {}),
+        "dexnet": ("dexnet", {}),
+        "dexnet, angle periodic": ("dexnet", {"kernel": KernelConfig(tol=0.01)}),
+        "dexnet, tol 0.05": ("dexnet", {"kernel": KernelConfig(periodic=False)}),
+        "dexnet, mean": ("thompson-corr", {"kernel": plain, "cap": None}),
+        "corr uncapped, lcb 0.5": ("thompson-corr", {"cap": None, "recommend": "lcb",
+                                                     "level": 0.5}),
+        "corr uncapped": ("thompson-corr", {"cap": None}),
+        "corr cap 20, lcb 0.5": ("thompson-corr", {"cap": 20.0, "recommend": "lcb",
+                                                   "level": 0.5}),
+        **{f"corr cap {c:g}": ("thompson-corr", {"cap": c}) for c in (20.0, 60.0, 200.0, 1000.0)},
+        "ttts-corr uncapped": ("ttts-corr", {"cap": None}),
+        "ttts-corr cap 20": ("ttts-corr", {"cap": 20.0}),
+    }
+    return _held_out_table("ablation", cfg, runs, policies, horizon, check_every, pool,
+                           run_one)
+
+
+def scales(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool,
+           run_one) -> dict:
+    """``thompson-corr``'s kernel length scales (at its default cap) on held-out runs."""
+    from mabgrasp.bandits.kernel import KernelConfig
+
+    policies = {"thompson": ("thompson", {}), "dexnet": ("dexnet", {})}
+    for lc in (1.0, 1.5, 2.5):
+        for la in (0.1, 0.15, 0.25):
+            policies[f"corr lc={lc} la={la}"] = (
+                "thompson-corr", {"kernel": KernelConfig(center_scale=lc, angle_scale=la)})
+    return _held_out_table("length scales", cfg, runs, policies, horizon, check_every, pool,
+                           run_one)
