@@ -8,8 +8,12 @@ and ``--protocol stated`` into experiments/out/stated/ (experiments/quick/... wi
 --quick), then writes experiments/README.md from README_header.md, the
 side-by-side tables and both reports. ``--protocol P`` runs one protocol only;
 ``--readme-only`` rewrites README.md from the reports already in experiments/out/.
+Without ``--dataset`` a full run uses the paper's shapes beside the project
+(``../shared/data/kimia99``) and refuses to run without them; ``--quick`` keeps
+the built-in shapes.
 """
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -19,6 +23,8 @@ from mabgrasp.experiments.paper import main
 from mabgrasp.experiments.setups import PROTOCOLS
 
 HERE = Path(__file__).resolve().parent
+#: The paper's shapes, beside the project (``../shared/data/kimia99``).
+KIMIA99 = HERE.parents[1] / "shared" / "data" / "kimia99"
 
 
 def _report(out: Path, protocol: str) -> str:
@@ -54,6 +60,16 @@ if __name__ == "__main__":
         i = argv.index("--out")
         out = Path(argv[i + 1])
         del argv[i : i + 2]
+    if "--dataset" not in argv and not quick:
+        # experiments/out is the paper's reproduction: its figures are of the
+        # Kimia-99 shapes, never silently of the built-in ones.
+        if not KIMIA99.is_dir():
+            print(f"mabgrasp: error: the paper's shapes are not at {KIMIA99}: pass --dataset",
+                  file=sys.stderr)
+            sys.exit(2)
+        # Relative, as the README's command gives it: the path is part of the
+        # configuration its caches are keyed by and the reports print.
+        argv += ["--dataset", os.path.relpath(KIMIA99)]
     walls = {}
     for protocol in protocols:
         t = time.perf_counter()
