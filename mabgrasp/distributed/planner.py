@@ -67,9 +67,7 @@ from mabgrasp.distributed.coordinator import Verdict
 from mabgrasp.distributed.pool import SamplePool
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.split import SplitScheme
-from mabgrasp.distributed.workers import (
-    SYSTEM_FAILURES,
-)
+from mabgrasp.distributed.workers import SYSTEM_FAILURES, get_each
 from mabgrasp.errors import ClusterError, ConfigError, check_int
 from mabgrasp.planner import build_stopping, grasp_geometry
 from mabgrasp.result import PlanResult
@@ -268,8 +266,32 @@ class DistributedPlan(BatchScheme, SplitScheme):
                 self._bar.close()
                 self._bar = None
         wall = time.perf_counter() - t0
-        stats = ray.get([w.stats.remote() for w in self.workers + self.subsets])
-        return self._result(final, wall, stats)
+        return self._result(final, wall, self._actor_stats())
+
+    def _actor_stats(self) -> list[dict]:
+        """Each worker's and subset's counters, after the plan.
+
+        The answer is already in: an actor whose node is being replaced (a
+        restart after the last round, or a live node the health check gave up
+        on under load) is asked again until ``recovery_timeout_s``, then
+        reported with zero counts rather than failing the finished plan.
+        """
+        actors = self.workers + self.subsets
+        out: list = [None] * len(actors)
+        deadline = time.monotonic() + self.cfg.recovery_timeout_s
+        while True:
+            todo = [i for i, v in enumerate(out) if v is None]
+            if not todo:
+                return out
+            for i, v in zip(todo, get_each([actors[i].stats.remote() for i in todo]),
+                            strict=True):
+                if not isinstance(v, BaseException):
+                    out[i] = v
+                elif time.monotonic() > deadline:
+                    out[i] = {"samples": 0, "compute_s": 0.0}
+                    self.timing.failures.append(f"stats of actor {i}: {type(v).__name__}")
+            if any(v is None for v in out):
+                time.sleep(0.2)
 
     def _result(self, final: dict, wall: float, stats: list) -> PlanResult:
         cfg, tm = self.cfg, self.timing

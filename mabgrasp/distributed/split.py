@@ -16,9 +16,7 @@ from mabgrasp.distributed.subset import (
     StaleStateError,
     SubsetConfig,
 )
-from mabgrasp.distributed.workers import (
-    SYSTEM_FAILURES,
-)
+from mabgrasp.distributed.workers import SYSTEM_FAILURES, get_each
 from mabgrasp.errors import ClusterError
 from mabgrasp.rng import TAG_SPLIT, generator
 
@@ -77,24 +75,6 @@ def contest_shares(leaders: np.ndarray, starts: np.ndarray, n: int, m: int,
     cuts = [chunk[0] for chunk in np.array_split(blocks, m)[1:] if chunk.size]
     owner = np.searchsorted(np.asarray(cuts, dtype=np.int64), pulls // block, side="right")
     return [(arms[owner == s], pulls[owner == s]) for s in range(m)]
-
-
-def _get_each(refs: list) -> list:
-    """``ray.get`` of each ref, a failure (a stale subset, a lost actor) in
-    place of its value: one call when none failed (~0.25 ms of driver CPU a
-    call), one per ref otherwise."""
-    failures = (StaleStateError, *SYSTEM_FAILURES)
-    try:
-        return ray.get(refs)
-    except failures:
-        pass
-    out = []
-    for ref in refs:
-        try:
-            out.append(ray.get(ref))
-        except failures as exc:
-            out.append(exc)
-    return out
 
 
 class SplitScheme:
@@ -163,9 +143,10 @@ class SplitScheme:
                 time.sleep(0.05)
                 continue
             # All at once: a wait and a get for the round, not one of each per
-            # subset (the driver's calls pace the rounds; see _get_each).
+            # subset (the driver's calls pace the rounds; see workers.get_each).
             ready, _ = ray.wait(list(waiting), num_returns=len(waiting), timeout=0.2)
-            for ref, res in zip(ready, _get_each(ready), strict=True):
+            for ref, res in zip(ready, get_each(ready, (StaleStateError, *SYSTEM_FAILURES)),
+                                strict=True):
                 s = waiting.pop(ref)
                 if isinstance(res, BaseException):
                     exc = res

@@ -37,6 +37,23 @@ SYSTEM_FAILURES: tuple[type[BaseException], ...] = (
 )
 
 
+def get_each(refs: list, failures: tuple[type[BaseException], ...] = SYSTEM_FAILURES) -> list:
+    """``ray.get`` of each ref, a failure (one of ``failures``: a lost actor, a
+    stale subset) in place of its value: one call when none failed (~0.25 ms
+    of driver CPU a call), one per ref otherwise. Other errors propagate."""
+    try:
+        return ray.get(refs)
+    except failures:
+        pass
+    out = []
+    for ref in refs:
+        try:
+            out.append(ray.get(ref))
+        except failures as exc:
+            out.append(exc)
+    return out
+
+
 def compact_indices(a) -> np.ndarray:
     """Indices in the narrowest of uint16, int32 and int64 that holds them, for the wire.
 

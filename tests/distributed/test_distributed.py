@@ -326,3 +326,22 @@ def test_distributed_plan_verifies_its_grasp_with_fresh_samples(warm, clear_arms
     with pytest.raises(ConfigError):
         _plan(clear_arms, scheme="split", arms_per_round=2, max_pulls=100, actors=warm,
               verify_pulls=-1)
+
+
+def test_get_each_puts_a_lost_actors_failure_in_its_place(ray_session):
+    from mabgrasp.distributed.workers import get_each
+
+    @ray_session.remote(num_cpus=0)
+    class Echo:
+        def value(self, x):
+            return x
+
+    alive, lost = Echo.remote(), Echo.remote()
+    assert get_each([alive.value.remote(1), lost.value.remote(2)]) == [1, 2]
+    ray_session.kill(lost)
+    out = get_each([alive.value.remote(3), lost.value.remote(4)])
+    assert out[0] == 3 and isinstance(out[1], ray_session.exceptions.RayActorError)
+    # Not a lost actor: raised. (No CPU asked: the module's warm actors hold both.)
+    with pytest.raises(ZeroDivisionError):
+        get_each([alive.value.remote(3),
+                  ray_session.remote(num_cpus=0)(lambda: 1 / 0).remote()])
