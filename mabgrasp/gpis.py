@@ -83,7 +83,7 @@ class GPISConfig:
                                                       low_open=True))
         t = self.truncation
         # inf turns truncation off, which check_real (finite numbers only) refuses.
-        if not (isinstance(t, int | float) and not isinstance(t, bool) and t == math.inf):
+        if t != math.inf:
             t = check_real("truncation", t, 0.0, low_open=True)
         object.__setattr__(self, "truncation", float(t))
         if self.prior not in ("disc", "zero"):

@@ -3,8 +3,9 @@
 A plan picks the grasp whose posterior looks best, so the grasp's own-pull
 interval inherits the winner's curse: among many grasps of similar P_F the one
 that happened to draw lucky samples is picked, and its interval sits too high.
-In ``experiments/correlated.py`` (200 runs under each protocol) the own-pull
-95% interval of the returned arm covered its P_F in 45-91% of runs, this one in
+In ``experiments/correlated.py`` (200 runs under each protocol, K = 1000,
+15,000 pulls) the own-pull 95% interval of the returned arm covered its P_F in
+45-93% of runs depending on policy and protocol, this one (500 samples) in
 96-98%. The fix here is the one a test engineer
 would make: after the plan has chosen, pull the chosen grasp ``n`` more times
 at pull indices no plan uses, and report the Clopper-Pearson interval of those
@@ -23,7 +24,7 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int, check_real
 
-__all__ = ["VERIFY_START", "Verification", "clopper_pearson", "verify"]
+__all__ = ["VERIFY_START", "Verification", "check_fresh", "clopper_pearson", "verify"]
 
 #: First pull index of the verification block: far from a plan's own pulls
 #: (0, 1, ...) and from the experiments' truth blocks (from 2**40), so no
@@ -90,6 +91,15 @@ def clopper_pearson(successes: int, n: int, level: float = 0.95) -> tuple[float,
     return low, high
 
 
+def check_fresh(source) -> None:
+    """Raise :class:`ConfigError` unless ``source`` can draw fresh samples
+    (``fresh_pulls = True``), as :func:`verify` needs; a plan checks it before
+    it starts, so a source that cannot be verified fails before any work."""
+    if not getattr(source, "fresh_pulls", False):
+        raise ConfigError(f"{type(source).__name__} cannot draw fresh samples (an outcome "
+                          "table replays its columns); verification needs the live sampler")
+
+
 def verify(source, arm: int, n: int, *, level: float = 0.95,
            start: int = VERIFY_START) -> Verification:
     """Pull ``arm`` ``n`` times at fresh pull indices and return their interval.
@@ -119,9 +129,7 @@ def verify(source, arm: int, n: int, *, level: float = 0.95,
         The source cannot draw fresh samples, or a bad argument.
     """
     n = check_int("verify pulls", n, 1)
-    if not getattr(source, "fresh_pulls", False):
-        raise ConfigError(f"{type(source).__name__} cannot draw fresh samples (an outcome "
-                          "table replays its columns); verification needs the live sampler")
+    check_fresh(source)
     arm = check_int("arm", arm, 0)
     if arm >= int(source.n_arms):
         raise ConfigError(f"arm must be < {int(source.n_arms)}, got {arm}")

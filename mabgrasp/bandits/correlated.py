@@ -70,7 +70,7 @@ class CorrelatedThompson(Policy):
         1000); None leaves it uncapped (Dex-Net's model). Under a Gaussian
         reading, neighbours whose mean is off the arm's by ``b`` are worth at
         most ``p (1 - p) / b**2`` pseudo-counts, so the cap is that bound:
-        1000 is ``b`` ~ 0.013 at ``p`` ~ 0.9. Chosen on 100 held-out runs
+        1000 is ``b`` ~ 0.0095 at ``p`` ~ 0.9. Chosen on 100 held-out runs
         (``python experiments/correlated.py --runs 0 --ablation 100
         --protocols original``, study seed 1, never the reported runs): cap
         20 reached 3% of the best at 2,100 pulls, 60 at 1,800, 200, 1000 and
@@ -280,8 +280,9 @@ class CorrelatedTopTwo(CorrelatedThompson):
         Re-draws for the challenger before the fallback, ``>= 0`` (default 1;
         top-two Thompson's ``ttts`` uses 100: here each re-draw is a whole
         argmax whose leader neighbours, changed at every pull, are drawn in
-        full: on that problem 10 re-draws cost 20 us a pull, 2 cost 11.8, 1
-        10.5 and 0 10.3, best of 3 at load ~1 on 2 vCPUs).
+        full: on that problem, at the former cap of 20, 10 re-draws cost 20 us a
+        pull, 2 cost 11.8, 1 10.5 and 0 10.3, best of 3 at load ~1 on 2 vCPUs;
+        at the cap of 1000, 1 re-draw costs 14.8-15.0 us).
     **kwargs
         As :class:`CorrelatedThompson`.
     """

@@ -71,6 +71,7 @@ from mabgrasp.distributed.workers import SYSTEM_FAILURES, get_each
 from mabgrasp.errors import ClusterError, ConfigError, check_int
 from mabgrasp.planner import build_stopping, grasp_geometry
 from mabgrasp.result import PlanResult
+from mabgrasp.verify import check_fresh, verify
 
 __all__ = ["DistributedConfig", "DistributedPlan", "DistributedBruteForce", "WarmActors",
            "plan_distributed", "brute_force_distributed", "resolve_source"]
@@ -417,8 +418,8 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     src = resolve_source(problem, seed=seed, crn=crn, source=source)
     cfg.check_arms(int(src.n_arms))
     verify_pulls = check_int("verify_pulls", verify_pulls, 0)
-    if verify_pulls and not getattr(src, "fresh_pulls", False):
-        raise ConfigError(f"verify_pulls: {type(src).__name__} cannot draw fresh samples")
+    if verify_pulls:
+        check_fresh(src)  # before Ray: a source that cannot be verified fails first
     pol = _make_policy(policy, gamma)
     # Prepared here once, so tables (Gittins') load in the driver and travel with
     # the policy, instead of each actor looking for a disk cache other nodes lack.
@@ -440,7 +441,5 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     result.extra["ray_startup_s"] = session.startup_s
     result.extra["ray_started"] = session.started
     if verify_pulls:
-        from mabgrasp.verify import verify
-
         result.verified = verify(src, result.best_arm, verify_pulls)
     return result

@@ -149,7 +149,7 @@ class SplitScheme:
                                 strict=True):
                 s = waiting.pop(ref)
                 if isinstance(res, BaseException):
-                    exc = res
+                    exc = res  # a lost actor or a stale subset
                     t_fail = first_failure.setdefault(s, time.monotonic())
                     if time.monotonic() - t_fail > cfg.recovery_timeout_s:
                         raise ClusterError(f"arm-subset actor {s} did not recover within "
@@ -166,7 +166,6 @@ class SplitScheme:
                     continue
                 results[s] = res
         return results
-
 
     def _restore_and_run(self, s: int, r: int, call):
         sub = self.subsets[s]

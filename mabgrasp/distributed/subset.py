@@ -27,9 +27,9 @@ from mabgrasp._fused import FusedLoop, fused_mode
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step, warm_up
+from mabgrasp.bandits.step import apply, batch_size, step, warm_up
 from mabgrasp.distributed.workers import compact_indices
-from mabgrasp.errors import ConfigError, MabgraspError, check_int
+from mabgrasp.errors import MabgraspError, check_int
 from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator, generator_key
 
 __all__ = ["StaleStateError", "SubsetActor", "SubsetActorActor", "SubsetConfig",
@@ -56,8 +56,7 @@ _NARROW_MIN = 1024
 def _narrow(v):
     if isinstance(v, dict):
         return {k: _narrow(x) for k, x in v.items()}
-    if (isinstance(v, np.ndarray) and v.dtype.kind == "i" and v.size >= _NARROW_MIN
-            and v.dtype.itemsize > 1):
+    if isinstance(v, np.ndarray) and v.dtype.kind == "i" and v.size >= _NARROW_MIN:
         lo, hi = int(v.min()), int(v.max())
         for t in (np.int8, np.int16, np.int32):
             info = np.iinfo(t)
@@ -209,16 +208,13 @@ class SubsetActor:
                 f"arm-subset actor holds the state before round {self.version}, "
                 f"asked for round {round_index}")
 
-    def run_round(self, round_index: int, n_pulls: int, arm: int | None = None) -> SubsetRound:
-        """Pull ``n_pulls`` times on this subset.
+    def run_round(self, round_index: int, n_pulls: int) -> SubsetRound:
+        """Pull ``n_pulls`` times on this subset, as its policy decides.
 
         Parameters
         ----------
         round_index : int
         n_pulls : int
-        arm : int, optional
-            A global arm of this subset to pull ``n_pulls`` times instead of
-            asking the policy.
 
         Raises
         ------
@@ -235,10 +231,7 @@ class SubsetActor:
         done = steps = 0
         decide = sample = 0.0
         pc = time.perf_counter
-        fixed = None if arm is None else int(np.searchsorted(arms_s, int(arm)))
-        if fixed is not None and (fixed >= n_s or arms_s[fixed] != arm):
-            raise ConfigError(f"arm {arm} is not in subset {sid}")
-        if fixed is None and self._loop is not None:
+        if self._loop is not None:
             while done < n_pulls:
                 local, rewards, t_dec, t_smp = self._loop.run(
                     generator_key(rng), post, self.counts, int(n_pulls) - done)
@@ -251,11 +244,7 @@ class SubsetActor:
         while done < n_pulls:
             t0 = pc()
             k = batch_size(policy, post, int(n_pulls) - done, min(sub_batch, n_s))
-            if fixed is None:
-                local, j = step(policy, post, self.counts, rng, k)
-            else:
-                local = np.full(int(n_pulls) - done, fixed, dtype=np.int64)
-                j = assign_pull_indices(self.counts, local)
+            local, j = step(policy, post, self.counts, rng, k)
             glob = arms_s[local]
             t1 = pc()
             rewards = self.source.pull(glob, j)

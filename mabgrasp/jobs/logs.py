@@ -21,7 +21,6 @@ _SHAPE_KEY = "mabgrasp_shape"
 _CLI_ERROR = "mabgrasp: error: "
 
 
-
 # --------------------------------------------------------------------------- requests
 
 

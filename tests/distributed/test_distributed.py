@@ -339,7 +339,13 @@ def test_get_each_puts_a_lost_actors_failure_in_its_place(ray_session):
     alive, lost = Echo.remote(), Echo.remote()
     assert get_each([alive.value.remote(1), lost.value.remote(2)]) == [1, 2]
     ray_session.kill(lost)
-    out = get_each([alive.value.remote(3), lost.value.remote(4)])
+    # ray.kill is asynchronous: the actor may answer a call or two before it goes.
+    deadline = time.monotonic() + 60
+    while True:
+        out = get_each([alive.value.remote(3), lost.value.remote(4)])
+        if isinstance(out[1], BaseException) or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
     assert out[0] == 3 and isinstance(out[1], ray_session.exceptions.RayActorError)
     # Not a lost actor: raised. (No CPU asked: the module's warm actors hold both.)
     with pytest.raises(ZeroDivisionError):
