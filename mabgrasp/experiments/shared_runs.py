@@ -91,21 +91,31 @@ def run_one_shared(args) -> dict:
     out = {"index": i, "spec": spec, "truth": truth, "truth_best": float(truth.max()),
            "landscape": landscape(truth), "policies": policies}
     if cfg.fresh_top:
-        top = np.argsort(-truth, kind="stable")[: cfg.fresh_top]
-        held = np.concatenate([p["best"][p["best"] >= 0] for p in policies.values()])
-        fresh = fresh_truth(sampler, np.concatenate([top, held]), cfg.table_samples,
-                            start=cfg.table_samples)
-        lookup = dict(zip(fresh["arms"].tolist(), fresh["p_f"].tolist(), strict=True))
-        fresh_best = float(fresh["p_f"].max())
+        lookup, fresh_best = fresh_lookup(sampler, truth, [p["best"] for p in policies.values()],
+                                          cfg)
         for p in policies.values():
-            b = p["best"]
-            p["norm_pf_fresh"] = np.array([lookup[int(a)] / fresh_best if a >= 0 else np.nan
-                                           for a in b])
+            p["norm_pf_fresh"] = fresh_curve(p["best"], lookup, fresh_best)
         leader = int(np.argmax(truth))
         out["fresh"] = {"best": fresh_best, "table_leader": lookup[leader],
                         "table_leader_on_table": float(truth[leader])}
     out["seconds"] = time.perf_counter() - t0
     return out
+
+
+def fresh_lookup(sampler, truth: np.ndarray, held: list, cfg: StudyConfig):
+    """Fresh-sample P_F of the ``cfg.fresh_top`` best grasps on the table and of
+    every arm in ``held`` (arrays of arms, ``-1`` for none): ``({arm: P_F},
+    best)``, the best over those arms (the fresh reading's denominator)."""
+    top = np.argsort(-truth, kind="stable")[: cfg.fresh_top]
+    arms = np.concatenate([top, *(b[b >= 0] for b in held)])
+    fresh = fresh_truth(sampler, arms, cfg.table_samples, start=cfg.table_samples)
+    lookup = dict(zip(fresh["arms"].tolist(), fresh["p_f"].tolist(), strict=True))
+    return lookup, float(fresh["p_f"].max())
+
+
+def fresh_curve(best: np.ndarray, lookup: dict, fresh_best: float) -> np.ndarray:
+    """Normalised fresh P_F of the arm held at each checkpoint (NaN where none)."""
+    return np.array([lookup[int(a)] / fresh_best if a >= 0 else np.nan for a in best])
 
 
 def run_sweep_shared(args) -> dict:

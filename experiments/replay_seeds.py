@@ -1,0 +1,305 @@
+"""The reproduction's `original` runs replayed with more policy seeds: how much of
+a pulls-to-3% figure is the one seed each run gets.
+
+The full reproduction (``python experiments/reproduce.py``) gives each of its
+100 objects one run: one shared ``1000 x 1000`` outcome table, every policy
+replaying it once with the run's seed. The policies' own draws are then one
+sample each, and the mean curve's pulls to 3% moves with them (a checkpoint is
+100 pulls; near 3% the mean curve climbs ~0.005 a checkpoint). This script
+rebuilds the same 100 tables (same objects, problems and seeds) and replays
+the chosen policies on each with ``--seeds`` planner seeds. Seed 0 is the
+reproduction's own (its curves are checked against
+``experiments/out/original/fig1_curves.npz`` when that file is there); the
+others are ``run_seed + j * 10**9``, seeds no run uses.
+
+Printed, per policy:
+
+* pulls to 3% on the mean curve over all ``100 x seeds`` runs (the table's
+  reading with the policy's randomness averaged out), and per seed (its
+  median and range);
+* the ratio to plain Thompson on the pooled curves, with a bootstrap over
+  objects (``--boot`` resamples, the policies' curves resampled together), and
+  per seed (Thompson's and the policy's curves from the same seed).
+
+    python experiments/replay_seeds.py --seeds 10 --processes 2
+    python experiments/replay_seeds.py --objects 4 --seeds 2     # a smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from paths import KIMIA99, OUT
+
+from mabgrasp.experiments.curves import pulls_to_mean_within
+from mabgrasp.experiments.output import atomic_write_text
+from mabgrasp.experiments.paper import settings
+from mabgrasp.experiments.pool import StudyPool
+from mabgrasp.experiments.runs import checkpoints, run_problem, run_seed
+from mabgrasp.experiments.shared_runs import fresh_curve, fresh_lookup, play_all, shared_table
+
+#: Policies replayed by default: plain Thompson (the ratio's denominator), the
+#: correlated pair and Dex-Net 1.0's rule.
+POLICIES = ("thompson", "thompson-corr", "ttts-corr", "dexnet")
+
+#: Grasps best on the table judged on fresh samples beside the held ones (the
+#: reproduction's ``fresh_top``).
+FRESH_TOP = 100
+
+#: Offset between policy seeds (run seeds of the reproduction are 0..99).
+SEED_STRIDE = 10**9
+
+
+#: Checkpoints (pulls) over which a policy's per-object value is averaged: the
+#: stretch after the initial 1,000 pulls in which pulls to 3% is decided.
+WINDOW = (1100, 2000)
+
+
+def policy_seed(cfg, i: int, j: int) -> int:
+    """Planner seed of run ``i``'s ``j``-th replay (``j = 0``: the reproduction's)."""
+    return run_seed(cfg, i) + j * SEED_STRIDE
+
+
+def _one(args) -> dict:
+    """Run ``i``: its table built once, every policy replayed with each seed."""
+    cfg, i, n_seeds = args
+    import warnings
+
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec, problem = run_problem(cfg, i)
+    sampler, outcomes, truth = shared_table(problem, cfg, run_seed(cfg, i))
+    t = checkpoints(cfg).size
+    curves = {s.label: np.empty((n_seeds, t), np.float32) for s in cfg.policies}
+    held = {s.label: np.empty((n_seeds, t), np.int64) for s in cfg.policies}
+    for j in range(n_seeds):
+        played = play_all(cfg, outcomes, truth, policy_seed(cfg, i, j), problem)
+        for label, rec in played.items():
+            curves[label][j] = rec["norm_pf"]
+            held[label][j] = rec["best"]
+    # The reproduction's second reading: every held arm judged on fresh samples.
+    lookup, best = fresh_lookup(sampler, truth, [h.ravel() for h in held.values()],
+                                replace(cfg, fresh_top=FRESH_TOP))
+    fresh = {k: np.stack([fresh_curve(row, lookup, best) for row in h]).astype(np.float32)
+             for k, h in held.items()}
+    return {"index": i, "spec": spec, "curves": curves, "fresh": fresh,
+            "seconds": time.perf_counter() - t0, "neighbours": neighbour_agreement(problem, truth)}
+
+
+def neighbour_agreement(problem, truth: np.ndarray, near: float = 0.8) -> dict:
+    """How far the policies' kernel is right on this object's table.
+
+    Over the pairs of distinct arms with ``k >= near`` under
+    :data:`~mabgrasp.bandits.correlated.DEFAULT_KERNEL` (what thompson-corr
+    treats as nearly one grasp): the correlation of their table truths, the
+    mean absolute difference of the truths, and the same among the pairs
+    whose first arm is within 10% of the best (where the choice is made).
+    """
+    from mabgrasp.bandits.correlated import DEFAULT_KERNEL
+    from mabgrasp.bandits.kernel import GraspFeatures, neighbour_lists
+
+    cand = problem.candidates
+    lists = neighbour_lists(DEFAULT_KERNEL, GraspFeatures(cand.centers, cand.angles))
+    rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
+    sel = (rows != lists.indices) & (lists.weights >= near)
+    r, c = rows[sel], lists.indices[sel]
+    top = truth[r] >= 0.9 * truth.max()
+    gap = np.abs(truth[r] - truth[c])
+    return {"pairs": int(sel.sum()),
+            "rho": float(np.corrcoef(truth[r], truth[c])[0, 1]) if sel.sum() > 2 else np.nan,
+            "abs_diff": float(gap.mean()) if sel.any() else np.nan,
+            "top_pairs": int(top.sum()),
+            "top_abs_diff": float(gap[top].mean()) if top.any() else np.nan}
+
+
+def _to3(grid: np.ndarray, curves: np.ndarray) -> float:
+    return pulls_to_mean_within(grid, curves.astype(np.float64), 0.03)
+
+
+def summarise(grid: np.ndarray, curves: dict, base: str, n_boot: int, seed: int) -> dict:
+    """Pulls to 3% pooled and per seed, and ratios to ``base``.
+
+    Parameters
+    ----------
+    grid : (T,) int
+    curves : dict label -> (objects, seeds, T) float32
+    base : str
+        The ratios' denominator (plain Thompson).
+    n_boot : int
+        Bootstrap resamples over objects.
+    """
+    rng = np.random.default_rng(seed)
+    n_obj, n_seeds, _ = curves[base].shape
+    # Objects are the units: a resample draws objects, each with all its seeds.
+    per_object = {k: v.mean(axis=1) for k, v in curves.items()}
+    boots = rng.integers(0, n_obj, size=(n_boot, n_obj))
+    base_boot = np.array([_to3(grid, per_object[base][b]) for b in boots])
+    lo, hi = (int(np.searchsorted(grid, w)) for w in WINDOW)
+    window = {k: v[:, lo:hi + 1].mean(axis=1) for k, v in per_object.items()}
+    out = {}
+    for label, c in curves.items():
+        pooled = _to3(grid, per_object[label])
+        seeds = np.array([_to3(grid, c[:, j]) for j in range(n_seeds)])
+        base_seeds = np.array([_to3(grid, curves[base][:, j]) for j in range(n_seeds)])
+        s = {"pooled": pooled, "per_seed": seeds.tolist(),
+             "pooled_ratio": pooled / _to3(grid, per_object[base]),
+             "per_seed_ratio": (seeds / base_seeds).tolist()}
+        if label != base and n_boot:
+            ratio = np.array([_to3(grid, per_object[label][b]) for b in boots]) / base_boot
+            s["boot_ratio_q05_q50_q95"] = np.quantile(ratio, [0.05, 0.5, 0.95]).tolist()
+            s["boot_share_le_0.5"] = float(np.mean(ratio <= 0.5))
+        for at in (1500, 2000):
+            k = int(np.searchsorted(grid, at))
+            s[f"mean_at_{at}"] = float(per_object[label][:, k].mean())
+        value = window[label]
+        s["window_mean"] = float(value.mean())
+        if label not in (base, "dexnet") and "dexnet" in window:
+            d = value - window["dexnet"]
+            s["minus_dexnet"] = float(d.mean())
+            s["minus_dexnet_se"] = float(d.std(ddof=1) / np.sqrt(d.size))
+        out[label] = s
+    return out
+
+
+def by_agreement(grid: np.ndarray, curves: dict, neighbours: list, key: str = "top_abs_diff",
+                 groups: int = 3) -> dict:
+    """Per-object value of each policy against how well the kernel's near
+    pairs agree on that object (``neighbours[i][key]``).
+
+    Each object's value is its mean normalised P_F over :data:`WINDOW`,
+    averaged over seeds. Returned: the Spearman correlation of ``key`` with
+    thompson-corr's value and with its gain over Thompson, and pulls to 3%
+    (pooled over seeds) of each policy within ``groups`` equal-count groups of
+    objects sorted by ``key`` (objects without a near pair in the top 10% are
+    left out).
+    """
+    from scipy.stats import spearmanr
+
+    x = np.array([n[key] for n in neighbours], dtype=np.float64)
+    lo, hi = (int(np.searchsorted(grid, w)) for w in WINDOW)
+    value = {p: c.mean(axis=1)[:, lo:hi + 1].mean(axis=1) for p, c in curves.items()}
+    ok = np.isfinite(x)
+    out = {"key": key, "objects": int(ok.sum()), "window": list(WINDOW)}
+    if "thompson-corr" in value:
+        gain = value["thompson-corr"] - value["thompson"]
+        out["spearman_value"] = float(spearmanr(x[ok], value["thompson-corr"][ok])[0])
+        out["spearman_gain"] = float(spearmanr(x[ok], gain[ok])[0])
+    idx = np.flatnonzero(ok)
+    order = idx[np.argsort(x[idx], kind="stable")]
+    out["groups"] = []
+    for part in np.array_split(order, groups):
+        out["groups"].append({
+            "range": [float(x[part].min()), float(x[part].max())], "objects": int(part.size),
+            "pulls_to_3pct": {p: _to3(grid, c[part].mean(axis=1)) for p, c in curves.items()},
+            "window_mean": {p: float(v[part].mean()) for p, v in value.items()}})
+    return out
+
+
+def _print_agreement(a: dict) -> None:
+    print(f"\n-- by how well near kernel pairs (k >= 0.8, first arm within 10% of the best) "
+          f"agree on the table: {a['key']}, {a['objects']} objects --")
+    if "spearman_value" in a:
+        print(f"Spearman with thompson-corr's mean normalised P_F over {a['window'][0]:,}-"
+              f"{a['window'][1]:,} pulls: {a['spearman_value']:+.2f}; with its gain over "
+              f"Thompson there: {a['spearman_gain']:+.2f}")
+    for g in a["groups"]:
+        cells = "  ".join(f"{p} {v:,.0f} ({g['window_mean'][p]:.3f})"
+                          for p, v in g["pulls_to_3pct"].items())
+        print(f"  {a['key']} in [{g['range'][0]:.4f}, {g['range'][1]:.4f}], "
+              f"{g['objects']} objects: to 3% (window mean)  {cells}")
+
+
+def _check_seed0(grid: np.ndarray, curves: dict, objects: int) -> str:
+    """Seed 0 against the reproduction's own curves, when they are on disk."""
+    path = OUT / "original" / "fig1_curves.npz"
+    if not path.exists():
+        return "no reproduction curves to check against"
+    ref = np.load(path)
+    worst = 0.0
+    for label, c in curves.items():
+        if label not in ref:
+            continue
+        worst = max(worst, float(np.max(np.abs(ref[label][:objects] - c[:, 0]))))
+    return f"seed 0 against {path.name}: largest difference {worst:.2e}"
+
+
+def _print_summary(reading: str, summary: dict) -> None:
+    what = ("table truth, the code's reading" if reading == "table" else
+            "fresh truth: 1,000 samples no policy saw")
+    print(f"\n-- {what} --")
+    print(f"{'policy':15s} {'pooled':>7s} {'ratio':>6s} {'boot 5-50-95%':>19s} {'P(<=.5)':>7s} "
+          f"{'seed 0':>7s} {'seeds median [range]':>22s} {'@1500':>7s} {'@2000':>7s} "
+          f"{'window':>7s} {'- dexnet':>16s}")
+    for label, s in summary.items():
+        seeds = np.array(s["per_seed"])
+        boot = s.get("boot_ratio_q05_q50_q95")
+        bt = "" if boot is None else "/".join(f"{b:.2f}" for b in boot)
+        share = "" if boot is None else f"{s['boot_share_le_0.5']:.2f}"
+        vs = (f"{s['minus_dexnet']:+.4f}+-{s['minus_dexnet_se']:.4f}"
+              if "minus_dexnet" in s else "")
+        print(f"{label:15s} {s['pooled']:7.0f} {s['pooled_ratio']:6.2f} {bt:>19s} {share:>7s} "
+              f"{seeds[0]:7.0f} {np.median(seeds):8.0f} [{seeds.min():.0f}, {seeds.max():.0f}]"
+              f"{'':>4s} {s['mean_at_1500']:7.4f} {s['mean_at_2000']:7.4f} "
+              f"{s['window_mean']:7.4f} {vs:>16s}")
+        if label != "thompson":
+            r = np.array(s["per_seed_ratio"])
+            print(f"{'':15s} per-seed ratio to thompson: median {np.median(r):.2f}, "
+                  f"[{r.min():.2f}, {r.max():.2f}], {int((r <= 0.5).sum())}/{r.size} at <= 0.5")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=10, help="planner seeds per object")
+    ap.add_argument("--objects", type=int, default=100)
+    ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--boot", type=int, default=2000, help="bootstrap resamples over objects")
+    ap.add_argument("--policies", nargs="+", default=list(POLICIES))
+    ap.add_argument("--out", default=str(OUT / "replay_seeds.json"))
+    args = ap.parse_args(argv)
+    if args.seeds < 1 or args.objects < 1:
+        ap.error("--seeds and --objects must be >= 1")
+    if "thompson" not in args.policies:
+        ap.error("--policies must include thompson (the ratios' denominator)")
+    from tqdm.auto import tqdm
+
+    study = settings(False, os.path.relpath(KIMIA99), 0, "original")["study"]
+    specs = {s.label: s for s in study.policies}
+    unknown = [p for p in args.policies if p not in specs]
+    if unknown:
+        ap.error(f"not a policy of the original study: {', '.join(unknown)}")
+    cfg = replace(study, runs=args.objects, fresh_top=0,
+                  policies=tuple(specs[p] for p in args.policies))
+    grid = checkpoints(cfg)
+    t0 = time.perf_counter()
+    jobs = [(cfg, i, args.seeds) for i in range(args.objects)]
+    with StudyPool(args.processes) as pool:
+        results = list(tqdm(pool.map(_one, jobs), total=len(jobs), desc="objects", unit="obj"))
+    curves = {p: np.stack([r["curves"][p] for r in results]) for p in args.policies}
+    fresh = {p: np.stack([r["fresh"][p] for r in results]) for p in args.policies}
+    print(f"\n== original, {args.objects} objects x {args.seeds} policy seeds, K = 1000 "
+          f"({time.perf_counter() - t0:.0f} s) ==")
+    print(_check_seed0(grid, curves, args.objects))
+    summary = {}
+    for reading, c in (("table", curves), ("fresh", fresh)):
+        summary[reading] = summarise(grid, c, "thompson", args.boot, seed=0)
+        _print_summary(reading, summary[reading])
+    agreement = by_agreement(grid, curves, [r["neighbours"] for r in results])
+    _print_agreement(agreement)
+    report = {"args": vars(args), "summary": summary, "by_agreement": agreement,
+              "objects": [{"spec": r["spec"], "neighbours": r["neighbours"]} for r in results]}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
+    np.savez_compressed(Path(args.out).with_suffix(".npz"), grid=grid, **curves,
+                        **{f"{k} fresh": v for k, v in fresh.items()})
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
