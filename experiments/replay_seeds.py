@@ -23,6 +23,7 @@ Printed, per policy:
 
     python experiments/replay_seeds.py --seeds 10 --processes 2
     python experiments/replay_seeds.py --objects 4 --seeds 2     # a smoke run
+    python experiments/replay_seeds.py --plot-only              # redraw the figure
 """
 
 from __future__ import annotations
@@ -230,6 +231,44 @@ def _check_seed0(grid: np.ndarray, curves: dict, objects: int) -> str:
     return f"seed 0 against {path.name}: largest difference {worst:.2e}"
 
 
+def plot(grid: np.ndarray, readings: dict, path: Path, span=(800, 4000)) -> Path:
+    """Mean normalised P_F against pulls, one panel per truth reading: each
+    policy's curve over all runs, with the band between its lowest and highest
+    single-seed mean curve, and the 3% line.
+
+    Parameters
+    ----------
+    grid : (T,) int
+    readings : dict
+        reading -> label -> (objects, seeds, T) curves.
+    path : Path
+        PNG written atomically.
+    """
+    from mabgrasp.plotting import _pyplot, save_figure
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(readings), figsize=(5.2 * len(readings), 4.0),
+                             sharey=True, squeeze=False)
+    keep = (grid >= span[0]) & (grid <= span[1])
+    x = grid[keep]
+    for ax, (reading, curves) in zip(axes[0], readings.items(), strict=True):
+        for label, c in curves.items():
+            seeds = c[:, :, keep].mean(axis=0)  # (seeds, T): each seed's mean curve
+            line, = ax.plot(x, c[:, :, keep].mean(axis=(0, 1)), label=label, lw=1.6)
+            ax.fill_between(x, seeds.min(axis=0), seeds.max(axis=0), color=line.get_color(),
+                            alpha=0.18, lw=0)
+        ax.axhline(0.97, color="grey", lw=0.8, ls="--")
+        ax.set_title(f"{reading} truth: {c.shape[0]} objects x {c.shape[1]} seeds")
+        ax.set_xlabel("pulls (the first 1,000: every arm once)")
+        ax.set_ylim(0.8, 1.0)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("mean normalised P_F (band: seeds' range)")
+    axes[0, 0].legend(loc="lower right")
+    save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
 def _print_summary(reading: str, summary: dict) -> None:
     what = ("table truth, the code's reading" if reading == "table" else
             "fresh truth: 1,000 samples no policy saw")
@@ -262,7 +301,15 @@ def main(argv=None) -> None:
     ap.add_argument("--boot", type=int, default=2000, help="bootstrap resamples over objects")
     ap.add_argument("--policies", nargs="+", default=list(POLICIES))
     ap.add_argument("--out", default=str(OUT / "replay_seeds.json"))
+    ap.add_argument("--plot-only", action="store_true",
+                    help="redraw the figure from the curves beside --out")
     args = ap.parse_args(argv)
+    if args.plot_only:
+        data = np.load(Path(args.out).with_suffix(".npz"))
+        readings = {"table": {k: data[k] for k in data if k != "grid" and " " not in k},
+                    "fresh": {k[:-6]: data[k] for k in data if k.endswith(" fresh")}}
+        print(f"wrote {plot(data['grid'], readings, Path(args.out).with_suffix('.png'))}")
+        return
     if args.seeds < 1 or args.objects < 1:
         ap.error("--seeds and --objects must be >= 1")
     if "thompson" not in args.policies:
@@ -296,9 +343,10 @@ def main(argv=None) -> None:
               "objects": [{"spec": r["spec"], "neighbours": r["neighbours"]} for r in results]}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
+    png = Path(args.out).with_suffix(".png")
     np.savez_compressed(Path(args.out).with_suffix(".npz"), grid=grid, **curves,
                         **{f"{k} fresh": v for k, v in fresh.items()})
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out} and {plot(grid, {'table': curves, 'fresh': fresh}, png)}")
 
 
 if __name__ == "__main__":
