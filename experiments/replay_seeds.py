@@ -53,6 +53,11 @@ POLICIES = ("thompson", "thompson-corr", "ttts-corr", "dexnet")
 #: reproduction's ``fresh_top``).
 FRESH_TOP = 100
 
+#: Checkpoint (pulls) at which the recommendations' shortfall is split
+#: (:func:`split_deficit`): 500 pulls after the initial 1,000, where the
+#: correlated policies' mean curves stand just under the 3% line.
+DEFICIT_AT = 1500
+
 #: Offset between policy seeds (run seeds of the reproduction are 0..99).
 SEED_STRIDE = 10**9
 
@@ -90,24 +95,54 @@ def _one(args) -> dict:
                                 replace(cfg, fresh_top=FRESH_TOP))
     fresh = {k: np.stack([fresh_curve(row, lookup, best) for row in h]).astype(np.float32)
              for k, h in held.items()}
-    return {"index": i, "spec": spec, "curves": curves, "fresh": fresh,
-            "seconds": time.perf_counter() - t0, "neighbours": neighbour_agreement(problem, truth)}
+    lists = _near_lists(problem)
+    k = int(np.searchsorted(checkpoints(cfg), DEFICIT_AT))
+    deficit = {label: split_deficit(h[:, k], truth, lists) for label, h in held.items()}
+    return {"index": i, "spec": spec, "curves": curves, "fresh": fresh, "deficit": deficit,
+            "seconds": time.perf_counter() - t0,
+            "neighbours": neighbour_agreement(truth, lists)}
 
 
-def neighbour_agreement(problem, truth: np.ndarray, near: float = 0.8) -> dict:
-    """How far the policies' kernel is right on this object's table.
-
-    Over the pairs of distinct arms with ``k >= near`` under
-    :data:`~mabgrasp.bandits.correlated.DEFAULT_KERNEL` (what thompson-corr
-    treats as nearly one grasp): the correlation of their table truths, the
-    mean absolute difference of the truths, and the same among the pairs
-    whose first arm is within 10% of the best (where the choice is made).
-    """
+def _near_lists(problem):
+    """The neighbour lists of :data:`~mabgrasp.bandits.correlated.DEFAULT_KERNEL`
+    over this problem's candidates."""
     from mabgrasp.bandits.correlated import DEFAULT_KERNEL
     from mabgrasp.bandits.kernel import GraspFeatures, neighbour_lists
 
     cand = problem.candidates
-    lists = neighbour_lists(DEFAULT_KERNEL, GraspFeatures(cand.centers, cand.angles))
+    return neighbour_lists(DEFAULT_KERNEL, GraspFeatures(cand.centers, cand.angles))
+
+
+def split_deficit(arms: np.ndarray, truth: np.ndarray, lists, near: float = 0.8) -> np.ndarray:
+    """Each recommendation's shortfall ``1 - P_F(a) / max P_F``, split in two.
+
+    ``within``: what the best arm among ``a``'s near neighbours (``k >= near``,
+    ``a`` itself included) has over ``a``, the part a better pick inside the
+    right neighbourhood would recover; ``region``: the rest, ``1 - max_near /
+    max P_F``, the part only finding another neighbourhood recovers.
+
+    Returns
+    -------
+    (n, 2) float64: ``within``, ``region`` per recommended arm.
+    """
+    best = truth.max()
+    out = np.empty((arms.size, 2))
+    for r, a in enumerate(np.asarray(arms, dtype=np.int64)):
+        lo, hi = lists.indptr[a], lists.indptr[a + 1]
+        nb = lists.indices[lo:hi][lists.weights[lo:hi] >= near]
+        top = max(truth[a], truth[nb].max() if nb.size else truth[a])
+        out[r] = ((top - truth[a]) / best, 1.0 - top / best)
+    return out
+
+
+def neighbour_agreement(truth: np.ndarray, lists, near: float = 0.8) -> dict:
+    """How far the policies' kernel is right on this object's table.
+
+    Over the pairs of distinct arms with ``k >= near`` in ``lists`` (what
+    thompson-corr treats as nearly one grasp): the correlation of their table
+    truths, the mean absolute difference of the truths, and the same among the
+    pairs whose first arm is within 10% of the best (where the choice is made).
+    """
     rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
     sel = (rows != lists.indices) & (lists.weights >= near)
     r, c = rows[sel], lists.indices[sel]
@@ -337,9 +372,19 @@ def main(argv=None) -> None:
     for reading, c in (("table", curves), ("fresh", fresh)):
         summary[reading] = summarise(grid, c, "thompson", args.boot, seed=0)
         _print_summary(reading, summary[reading])
+    print(f"\n-- the shortfall 1 - P_F/best of the arm held at {DEFICIT_AT:,} pulls (table "
+          "truth), mean over runs: within its near neighbours (k >= 0.8) / beyond them --")
+    deficit = {}
+    for label in args.policies:
+        d = np.concatenate([r["deficit"][label] for r in results])
+        deficit[label] = {"within": float(d[:, 0].mean()), "region": float(d[:, 1].mean()),
+                          "runs": int(d.shape[0])}
+        print(f"  {label:15s} {d[:, 0].mean():.4f} / {d[:, 1].mean():.4f} "
+              f"(total {d.sum(axis=1).mean():.4f}; {d.shape[0]} runs)")
     agreement = by_agreement(grid, curves, [r["neighbours"] for r in results])
     _print_agreement(agreement)
     report = {"args": vars(args), "summary": summary, "by_agreement": agreement,
+              "deficit_at": DEFICIT_AT, "deficit": deficit,
               "objects": [{"spec": r["spec"], "neighbours": r["neighbours"]} for r in results]}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
