@@ -263,11 +263,15 @@ def correlation(cfg: StudyConfig, objects: int, position: str) -> dict:
     return out
 
 
-def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int) -> dict:
+def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int,
+                 round_pulls: int | None = None) -> dict:
     """The split scheme's subsets for thompson-corr: arcs of the axis angle
     (neighbours share a subset) against random subsets (cross-subset
     neighbours' evidence is lost), M = 2 and 4, on the first ``objects`` runs;
-    serial thompson-corr and plain Thompson beside them."""
+    serial thompson-corr and plain Thompson beside them. ``round_pulls``: the
+    split plans' pulls a round (None: the scheme's default, ``max(M * 500,
+    horizon / 25)``); a plan records once a round, so smaller rounds read its
+    curve finer."""
     from mabgrasp.bandits.correlated import CorrelatedThompson
     from mabgrasp.distributed import plan_distributed, ray_session
     from mabgrasp.planner import Planner, build_stopping
@@ -277,8 +281,10 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int)
         f"split M={m} {how}" for m in (2, 4) for how in ("angle", "random")]
     curves = {k: [] for k in labels}
     kept = {k: [] for k in labels[2:]}
+    from tqdm.auto import tqdm
+
     with ray_session(num_cpus=2):
-        for i in range(objects):
+        for i in tqdm(range(objects), desc="split subsets", unit="obj"):
             run = prepare(cfg, i)
             truth, seed = run["truth"], run_seed(cfg, i)
             plans = {
@@ -294,7 +300,7 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int)
                     label = f"split M={m} {how}"
                     plans[label] = res = plan_distributed(
                         run["source"], pol, scheme="split", arms_per_round=m,
-                        max_pulls=horizon, seed=seed)
+                        max_pulls=horizon, seed=seed, round_pulls=round_pulls)
                     kept[label].append(_weight_kept(run["source"], how, m, seed, horizon))
             for label, res in plans.items():
                 curves[label].append(normalised_at(res.trace, grid, truth))
@@ -312,6 +318,16 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int)
         print(f"  {label:22s} {table[label]['pulls_to_3pct']:6.0f} "
               + " ".join(f"{v:7.4f}" for v in vals)
               + ("" if not w else f"  {np.mean(w):.2f}"))
+    for m in (2, 4):
+        # Paired over objects: the same object, seed and pulls in both plans.
+        d = (np.stack(curves[f"split M={m} angle"]) - np.stack(curves[f"split M={m} random"]))
+        diff = [(float(d[:, np.searchsorted(grid, t)].mean()),
+                 float(d[:, np.searchsorted(grid, t)].std(ddof=1) / math.sqrt(objects))
+                 if objects > 1 else math.nan) for t in marks]
+        table[f"M={m} angle - random"] = {"at": marks, "mean_se": diff}
+        print(f"  M={m} arcs - random, paired: "
+              + "  ".join(f"@{t}: {a:+.4f} +- {b:.4f}" for t, (a, b) in zip(marks, diff,
+                                                                             strict=True)))
     return table
 
 
@@ -361,6 +377,8 @@ def main(argv=None) -> None:
                          "(KernelConfig.position; line: the policies' DEFAULT_KERNEL there)")
     ap.add_argument("--split", type=int, default=0,
                     help="objects in the split-scheme subsets comparison (starts Ray)")
+    ap.add_argument("--split-round", type=int, default=None,
+                    help="pulls a round of the --split plans (default: the scheme's)")
     ap.add_argument("--quick", action="store_true", help="truth from 200 samples, no refinement")
     ap.add_argument("--truth-samples", type=int, default=400)
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
@@ -419,7 +437,8 @@ def main(argv=None) -> None:
             if args.correlation:
                 entry["correlation"] = correlation(cfg, args.correlation, args.position)
             if args.split:
-                entry["split"] = split_effect(cfg, args.split, args.horizon, args.check_every)
+                entry["split"] = split_effect(cfg, args.split, args.horizon, args.check_every,
+                                              args.split_round)
             report["protocols"][setting] = entry
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
