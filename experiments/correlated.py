@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 from paths import KIMIA99, OUT
 
-from mabgrasp.experiments.curves import normalised_at, pulls_to_mean_within
+from mabgrasp.experiments.curves import pulls_to_mean_within
 from mabgrasp.experiments.output import atomic_write_text
 from mabgrasp.experiments.pool import StudyPool
 from mabgrasp.experiments.runs import TRUTH_START, ground_truth, run_problem, run_seed
@@ -263,96 +263,6 @@ def correlation(cfg: StudyConfig, objects: int, position: str) -> dict:
     return out
 
 
-def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int,
-                 round_pulls: int | None = None) -> dict:
-    """The split scheme's subsets for thompson-corr: arcs of the axis angle
-    (neighbours share a subset) against random subsets (cross-subset
-    neighbours' evidence is lost), M = 2 and 4, on the first ``objects`` runs;
-    serial thompson-corr and plain Thompson beside them. ``round_pulls``: the
-    split plans' pulls a round (None: the scheme's default, ``max(M * 500,
-    horizon / 25)``); a plan records once a round, so smaller rounds read its
-    curve finer."""
-    from mabgrasp.bandits.correlated import CorrelatedThompson
-    from mabgrasp.distributed import plan_distributed, ray_session
-    from mabgrasp.planner import Planner, build_stopping
-
-    grid = np.arange(check_every, horizon + 1, check_every)
-    labels = ["thompson (serial)", "thompson-corr (serial)"] + [
-        f"split M={m} {how}" for m in (2, 4) for how in ("angle", "random")]
-    curves = {k: [] for k in labels}
-    kept = {k: [] for k in labels[2:]}
-    from tqdm.auto import tqdm
-
-    with ray_session(num_cpus=2):
-        for i in tqdm(range(objects), desc="split subsets", unit="obj"):
-            run = prepare(cfg, i)
-            truth, seed = run["truth"], run_seed(cfg, i)
-            plans = {
-                "thompson (serial)": Planner(run["source"], "thompson", build_stopping(horizon),
-                                             seed=seed, check_every=check_every,
-                                             init_pulls=cfg.init_pulls).run(),
-                "thompson-corr (serial)": Planner(
-                    run["source"], CorrelatedThompson(), build_stopping(horizon), seed=seed,
-                    check_every=check_every, init_pulls=cfg.init_pulls).run()}
-            for m in (2, 4):
-                for how in ("angle", "random"):
-                    pol = CorrelatedThompson(split=how)
-                    label = f"split M={m} {how}"
-                    plans[label] = res = plan_distributed(
-                        run["source"], pol, scheme="split", arms_per_round=m,
-                        max_pulls=horizon, seed=seed, round_pulls=round_pulls)
-                    kept[label].append(_weight_kept(run["source"], how, m, seed, horizon))
-            for label, res in plans.items():
-                curves[label].append(normalised_at(res.trace, grid, truth))
-    marks = [m for m in (2000, 5000, 15000) if m <= horizon]
-    print(f"\n-- split scheme subsets for thompson-corr, {objects} objects --")
-    print(f"{'':24s} {'to 3%':>6s} " + " ".join(f"{'@' + str(m):>7s}" for m in marks)
-          + "  kernel weight inside subsets")
-    table = {}
-    for label, cs in curves.items():
-        c = np.stack(cs)
-        vals = [float(c[:, np.searchsorted(grid, m)].mean()) for m in marks]
-        w = kept.get(label)
-        table[label] = {"pulls_to_3pct": pulls_to_mean_within(grid, c, 0.03),
-                        "norm_pf": vals, "weight_kept": None if not w else float(np.mean(w))}
-        print(f"  {label:22s} {table[label]['pulls_to_3pct']:6.0f} "
-              + " ".join(f"{v:7.4f}" for v in vals)
-              + ("" if not w else f"  {np.mean(w):.2f}"))
-    for m in (2, 4):
-        # Paired over objects: the same object, seed and pulls in both plans.
-        d = (np.stack(curves[f"split M={m} angle"]) - np.stack(curves[f"split M={m} random"]))
-        diff = [(float(d[:, np.searchsorted(grid, t)].mean()),
-                 float(d[:, np.searchsorted(grid, t)].std(ddof=1) / math.sqrt(objects))
-                 if objects > 1 else math.nan) for t in marks]
-        table[f"M={m} angle - random"] = {"at": marks, "mean_se": diff}
-        print(f"  M={m} arcs - random, paired: "
-              + "  ".join(f"@{t}: {a:+.4f} +- {b:.4f}" for t, (a, b) in zip(marks, diff,
-                                                                             strict=True)))
-    return table
-
-
-def _weight_kept(source, how: str, m: int, seed: int, horizon: int) -> float:
-    """Share of the kernel weight between distinct arms that stays inside a
-    subset, for the subsets the split scheme draws
-    (:func:`mabgrasp.distributed.split.draw_subsets`)."""
-    from mabgrasp.bandits.context import PolicyContext
-    from mabgrasp.bandits.correlated import CorrelatedThompson
-    from mabgrasp.distributed.split import draw_subsets
-
-    pol = CorrelatedThompson(split=how)
-    pol.prepare(PolicyContext.for_source(source, horizon, seed))
-    subsets = draw_subsets(pol, pol.n_arms, m, seed)
-    lists = pol.lists
-    which = np.empty(lists.n_arms, np.int64)
-    for s, arms in enumerate(subsets):
-        which[np.asarray(arms)] = s
-    rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
-    off = rows != lists.indices
-    w = lists.weights[off].astype(np.float64)
-    same = which[rows[off]] == which[lists.indices[off]]
-    return float(w[same].sum() / max(w.sum(), 1e-300))
-
-
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200, help="0: only --sweep/--correlation")
@@ -437,8 +347,10 @@ def main(argv=None) -> None:
             if args.correlation:
                 entry["correlation"] = correlation(cfg, args.correlation, args.position)
             if args.split:
+                from correlated_split import split_effect
+
                 entry["split"] = split_effect(cfg, args.split, args.horizon, args.check_every,
-                                              args.split_round)
+                                              prepare, args.split_round)
             report["protocols"][setting] = entry
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, json.dumps(report, indent=1, default=float))
