@@ -12,14 +12,22 @@ reproduction's own (its curves are checked against
 ``experiments/out/original/fig1_curves.npz`` when that file is there); the
 others are ``run_seed + j * 10**9``, seeds no run uses.
 
-Printed, per policy:
+Printed, per policy, on the code's table truth and on fresh truth (the held
+arms judged on 1,000 samples no policy saw, as the reproduction's second
+reading):
 
-* pulls to 3% on the mean curve over all ``100 x seeds`` runs (the table's
-  reading with the policy's randomness averaged out), and per seed (its
-  median and range);
+* pulls to 3% on the mean curve over all ``100 x seeds`` runs (the policy's
+  randomness averaged out), and per seed (its median and range);
 * the ratio to plain Thompson on the pooled curves, with a bootstrap over
   objects (``--boot`` resamples, the policies' curves resampled together), and
-  per seed (Thompson's and the policy's curves from the same seed).
+  per seed (Thompson's and the policy's curves from the same seed);
+* the mean normalised P_F over :data:`WINDOW`, and its paired difference to
+  Dex-Net's rule over objects;
+
+then the shortfall of the arm held at :data:`DEFICIT_AT` pulls split into
+within its near kernel neighbours and beyond them (:func:`split_deficit`),
+and each policy by how well near kernel pairs agree on the object's table
+(:func:`neighbour_agreement`, :func:`by_agreement`).
 
     python experiments/replay_seeds.py --seeds 10 --processes 2
     python experiments/replay_seeds.py --objects 4 --seeds 2     # a smoke run
@@ -60,7 +68,6 @@ DEFICIT_AT = 1500
 
 #: Offset between policy seeds (run seeds of the reproduction are 0..99).
 SEED_STRIDE = 10**9
-
 
 #: Checkpoints (pulls) over which a policy's per-object value is averaged: the
 #: stretch after the initial 1,000 pulls in which pulls to 3% is decided.
@@ -159,6 +166,12 @@ def _to3(grid: np.ndarray, curves: np.ndarray) -> float:
     return pulls_to_mean_within(grid, curves.astype(np.float64), 0.03)
 
 
+def _window(grid: np.ndarray, per_object: np.ndarray) -> np.ndarray:
+    """(objects,) mean of ``(objects, T)`` curves over the checkpoints in :data:`WINDOW`."""
+    lo, hi = (int(np.searchsorted(grid, w)) for w in WINDOW)
+    return per_object[:, lo:hi + 1].mean(axis=1)
+
+
 def summarise(grid: np.ndarray, curves: dict, base: str, n_boot: int, seed: int) -> dict:
     """Pulls to 3% pooled and per seed, and ratios to ``base``.
 
@@ -177,8 +190,7 @@ def summarise(grid: np.ndarray, curves: dict, base: str, n_boot: int, seed: int)
     per_object = {k: v.mean(axis=1) for k, v in curves.items()}
     boots = rng.integers(0, n_obj, size=(n_boot, n_obj))
     base_boot = np.array([_to3(grid, per_object[base][b]) for b in boots])
-    lo, hi = (int(np.searchsorted(grid, w)) for w in WINDOW)
-    window = {k: v[:, lo:hi + 1].mean(axis=1) for k, v in per_object.items()}
+    window = {k: _window(grid, v) for k, v in per_object.items()}
     out = {}
     for label, c in curves.items():
         pooled = _to3(grid, per_object[label])
@@ -219,8 +231,7 @@ def by_agreement(grid: np.ndarray, curves: dict, neighbours: list, key: str = "t
     from scipy.stats import spearmanr
 
     x = np.array([n[key] for n in neighbours], dtype=np.float64)
-    lo, hi = (int(np.searchsorted(grid, w)) for w in WINDOW)
-    value = {p: c.mean(axis=1)[:, lo:hi + 1].mean(axis=1) for p, c in curves.items()}
+    value = {p: _window(grid, c.mean(axis=1)) for p, c in curves.items()}
     ok = np.isfinite(x)
     out = {"key": key, "objects": int(ok.sum()), "window": list(WINDOW)}
     if "thompson-corr" in value:
