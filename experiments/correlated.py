@@ -239,13 +239,11 @@ def correlation(cfg: StudyConfig, objects: int, position: str) -> dict:
     for i in range(objects):
         run = prepare(cfg, i)
         cand = run["problem"].candidates
-        lists = neighbour_lists(kernel, GraspFeatures(cand.centers, cand.angles))
+        lists = neighbour_lists(kernel, GraspFeatures.of(cand))
         x = run["source"].outcome_table(300).outcomes.astype(np.float64)
         x = x - x.mean(axis=1, keepdims=True)
         sd = np.sqrt((x * x).mean(axis=1))
-        rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
-        keep = rows != lists.indices
-        r, c, w = rows[keep], lists.indices[keep], lists.weights[keep]
+        r, c, w = lists.pairs()
         ok = (sd[r] > 0) & (sd[c] > 0)
         rho = np.full(r.size, np.nan)
         rho[ok] = (x[r[ok]] * x[c[ok]]).mean(axis=1) / (sd[r[ok]] * sd[c[ok]])

@@ -20,10 +20,12 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int,
     (neighbours share a subset) against random subsets (cross-subset
     neighbours' evidence is lost), M = 2 and 4, on the first ``objects`` runs;
     serial thompson-corr and plain Thompson beside them. ``round_pulls``: the
-    split plans' pulls a round (None: the scheme's default, ``max(M * 500,
-    horizon / 25)``); a plan records once a round, so smaller rounds read its
+    split plans' pulls a round (None: the scheme's default, ``max(2 M sub_batch,
+    M min_round_pulls, horizon / 25)``, M x 500 here); a plan records once a round, so smaller rounds read its
     curve finer. ``prepare`` is ``correlated.prepare`` (run ``i``'s problem,
     truth and live sampler)."""
+    from tqdm.auto import tqdm
+
     from mabgrasp.bandits.correlated import CorrelatedThompson
     from mabgrasp.distributed import plan_distributed, ray_session
     from mabgrasp.planner import Planner, build_stopping
@@ -33,8 +35,6 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int,
         f"split M={m} {how}" for m in (2, 4) for how in ("angle", "random")]
     curves = {k: [] for k in labels}
     kept = {k: [] for k in labels[2:]}
-    from tqdm.auto import tqdm
-
     with ray_session(num_cpus=2):
         for i in tqdm(range(objects), desc="split subsets", unit="obj"):
             run = prepare(cfg, i)
@@ -72,10 +72,11 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int,
               + ("" if not w else f"  {np.mean(w):.2f}"))
     for m in (2, 4):
         # Paired over objects: the same object, seed and pulls in both plans.
-        d = (np.stack(curves[f"split M={m} angle"]) - np.stack(curves[f"split M={m} random"]))
-        diff = [(float(d[:, np.searchsorted(grid, t)].mean()),
-                 float(d[:, np.searchsorted(grid, t)].std(ddof=1) / math.sqrt(objects))
-                 if objects > 1 else math.nan) for t in marks]
+        d = np.stack(curves[f"split M={m} angle"]) - np.stack(curves[f"split M={m} random"])
+        at = [d[:, np.searchsorted(grid, t)] for t in marks]
+        diff = [(float(v.mean()),
+                 float(v.std(ddof=1) / math.sqrt(objects)) if objects > 1 else math.nan)
+                for v in at]
         table[f"M={m} angle - random"] = {"at": marks, "mean_se": diff}
         print(f"  M={m} arcs - random, paired: "
               + "  ".join(f"@{t}: {a:+.4f} +- {b:.4f}" for t, (a, b) in zip(marks, diff,
@@ -94,12 +95,9 @@ def _weight_kept(source, how: str, m: int, seed: int, horizon: int) -> float:
     pol = CorrelatedThompson(split=how)
     pol.prepare(PolicyContext.for_source(source, horizon, seed))
     subsets = draw_subsets(pol, pol.n_arms, m, seed)
-    lists = pol.lists
-    which = np.empty(lists.n_arms, np.int64)
+    which = np.empty(pol.n_arms, np.int64)
     for s, arms in enumerate(subsets):
         which[np.asarray(arms)] = s
-    rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
-    off = rows != lists.indices
-    w = lists.weights[off].astype(np.float64)
-    same = which[rows[off]] == which[lists.indices[off]]
-    return float(w[same].sum() / max(w.sum(), 1e-300))
+    rows, cols, w = pol.lists.pairs()
+    w = w.astype(np.float64)
+    return float(w[which[rows] == which[cols]].sum() / max(w.sum(), 1e-300))

@@ -57,10 +57,6 @@ from mabgrasp.experiments.shared_runs import fresh_curve, fresh_lookup, play_all
 #: correlated pair and Dex-Net 1.0's rule.
 POLICIES = ("thompson", "thompson-corr", "ttts-corr", "dexnet")
 
-#: Grasps best on the table judged on fresh samples beside the held ones (the
-#: reproduction's ``fresh_top``).
-FRESH_TOP = 100
-
 #: Checkpoint (pulls) at which the recommendations' shortfall is split
 #: (:func:`split_deficit`): 500 pulls after the initial 1,000, where the
 #: correlated policies' mean curves stand just under the 3% line.
@@ -98,8 +94,7 @@ def _one(args) -> dict:
             curves[label][j] = rec["norm_pf"]
             held[label][j] = rec["best"]
     # The reproduction's second reading: every held arm judged on fresh samples.
-    lookup, best = fresh_lookup(sampler, truth, [h.ravel() for h in held.values()],
-                                replace(cfg, fresh_top=FRESH_TOP))
+    lookup, best = fresh_lookup(sampler, truth, [h.ravel() for h in held.values()], cfg)
     fresh = {k: np.stack([fresh_curve(row, lookup, best) for row in h]).astype(np.float32)
              for k, h in held.items()}
     lists = _near_lists(problem)
@@ -116,8 +111,7 @@ def _near_lists(problem):
     from mabgrasp.bandits.correlated import DEFAULT_KERNEL
     from mabgrasp.bandits.kernel import GraspFeatures, neighbour_lists
 
-    cand = problem.candidates
-    return neighbour_lists(DEFAULT_KERNEL, GraspFeatures(cand.centers, cand.angles))
+    return neighbour_lists(DEFAULT_KERNEL, GraspFeatures.of(problem.candidates))
 
 
 def split_deficit(arms: np.ndarray, truth: np.ndarray, lists, near: float = 0.8) -> np.ndarray:
@@ -150,9 +144,9 @@ def neighbour_agreement(truth: np.ndarray, lists, near: float = 0.8) -> dict:
     truths, the mean absolute difference of the truths, and the same among the
     pairs whose first arm is within 10% of the best (where the choice is made).
     """
-    rows = np.repeat(np.arange(lists.n_arms), np.diff(lists.indptr))
-    sel = (rows != lists.indices) & (lists.weights >= near)
-    r, c = rows[sel], lists.indices[sel]
+    rows, cols, w = lists.pairs()
+    sel = w >= near
+    r, c = rows[sel], cols[sel]
     top = truth[r] >= 0.9 * truth.max()
     gap = np.abs(truth[r] - truth[c])
     return {"pairs": int(sel.sum()),
@@ -191,13 +185,14 @@ def summarise(grid: np.ndarray, curves: dict, base: str, n_boot: int, seed: int)
     boots = rng.integers(0, n_obj, size=(n_boot, n_obj))
     base_boot = np.array([_to3(grid, per_object[base][b]) for b in boots])
     window = {k: _window(grid, v) for k, v in per_object.items()}
+    base_pooled = _to3(grid, per_object[base])
+    base_seeds = np.array([_to3(grid, curves[base][:, j]) for j in range(n_seeds)])
     out = {}
     for label, c in curves.items():
         pooled = _to3(grid, per_object[label])
         seeds = np.array([_to3(grid, c[:, j]) for j in range(n_seeds)])
-        base_seeds = np.array([_to3(grid, curves[base][:, j]) for j in range(n_seeds)])
         s = {"pooled": pooled, "per_seed": seeds.tolist(),
-             "pooled_ratio": pooled / _to3(grid, per_object[base]),
+             "pooled_ratio": pooled / base_pooled,
              "per_seed_ratio": (seeds / base_seeds).tolist()}
         if label != base and n_boot:
             ratio = np.array([_to3(grid, per_object[label][b]) for b in boots]) / base_boot
@@ -367,8 +362,8 @@ def main(argv=None) -> None:
     unknown = [p for p in args.policies if p not in specs]
     if unknown:
         ap.error(f"not a policy of the original study: {', '.join(unknown)}")
-    cfg = replace(study, runs=args.objects, fresh_top=0,
-                  policies=tuple(specs[p] for p in args.policies))
+    # The study's fresh_top (100): the fresh reading judges what the reproduction's does.
+    cfg = replace(study, runs=args.objects, policies=tuple(specs[p] for p in args.policies))
     grid = checkpoints(cfg)
     t0 = time.perf_counter()
     jobs = [(cfg, i, args.seeds) for i in range(args.objects)]

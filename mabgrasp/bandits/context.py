@@ -54,6 +54,20 @@ class PolicyContext:
         if self.origin is not None and np.shape(self.origin) != (2,):
             raise ConfigError(f"origin must have shape (2,), got {np.shape(self.origin)}")
 
+    def subset(self, arms, budget: int | None = None) -> PolicyContext:
+        """The context of ``arms`` alone (a split-scheme subset), ``budget`` its own.
+
+        Its grasp features are these arms' and its ``origin`` stays this
+        context's (its own, else its centres' mean), so a line kernel over the
+        subset is this context's restricted to it.
+        """
+        arms = np.asarray(arms, dtype=np.int64)
+        if self.centers is None or self.angles is None:
+            return PolicyContext(arms.size, budget, seed=self.seed)
+        origin = self.centers.mean(axis=0) if self.origin is None else self.origin
+        return PolicyContext(arms.size, budget, centers=self.centers[arms],
+                             angles=self.angles[arms], seed=self.seed, origin=origin)
+
     @classmethod
     def for_source(cls, source, budget: int | None = None, seed: int = 0) -> PolicyContext:
         """The context of a reward source: grasp features when it has a problem."""

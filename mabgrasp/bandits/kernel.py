@@ -246,12 +246,20 @@ class NeighbourLists:
     def mean_degree(self) -> float:
         return float(self.indices.shape[0]) / max(1, self.n_arms)
 
+    def pairs(self, distinct: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The lists as ``(rows, cols, weights)``, one entry per ``(i, j)`` kept,
+        each ``(nnz,)``; ``distinct`` drops each arm's own entry (``i == j``)."""
+        rows = np.repeat(np.arange(self.n_arms), np.diff(self.indptr))
+        if not distinct:
+            return rows, self.indices, self.weights
+        keep = rows != self.indices
+        return rows[keep], self.indices[keep], self.weights[keep]
+
     def dense(self) -> np.ndarray:
         """(K, K) float64 matrix with zeros off the lists (tests, small K)."""
-        k = self.n_arms
-        out = np.zeros((k, k))
-        rows = np.repeat(np.arange(k), np.diff(self.indptr))
-        out[rows, self.indices] = self.weights
+        out = np.zeros((self.n_arms, self.n_arms))
+        rows, cols, weights = self.pairs(distinct=False)
+        out[rows, cols] = weights
         return out
 
 

@@ -87,13 +87,9 @@ class SplitScheme:
 
     def _subset_context(self, s: int) -> PolicyContext:
         """What subset ``s``'s policy is told: its arms' grasp features, its budget."""
-        arms = self.subset_arms[s]
         full = PolicyContext.for_source(self.source, self.cfg.max_pulls, seed=self.cfg.seed)
-        return PolicyContext(
-            arms.size, max(1, self._main_budget() // len(self.subset_arms)),
-            centers=None if full.centers is None else full.centers[arms],
-            angles=None if full.angles is None else full.angles[arms], seed=self.cfg.seed,
-            origin=None if full.centers is None else full.centers.mean(axis=0))
+        return full.subset(self.subset_arms[s],
+                           max(1, self._main_budget() // len(self.subset_arms)))
 
     def _start_subsets(self) -> None:
         cfg = self.cfg

@@ -95,8 +95,7 @@ def test_a_subsets_line_kernel_is_the_whole_problems_given_its_origin():
     np.testing.assert_allclose(grasp_kernel(cfg, part), whole, rtol=0, atol=1e-12)
     own = GraspFeatures(x.centers[arms], x.angles[arms])
     assert np.abs(grasp_kernel(cfg, own) - whole).max() > 1e-3
-    ctx = PolicyContext(arms.size, 100, centers=x.centers[arms], angles=x.angles[arms],
-                        origin=x.centers.mean(axis=0))
+    ctx = PolicyContext(x.n_arms, centers=x.centers, angles=x.angles).subset(arms, 100)
     pol = make_policy("thompson-corr", kernel=cfg)
     pol.prepare(ctx)
     dense = whole.copy()
@@ -294,9 +293,10 @@ def test_smoothing_finds_a_planted_plateau_faster_than_its_own_counts(position):
     for name in ("thompson", "thompson-corr"):
         vals = []
         for seed in range(8):
-            pol = make_policy(name, kernel=kernel) if name != "thompson" else make_policy(name)
-            if name != "thompson":
-                pol.set_features(x)
+            if name == "thompson":
+                pol = make_policy(name)
+            else:
+                pol = make_policy(name, kernel=kernel, features=x)
             p = Planner(BernoulliArms(means, seed=seed), pol, build_stopping(400), seed=seed)
             vals.append(means[p.run().best_arm])
         got[name] = float(np.mean(vals))
