@@ -1,0 +1,169 @@
+"""The grasp-model contract: the one interface between a model and the planner.
+
+Laskey et al. (CASE 2015, Sec. III) model each of ``K`` candidate grasps as a
+Bernoulli arm whose success probability ``P_F`` is the probability of force
+closure under shape, pose, approach and friction uncertainty. Everything above
+the model (posteriors, policies, the planner, the batch and split schemes,
+datasets, the store, jobs and experiments) needs exactly this of a model:
+
+- ``n_arms``: ``K``;
+- ``sampler(seed, crn=...)``: a :class:`RewardSource` whose ``pull(arms, pulls)``
+  returns the rewards of the ``pulls[i]``-th pull of ``arms[i]``, a pure
+  function of ``(seed, arm, pull index)`` (counter streams, :mod:`mabgrasp.rng`),
+  so a pull means the same on any process or worker count;
+- ``features()``: each arm's grasp centre and closing axis, for the correlated
+  kernels (Mahler et al., Dex-Net 1.0, ICRA 2016, Sec. V);
+- ``grasp(arm)``: the arm's geometry, JSON-ready, for output;
+- ``fingerprint()``: a digest of everything that determines the rewards, for
+  the result store;
+- ``draw(ax, arms)``: a picture of the object with some arms drawn on it.
+
+A model is declared by subclassing :class:`GraspModel`; a reward source by
+satisfying :class:`RewardSource`. Nothing above the model imports a model's own
+modules: :func:`mabgrasp.models.registry.build_model` picks the model from the
+input.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from mabgrasp.errors import ConfigError
+
+__all__ = ["ArmFeatures", "GraspModel", "RewardSource"]
+
+
+class RewardSource(Protocol):
+    """Reproducible Bernoulli rewards of ``K`` arms.
+
+    Attributes
+    ----------
+    n_arms : int
+        ``K >= 1``.
+    """
+
+    @property
+    def n_arms(self) -> int: ...
+
+    def pull(self, arms: np.ndarray, pulls: np.ndarray) -> np.ndarray:
+        """Rewards of the ``pulls[i]``-th pull of arm ``arms[i]``.
+
+        Parameters
+        ----------
+        arms : (n,) int64
+            Arm indices in ``[0, K)``.
+        pulls : (n,) int64
+            Pull indices ``>= 0``; the same ``(arm, pull)`` always gives the same
+            reward under one seed.
+
+        Returns
+        -------
+        (n,) float64
+            0.0 or 1.0 (force closure failed or held).
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class ArmFeatures:
+    """Grasp centres and closing axes of ``K`` arms, in the model's frame.
+
+    Attributes
+    ----------
+    centers : (K, d) float64
+        Grasp centres, ``d = 2`` (planar, grid cells) or ``3`` (metres).
+    axes : (K, d) float64
+        Unit closing axes; ``a`` and ``-a`` are the same parallel-jaw grasp.
+    unit : str
+        Length unit of ``centers``: ``"cell"`` or ``"m"``.
+    """
+
+    centers: np.ndarray = field(repr=False)
+    axes: np.ndarray = field(repr=False)
+    unit: str = "cell"
+
+    def __post_init__(self) -> None:
+        c = np.ascontiguousarray(self.centers, dtype=np.float64)
+        a = np.ascontiguousarray(self.axes, dtype=np.float64)
+        if c.ndim != 2 or c.shape[1] not in (2, 3) or a.shape != c.shape or c.shape[0] < 1:
+            raise ConfigError(
+                f"centers and axes must both be (K, 2) or (K, 3), got {c.shape} and {a.shape}"
+            )
+        if not (np.isfinite(c).all() and np.isfinite(a).all()):
+            raise ConfigError("grasp centres and axes must be finite")
+        norms = np.linalg.norm(a, axis=1)
+        if not np.allclose(norms, 1.0, atol=1e-6):
+            raise ConfigError("grasp axes must be unit vectors")
+        if self.unit not in ("cell", "m"):
+            raise ConfigError(f"unit must be 'cell' or 'm', got {self.unit!r}")
+        object.__setattr__(self, "centers", c)
+        object.__setattr__(self, "axes", a)
+
+    @property
+    def n_arms(self) -> int:
+        return int(self.centers.shape[0])
+
+    @property
+    def dim(self) -> int:
+        return int(self.centers.shape[1])
+
+    def angles(self) -> np.ndarray:
+        """Planar axis angles in ``[0, pi)`` (rad), for ``d = 2`` only.
+
+        Returns
+        -------
+        (K,) float64
+        """
+        if self.dim != 2:
+            raise ConfigError("axis angles are defined for planar grasps only")
+        return np.mod(np.arctan2(self.axes[:, 1], self.axes[:, 0]), np.pi)
+
+
+class GraspModel(abc.ABC):
+    """One object's candidate grasps and their reward model.
+
+    Subclasses set :attr:`kind` and implement every abstract member. See the
+    module docstring for what each member means to the layers above.
+    """
+
+    #: Name of the model family (``"planar"``, ``"mesh"``, ...), recorded in results.
+    kind: ClassVar[str] = ""
+
+    @property
+    @abc.abstractmethod
+    def n_arms(self) -> int:
+        """``K``, the number of candidate grasps."""
+
+    @abc.abstractmethod
+    def sampler(self, seed: int = 0, *, crn: bool = True) -> RewardSource:
+        """A reward source whose draws are a pure function of ``(seed, arm, pull)``.
+
+        Parameters
+        ----------
+        seed : int
+            Seed of every draw.
+        crn : bool
+            Common random numbers: the ``j``-th pull of every arm shares its
+            shape and pose sample (each arm's rewards stay i.i.d.).
+        """
+
+    @abc.abstractmethod
+    def features(self) -> ArmFeatures:
+        """Every arm's grasp centre and closing axis."""
+
+    @abc.abstractmethod
+    def grasp(self, arm: int) -> dict[str, Any]:
+        """The geometry of ``arm`` as plain JSON-ready values, in the model's frame."""
+
+    @abc.abstractmethod
+    def fingerprint(self) -> str:
+        """A hex digest of everything that determines the rewards (the store's key)."""
+
+    @abc.abstractmethod
+    def draw(self, ax: Any, arms: Sequence[int]) -> None:
+        """Draw the object with ``arms`` on a matplotlib axes (best first)."""
