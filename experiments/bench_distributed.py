@@ -146,8 +146,8 @@ def bench_startup(ctx: dict) -> None:
 
 def bench_brute(ctx: dict, quick: bool) -> None:
     from mabgrasp.distributed import brute_force_distributed
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     section("Brute force, 1000 arms x 1000 samples (fish)")
     n = 400 if quick else 1000
@@ -215,9 +215,9 @@ def _speedup_runs(ctx: dict, label: str, run_one, reps: int = 3) -> float:
 def bench_plan20k(ctx: dict, quick: bool) -> None:
     from mabgrasp.bandits.policies import IterativePruning, UniformAllocation
     from mabgrasp.distributed import plan_distributed
-    from mabgrasp.planner import Planner, build_stopping
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     k = 20_000
     warm = ctx["warm"]
@@ -275,8 +275,8 @@ def bench_split20k(ctx: dict, quick: bool) -> None:
     two make exactly the same samples."""
     from mabgrasp.bandits.policies import UniformAllocation
     from mabgrasp.distributed import plan_distributed
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     k = 20_000
     warm = ctx["warm"]
@@ -314,9 +314,9 @@ def bench_split20k(ctx: dict, quick: bool) -> None:
 
 def bench_overhead(ctx: dict, quick: bool) -> None:
     from mabgrasp.distributed import plan_distributed
-    from mabgrasp.planner import Planner, build_stopping
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     budget = 5000 if quick else 10_000
     section(f"Coordinator overhead (fish, K=1000, Thompson, {budget} pulls, 2 workers)")
@@ -358,9 +358,9 @@ def bench_overhead(ctx: dict, quick: bool) -> None:
 
 def bench_efficiency(ctx: dict, quick: bool) -> None:
     from mabgrasp.distributed import brute_force_distributed, plan_distributed
-    from mabgrasp.planner import Planner, build_stopping, pulls_to_within
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
+    from mabgrasp.planning.planner import Planner, build_stopping, pulls_to_within
 
     shapes = ("fish", "box") if quick else ("fish", "box", "ell", "cross")
     seeds = range(3) if quick else range(5)
@@ -403,8 +403,8 @@ def bench_cluster(ctx: dict, quick: bool) -> None:
     from ray.cluster_utils import Cluster
 
     from mabgrasp.distributed import WarmActors, brute_force_distributed, plan_distributed
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     section("Simulated 4-node cluster (head + 3 nodes, 1 CPU each, on this 2-core machine)")
     if "warm" in ctx:

@@ -22,9 +22,9 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 from paths import KIMIA99  # noqa: E402
 
-from mabgrasp.problem import build_problem  # noqa: E402
-from mabgrasp.quality.reward import evaluate_batch  # noqa: E402
-from mabgrasp.shapes import builtin_shape, load_shape  # noqa: E402
+from mabgrasp.planar.problem import build_problem  # noqa: E402
+from mabgrasp.planar.quality.reward import evaluate_batch  # noqa: E402
+from mabgrasp.planar.shapes import builtin_shape, load_shape  # noqa: E402
 
 PAPER_S_PER_SAMPLE = 0.030
 DEFAULT_SHAPE = KIMIA99 / "trainimage1_1.png"

@@ -95,7 +95,7 @@ class Phase:
 def part_throughput(cluster: bool = False) -> None:
     import ray
 
-    from mabgrasp.dataset import PlanConfig, expand_paths, make_task, plan_object
+    from mabgrasp.dataset.tasks import PlanConfig, expand_paths, make_task, plan_object
     from mabgrasp.distributed.objects import plan_many
     from mabgrasp.distributed.tasks import TaskRunner
 
@@ -162,7 +162,7 @@ def _write_builtin_images(folder: Path, n: int) -> None:
     import cv2
     import numpy as np
 
-    from mabgrasp.builtin_shapes import builtin_masks
+    from mabgrasp.planar.builtin_shapes import builtin_masks
 
     masks = [(m() * 255).astype(np.uint8) for m in builtin_masks().values()]
     folder.mkdir(parents=True, exist_ok=True)
@@ -177,7 +177,7 @@ def _write_builtin_images(folder: Path, n: int) -> None:
 
 _DRIVER = """
 import resource, signal, sys, time
-from mabgrasp.cli import main
+from mabgrasp.cli.main import main
 # A shell's background job starts with SIGINT ignored; Ctrl-C at a terminal is not.
 signal.signal(signal.SIGINT, signal.default_int_handler)
 t = time.perf_counter()
@@ -219,7 +219,7 @@ def part_memory(big: int = 10_000) -> None:
             print(f"{n:6d} objects: peak RSS {rss[n] / 1024:.0f} MiB, {lines} lines, "
                   f"{wall:.0f} s ({n / wall:.1f} objects/s), exit {rc}")
             if rc:
-                from mabgrasp.store import summarize
+                from mabgrasp.dataset.store import summarize
 
                 for path, etype, msg in summarize(out).failures[:5]:
                     print(f"  failed: {Path(path).name}: {etype}: {msg}")
@@ -285,7 +285,7 @@ def _cold_start(recs: list[dict]) -> float:
 
 
 def _ray_data_plan(row: dict) -> dict:
-    from mabgrasp.dataset import PlanConfig, make_task, plan_object
+    from mabgrasp.dataset.tasks import PlanConfig, make_task, plan_object
 
     cfg = PlanConfig(**json.loads(row["cfg"]))
     out = plan_object(make_task(0, row["path"], cfg))
@@ -296,7 +296,7 @@ def part_raydata() -> None:
     import ray
     import ray.data
 
-    from mabgrasp.dataset import PlanConfig, expand_paths
+    from mabgrasp.dataset.tasks import PlanConfig, expand_paths
     from mabgrasp.distributed.objects import plan_many
     from mabgrasp.distributed.tasks import TaskRunner
 

@@ -25,7 +25,7 @@ import numpy as np
 from paths import KIMIA99
 
 from mabgrasp.bandits import BernoulliArms, make_policy
-from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.planning.planner import Planner, build_stopping
 
 SHAPE = KIMIA99 / "trainimage1_1.png"
 
@@ -56,10 +56,10 @@ def correlated_section() -> None:
     from dataclasses import replace
 
     from mabgrasp.bandits.correlated import DEFAULT_KERNEL
-    from mabgrasp.bandits.kernel import GraspFeatures, neighbour_lists
-    from mabgrasp.grasps import sample_candidates
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import load_shape
+    from mabgrasp.bandits.similarity import GraspFeatures, neighbour_lists
+    from mabgrasp.planar.grasps import sample_candidates
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import load_shape
 
     problem = build_problem(load_shape(SHAPE), n_grasps=1000, seed=0)
     feats = GraspFeatures(problem.candidates.centers, problem.candidates.angles)
@@ -98,7 +98,7 @@ def main() -> None:
     if SHAPE.exists():
         correlated_section()
     if SHAPE.exists():
-        cmd = [sys.executable, "-m", "mabgrasp.cli", "plan", str(SHAPE), "--grasps", "1000",
+        cmd = [sys.executable, "-m", "mabgrasp.cli.main", "plan", str(SHAPE), "--grasps", "1000",
                "--max-pulls", "10000", "--json"]
         subprocess.run(cmd, check=True, capture_output=True)  # warm the numba cache
         walls, loops = [], []

@@ -23,8 +23,8 @@ import numpy as np
 from paths import KIMIA99
 from scipy import linalg
 
-from mabgrasp.protocols import get_protocol
-from mabgrasp.shapes import load_shape
+from mabgrasp.config.presets import get_protocol
+from mabgrasp.planar.shapes import load_shape
 
 SHAPES = ("trainimage1_1", "trainimage3_2", "trainimage6_5", "trainimage9_3")
 FRESH_START = 1 << 40

@@ -2,7 +2,7 @@
 against plain Thompson and Dex-Net 1.0's rule, with interval coverage.
 
 Runs are the reproduction's objects and seeds under each protocol of the
-paper issue (:mod:`mabgrasp.protocols`: ``original``, what the paper's code
+paper issue (:mod:`mabgrasp.config.presets`: ``original``, what the paper's code
 did, and ``stated``, its text; as :func:`mabgrasp.experiments.runs.run_problem`:
 a Kimia-99 shape per run, K = 1000 candidates, brute-force truth with the
 leaders refined, every arm pulled ``init_pulls`` times first as the protocol
@@ -24,7 +24,7 @@ Printed, per noise setting:
 * coverage of the returned arm's 95% interval: the planner's (own pulls, what
   the stopping rules use), the same with a Bonferroni correction over the K
   arms (level 1 - 0.05 / K), the verified interval (Clopper-Pearson from
-  ``--verify`` fresh samples of the returned arm, :mod:`mabgrasp.verify`),
+  ``--verify`` fresh samples of the returned arm, :mod:`mabgrasp.planning.verify`),
   and the smoothed intervals of the correlated model: Dex-Net's plain sums
   (what Dex-Net 1.0 would have claimed) and the capped ones; and each one's
   mean width;
@@ -56,7 +56,7 @@ from paths import KIMIA99, OUT
 
 from mabgrasp.experiments.curves import pulls_to_mean_within
 from mabgrasp.experiments.output import atomic_write_text
-from mabgrasp.experiments.pool import StudyPool
+from mabgrasp.experiments.parallel import StudyPool
 from mabgrasp.experiments.runs import TRUTH_START, ground_truth, run_problem, run_seed
 from mabgrasp.experiments.setups import PROTOCOLS
 from mabgrasp.experiments.study import StudyConfig
@@ -103,8 +103,8 @@ def _one(args) -> dict:
     cfg, i, policies, horizon, check_every, n_verify = args
     from mabgrasp.bandits._beta import beta_interval
     from mabgrasp.bandits.registry import make_policy
-    from mabgrasp.planner import Planner, build_stopping
-    from mabgrasp.verify import verify
+    from mabgrasp.planning.planner import Planner, build_stopping
+    from mabgrasp.planning.verify import verify
 
     t0 = time.perf_counter()
     run = prepare(cfg, i)
@@ -193,7 +193,7 @@ def _print_summary(setting: str, n: int, summary: dict, horizon: int) -> None:
 
 def sweep(cfg: StudyConfig, objects: int, horizon: int, check_every: int, pool) -> dict:
     """Normalised P_F at a few budgets for a grid of length scales (first runs)."""
-    from mabgrasp.bandits.kernel import KernelConfig
+    from mabgrasp.bandits.similarity import KernelConfig
 
     policies = {"thompson": ("thompson", {}), "dexnet": ("dexnet", {})}
     for lc in (0.75, 1.5, 3.0):
@@ -226,7 +226,7 @@ def correlation(cfg: StudyConfig, objects: int, position: str) -> dict:
     centre kernel at :class:`KernelConfig`'s defaults (``"center"``, their
     former default)."""
     from mabgrasp.bandits.correlated import DEFAULT_KERNEL
-    from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, neighbour_lists
+    from mabgrasp.bandits.similarity import GraspFeatures, KernelConfig, neighbour_lists
 
     kernel = DEFAULT_KERNEL if position == "line" else KernelConfig()
     edges = np.array([0.05, 0.2, 0.4, 0.6, 0.8, 1.0])
@@ -294,7 +294,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     from tqdm.auto import tqdm
 
-    from mabgrasp.protocols import get_protocol
+    from mabgrasp.config.presets import get_protocol
 
     report = {"args": vars(args), "protocols": {}}
     scale_tables: dict = {}  # protocol -> this run's --scales table

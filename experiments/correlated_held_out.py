@@ -49,7 +49,7 @@ def ablation(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool,
              run_one) -> dict:
     """Dex-Net's rule against ``thompson-corr`` one difference at a time (its
     cap, recommendation, periodic angle, tolerance), and caps, on held-out runs."""
-    from mabgrasp.bandits.kernel import KernelConfig
+    from mabgrasp.bandits.similarity import KernelConfig
 
     plain = KernelConfig(tol=0.01, periodic=False)
     policies = {
@@ -80,7 +80,7 @@ def scales(cfg: StudyConfig, runs: int, horizon: int, check_every: int, pool,
            run_one, position: str = "center") -> dict:
     """``thompson-corr``'s kernel length scales (at its default cap) on held-out
     runs, ``c`` the kernel's ``position`` (``KernelConfig.position``)."""
-    from mabgrasp.bandits.kernel import KernelConfig
+    from mabgrasp.bandits.similarity import KernelConfig
 
     policies = {"thompson": ("thompson", {}), "dexnet": ("dexnet", {})}
     # Lines drop the offset along the axis, so their rows are ~3x longer at the
@@ -112,7 +112,7 @@ def plot_scales(tables: dict, path) -> None:
     path : str or Path
         PNG written atomically.
     """
-    from mabgrasp.plotting import _pyplot, save_figure
+    from mabgrasp.planar.plotting import _pyplot, save_figure
 
     plt = _pyplot()
     positions = list(tables)

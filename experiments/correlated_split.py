@@ -21,14 +21,14 @@ def split_effect(cfg: StudyConfig, objects: int, horizon: int, check_every: int,
     neighbours' evidence is lost), M = 2 and 4, on the first ``objects`` runs;
     serial thompson-corr and plain Thompson beside them. ``round_pulls``: the
     split plans' pulls a round (None: the scheme's default, ``max(2 M sub_batch,
-    M min_round_pulls, horizon / 25)``, M x 500 here); a plan records once a round, so smaller rounds read its
-    curve finer. ``prepare`` is ``correlated.prepare`` (run ``i``'s problem,
-    truth and live sampler)."""
+    M min_round_pulls, horizon / 25)``, M x 500 here); a plan records once a
+    round, so smaller rounds read its curve finer. ``prepare`` is
+    ``correlated.prepare`` (run ``i``'s problem, truth and live sampler)."""
     from tqdm.auto import tqdm
 
     from mabgrasp.bandits.correlated import CorrelatedThompson
     from mabgrasp.distributed import plan_distributed, ray_session
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     grid = np.arange(check_every, horizon + 1, check_every)
     labels = ["thompson (serial)", "thompson-corr (serial)"] + [

@@ -22,7 +22,7 @@ from paths import KIMIA99
 
 from mabgrasp.bandits import BernoulliArms
 from mabgrasp.bandits.registry import make_policy
-from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.planning.planner import Planner, build_stopping
 
 #: The eight policies of the digest, in its fixed order.
 RUNS = ("uniform", "pruning", "thompson", "gittins", "ttts", "bayes-ucb", "kl-lucb", "halving")
@@ -40,8 +40,8 @@ def _digest(result) -> str:
 
 def sources():
     """The two reward sources: synthetic arms and the live sampler of a real shape."""
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import load_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import load_shape
 
     rng = np.random.default_rng(0)
     yield "synthetic", BernoulliArms(rng.beta(2, 5, size=300), seed=3), 3000
@@ -73,8 +73,8 @@ def replay_runs():
     replayed in order (:class:`~mabgrasp.experiments.replay.SharedTableSource`),
     every arm pulled once first, 2,000 pulls."""
     from mabgrasp.experiments.replay import SharedTableSource
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import load_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import load_shape
 
     problem = build_problem(load_shape(SHAPE), n_grasps=300, seed=5)
     table = problem.sampler(5).outcome_table(1000).outcomes

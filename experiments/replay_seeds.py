@@ -49,7 +49,7 @@ from paths import KIMIA99, OUT
 from mabgrasp.experiments.curves import pulls_to_mean_within
 from mabgrasp.experiments.output import atomic_write_text
 from mabgrasp.experiments.paper import settings
-from mabgrasp.experiments.pool import StudyPool
+from mabgrasp.experiments.parallel import StudyPool
 from mabgrasp.experiments.runs import checkpoints, run_problem, run_seed
 from mabgrasp.experiments.shared_runs import fresh_curve, fresh_lookup, play_all, shared_table
 
@@ -109,7 +109,7 @@ def _near_lists(problem):
     """The neighbour lists of :data:`~mabgrasp.bandits.correlated.DEFAULT_KERNEL`
     over this problem's candidates."""
     from mabgrasp.bandits.correlated import DEFAULT_KERNEL
-    from mabgrasp.bandits.kernel import GraspFeatures, neighbour_lists
+    from mabgrasp.bandits.similarity import GraspFeatures, neighbour_lists
 
     return neighbour_lists(DEFAULT_KERNEL, GraspFeatures.of(problem.candidates))
 
@@ -285,7 +285,7 @@ def plot(grid: np.ndarray, readings: dict, path: Path, span=(800, 4000)) -> Path
     path : Path
         PNG written atomically.
     """
-    from mabgrasp.plotting import _pyplot, save_figure
+    from mabgrasp.planar.plotting import _pyplot, save_figure
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(readings), figsize=(5.2 * len(readings), 4.0),

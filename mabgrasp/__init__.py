@@ -33,18 +33,18 @@ __version__ = "0.1.0"
 
 #: Public name -> module that defines it (imported on first access).
 _LAZY = {
-    "Planner": "mabgrasp.planner",
-    "plan": "mabgrasp.planner",
-    "PlanResult": "mabgrasp.result",
-    "GraspProblem": "mabgrasp.problem",
-    "build_problem": "mabgrasp.problem",
-    "builtin_names": "mabgrasp.shapes",
-    "builtin_shape": "mabgrasp.shapes",
-    "load_dataset": "mabgrasp.shapes",
-    "load_shape": "mabgrasp.shapes",
-    "Uncertainty": "mabgrasp.uncertainty",
+    "Planner": "mabgrasp.planning.planner",
+    "plan": "mabgrasp.planning.planner",
+    "PlanResult": "mabgrasp.planning.result",
+    "GraspProblem": "mabgrasp.planar.problem",
+    "build_problem": "mabgrasp.planar.problem",
+    "builtin_names": "mabgrasp.planar.shapes",
+    "builtin_shape": "mabgrasp.planar.shapes",
+    "load_dataset": "mabgrasp.planar.shapes",
+    "load_shape": "mabgrasp.planar.shapes",
+    "Uncertainty": "mabgrasp.planar.uncertainty",
     "Client": "mabgrasp.jobs.client",
-    "PlanConfig": "mabgrasp.dataset",
+    "PlanConfig": "mabgrasp.dataset.tasks",
     "plan_many": "mabgrasp.distributed.objects",
 }
 

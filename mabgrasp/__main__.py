@@ -2,6 +2,6 @@
 
 import sys
 
-from mabgrasp.cli import main
+from mabgrasp.cli.main import main
 
 sys.exit(main())

@@ -19,15 +19,15 @@ def kimia_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def fish_problem():
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     return build_problem(builtin_shape("fish"), n_grasps=200, seed=1)
 
 
 @pytest.fixture(scope="session")
 def kimia_problem(kimia_dir):
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import load_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import load_shape
 
     return build_problem(load_shape(kimia_dir / "trainimage9_3.png"), n_grasps=300, seed=0)

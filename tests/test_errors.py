@@ -34,7 +34,7 @@ def test_check_int_without_a_bound_takes_negative_values():
 
 def test_the_checks_are_used_by_the_configs():
     from mabgrasp.bandits.posterior import BetaPosterior
-    from mabgrasp.distributed.config import DistributedConfig
+    from mabgrasp.distributed.settings import DistributedConfig
 
     cfg = DistributedConfig(workers=2.0, sub_batch=np.int64(8))
     assert type(cfg.workers) is int and type(cfg.sub_batch) is int
@@ -63,7 +63,7 @@ def test_check_bool_takes_only_booleans():
 def test_gpis_truncation_takes_inf_but_no_other_non_finite_value():
     import math
 
-    from mabgrasp.gpis import GPISConfig
+    from mabgrasp.planar.gpis import GPISConfig
 
     assert GPISConfig(truncation=math.inf).truncation == math.inf
     assert GPISConfig(truncation=3).truncation == 3.0

@@ -95,7 +95,7 @@ def test_original_thompson_beats_uniform_at_2000_pulls(kimia_dir):
 
 
 def test_unknown_protocol_is_a_one_line_error(capsys):
-    from mabgrasp.cli import main
+    from mabgrasp.cli.main import main
 
     with pytest.raises(SystemExit) as exc:
         main(["experiment", "fig1", "--quick", "--protocol", "literal"])

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 import mabgrasp
-from mabgrasp.cli import main
+from mabgrasp.cli.main import main
 from mabgrasp.errors import ConfigError, DatasetError, ShapeError
-from mabgrasp.memory import check_problem_fits, problem_bytes
+from mabgrasp.planar.memory import check_problem_fits, problem_bytes
+from mabgrasp.planar.shapes import binarize, read_image
 from mabgrasp.rng import check_seed
-from mabgrasp.shapes import binarize, read_image
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -126,7 +126,7 @@ def test_python_dash_m_mabgrasp_runs_the_cli():
 
 
 def test_compile_notice_before_a_compile_only(capsys):
-    from mabgrasp.compilation import compile_notice
+    from mabgrasp.cli.compilation import compile_notice
 
     @numba.njit  # not cached: compiles in this test
     def add_one(x):
@@ -155,7 +155,7 @@ def test_unwritable_package_dir_caches_per_user(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(pkg), "XDG_CACHE_HOME": str(cache),
            "NUMBA_DEBUG_CACHE": "1"}
     env.pop("NUMBA_CACHE_DIR", None)
-    code = ("import numpy as np; from mabgrasp.planner import assign_pull_indices; "
+    code = ("import numpy as np; from mabgrasp.planning.planner import assign_pull_indices; "
             "print(assign_pull_indices(np.zeros(3, np.int64), np.array([0, 0, 2])))")
     runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            env=env, timeout=300, cwd=tmp_path) for _ in range(2)]

@@ -15,7 +15,7 @@ from mabgrasp.experiments.replay import (
     table_truth,
 )
 from mabgrasp.experiments.setups import check_protocol, table1_cells
-from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.planning.planner import Planner, build_stopping
 
 
 def test_table_truth_is_the_codes_laplace_estimate():

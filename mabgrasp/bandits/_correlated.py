@@ -57,7 +57,7 @@ def corr_update(indptr, indices, weights, own_a, own_b, fs, arms, rewards, cap):
 
     Parameters
     ----------
-    indptr, indices, weights : CSR rows (:class:`~mabgrasp.bandits.kernel.NeighbourLists`)
+    indptr, indices, weights : CSR rows (:class:`~mabgrasp.bandits.similarity.NeighbourLists`)
     own_a, own_b : (K,) float64
         The arms' own posterior (already updated with these rewards).
     fs : (4, K) float64

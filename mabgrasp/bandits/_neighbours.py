@@ -1,4 +1,4 @@
-"""The CSR build of :func:`mabgrasp.bandits.kernel.neighbour_lists` (numba).
+"""The CSR build of :func:`mabgrasp.bandits.similarity.neighbour_lists` (numba).
 
 The arms are bucketed by (x cell, y cell, angle bin) of the scaled embedding
 (:func:`buckets`), and one walk over the buckets about an arm's (:func:`_walk`)

@@ -30,7 +30,7 @@ class PolicyContext:
     origin : (2,) float64, optional
         Reference point of line kernels (cells): the whole problem's mean
         centre when these arms are a subset of it, so a subset's kernel is the
-        whole problem's (:class:`~mabgrasp.bandits.kernel.GraspFeatures`);
+        whole problem's (:class:`~mabgrasp.bandits.similarity.GraspFeatures`);
         None: these centres' mean.
     """
 
@@ -70,10 +70,14 @@ class PolicyContext:
 
     @classmethod
     def for_source(cls, source, budget: int | None = None, seed: int = 0) -> PolicyContext:
-        """The context of a reward source: grasp features when it has a problem."""
-        problem = getattr(source, "problem", None)
-        cand = getattr(problem, "candidates", None)
+        """The context of a reward source: grasp features when it has a planar
+        grasp model (:func:`~mabgrasp.models.contract.model_of`)."""
+        from mabgrasp.models.contract import model_of
+
         n = int(source.n_arms)
-        if cand is not None and len(cand) == n:
-            return cls(n, budget, centers=cand.centers, angles=cand.angles, seed=seed)
+        model = model_of(source)
+        if model is not None:
+            f = model.features()
+            if f.dim == 2 and f.n_arms == n:
+                return cls(n, budget, centers=f.centers, angles=f.angles(), seed=seed)
         return cls(n, budget, seed=seed)

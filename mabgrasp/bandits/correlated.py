@@ -31,9 +31,9 @@ import numpy as np
 
 from mabgrasp.bandits._correlated import EA, EB, corr_rebuild, corr_update, lower_bound_best
 from mabgrasp.bandits._correlated import new_state as new_corr_state
-from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, NeighbourLists, neighbour_lists
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
+from mabgrasp.bandits.similarity import GraspFeatures, KernelConfig, NeighbourLists, neighbour_lists
 from mabgrasp.bandits.thompson_index import ThompsonIndex, ts_choose
 from mabgrasp.bandits.thompson_index import new_state as new_index_state
 from mabgrasp.errors import ConfigError, check_int
@@ -56,7 +56,7 @@ DEFAULT_KERNEL = KernelConfig(center_scale=0.75, angle_scale=0.15, position="lin
 
 
 class CorrelatedIndex(NamedTuple):
-    """What the fused loops of :mod:`mabgrasp._fused_corr` take: the Thompson
+    """What the fused loops of :mod:`mabgrasp.planning.fused_corr` take: the Thompson
     index over the smoothed states, the neighbour rows, the packed counts
     ``(4, K)`` (``ns, nf, ea, eb``) and the cap."""
 
@@ -220,7 +220,7 @@ class CorrelatedThompson(Policy):
                     np.ascontiguousarray(rewards), self.cap)
 
     def fused_state(self, posterior) -> CorrelatedIndex:
-        """What the planner's fused loops need (:mod:`mabgrasp._fused_corr`)."""
+        """What the planner's fused loops need (:mod:`mabgrasp.planning.fused_corr`)."""
         self._sync(posterior)
         lists = self.lists
         index = ThompsonIndex(self.index_f, self.index_i, self.index_g, self._ladder,
@@ -231,7 +231,7 @@ class CorrelatedThompson(Policy):
     @staticmethod
     def fused_runners() -> tuple:
         """The fused loops for this policy's ``fused_state`` (cached, live)."""
-        from mabgrasp._fused_corr import run_cached, run_live
+        from mabgrasp.planning.fused_corr import run_cached, run_live
 
         return run_cached, run_live
 

@@ -28,7 +28,7 @@ class BernoulliArms:
     """
 
     #: Rewards are pure functions of (seed, arm, pull) for any pull index, so
-    #: pulls at indices a plan never used are fresh samples (:mod:`mabgrasp.verify`).
+    #: pulls at indices a plan never used are fresh samples (:mod:`mabgrasp.planning.verify`).
     fresh_pulls = True
 
     def __init__(self, means, seed: int = 0) -> None:

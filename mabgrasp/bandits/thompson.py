@@ -40,7 +40,7 @@ class _IndexedThompson(Policy):
                          ix.ist, ix.gs, ix.ladder, ix.delta, ix.leader_prob, ix.max_tries)
 
     def fused_state(self, posterior) -> ThompsonIndex:
-        """The index a fused planning loop decides with (:mod:`mabgrasp._fused`)."""
+        """The index a fused planning loop decides with (:mod:`mabgrasp.planning.fused`)."""
         return self._state(posterior)
 
 

@@ -5,7 +5,7 @@ Importing this package imports Ray; the serial planner does not need it.
 """
 
 from mabgrasp.distributed.coordinator import Coordinator, CoordinatorActor
-from mabgrasp.distributed.planner import (
+from mabgrasp.distributed.facade import (
     DistributedBruteForce,
     DistributedConfig,
     DistributedPlan,
@@ -14,7 +14,7 @@ from mabgrasp.distributed.planner import (
     plan_distributed,
     resolve_source,
 )
-from mabgrasp.distributed.pool import SamplePool
+from mabgrasp.distributed.sample_pool import SamplePool
 from mabgrasp.distributed.session import RaySession, connect, probe_address, ray_session
 from mabgrasp.distributed.subset import StaleStateError, SubsetActor, SubsetActorActor
 from mabgrasp.distributed.workers import (

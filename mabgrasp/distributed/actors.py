@@ -11,7 +11,7 @@ from mabgrasp.distributed.workers import (
     start_workers,
 )
 from mabgrasp.errors import ClusterError, ConfigError
-from mabgrasp.planner import build_stopping
+from mabgrasp.planning.planner import build_stopping
 
 
 def kill_actors(actors) -> None:

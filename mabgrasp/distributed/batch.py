@@ -1,5 +1,5 @@
 """The batch scheme: one policy in the driver draws ``M`` arms a round; the
-sample pool evaluates them (see :mod:`mabgrasp.distributed.planner`)."""
+sample pool evaluates them (see :mod:`mabgrasp.distributed.facade`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.step import apply, batch_size, step
-from mabgrasp.distributed.config import SYNC_PULLS
+from mabgrasp.distributed.settings import SYNC_PULLS
 from mabgrasp.distributed.workers import (
     compact_indices,
 )
@@ -24,7 +24,7 @@ def _plain_recommend(policy: Policy) -> bool:
 
 
 class BatchScheme:
-    """The batch loop of :class:`~mabgrasp.distributed.planner.DistributedPlan`."""
+    """The batch loop of :class:`~mabgrasp.distributed.facade.DistributedPlan`."""
 
     def _run_batch(self) -> None:
         cfg, k_arms = self.cfg, self.n_arms

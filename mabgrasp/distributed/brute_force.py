@@ -15,16 +15,16 @@ from mabgrasp.distributed.actors import (
     check_warm,
     kill_actors,
 )
-from mabgrasp.distributed.config import resolve_source
-from mabgrasp.distributed.pool import SamplePool
+from mabgrasp.distributed.sample_pool import SamplePool
 from mabgrasp.distributed.session import connect
+from mabgrasp.distributed.settings import resolve_source
 from mabgrasp.errors import ConfigError, check_int
-from mabgrasp.sampler import BruteForce
+from mabgrasp.planar.sampler import BruteForce
 
 
 @dataclass(frozen=True)
 class DistributedBruteForce(BruteForce):
-    """:class:`~mabgrasp.sampler.BruteForce` plus how the pool computed it.
+    """:class:`~mabgrasp.planar.sampler.BruteForce` plus how the pool computed it.
 
     Attributes
     ----------
@@ -59,7 +59,7 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
     workers : int
     seed : int
     crn, start, arms
-        As for :meth:`~mabgrasp.sampler.RewardSampler.brute_force`.
+        As for :meth:`~mabgrasp.planar.sampler.RewardSampler.brute_force`.
     address : str, optional
     source : reward source, optional
     target_batch_samples : int

@@ -26,7 +26,7 @@ import ray
 
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.stopping import StoppingRule
-from mabgrasp.result import Trace
+from mabgrasp.planning.result import Trace
 from mabgrasp.rng import TAG_COORD, generator
 
 __all__ = ["Coordinator", "CoordinatorActor", "Verdict"]

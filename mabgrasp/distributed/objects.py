@@ -1,13 +1,13 @@
 """Object-parallel planning: every object of a dataset is one Ray task.
 
 A task plans one object from its file to its answer (shape, GPIS, candidates
-and the serial plan; :func:`mabgrasp.dataset.plan_object`), the fastest path
+and the serial plan; :func:`mabgrasp.dataset.tasks.plan_object`), the fastest path
 for one object; the cluster's CPUs plan that many objects at once. The answer
-of an object depends on its file and the :class:`~mabgrasp.dataset.PlanConfig`
+of an object depends on its file and the :class:`~mabgrasp.dataset.tasks.PlanConfig`
 only, so it is the same on any node, for any worker count, and after a task was
 re-run because its worker or node died.
 
-With a :class:`~mabgrasp.store.ResultStore`, each outcome is written durably
+With a :class:`~mabgrasp.dataset.store.ResultStore`, each outcome is written durably
 before it is handed on, and objects already in the store (same path, file
 sha256 and config hash) are not planned again.
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import ray
 
-from mabgrasp.dataset import (
+from mabgrasp.dataset.tasks import (
     ObjectOutcome,
     ObjectTask,
     PlanConfig,
@@ -55,7 +55,7 @@ def plan_many(paths: str | os.PathLike[str] | Iterable, config: PlanConfig | Non
     ----------
     paths : path, or iterable of paths / built-in shape names
         Folders stand for their image files (see
-        :func:`~mabgrasp.dataset.expand_paths`).
+        :func:`~mabgrasp.dataset.tasks.expand_paths`).
     config : PlanConfig, optional
         How every object is planned; default ``PlanConfig(**config_kwargs)``.
     address : str, optional
@@ -88,7 +88,7 @@ def plan_many(paths: str | os.PathLike[str] | Iterable, config: PlanConfig | Non
     >>> for out in mabgrasp.plan_many("shapes/", n_grasps=200, max_pulls=2000):
     ...     print(out.task.path, out.result and out.result["p_f"])   # doctest: +SKIP
     """
-    from mabgrasp.store import ResultStore
+    from mabgrasp.dataset.store import ResultStore
 
     cfg = config if config is not None else PlanConfig(**config_kwargs)
     keys = expand_paths(paths)

@@ -1,6 +1,6 @@
 """The split scheme: ``M`` arm-subset actors, each running the policy on its
 own arms and sampling them itself, synced once a round, then a contest of
-the leaders (see :mod:`mabgrasp.distributed.planner`)."""
+the leaders (see :mod:`mabgrasp.distributed.facade`)."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def contest_shares(leaders: np.ndarray, starts: np.ndarray, n: int, m: int,
     under common random numbers one shape grid serves every leader's pull of
     that index, so each subset takes a contiguous share of the distinct pull
     indices, cut at multiples of ``block`` (the sampler's
-    :attr:`~mabgrasp.sampler.RewardSampler.shape_block`): every grid is then
+    :attr:`~mabgrasp.planar.sampler.RewardSampler.shape_block`): every grid is then
     sampled by one subset, instead of each subset sampling its leader's
     ``n`` grids, most of which the other leaders also need.
 
@@ -78,7 +78,7 @@ def contest_shares(leaders: np.ndarray, starts: np.ndarray, n: int, m: int,
 
 
 class SplitScheme:
-    """The split loop of :class:`~mabgrasp.distributed.planner.DistributedPlan`."""
+    """The split loop of :class:`~mabgrasp.distributed.facade.DistributedPlan`."""
 
     def _subset_config(self, s: int) -> SubsetConfig:
         return SubsetConfig(subset_id=s, arms=self.subset_arms[s], seed=self.cfg.seed,

@@ -3,7 +3,7 @@
 :class:`SubsetActor` runs one policy on one disjoint subset of the arms (the
 Glazebrook–Wilkinson split) and samples its own pulls on its own CPU, through
 the same fused numba loop as the serial planner
-(:class:`~mabgrasp._fused.FusedLoop`) when the policy has one, with the
+(:class:`~mabgrasp.planning.fused.FusedLoop`) when the policy has one, with the
 subset's arms mapped to the sampler's (:class:`SubsetSource`). It works in
 numbered rounds. Everything a round draws comes from a generator seeded by
 ``(seed, subset, round)``, and the actor refuses a round unless it holds the
@@ -23,13 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 import ray
 
-from mabgrasp._fused import FusedLoop, fused_mode
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.step import apply, batch_size, step, warm_up
 from mabgrasp.distributed.workers import compact_indices
 from mabgrasp.errors import MabgraspError, check_int
+from mabgrasp.planning.fused import FusedLoop, fused_mode
 from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator, generator_key
 
 __all__ = ["StaleStateError", "SubsetActor", "SubsetActorActor", "SubsetConfig",

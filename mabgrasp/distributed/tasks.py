@@ -1,7 +1,7 @@
 """Many independent units of work as Ray tasks, a bounded window at a time.
 
 :class:`TaskRunner` is the engine behind :func:`mabgrasp.plan_many` (one task
-per object) and the experiments' :class:`~mabgrasp.experiments.pool.StudyPool`
+per object) and the experiments' :class:`~mabgrasp.experiments.parallel.StudyPool`
 (one task per (object, policies, seed) run).
 
 Why plain tasks (and not Ray Data's streaming ``map``): every unit is already

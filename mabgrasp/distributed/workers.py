@@ -1,15 +1,15 @@
 """Sample-worker actors: each holds a reward source and evaluates batches of pulls.
 
 A :class:`SampleWorker` holds one reward source (a
-:class:`~mabgrasp.sampler.RewardSampler` with its grasp problem, or synthetic
+:class:`~mabgrasp.planar.sampler.RewardSampler` with its grasp problem, or synthetic
 arms). The source is put in the object store once and loaded into each worker
 with one call (tagged with a version number), so every batch carries only
 ``(arms, pulls)``; workers can be reused by the next plan with a new version.
 Rewards are a pure function of ``(seed, arm, pull index)``, so any worker, or a
 retry on another node, returns exactly the rewards a serial run would see.
 
-The client side, :class:`~mabgrasp.distributed.pool.SamplePool`, is in
-:mod:`mabgrasp.distributed.pool`.
+The client side, :class:`~mabgrasp.distributed.sample_pool.SamplePool`, is in
+:mod:`mabgrasp.distributed.sample_pool`.
 """
 
 from __future__ import annotations
@@ -217,7 +217,7 @@ def start_workers(n: int, *, first_id: int = 0, max_restarts: int = -1,
     """Create ``n`` empty sample-worker actors (``num_cpus=1`` each).
 
     Load a source with ``ray.get([w.load.remote(ref, version) for w in workers])``
-    (or let a :class:`~mabgrasp.distributed.pool.SamplePool` do it).
+    (or let a :class:`~mabgrasp.distributed.sample_pool.SamplePool` do it).
 
     Parameters
     ----------

@@ -17,9 +17,9 @@ from mabgrasp.experiments.curves import (
     stack,
 )
 from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv
-from mabgrasp.experiments.pool import _cached_study
+from mabgrasp.experiments.parallel import _cached_study
 from mabgrasp.experiments.runs import checkpoints, run_problem
-from mabgrasp.plotting import _pyplot, save_figure
+from mabgrasp.planar.plotting import _pyplot, save_figure
 
 #: The paper's numbers, for the side-by-side tables.
 PAPER_PULLS_3PCT = {"uniform": 40_000, "pruning": 20_000, "thompson": 4000, "gittins": 4000}
@@ -215,8 +215,7 @@ def exp_fig4(ctx) -> str:
 
 def exp_fig5(ctx) -> str:
     """Fig. 5: GPIS-Blur of 3 objects with each method's grasp after 10,000 pulls."""
-    from mabgrasp.planner import grasp_geometry
-    from mabgrasp.plotting import draw_blur, draw_grasp
+    from mabgrasp.planar.plotting import draw_blur, draw_grasp
 
     cfg, out = ctx["study"], ctx["out"]
     res = _cached_study(cfg, ctx, "study")
@@ -237,7 +236,7 @@ def exp_fig5(ctx) -> str:
         arms = [int(np.argmax(truth))] + [int(r["policies"][p.label]["best"][col])
                                          for p in cfg.policies]
         for i, (arm, lab) in enumerate(zip(arms, labels, strict=True)):
-            draw_grasp(ax, grasp_geometry(problem, arm), colors[i % len(colors)],
+            draw_grasp(ax, problem.grasp(arm), colors[i % len(colors)],
                        f"{lab}: {truth[arm]:.2f}")
         ax.legend(fontsize=6, loc="lower left", framealpha=0.8)
         ax.set_title(f"{Path(r['spec']).stem} (true P_F after {t_at:,} pulls)", fontsize=8)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mabgrasp.plotting import _pyplot, save_figure
+from mabgrasp.planar.plotting import _pyplot, save_figure
 
 
 def ensure_dir(path: str | Path) -> Path:

@@ -24,7 +24,7 @@ from pathlib import Path
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.experiments.figures import exp_fig1, exp_fig4, exp_fig5, exp_fig6
 from mabgrasp.experiments.output import _fmt_pulls, _write_csv, atomic_write_text, ensure_dir
-from mabgrasp.experiments.pool import StudyPool, _cached
+from mabgrasp.experiments.parallel import StudyPool, _cached
 from mabgrasp.experiments.schemes import exp_distributed
 from mabgrasp.experiments.setups import PROTOCOLS, check_protocol
 from mabgrasp.experiments.study import StudyConfig, original_policies, paper_policies
@@ -37,10 +37,10 @@ def settings(quick: bool, dataset: str | None, seed: int, protocol: str = "origi
     """Sizes of every experiment, full or ``--quick``, under ``protocol``.
 
     The sampling, truth, horizon, initial pulls and pruning period come from
-    :func:`mabgrasp.protocols.get_protocol`; ``--quick`` shrinks only the number
+    :func:`mabgrasp.config.presets.get_protocol`; ``--quick`` shrinks only the number
     of objects, K and the horizon.
     """
-    from mabgrasp.protocols import get_protocol
+    from mabgrasp.config.presets import get_protocol
 
     proto = get_protocol(protocol)
     ex, sm, tr = proto.experiment, proto.sampling, proto.truth
@@ -177,7 +177,7 @@ def add_arguments(p) -> None:
     p.add_argument("--dataset", default=None,
                    help="folder of silhouettes, e.g. ../shared/data/kimia99 (default: built-ins)")
     p.add_argument("--out", default=None, help="output folder")
-    from mabgrasp.config_cli import protocol_name
+    from mabgrasp.cli.config_cmd import protocol_name
 
     # Experiments default to the code's protocol: the one the paper's figures came from.
     p.add_argument("--protocol", type=protocol_name, default="original",

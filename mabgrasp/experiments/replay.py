@@ -117,7 +117,7 @@ def replay_policy(planner, grid: np.ndarray) -> Replay:
 
     Parameters
     ----------
-    planner : mabgrasp.planner.Planner
+    planner : mabgrasp.planning.planner.Planner
     grid : (T,) int64
         Checkpoints, multiples of the planner's ``check_every``.
     """

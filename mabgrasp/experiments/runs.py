@@ -72,10 +72,10 @@ class HybridSource:
 def object_list(dataset: str | None) -> list:
     """Shape specs to draw objects from: image paths, or built-in names."""
     if dataset is None:
-        from mabgrasp.shapes import builtin_names
+        from mabgrasp.planar.shapes import builtin_names
 
         return builtin_names()
-    from mabgrasp.shapes import dataset_files
+    from mabgrasp.planar.shapes import dataset_files
 
     return [str(p) for p in dataset_files(dataset)]
 
@@ -159,7 +159,7 @@ def checkpoints(cfg: StudyConfig) -> np.ndarray:
 
 def _run_one(args) -> dict:
     cfg, i = args
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     t0 = time.perf_counter()
     run = prepare_run(cfg, i)

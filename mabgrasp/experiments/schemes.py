@@ -7,16 +7,16 @@ import numpy as np
 
 from mabgrasp.experiments.curves import last_record, normalised_at, pulls_to_mean_within
 from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv
-from mabgrasp.experiments.pool import _cached
+from mabgrasp.experiments.parallel import _cached
 from mabgrasp.experiments.runs import prepare_run, run_problem
 from mabgrasp.experiments.study import StudyConfig
-from mabgrasp.plotting import _pyplot, save_figure
+from mabgrasp.planar.plotting import _pyplot, save_figure
 
 
 def exp_distributed(ctx) -> str:
     """Convergence of the distributed schemes, in pulls and in wall-clock seconds."""
     from mabgrasp.distributed import plan_distributed, ray_session
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     base, out = ctx["study"], ctx["out"]
     horizon = min(base.horizon, 20_000)
@@ -80,7 +80,7 @@ def _distributed_run(cfg: StudyConfig, i: int) -> dict:
         return prepare_run(cfg, i)
     from mabgrasp.experiments.runs import HybridSource, run_seed
     from mabgrasp.experiments.shared_runs import shared_table
-    from mabgrasp.sampler import OutcomeTable
+    from mabgrasp.planar.sampler import OutcomeTable
 
     _, problem = run_problem(cfg, i)
     sampler, outcomes, truth = shared_table(problem, cfg, run_seed(cfg, i))

@@ -11,7 +11,7 @@ Two protocols (issue 11, ``../shared/paper-protocol.md``):
   ground truth (the experiments as they were before issue 11).
 
 The observation, GPIS, candidate and uncertainty settings of a protocol belong
-to the library (:mod:`mabgrasp.protocols`); this module only builds a run's
+to the library (:mod:`mabgrasp.config.presets`); this module only builds a run's
 problem from them and adds what belongs to the experiments.
 """
 
@@ -43,7 +43,7 @@ class Table1Cell:
         The swept number (a variance for rotation/translation under
         ``original``, a width for friction; a standard deviation under ``stated``).
     overrides : tuple of (field, value)
-        Fields of :class:`~mabgrasp.uncertainty.Uncertainty` to set.
+        Fields of :class:`~mabgrasp.planar.uncertainty.Uncertainty` to set.
     paper : int or None
         The paper's pulls for this cell (Table I), where the value is the paper's.
     """
@@ -62,9 +62,9 @@ _LEVELS = ("low", "medium", "high")
 
 
 def check_protocol(name: str) -> str:
-    """``name`` if it is a protocol (:func:`mabgrasp.protocols.get_protocol`), else
+    """``name`` if it is a protocol (:func:`mabgrasp.config.presets.get_protocol`), else
     :class:`ConfigError`."""
-    from mabgrasp.protocols import get_protocol
+    from mabgrasp.config.presets import get_protocol
 
     return get_protocol(name).name
 
@@ -125,8 +125,8 @@ def table1_cells(protocol: str) -> tuple:
 
 
 def protocol_uncertainty(protocol: str, overrides: tuple = ()):
-    """The protocol's :class:`~mabgrasp.uncertainty.Uncertainty` with ``overrides``."""
-    from mabgrasp.protocols import get_protocol
+    """The protocol's :class:`~mabgrasp.planar.uncertainty.Uncertainty` with ``overrides``."""
+    from mabgrasp.config.presets import get_protocol
 
     return replace(get_protocol(protocol).uncertainty, **dict(overrides))
 
@@ -134,7 +134,7 @@ def protocol_uncertainty(protocol: str, overrides: tuple = ()):
 def build_run_problem(protocol: str, spec: str, *, n_grasps: int, seed: int,
                       overrides: tuple = ()):
     """The grasp problem of one run under ``protocol``
-    (:meth:`mabgrasp.protocols.Protocol.build_problem`).
+    (:meth:`mabgrasp.config.presets.Protocol.build_problem`).
 
     Parameters
     ----------
@@ -151,8 +151,8 @@ def build_run_problem(protocol: str, spec: str, *, n_grasps: int, seed: int,
     -------
     GraspProblem
     """
-    from mabgrasp.protocols import get_protocol
-    from mabgrasp.shapes import resolve_shape
+    from mabgrasp.config.presets import get_protocol
+    from mabgrasp.planar.shapes import resolve_shape
 
     proto = get_protocol(protocol)
     with warnings.catch_warnings():

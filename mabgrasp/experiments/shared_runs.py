@@ -27,7 +27,7 @@ from mabgrasp.experiments.study import StudyConfig
 def make_planner(source, policy, horizon: int, *, seed: int, check_every: int,
                  init_pulls: int):
     """A planner with ``init_pulls`` pulls of every arm first, counted in t."""
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     return Planner(source, policy, build_stopping(horizon), seed=seed, check_every=check_every,
                    init_pulls=int(init_pulls))

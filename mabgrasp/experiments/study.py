@@ -86,7 +86,7 @@ class StudyConfig:
         Folder of silhouettes; None uses the built-in shapes.
     seed : int
     uncertainty : tuple
-        Overrides of :class:`~mabgrasp.uncertainty.Uncertainty` fields.
+        Overrides of :class:`~mabgrasp.planar.uncertainty.Uncertainty` fields.
     policies : tuple of PolicySpec
     order : {"natural", "misleading"}
         Replay order of the table (``misleading`` is the paper's Fig. 6).

@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 
 from mabgrasp.experiments.curves import pulls_to_mean_below, pulls_to_mean_within
-from mabgrasp.experiments.pool import map_runs, run_study
+from mabgrasp.experiments.parallel import map_runs, run_study
 from mabgrasp.experiments.runs import checkpoints
 from mabgrasp.experiments.setups import table1_cells
 from mabgrasp.experiments.study import PolicySpec

@@ -14,7 +14,7 @@ PAPER_MS_PER_ITER = {"uniform": 31.6, "pruning": 31.2, "thompson": 30.4, "gittin
 
 def exp_timing(ctx) -> str:
     """Time per iteration, split into decision time and sampling time (live sampler)."""
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     base = ctx["study"]
     n = ctx["timing_pulls"]

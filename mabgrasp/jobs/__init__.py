@@ -5,8 +5,8 @@
   temp dir and authentication token, recorded in a state file.
 * :mod:`mabgrasp.jobs.client`: :class:`Client` submits ``mabgrasp plan`` as Ray
   jobs (shipping shape files with them) and reads back
-  :class:`~mabgrasp.planner.PlanResult` objects.
-* :mod:`mabgrasp.jobs.cli`: the ``mabgrasp cluster|submit|jobs|status|logs|cancel|
+  :class:`~mabgrasp.planning.planner.PlanResult` objects.
+* :mod:`mabgrasp.jobs.commands`: the ``mabgrasp cluster|submit|jobs|status|logs|cancel|
   result`` commands.
 
 Names are imported on first use: ``mabgrasp``'s command line imports this package

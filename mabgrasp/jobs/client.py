@@ -7,7 +7,7 @@ result per shape. A built-in shape name (``mabgrasp shapes``) needs no file, and
 anything that is neither is passed as is, so it must name a file on the cluster.
 
 The result is read back from the JSON line the job prints and turned into the
-same :class:`~mabgrasp.planner.PlanResult` a local :func:`mabgrasp.plan` returns.
+same :class:`~mabgrasp.planning.planner.PlanResult` a local :func:`mabgrasp.plan` returns.
 
 Authentication: the token is, in this order, the ``token`` argument, the token of
 the cluster recorded in the state file when ``address`` is that cluster (see
@@ -52,7 +52,7 @@ from mabgrasp.jobs.request import (
     parse_plan_argv,
     staged_argv,
 )
-from mabgrasp.result import PlanResult
+from mabgrasp.planning.result import PlanResult
 
 __all__ = [
     "DEFAULT_ADDRESS", "TERMINAL_STATUSES", "Client", "Job", "JobRecord", "PlanRequest",
@@ -196,7 +196,7 @@ class Job:
         -------
         PlanResult, or list of PlanResult for a folder (in the job's file order,
         each with its file name in ``extra["shape"]``; an object that failed is
-        marked by :func:`mabgrasp.dataset.failed_result`: ``best_arm`` -1,
+        marked by :func:`mabgrasp.dataset.tasks.failed_result`: ``best_arm`` -1,
         ``stop_reason`` "failed", the error in ``extra``).
 
         Raises

@@ -10,14 +10,14 @@ from dataclasses import dataclass
 from mabgrasp.errors import (
     one_line,
 )
-from mabgrasp.result import PlanResult
+from mabgrasp.planning.result import PlanResult
 
 #: Ray's default dashboard address, used when no cluster is recorded.
 DEFAULT_ADDRESS = "http://127.0.0.1:8265"
 TERMINAL_STATUSES = frozenset({"SUCCEEDED", "FAILED", "STOPPED"})
 # Metadata key under which a job remembers the shape it was submitted for.
 _SHAPE_KEY = "mabgrasp_shape"
-# How mabgrasp's command line reports an error (see mabgrasp.cli.main).
+# How mabgrasp's command line reports an error (see mabgrasp.cli.main.main).
 _CLI_ERROR = "mabgrasp: error: "
 
 
@@ -98,7 +98,7 @@ def _plan_result(d: dict) -> PlanResult:
     d = dict(d)
     shape = d.pop("shape", None)
     if d.get("stop_reason") == "failed":
-        from mabgrasp.dataset import failed_result
+        from mabgrasp.dataset.tasks import failed_result
 
         return failed_result(shape or d.get("path", ""), d.get("error_type", ""),
                              d.get("error", ""))

@@ -83,7 +83,7 @@ class _ArgvParser(argparse.ArgumentParser):
 
 
 def _plan_parser() -> argparse.ArgumentParser:
-    from mabgrasp.plan_args import add_plan_arguments
+    from mabgrasp.cli.plan_args import add_plan_arguments
 
     p = _ArgvParser(prog="mabgrasp plan", add_help=False)
     add_plan_arguments(p)
@@ -120,7 +120,7 @@ def check_job_args(args: argparse.Namespace) -> None:
     and read a ``--config`` file here: a bad one is a ConfigError now, not a
     failed job (the file is shipped with the job, see :func:`staged_argv`)."""
     if args.config is not None:
-        from mabgrasp.config_cli import resolve_args
+        from mabgrasp.cli.config_cmd import resolve_args
 
         resolve_args(args)
     if args.out is not None:
@@ -198,7 +198,7 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
     the duration of the submission (Ray uploads the working dir while
     submitting); so is the ``config`` file, as :data:`STAGED_CONFIG`.
     """
-    from mabgrasp.shapes import builtin_names, check_image, dataset_files
+    from mabgrasp.planar.shapes import builtin_names, check_image, dataset_files
 
     path = Path(spec).expanduser()
     local = spec not in builtin_names() and (path.is_file() or path.is_dir())

@@ -7,6 +7,6 @@ Ray schemes, datasets, the store and jobs see a model only through
 :func:`~mabgrasp.models.registry.build_model`.
 """
 
-from mabgrasp.models.contract import ArmFeatures, GraspModel, RewardSource
+from mabgrasp.models.contract import ArmFeatures, GraspModel, RewardSource, model_of
 
-__all__ = ["ArmFeatures", "GraspModel", "RewardSource"]
+__all__ = ["ArmFeatures", "GraspModel", "RewardSource", "model_of"]

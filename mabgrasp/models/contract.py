@@ -35,7 +35,7 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError
 
-__all__ = ["ArmFeatures", "GraspModel", "RewardSource"]
+__all__ = ["ArmFeatures", "GraspModel", "RewardSource", "model_of"]
 
 
 class RewardSource(Protocol):
@@ -81,11 +81,15 @@ class ArmFeatures:
         Unit closing axes; ``a`` and ``-a`` are the same parallel-jaw grasp.
     unit : str
         Length unit of ``centers``: ``"cell"`` or ``"m"``.
+    planar_angles : (K,) float64, optional
+        Planar models only: the axis angles (rad) the model itself holds, so a
+        kernel reads them exactly rather than through ``arctan2`` of ``axes``.
     """
 
     centers: np.ndarray = field(repr=False)
     axes: np.ndarray = field(repr=False)
     unit: str = "cell"
+    planar_angles: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         c = np.ascontiguousarray(self.centers, dtype=np.float64)
@@ -101,6 +105,11 @@ class ArmFeatures:
             raise ConfigError("grasp axes must be unit vectors")
         if self.unit not in ("cell", "m"):
             raise ConfigError(f"unit must be 'cell' or 'm', got {self.unit!r}")
+        if self.planar_angles is not None:
+            ang = np.ascontiguousarray(self.planar_angles, dtype=np.float64)
+            if c.shape[1] != 2 or ang.shape != (c.shape[0],):
+                raise ConfigError(f"planar_angles must be (K,) for planar grasps, got {ang.shape}")
+            object.__setattr__(self, "planar_angles", ang)
         object.__setattr__(self, "centers", c)
         object.__setattr__(self, "axes", a)
 
@@ -113,7 +122,8 @@ class ArmFeatures:
         return int(self.centers.shape[1])
 
     def angles(self) -> np.ndarray:
-        """Planar axis angles in ``[0, pi)`` (rad), for ``d = 2`` only.
+        """Planar axis angles (rad), for ``d = 2`` only: ``planar_angles`` when
+        given, else ``arctan2`` of the axes in ``[0, pi)``.
 
         Returns
         -------
@@ -121,6 +131,8 @@ class ArmFeatures:
         """
         if self.dim != 2:
             raise ConfigError("axis angles are defined for planar grasps only")
+        if self.planar_angles is not None:
+            return self.planar_angles
         return np.mod(np.arctan2(self.axes[:, 1], self.axes[:, 0]), np.pi)
 
 
@@ -167,3 +179,13 @@ class GraspModel(abc.ABC):
     @abc.abstractmethod
     def draw(self, ax: Any, arms: Sequence[int]) -> None:
         """Draw the object with ``arms`` on a matplotlib axes (best first)."""
+
+
+def model_of(source: object) -> GraspModel | None:
+    """The grasp model behind a reward source, or None (synthetic arms, tables).
+
+    A source names its model in its ``problem`` attribute (a
+    :class:`GraspModel`, or None); anything else there is not a model.
+    """
+    model = getattr(source, "problem", None)
+    return model if isinstance(model, GraspModel) else None

@@ -63,7 +63,7 @@ def build_model(spec: Any, cfg: Any, *, kind: str | None = None) -> GraspModel:
         An image path or built-in shape name (planar), a mesh path (3D), or a
         model already built (returned as it is).
     cfg : ResolvedConfig
-        The resolved configuration (:mod:`mabgrasp.config`).
+        The resolved configuration (:mod:`mabgrasp.config.resolve`).
     kind : str, optional
         Force a model kind instead of reading it off ``spec``.
 

@@ -13,10 +13,10 @@ from mabgrasp.bandits import BernoulliArms, BetaPosterior
 from mabgrasp.bandits._correlated import EA, EB, NF, NS
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.correlated import CorrelatedThompson, CorrelatedTopTwo, DexNetCorrelated
-from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, grasp_kernel, neighbour_lists
 from mabgrasp.bandits.registry import POLICY_NAMES, make_policy
+from mabgrasp.bandits.similarity import GraspFeatures, KernelConfig, grasp_kernel, neighbour_lists
 from mabgrasp.errors import ConfigError
-from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.planning.planner import Planner, build_stopping
 
 
 def _features(k: int, seed: int = 0, radius: float = 8.0) -> GraspFeatures:

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from mabgrasp.bandits import _neighbours as nbr
-from mabgrasp.bandits.kernel import GraspFeatures, KernelConfig, _embed, neighbour_lists
+from mabgrasp.bandits.similarity import GraspFeatures, KernelConfig, _embed, neighbour_lists
 
 
 def _candidates(problem, k: int, seed: int) -> GraspFeatures:
     """``k`` candidate grasps of a real shape (the benchmark's kind of features)."""
-    from mabgrasp.grasps import sample_candidates
+    from mabgrasp.planar.grasps import sample_candidates
 
     cand = sample_candidates(problem.gpis.mean, k, np.random.default_rng(seed))
     return GraspFeatures(cand.centers, cand.angles)

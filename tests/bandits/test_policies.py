@@ -12,7 +12,7 @@ from mabgrasp.bandits import (
 )
 from mabgrasp.bandits._draws import beta_samples
 from mabgrasp.errors import ConfigError
-from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.planning.planner import Planner, build_stopping
 
 
 @pytest.mark.parametrize(

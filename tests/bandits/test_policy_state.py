@@ -9,7 +9,7 @@ from mabgrasp.bandits import BernoulliArms, BetaPosterior, PolicyContext
 from mabgrasp.bandits.registry import POLICY_NAMES, make_policy, make_policy_with
 from mabgrasp.bandits.step import apply, batch_size, step
 from mabgrasp.errors import ConfigError
-from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.planning.planner import Planner, build_stopping
 
 K, BUDGET, HALF = 60, 2400, 1100
 
@@ -132,7 +132,7 @@ def test_shared_options_reach_only_the_policies_that_take_them():
 
 
 def test_cli_lists_the_registry():
-    from mabgrasp.cli import build_parser
+    from mabgrasp.cli.main import build_parser
 
     plan = build_parser()._subparsers._group_actions[0].choices["plan"]
     (policy,) = [a for a in plan._actions if a.dest == "policy"]

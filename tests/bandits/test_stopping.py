@@ -3,7 +3,7 @@ import pytest
 
 from mabgrasp.bandits import BernoulliArms, BetaPosterior, Budget, IntervalWidth, Separation
 from mabgrasp.errors import ConfigError
-from mabgrasp.planner import Planner, build_stopping
+from mabgrasp.planning.planner import Planner, build_stopping
 
 
 def test_interval_width_rule_eq5():

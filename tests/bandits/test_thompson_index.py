@@ -7,8 +7,8 @@ from scipy import special, stats
 from mabgrasp.bandits import BernoulliArms, make_policy
 from mabgrasp.bandits._beta import upper_quantile, upper_tail
 from mabgrasp.bandits.thompson_index import _LADDER, _S, _rung, _skip_rung, new_state, ts_choose
-from mabgrasp.planner import Planner, build_stopping
-from mabgrasp.sampler import OutcomeTable
+from mabgrasp.planar.sampler import OutcomeTable
+from mabgrasp.planning.planner import Planner, build_stopping
 
 
 def _assert_fused_run_is_the_python_run(make, mode):

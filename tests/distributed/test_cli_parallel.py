@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from mabgrasp.cli import build_parser, main
+from mabgrasp.cli.main import build_parser, main
 
 pytestmark = pytest.mark.ray
 
@@ -26,8 +26,8 @@ def _cli(argv) -> tuple[int, dict | None]:
 
 def test_parallel_plan_uses_the_configured_pruning_period(ray_session, tmp_path):
     from mabgrasp.bandits.registry import make_policy_with
-    from mabgrasp.config_cli import resolve_args
-    from mabgrasp.configured import configured_problem
+    from mabgrasp.cli.config_cmd import resolve_args
+    from mabgrasp.config.build import configured_problem
     from mabgrasp.distributed import plan_distributed
 
     toml = tmp_path / "prune.toml"

@@ -9,7 +9,7 @@ import pytest
 
 from mabgrasp.bandits import BetaPosterior
 from mabgrasp.bandits.registry import make_policy
-from mabgrasp.planner import assign_pull_indices
+from mabgrasp.planning.planner import assign_pull_indices
 from mabgrasp.rng import TAG_PLANNER, generator
 
 pytestmark = pytest.mark.ray

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mabgrasp.errors import ClusterError, ConfigError
-from mabgrasp.planner import PlanResult
+from mabgrasp.planning.planner import PlanResult
 
 pytestmark = pytest.mark.ray
 
@@ -150,8 +150,8 @@ def test_batch_gittins_top_m_with_separation(warm, clear_arms):
 
 @pytest.fixture(scope="module")
 def small_problem():
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     return build_problem(builtin_shape("box"), n_grasps=40, seed=2)
 
@@ -247,7 +247,7 @@ def test_cli_unreachable_address_exits_with_one_line():
     repo = Path(mabgrasp.__file__).resolve().parents[1]
     port = _free_port()
     proc = subprocess.run(
-        [sys.executable, "-m", "mabgrasp.cli", "plan", "disc", "--grasps", "20",
+        [sys.executable, "-m", "mabgrasp.cli.main", "plan", "disc", "--grasps", "20",
          "--max-pulls", "50", "--parallel", "batch", "--address", f"127.0.0.1:{port}",
          "--no-progress"],
         capture_output=True, text=True, timeout=120, cwd=repo,
@@ -303,7 +303,7 @@ def test_batch_of_one_arm_reproduces_the_serial_planner_pull_for_pull(warm, clea
     # decision stream, and end with its posterior arm by arm.
     import hashlib
 
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     serial = Planner(clear_arms, policy, build_stopping(600), seed=5, fused=False)
     serial.run()
@@ -316,7 +316,7 @@ def test_batch_of_one_arm_reproduces_the_serial_planner_pull_for_pull(warm, clea
 
 
 def test_distributed_plan_verifies_its_grasp_with_fresh_samples(warm, clear_arms):
-    from mabgrasp.verify import verify
+    from mabgrasp.planning.verify import verify
 
     r = _plan(clear_arms, scheme="split", arms_per_round=2, max_pulls=1000, actors=warm,
               verify_pulls=300)

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mabgrasp.dataset import PlanConfig, make_task, plan_object
-from mabgrasp.store import read_records
+from mabgrasp.dataset.store import read_records
+from mabgrasp.dataset.tasks import PlanConfig, make_task, plan_object
 
 pytestmark = pytest.mark.ray
 
@@ -42,8 +42,8 @@ def mixed(tmp_path_factory, kimia_dir) -> Path:
 
 
 def test_mixed_folder_cli_one_error_line_each_exit_1(ray_session, mixed, tmp_path, capsys):
-    from mabgrasp.cli import build_parser, main
-    from mabgrasp.config_cli import resolve_args
+    from mabgrasp.cli.config_cmd import resolve_args
+    from mabgrasp.cli.main import build_parser, main
 
     out = tmp_path / "r.jsonl"
     argv = ["plan", str(mixed), "--grasps", "60", "--max-pulls", "400", "--grid", "24",
@@ -97,7 +97,7 @@ def test_kill_9_of_the_driver_then_resume_gives_one_line_per_object(kimia_dir, t
     out = tmp_path / "r.jsonl"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env["RAY_USAGE_STATS_ENABLED"] = "0"
-    cmd = [sys.executable, "-m", "mabgrasp.cli", "plan", str(d), "--grasps", "60",
+    cmd = [sys.executable, "-m", "mabgrasp.cli.main", "plan", str(d), "--grasps", "60",
            "--max-pulls", "2000", "--grid", "24", "--seed", "5", "--out", str(out),
            "--no-progress", "--workers", "2"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -128,7 +128,7 @@ def test_kill_9_of_the_driver_then_resume_gives_one_line_per_object(kimia_dir, t
 
 
 def test_study_units_identical_for_one_and_two_workers(ray_session):
-    from mabgrasp.experiments.pool import StudyPool
+    from mabgrasp.experiments.parallel import StudyPool
     from mabgrasp.experiments.runs import _run_one
     from mabgrasp.experiments.study import PolicySpec, StudyConfig
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mabgrasp.distributed.config import DistributedConfig, resolve_source
 from mabgrasp.distributed.coordinator import Coordinator
+from mabgrasp.distributed.settings import DistributedConfig, resolve_source
 from mabgrasp.errors import ConfigError
-from mabgrasp.planner import build_stopping
+from mabgrasp.planning.planner import build_stopping
 
 
 def test_coordinator_applies_each_batch_once_and_stops_globally():

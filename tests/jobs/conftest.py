@@ -38,7 +38,7 @@ def _mabgrasp_command() -> list[str]:
     if script.exists():
         return [str(script)]
     found = shutil.which("mabgrasp")
-    return [found] if found else [sys.executable, "-m", "mabgrasp.cli"]
+    return [found] if found else [sys.executable, "-m", "mabgrasp.cli.main"]
 
 
 def _run_cli(*args, env: dict[str, str] | None = None,

@@ -242,7 +242,7 @@ def test_status_of_a_dead_record_is_down(tmp_path):
 
 def test_cli_cluster_commands_without_a_cluster(tmp_path):
     def cli(*args):
-        return subprocess.run([sys.executable, "-m", "mabgrasp.cli", *args],
+        return subprocess.run([sys.executable, "-m", "mabgrasp.cli.main", *args],
                               capture_output=True, text=True, timeout=120)
 
     r = cli("cluster", "status", "--state-file", str(tmp_path / "none.json"))

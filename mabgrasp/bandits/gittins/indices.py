@@ -9,7 +9,7 @@ import math
 import numba as nb
 import numpy as np
 
-from mabgrasp.bandits.gittins.kernels import _newton_many
+from mabgrasp.bandits.gittins.loops import _newton_many
 from mabgrasp.bandits.gittins.params import _check_gamma, _check_params, _horizon
 from mabgrasp.errors import check_positive
 

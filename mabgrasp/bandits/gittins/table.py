@@ -11,7 +11,7 @@ import numba as nb
 import numpy as np
 
 from mabgrasp.bandits.gittins.indices import _bl_index
-from mabgrasp.bandits.gittins.kernels import _calib_block, _newton_many
+from mabgrasp.bandits.gittins.loops import _calib_block, _newton_many
 from mabgrasp.bandits.gittins.params import (
     _UPDATES_PER_S,
     _check_gamma,

@@ -1,0 +1,1 @@
+"""The ``mabgrasp`` command line: one module per group of subcommands."""

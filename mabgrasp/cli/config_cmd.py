@@ -1,0 +1,144 @@
+"""Command-line front end of :mod:`mabgrasp.config.resolve`: the configuration flags of
+``mabgrasp plan`` and the ``mabgrasp config show`` command.
+
+Every flag defaults to None, meaning "not given": only given flags override the
+file and the protocol (precedence flags > ``--config`` file > ``--protocol`` >
+defaults).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from mabgrasp.bandits.registry import POLICY_NAMES
+from mabgrasp.cli.argtypes import open_unit, positive_int
+from mabgrasp.errors import ConfigError
+
+# The protocols and the configuration are imported when a command needs them:
+# building the parser must not load the pipeline (scipy, the GPIS).
+
+#: argparse attribute -> (section, key) of the configuration.
+PLAN_FLAGS = {
+    "policy": ("policy", "name"),
+    "gamma": ("policy", "gamma"),
+    "grasps": ("problem", "n_grasps"),
+    "seed": ("problem", "seed"),
+    "grid": ("problem", "grid_size"),
+    "max_pulls": ("stopping", "max_pulls"),
+    "epsilon": ("stopping", "epsilon"),
+    "rule": ("stopping", "rule"),
+    "verify": ("stopping", "verify_pulls"),
+    "crn": ("sampling", "crn"),
+    "init_pulls": ("experiment", "init_pulls"),
+    "sigma_psi": ("uncertainty", "sigma_psi"),
+    "sigma_y": ("uncertainty", "sigma_y"),
+    "sigma_phi": ("uncertainty", "sigma_phi"),
+    "sigma_t": ("uncertainty", "sigma_t"),
+    "sigma_mu": ("uncertainty", "sigma_mu"),
+    "mu_mean": ("uncertainty", "mu_mean"),
+    "friction": ("uncertainty", "friction"),
+    "mu_low": ("uncertainty", "mu_low"),
+    "mu_high": ("uncertainty", "mu_high"),
+    "pose_cov": ("uncertainty", "pose_cov"),
+}
+
+
+def protocol_name(text: str) -> str:
+    """argparse type: a protocol name (unknown names are a one-line error)."""
+    from mabgrasp.config.presets import get_protocol
+
+    try:
+        return get_protocol(text).name
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def pose_covariance(text: str) -> tuple:
+    """argparse type: ``"a,b,c"`` (a diagonal) or 9 numbers (row-major 3 x 3)
+    over ``(tx, ty, phi)``, in cells^2 and rad^2."""
+    vals = [_number(t) for t in text.replace(";", ",").split(",") if t.strip()]
+    if len(vals) == 3:
+        return tuple(tuple(vals[i] if i == j else 0.0 for j in range(3)) for i in range(3))
+    if len(vals) == 9:
+        return tuple(tuple(vals[3 * i:3 * i + 3]) for i in range(3))
+    raise argparse.ArgumentTypeError(
+        f"expected 3 (diagonal) or 9 (row-major 3x3) numbers, got {len(vals)}")
+
+
+def add_config_arguments(p: argparse.ArgumentParser) -> None:
+    """``--protocol``, ``--config`` and one flag per configuration field ``plan`` exposes."""
+    g = p.add_argument_group("configuration (flags > --config file > --protocol > defaults)")
+    g.add_argument("--protocol", type=protocol_name, default=None,
+                   help="stated or original (default: the file's, else stated)")
+    g.add_argument("--config", metavar="FILE", default=None,
+                   help="TOML file of settings (see `mabgrasp config show`)")
+    g.add_argument("--policy", choices=POLICY_NAMES, default=None, help="default thompson")
+    g.add_argument("--grasps", type=positive_int, default=None, help="candidate grasps K (1000)")
+    g.add_argument("--max-pulls", type=positive_int, default=None, help="pull budget T_s (10000)")
+    g.add_argument("--epsilon", type=open_unit, default=None,
+                   help="also stop when the stopping rule at this width fires")
+    g.add_argument("--rule", choices=("interval", "separation"), default=None,
+                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
+    g.add_argument("--verify", metavar="N", type=_int, default=None,
+                   help="N fresh samples of the returned grasp give its calibrated (Clopper-"
+                        "Pearson) 95%% interval; not counted in --max-pulls (default 0: off)")
+    g.add_argument("--gamma", type=open_unit, default=None, help="Gittins discount (0.98)")
+    g.add_argument("--seed", type=_int, default=None, help="seed (0)")
+    g.add_argument("--grid", type=_int, default=None, help="workspace size M (40)")
+    g.add_argument("--independent", dest="crn", action="store_const", const=False, default=None,
+                   help="independent shape samples per pull instead of common random numbers")
+    g.add_argument("--init-pulls", type=_int, default=None,
+                   help="pull every arm this many times first (stated 0, original 1)")
+    for name, what in (("sigma-psi", "std of the axis angle (rad)"),
+                       ("sigma-y", "std of each grasp-centre coordinate (cells)"),
+                       ("sigma-phi", "std of the object rotation (rad)"),
+                       ("sigma-t", "std of each object-translation coordinate (cells)"),
+                       ("sigma-mu", "std of the friction coefficient (normal law)"),
+                       ("mu-mean", "mean friction coefficient (normal law)"),
+                       ("mu-low", "lower friction bound (uniform law)"),
+                       ("mu-high", "upper friction bound (uniform law)")):
+        g.add_argument(f"--{name}", type=_number, default=None, help=what)
+    g.add_argument("--friction", choices=("normal", "uniform"), default=None,
+                   help="friction law: truncated normal or uniform on [mu-low, mu-high]")
+    g.add_argument("--pose-cov", type=pose_covariance, default=None, metavar="A,B,C|9 NUMBERS",
+                   help="pose covariance over (tx, ty, phi), cells^2 and rad^2: a diagonal or "
+                        "a row-major 3x3; replaces sigma-t and sigma-phi")
+
+
+def resolve_args(args, default_protocol: str = "stated"):
+    """The :class:`~mabgrasp.config.resolve.ResolvedConfig` ``args`` ask for (see
+    :func:`mabgrasp.config.resolve.resolve`)."""
+    from mabgrasp.config.resolve import flag_overrides, resolve
+
+    return resolve(getattr(args, "protocol", None), getattr(args, "config", None),
+                   flag_overrides(args, PLAN_FLAGS), default_protocol=default_protocol)
+
+
+def cmd_config_show(args) -> int:
+    from mabgrasp.config.resolve import to_toml
+
+    print(to_toml(resolve_args(args)), end="")
+    return 0
+
+
+def register(sub) -> None:
+    """The ``config`` command (``config show``)."""
+    p = sub.add_parser("config", help="show the resolved configuration as TOML")
+    csub = p.add_subparsers(dest="config_command", required=True, parser_class=type(p))
+    s = csub.add_parser("show", help="print the resolved configuration (readable by --config)")
+    add_config_arguments(s)
+    s.set_defaults(func=cmd_config_show)

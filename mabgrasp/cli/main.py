@@ -1,0 +1,260 @@
+"""The ``mabgrasp`` command line.
+
+Errors from mabgrasp (bad shape file, bad parameter, unreachable cluster, ...)
+print one line ``mabgrasp: error: ...`` on stderr and exit with code 2, without a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+from collections.abc import Sequence
+
+from mabgrasp.cli.argtypes import open_unit as _open_unit
+from mabgrasp.cli.argtypes import positive_int as _positive_int
+from mabgrasp.cli.plan_args import ArgumentParser as _Parser
+from mabgrasp.cli.plan_args import add_plan_arguments
+from mabgrasp.errors import ConfigError, MabgraspError
+
+
+def _plan_one(args, cfg, shape_spec, progress: bool):
+    from mabgrasp.config.build import configured_policy, configured_problem, plan_configured
+
+    if args.parallel == "none":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    proto, stop_cfg = cfg.protocol, cfg.stopping
+    if proto.experiment.init_pulls:
+        # The distributed schemes have no initial sweep; planning without it
+        # would silently be another experiment than the protocol names.
+        raise ConfigError(f"init_pulls = {proto.experiment.init_pulls} (protocol "
+                          f"{proto.name!r}) needs the serial planner: drop --parallel "
+                          "or set --init-pulls 0")
+    from mabgrasp.distributed import plan_distributed
+
+    problem = configured_problem(cfg, shape_spec)
+    # The configured policy, not its name: the protocol's pruning period and
+    # fraction are options of the policy object.
+    result = plan_distributed(
+        problem, configured_policy(cfg), scheme=args.parallel, workers=args.workers or 2,
+        arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
+        max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
+        seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
+        gamma=cfg.policy.gamma, progress=progress, verify_pulls=stop_cfg.verify_pulls,
+    )
+    return problem, result, None
+
+
+def cmd_plan(args) -> int:
+    from pathlib import Path
+
+    from mabgrasp.cli.config_cmd import resolve_args
+    from mabgrasp.planar.frames import describe_frames, plan_json
+
+    cfg = resolve_args(args, default_protocol="stated")
+    if args.top is not None and args.parallel != "none":
+        raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
+    if cfg.policy.name == "gittins":
+        _gittins_notice(cfg.policy.gamma)
+    progress = not args.no_progress and not args.json and sys.stderr.isatty()
+    specs = [args.shape, *args.more_shapes]
+    if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
+        from mabgrasp.cli.dataset_cmd import cmd_plan_many
+
+        return cmd_plan_many(args, specs, cfg)
+    problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
+    d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
+    if args.plot:
+        from mabgrasp.planar.plotting import plot_plan
+
+        plot_plan(problem, result, d.get("pixel"), args.shape, args.plot)
+    if args.json:
+        d["shape"] = args.shape
+        print(json.dumps(d))
+    else:
+        g = result.grasp or {}
+        print(f"shape {problem.shape.name}: best grasp {result.best_arm} of {problem.n_arms}")
+        print(f"  P_F {result.p_f:.3f}  95% CI [{result.ci_low:.3f}, {result.ci_high:.3f}]"
+              " (its own pulls)")
+        v = result.verified
+        if v is not None:
+            print(f"  verified P_F {v.p_f:.3f}  {100 * v.level:.0f}% CI [{v.ci_low:.3f}, "
+                  f"{v.ci_high:.3f}] from {v.pulls} fresh samples (Clopper-Pearson)")
+        print(f"  jaws {_fmt(g.get('j1'))} -> {_fmt(g.get('j2'))}  contacts "
+              f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
+        print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
+              f"(stopped by {result.stop_reason})")
+        for line in describe_frames(d):
+            print(f"  {line}")
+        if args.plot:
+            print(f"  picture: {args.plot}")
+    return 0
+
+
+def _gittins_notice(gamma: float, max_n: int | None = None,
+                    cache_dir: str | None = None) -> None:
+    """Say up front when a Gittins table will take long to build."""
+    from mabgrasp.bandits.gittins.cache import build_notice
+
+    msg = build_notice(gamma, max_n, cache_dir)
+    if msg:
+        print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
+
+
+def _fmt(p) -> str:
+    return "none" if p is None else f"({p[0]:.1f}, {p[1]:.1f})"
+
+
+def cmd_evaluate(args) -> int:
+    import time
+
+    import numpy as np
+
+    from mabgrasp.planning.planner import as_problem
+
+    problem = as_problem(args.shape, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
+    t = time.perf_counter()
+    bf = problem.sampler(args.seed, crn=not args.independent).brute_force(args.samples)
+    dt = time.perf_counter() - t
+    order = np.argsort(-bf.p_f)[: args.top]
+    rows = [{"arm": int(k), "p_f": float(bf.p_f[k]), "std_err": float(bf.std_err[k])}
+            for k in order]
+    if args.json:
+        print(json.dumps({"shape": args.shape, "samples": args.samples, "seconds": dt,
+                          "top": rows}))
+    else:
+        print(f"{problem.n_arms} grasps x {args.samples} samples in {dt:.2f} s "
+              f"({problem.n_arms * args.samples / dt:,.0f} samples/s)")
+        for r in rows:
+            print(f"  arm {r['arm']:5d}  P_F {r['p_f']:.3f} +- {r['std_err']:.3f}")
+    return 0
+
+
+def cmd_shapes(args) -> int:
+    from mabgrasp.planar.shapes import builtin_names
+
+    print("\n".join(builtin_names()))
+    return 0
+
+
+def cmd_blur(args) -> int:
+    from mabgrasp.planning.planner import as_problem
+
+    problem = as_problem(args.shape, n_grasps=1, seed=args.seed, grid_size=args.grid)
+    problem.gpis.save_blur(args.out, title=problem.shape.name)
+    print(args.out)
+    return 0
+
+
+def cmd_gittins(args) -> int:
+    import time
+
+    from mabgrasp.bandits.gittins.cache import load_table
+
+    for g in args.gamma:
+        _gittins_notice(g, args.max_n, args.cache_dir)
+        t = time.perf_counter()
+        table = load_table(g, args.max_n, progress=False if args.no_progress else None,
+                           cache_dir=args.cache_dir)
+        print(f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
+              f"{time.perf_counter() - t:.1f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mabgrasp", description="Bandit grasp planning under uncertainty.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("plan", help="plan a grasp for one shape (or a folder of shapes)")
+    add_plan_arguments(p)
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("evaluate", help="brute-force P_F of every candidate grasp")
+    p.add_argument("shape")
+    p.add_argument("--grasps", type=_positive_int, default=1000)
+    p.add_argument("--samples", type=_positive_int, default=100)
+    p.add_argument("--top", type=_positive_int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grid", type=int, default=40)
+    p.add_argument("--independent", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("shapes", help="list the built-in shapes")
+    p.set_defaults(func=cmd_shapes)
+
+    p = sub.add_parser("blur", help="save the GPIS-Blur picture of a shape")
+    p.add_argument("shape")
+    p.add_argument("out")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grid", type=int, default=40)
+    p.set_defaults(func=cmd_blur)
+
+    p = sub.add_parser("gittins", help="prebuild and cache Gittins-index tables")
+    p.add_argument("--gamma", type=_open_unit, nargs="+", default=[0.98])
+    p.add_argument("--max-n", type=_positive_int, default=None)
+    p.add_argument("--cache-dir", default=None)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_gittins)
+
+    from mabgrasp.cli.config_cmd import register as register_config
+
+    register_config(sub)
+    _add_layer_commands(sub)
+    return parser
+
+
+def _add_layer_commands(sub) -> None:
+    """Commands of the job and experiment layers (they import their heavy parts lazily)."""
+    from mabgrasp.cli.dataset_cmd import register as register_results
+    from mabgrasp.cli.experiment_cmd import register as register_experiments
+    from mabgrasp.jobs.commands import register as register_jobs
+
+    register_jobs(sub)
+    register_results(sub)
+    register_experiments(sub)
+
+
+#: Commands that may compile numba kernels (the others never import numba).
+_COMPILING = frozenset({"plan", "evaluate", "blur", "gittins", "experiment"})
+
+
+def _stdout_closed() -> int:
+    """The reader of stdout went away (``mabgrasp ... | head``): end quietly, as
+    Unix tools do, with 128 + SIGPIPE. Later writes, and the flush at exit, go
+    to /dev/null instead of raising again."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    return 141
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mabgrasp`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command in _COMPILING:
+            from mabgrasp.cli.compilation import compile_notice
+
+            with compile_notice():
+                return int(args.func(args) or 0)
+        return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _stdout_closed()
+    except (MabgraspError, ValueError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"mabgrasp: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mabgrasp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

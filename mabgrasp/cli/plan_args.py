@@ -1,0 +1,50 @@
+"""The arguments of ``mabgrasp plan``, shared by the command line and the jobs
+client (which checks a job's plan arguments before submitting it), so neither
+needs the other.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from mabgrasp.cli.argtypes import positive_float as _positive_float
+from mabgrasp.cli.argtypes import positive_int as _positive_int
+
+__all__ = ["ArgumentParser", "add_plan_arguments"]
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with mabgrasp's error form: one line on stderr, exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"mabgrasp: error: {message}\n")
+
+
+def add_plan_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``plan`` (shared with ``submit``)."""
+    from mabgrasp.cli.config_cmd import add_config_arguments
+
+    p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
+    p.add_argument("more_shapes", nargs="*", metavar="SHAPE",
+                   help="more files or folders: every object is planned as a Ray task")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="save the GPIS-Blur picture and the input image with the chosen grasp")
+    p.add_argument("--pixel-size", metavar="METRES", type=_positive_float, default=None,
+                   help="size of one input-image pixel in metres: adds the grasp in metres")
+    p.add_argument("--top", metavar="N", type=_positive_int, default=None,
+                   help="also report the N grasps of highest posterior mean")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
+                   help="run on Ray: split the arms across actors, or M arms per round")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="Ray sample workers of --parallel (default 2); with many objects, "
+                        "objects planned at once (default: the cluster's CPUs)")
+    p.add_argument("--out", metavar="JSONL", default=None,
+                   help="with many objects: append one line per object here; a rerun skips "
+                        "the objects already in it")
+    p.add_argument("--arms-per-round", type=_positive_int, default=None,
+                   help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address to join (default: start a local one)")
+    add_config_arguments(p)

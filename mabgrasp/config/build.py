@@ -1,0 +1,53 @@
+"""Planning one object from a resolved configuration (:mod:`mabgrasp.config.resolve`).
+
+The one path from a :class:`~mabgrasp.config.resolve.ResolvedConfig` (protocol, file and
+flags already applied) to a plan: ``mabgrasp plan`` of one object and every
+object of a dataset (:mod:`mabgrasp.dataset.tasks`) go through it, so a setting means
+the same on both.
+"""
+
+from __future__ import annotations
+
+__all__ = ["configured_policy", "configured_problem", "plan_configured"]
+
+
+def configured_policy(cfg):
+    """The policy ``cfg`` names, with the shared options it takes (Gittins'
+    ``gamma``, pruning's period and fraction from the protocol)."""
+    from mabgrasp.bandits.registry import make_policy_with
+
+    exp = cfg.protocol.experiment
+    return make_policy_with(cfg.policy.name, {"gamma": cfg.policy.gamma,
+                                              "period": exp.prune_period,
+                                              "fraction": exp.prune_fraction})
+
+
+def configured_problem(cfg, shape_spec):
+    """The grasp model of ``shape_spec`` (an image path or a built-in name: planar;
+    a mesh file: 3D), chosen by :func:`mabgrasp.models.registry.build_model`."""
+    from mabgrasp.models.registry import build_model
+
+    return build_model(shape_spec, cfg)
+
+
+def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):
+    """Plan ``shape_spec`` in this process (the serial planner).
+
+    Returns
+    -------
+    problem : GraspProblem
+    result : PlanResult
+    posterior : BetaPosterior
+        Every arm's posterior at the end (for the ``--top`` grasps).
+    """
+    from mabgrasp.planning.planner import Planner, build_stopping
+
+    proto, stop = cfg.protocol, cfg.stopping
+    if problem is None:
+        problem = configured_problem(cfg, shape_spec)
+    seed = proto.problem.seed
+    planner = Planner(problem.sampler(seed, crn=proto.sampling.crn), configured_policy(cfg),
+                      build_stopping(stop.max_pulls, stop.epsilon or None, stop.rule),
+                      seed=seed, progress=progress, init_pulls=proto.experiment.init_pulls,
+                      verify_pulls=stop.verify_pulls)
+    return problem, planner.run(), planner.posterior

@@ -1,0 +1,275 @@
+"""The whole configuration of a plan: protocol, TOML file and overrides, resolved.
+
+Precedence, lowest first: the dataclass defaults, the protocol
+(:mod:`mabgrasp.config.presets`), the file (``--config FILE``), then explicit
+overrides (command-line flags). A file is TOML (read with :mod:`tomllib`) with
+an optional top-level ``protocol = "original"`` and one table per section:
+
+``[problem]``      :class:`~mabgrasp.config.presets.ProblemSettings`
+``[shape]``        :class:`~mabgrasp.planar.standardise.ShapeConfig`
+``[observation]``  :class:`~mabgrasp.planar.observation.ObservationConfig`
+``[gpis]``         :class:`~mabgrasp.planar.gpis.GPISConfig`
+``[candidates]``   :class:`~mabgrasp.planar.grasps.CandidateConfig`
+``[uncertainty]``  :class:`~mabgrasp.planar.uncertainty.Uncertainty`
+``[sampling]``     :class:`~mabgrasp.config.presets.SamplingSettings`
+``[truth]``        :class:`~mabgrasp.config.presets.TruthSettings`
+``[experiment]``   :class:`~mabgrasp.config.presets.ExperimentSettings`
+``[policy]``       :class:`PolicySettings`
+``[stopping]``     :class:`StoppingSettings`
+
+Keys are the dataclass field names. Arrays are tuples; an empty array is
+``None`` for fields whose default is ``None`` (TOML has no null). Unknown
+sections or keys, wrong types and out-of-range values raise
+:class:`~mabgrasp.errors.ConfigError` naming ``section.key``.
+:func:`to_toml` writes a resolved configuration that :func:`resolve` reads
+back unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mabgrasp.bandits.registry import POLICY_NAMES
+from mabgrasp.config.presets import PROTOCOL_NAMES, Protocol, get_protocol
+from mabgrasp.errors import ConfigError, check_int, check_real
+
+#: Policies ``mabgrasp plan`` can run.
+POLICIES = POLICY_NAMES
+
+#: Stopping rules used with ``epsilon``.
+RULES = ("interval", "separation")
+
+
+@dataclass(frozen=True)
+class PolicySettings:
+    """The bandit policy of a plan.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`POLICIES` (default Thompson sampling).
+    gamma : float
+        Gittins discount in (0, 1) (default 0.98). Pruning takes its period and
+        fraction from ``[experiment]``.
+    """
+
+    name: str = "thompson"
+    gamma: float = 0.98
+
+    def __post_init__(self) -> None:
+        if self.name not in POLICIES:
+            raise ConfigError(f"name must be one of {', '.join(POLICIES)}, got {self.name!r}")
+        object.__setattr__(self, "gamma", check_real("gamma", self.gamma, 0.0, 1.0,
+                                                     low_open=True, high_open=True))
+
+
+@dataclass(frozen=True)
+class StoppingSettings:
+    """When a plan stops.
+
+    Parameters
+    ----------
+    max_pulls : int
+        Pull budget ``T_s`` (default 10,000).
+    epsilon : float
+        Also stop when ``rule`` fires at this width, in (0, 1); 0 (default) = off.
+    rule : {"interval", "separation"}
+        Eq. 5's interval width, or separation of the leader.
+    verify_pulls : int
+        After the plan, this many fresh samples of the returned grasp give its
+        Clopper-Pearson interval (``verified`` in the result; not counted in
+        ``max_pulls``; :mod:`mabgrasp.planning.verify`); 0 (default) = off.
+    """
+
+    max_pulls: int = 10_000
+    epsilon: float = 0.0
+    rule: str = "interval"
+    verify_pulls: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "max_pulls", check_int("max_pulls", self.max_pulls, 1))
+        object.__setattr__(self, "verify_pulls",
+                           check_int("verify_pulls", self.verify_pulls, 0))
+        # 0 turns the interval rule off.
+        object.__setattr__(self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0,
+                                                       high_open=True))
+        if self.rule not in RULES:
+            raise ConfigError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+
+
+@dataclass(frozen=True)
+class ResolvedConfig:
+    """A protocol with its overrides, plus the plan's policy and stopping rule."""
+
+    protocol: Protocol
+    policy: PolicySettings = field(default_factory=PolicySettings)
+    stopping: StoppingSettings = field(default_factory=StoppingSettings)
+
+    def section(self, name: str):
+        """The settings object of section ``name``."""
+        if name in _PLAN_SECTIONS:
+            return getattr(self, name)
+        return getattr(self.protocol, name)
+
+
+_PROTOCOL_SECTIONS = ("problem", "shape", "observation", "gpis", "candidates", "uncertainty",
+                      "sampling", "truth", "experiment")
+_PLAN_SECTIONS = ("policy", "stopping")
+
+#: Sections of a configuration file, in the order :func:`to_toml` writes them.
+SECTIONS = _PROTOCOL_SECTIONS + _PLAN_SECTIONS
+
+
+def _from_toml(value, default):
+    """A TOML value as the field wants it: arrays as tuples, ``[]`` as None
+    where the default is None."""
+    if isinstance(value, list):
+        if not value and default is None:
+            return None
+        return tuple(_from_toml(v, 0) for v in value)
+    return value
+
+
+def _apply(obj, section: str, values: dict, where: str):
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where}{section} must be a table of keys, got {values!r}")
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    changes = {}
+    for key, value in values.items():
+        if key not in fields:
+            raise ConfigError(f"{where}unknown key {section}.{key}; valid keys: "
+                              f"{', '.join(fields)}")
+        changes[key] = _from_toml(value, getattr(obj, key))
+    if not changes:
+        return obj
+    try:
+        return dataclasses.replace(obj, **changes)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}{section}.{exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}{section}: {exc}") from None
+
+
+def load_file(path: str | Path) -> dict:
+    """Parse a TOML configuration file (not yet validated against the sections).
+
+    Raises
+    ------
+    ConfigError
+        Missing file or invalid TOML (the message names the file).
+    """
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {p}") from None
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+
+
+def resolve(protocol: str | None = None, file: str | Path | dict | None = None,
+            overrides: dict | None = None, *, default_protocol: str = "stated") -> ResolvedConfig:
+    """The configuration after every layer.
+
+    Parameters
+    ----------
+    protocol : str, optional
+        Protocol name given explicitly (a flag); wins over the file's
+        ``protocol`` key, which wins over ``default_protocol``.
+    file : path or dict, optional
+        A TOML file, or its already parsed contents.
+    overrides : dict, optional
+        ``{section: {key: value}}`` applied last (command-line flags).
+    default_protocol : str
+        The protocol when neither a flag nor the file names one.
+
+    Returns
+    -------
+    ResolvedConfig
+    """
+    data = {} if file is None else (file if isinstance(file, dict) else load_file(file))
+    where = "" if file is None or isinstance(file, dict) else f"{file}: "
+    data = dict(data)
+    name = data.pop("protocol", None)
+    if name is not None and not isinstance(name, str):
+        raise ConfigError(f"{where}protocol must be a string, got {name!r}")
+    for key in data:
+        if key not in SECTIONS:
+            raise ConfigError(f"{where}unknown section {key!r}; valid sections: "
+                              f"protocol, {', '.join(SECTIONS)}")
+    proto = get_protocol(protocol or name or default_protocol)
+    cfg = ResolvedConfig(protocol=proto)
+    for layer, prefix in ((data, where), (overrides or {}, "")):
+        for key in layer:
+            if key not in SECTIONS:
+                raise ConfigError(f"unknown section {key!r}")
+        cfg = _merge(cfg, layer, prefix)
+    return cfg
+
+
+def _merge(cfg: ResolvedConfig, layer: dict, where: str) -> ResolvedConfig:
+    proto_changes = {}
+    plan_changes = {}
+    for section in SECTIONS:
+        if section not in layer or not layer[section]:
+            continue
+        new = _apply(cfg.section(section), section, layer[section], where)
+        (plan_changes if section in _PLAN_SECTIONS else proto_changes)[section] = new
+    if proto_changes:
+        cfg = dataclasses.replace(cfg, protocol=cfg.protocol.replace(**proto_changes))
+    if plan_changes:
+        cfg = dataclasses.replace(cfg, **plan_changes)
+    return cfg
+
+
+def _toml_value(v) -> str:
+    if v is None:
+        return "[]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise ConfigError(f"cannot write {v!r} as TOML")
+
+
+def to_toml(cfg: ResolvedConfig) -> str:
+    """``cfg`` as TOML that :func:`resolve` (with no protocol flag) reads back
+    unchanged."""
+    proto = cfg.protocol
+    lines = [f"# mabgrasp configuration; protocols: {', '.join(PROTOCOL_NAMES)}"]
+    if proto.description:
+        lines.append(f"# {proto.name}: {proto.description}")
+    lines.append(f"protocol = {_toml_value(proto.name)}")
+    for section in SECTIONS:
+        obj = cfg.section(section)
+        lines += ["", f"[{section}]"]
+        for f in dataclasses.fields(obj):
+            lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
+    return "\n".join(lines) + "\n"
+
+
+def flag_overrides(args, table: dict) -> dict:
+    """``{section: {key: value}}`` from the argparse attributes in ``table``
+    (``attr -> (section, key)``) that were given (not None)."""
+    out: dict = {}
+    for attr, (section, key) in table.items():
+        v = getattr(args, attr, None)
+        if v is not None:
+            out.setdefault(section, {})[key] = v
+    return out

@@ -1,0 +1,1 @@
+"""Datasets: one task per object, and the resumable JSON-lines result store."""

@@ -1,0 +1,302 @@
+"""Planning a dataset, one object at a time: the unit of work and its messages.
+
+An object is one shape file (or built-in shape name). Its unit of work is the
+whole front half of the pipeline (silhouette, observation, GPIS, candidates)
+plus the serial plan, the fastest path for one object: at K = 1000 and 10,000
+pulls it takes about half a second, hundreds of times a Ray call's cost, so
+objects are what the distributed engine (:mod:`mabgrasp.distributed.objects`)
+spreads over a cluster.
+
+Every object is planned with the same :class:`PlanConfig` (seed included), so
+its answer depends on its file and the config only: the same on any worker, in
+any order, after any retry. Nothing here imports Ray.
+
+Messages between the driver and the workers are the frozen dataclasses
+:class:`ObjectTask` (driver to worker) and :class:`ObjectOutcome` (back).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import socket
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+from mabgrasp.errors import ConfigError, check_bool, check_int, check_real, one_line
+
+__all__ = ["PlanConfig", "ObjectTask", "ObjectOutcome", "plan_object", "file_sha256",
+           "expand_paths", "make_task", "failed_result"]
+
+#: Longest error message kept in an outcome (one line).
+_MAX_ERROR = 300
+_RULES = ("interval", "separation")
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """How every object of a dataset is planned (the ``mabgrasp plan`` options).
+
+    Parameters
+    ----------
+    policy : str
+        One of ``mabgrasp.bandits.POLICY_NAMES``.
+    n_grasps : int
+        Candidate grasps ``K`` per object.
+    max_pulls : int
+        Pull budget ``T_s`` per object.
+    epsilon : float or None
+        Also stop by ``rule`` at this width, in (0, 1).
+    rule : {"interval", "separation"}
+    gamma : float
+        Gittins discount (used by ``policy="gittins"`` only), in (0, 1).
+    seed : int
+        Seeds the problem, the sampler and the policy of every object.
+    grid_size : int
+        Workspace size ``M``.
+    crn : bool
+        Common random numbers in the sampler.
+    settings : dict, optional
+        The whole resolved configuration (protocol, observation, GPIS,
+        candidates, uncertainty, policy, stopping) as ``mabgrasp config show``
+        prints it, parsed; when given it decides every object's problem and
+        plan, and the fields above are its summary (:meth:`from_resolved`).
+    """
+
+    policy: str = "thompson"
+    n_grasps: int = 1000
+    max_pulls: int = 10_000
+    epsilon: float | None = None
+    rule: str = "interval"
+    gamma: float = 0.98
+    seed: int = 0
+    grid_size: int = 40
+    crn: bool = True
+    settings: dict | None = None
+
+    @classmethod
+    def from_resolved(cls, cfg) -> PlanConfig:
+        """The plan config of a :class:`~mabgrasp.config.resolve.ResolvedConfig`."""
+        import tomllib
+
+        from mabgrasp.config.resolve import to_toml
+
+        p, stop = cfg.protocol, cfg.stopping
+        return cls(policy=cfg.policy.name, n_grasps=p.problem.n_grasps,
+                   max_pulls=stop.max_pulls, epsilon=stop.epsilon or None, rule=stop.rule,
+                   gamma=cfg.policy.gamma, seed=p.problem.seed,
+                   grid_size=p.problem.grid_size, crn=p.sampling.crn,
+                   settings=tomllib.loads(to_toml(cfg)))
+
+    def __post_init__(self) -> None:
+        from mabgrasp.bandits.registry import POLICY_NAMES
+
+        if self.policy not in POLICY_NAMES:
+            raise ConfigError(f"policy must be one of {', '.join(POLICY_NAMES)}, "
+                              f"got {self.policy!r}")
+        for name, low in (("n_grasps", 1), ("max_pulls", 1), ("seed", None), ("grid_size", 8)):
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low))
+        for name in ("epsilon", "gamma"):
+            v = getattr(self, name)
+            if v is not None or name == "gamma":
+                object.__setattr__(self, name, check_real(name, v, 0.0, 1.0, low_open=True,
+                                                          high_open=True))
+        if self.rule not in _RULES:
+            raise ConfigError(f"rule must be 'interval' or 'separation', got {self.rule!r}")
+        check_bool("crn", self.crn)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PlanConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ConfigError(f"unknown plan config keys: {', '.join(sorted(unknown))}")
+        return cls(**d)
+
+    def hash(self) -> str:
+        """SHA-256 (hex) of the canonical JSON of the config and mabgrasp's version:
+        a stored result is reused only for exactly this config and code version."""
+        from mabgrasp import __version__
+
+        text = json.dumps({"config": self.to_dict(), "mabgrasp": __version__},
+                          sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class ObjectTask:
+    """One object to plan (driver to worker).
+
+    Attributes
+    ----------
+    index : int
+        Position in the driver's input order.
+    path : str
+        Shape file (absolute) or built-in shape name: the object's key.
+    sha256 : str
+        Of the file's bytes ("" for a built-in shape or an unreadable file).
+    config : PlanConfig
+    """
+
+    index: int
+    path: str
+    sha256: str
+    config: PlanConfig
+
+
+@dataclass(frozen=True)
+class ObjectOutcome:
+    """What planning one object gave (worker to driver).
+
+    Attributes
+    ----------
+    task : ObjectTask
+    result : dict or None
+        :meth:`PlanResult.to_dict` of the plan (None when it failed).
+    error_type, error : str
+        Exception type and one-line message when it failed ("" otherwise).
+    wall_s : float
+        Seconds the whole object took on the worker (shape, GPIS, plan).
+    node : str
+        Ray node id of the worker (or this host's name outside Ray).
+    pid : int
+        Worker process id.
+    """
+
+    task: ObjectTask
+    result: dict | None
+    error_type: str
+    error: str
+    wall_s: float
+    node: str
+    pid: int
+
+    @property
+    def ok(self) -> bool:
+        return self.result is not None
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """SHA-256 (hex) of a file's bytes; "" when it cannot be read."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return ""
+    return h.hexdigest()
+
+
+def expand_paths(specs) -> list[str]:
+    """Object keys of ``specs``: each folder becomes its image files (dataset order),
+    files become absolute paths, built-in names stay; duplicates are dropped.
+
+    Raises
+    ------
+    DatasetError
+        A folder without images.
+    ShapeError
+        A spec that is neither a file, a folder nor a built-in shape.
+    """
+    from mabgrasp.errors import ShapeError
+    from mabgrasp.planar.shapes import builtin_names, dataset_files
+
+    builtin = set(builtin_names())
+    out: dict[str, None] = {}
+    for spec in ([specs] if isinstance(specs, str | os.PathLike) else specs):
+        s = os.fspath(spec)
+        p = Path(s)
+        if p.is_dir():
+            for f in dataset_files(p):
+                out.setdefault(str(f.resolve()), None)
+        elif p.is_file():
+            out.setdefault(str(p.resolve()), None)
+        elif s in builtin:
+            out.setdefault(s, None)
+        else:
+            raise ShapeError(f"{s!r} is neither a folder, a file nor a built-in shape")
+    return list(out)
+
+
+def make_task(index: int, path: str, config: PlanConfig) -> ObjectTask:
+    """The task of one object (reads the file once for its hash)."""
+    p = Path(path)
+    return ObjectTask(index=int(index), path=str(path),
+                      sha256=file_sha256(p) if p.is_file() else "", config=config)
+
+
+def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
+    """Plan one object in this process.
+
+    Any exception of the object (an unreadable or corrupt image, an unusable
+    silhouette, ...) becomes an outcome with ``error_type`` and a one-line
+    ``error``, so that one bad file never stops a dataset.
+
+    BLAS runs on one thread here (the GPIS fit): a multi-threaded GEMM sums in
+    another order and moves the GPIS mean in its last bits, and the answer of
+    an object must not depend on the thread count of the process that plans
+    it (a Ray worker gets one, a plain process all cores). Objects, not
+    threads, fill the cores.
+
+    Parameters
+    ----------
+    task : ObjectTask
+    node : str, optional
+        Name recorded as the worker node (default: this host's name).
+    """
+    from threadpoolctl import threadpool_limits
+
+    t0 = time.perf_counter()
+    result = None
+    err_type = err = ""
+    try:
+        with threadpool_limits(1):
+            result = _plan(task.path, task.config)
+    except Exception as exc:  # every per-object failure is reported, never raised
+        err_type = type(exc).__name__
+        err = one_line(str(exc) or err_type, _MAX_ERROR)
+    return ObjectOutcome(task=task, result=result, error_type=err_type, error=err,
+                         wall_s=time.perf_counter() - t0, node=node or socket.gethostname(),
+                         pid=os.getpid())
+
+
+def _plan(spec: str, cfg: PlanConfig) -> dict:
+    from mabgrasp.config.build import plan_configured
+    from mabgrasp.config.resolve import resolve
+    from mabgrasp.planar.frames import plan_json
+
+    if cfg.settings is not None:
+        resolved = resolve(file=cfg.settings)
+    else:
+        # The summary fields alone: the stated protocol with them applied, so a
+        # dataset plans every object through the one configured path.
+        resolved = resolve("stated", overrides={
+            "problem": {"n_grasps": cfg.n_grasps, "seed": cfg.seed, "grid_size": cfg.grid_size},
+            "sampling": {"crn": cfg.crn},
+            "policy": {"name": cfg.policy, "gamma": cfg.gamma},
+            "stopping": {"max_pulls": cfg.max_pulls, "epsilon": cfg.epsilon or 0.0,
+                         "rule": cfg.rule}})
+    problem, result, posterior = plan_configured(resolved, spec)
+    return plan_json(problem, result, posterior)
+
+
+def failed_result(shape: str, error_type: str, error: str, *, policy: str = "", seed: int = 0):
+    """A :class:`~mabgrasp.planning.result.PlanResult` marking a failed object.
+
+    ``best_arm`` is -1, the probabilities are NaN, ``stop_reason`` is
+    ``"failed"`` and ``extra`` holds ``shape``, ``error_type`` and ``error``.
+    """
+    from mabgrasp.planning.result import PlanResult
+
+    nan = math.nan
+    return PlanResult(best_arm=-1, p_f=nan, ci_low=nan, ci_high=nan, pulls=0, wall_s=0.0,
+                      decision_s=0.0, sampling_s=0.0, policy=policy, seed=int(seed),
+                      stop_reason="failed",
+                      extra={"shape": shape, "error_type": error_type, "error": error})

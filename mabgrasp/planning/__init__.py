@@ -1,0 +1,1 @@
+"""The planning loop: the anytime planner, its fused numba paths, results, verification."""

@@ -1,0 +1,254 @@
+"""Fused planning loops: Thompson decisions and their rewards in one numba loop.
+
+The planner's Python loop costs tens of microseconds a pull, more than a
+Thompson decision (a few microseconds, :mod:`mabgrasp.bandits.thompson_index`)
+or one force-closure sample (about two). When the reward of the decided (arm,
+pull) can be had inside numba, these loops run whole stretches of decisions
+between the planner's check points and return to Python only when it cannot:
+
+* :func:`run_cached` looks rewards up in a per-arm cache filled ahead of time
+  from a source whose rewards are cheap lookups (outcome tables, synthetic arms);
+* :func:`run_live` evaluates the live grasp sampler's reward of exactly the
+  decided (arm, pull), on a shape grid already in the sampler's cache, so no
+  sample is ever evaluated that the plan does not use.
+
+Both stop with ``pending`` = the decided arm when they cannot produce its reward
+(not cached, or its shape grid not sampled yet); the planner then pulls it in
+Python and resumes. Rewards are pure functions of (arm, pull index), so the
+result is the Python loop's. Their inputs are two named structures: the policy's
+:class:`~mabgrasp.bandits.thompson_index.ThompsonIndex` and the sampler's
+:class:`~mabgrasp.planar.quality.reward.RewardKernel`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba
+import numpy as np
+
+from mabgrasp.bandits.step import apply, assign_pull_indices
+from mabgrasp.bandits.thompson_index import decide, reindex, start
+from mabgrasp.planar.quality.reward import evaluate_one
+
+
+@numba.njit(inline="always", cache=True)
+def count_pull(arm, r, step, alpha, beta, counts, out_arms, out_rewards):
+    """Count pull ``step`` (arm ``arm``, reward ``r``) in the posterior and the outputs."""
+    alpha[arm] += r
+    beta[arm] += 1 - r
+    counts[arm] += 1
+    out_arms[step] = arm
+    out_rewards[step] = r
+
+
+@numba.njit(cache=True)
+def _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index):
+    """Count pull ``step`` and re-index the arm."""
+    count_pull(arm, r, step, alpha, beta, counts, out_arms, out_rewards)
+    reindex(arm, alpha, beta, index)
+
+
+@numba.njit(cache=True)
+def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, index):
+    """Decisions with rewards from ``cache``, updating the posterior after each.
+
+    Parameters
+    ----------
+    key : uint64
+        Stream key of this stretch's decisions.
+    alpha, beta : (K,) float64
+        Posterior (updated).
+    counts : (K,) int64
+        Pulls so far per arm (updated).
+    cache : (K, W) uint8
+        ``cache[k, j]`` is arm ``k``'s reward at pull index ``base[k] + j``.
+    base, avail : (K,) int64
+        Where each row starts, and how many entries are valid.
+    out_arms, out_rewards : (n,) int64, (n,) uint8
+        Filled with the pulls made (at most ``n``).
+    index : ThompsonIndex
+        The policy's index (updated).
+
+    Returns
+    -------
+    done : int
+        Pulls made.
+    pending : int
+        The arm decided next whose reward is not cached, or -1.
+    """
+    seed = start(key, alpha, beta, index)
+    # An int64, not the literal 0: numba would compile the whole decision chain
+    # (decide, its argmax draws, beta_draw) once more for Literal[int](0) (~4 s).
+    n = np.int64(0)
+    for step in range(out_arms.shape[0]):
+        arm, n = decide(seed, n, alpha, beta, index)
+        j = counts[arm] - base[arm]
+        if j >= avail[arm]:
+            return step, arm
+        r = cache[arm, j]
+        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index)
+    return out_arms.shape[0], -1
+
+
+@numba.njit(cache=True)
+def run_live(key, alpha, beta, counts, grids, have, kern, ids, out_arms, out_rewards, index):
+    """Decisions with rewards from the live sampler (common random numbers).
+
+    Parameters
+    ----------
+    grids : (S, M, M) float32
+        The sampler's cached SDF grids; pull index ``j`` uses ``grids[j]``.
+    have : (S,) bool
+        Which of them are sampled.
+    kern : RewardKernel
+        The sampler's kernel inputs.
+    ids : (K,) int64
+        The sampler's arm id of each decided arm (``arange(K)`` for a whole
+        problem; a subset's global ids in the split scheme), so a reward is
+        that of (global arm, pull) wherever it is decided.
+    The rest as in :func:`run_cached`.
+
+    Returns
+    -------
+    done, pending : int
+        As in :func:`run_cached`; ``pending`` is an arm whose next shape grid is
+        not sampled yet.
+    """
+    seed = start(key, alpha, beta, index)
+    # An int64, not the literal 0: numba would compile the whole decision chain
+    # (decide, its argmax draws, beta_draw) once more for Literal[int](0) (~4 s).
+    n = np.int64(0)
+    for step in range(out_arms.shape[0]):
+        arm, n = decide(seed, n, alpha, beta, index)
+        j = counts[arm]
+        if j >= have.shape[0] or not have[j]:
+            return step, arm
+        r = evaluate_one(grids[j], ids[arm], j, kern)
+        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index)
+    return out_arms.shape[0], -1
+
+
+def fused_mode(source, policy) -> str | None:
+    """Which fused loop can serve ``policy`` on ``source``: ``"cached"`` (the
+    source looks rewards up ahead), ``"live"`` (a common-random-numbers
+    sampler), or None (the policy decides in Python, or the source has neither)."""
+    if not hasattr(policy, "fused_state"):
+        return None
+    if hasattr(source, "rewards_ahead"):
+        return "cached"
+    if getattr(source, "live_grids", lambda: None)() is not None:
+        return "live"
+    return None
+
+
+class FusedLoop:
+    """Stretches of fused decisions of one policy on one reward source.
+
+    The one driver of :func:`run_cached` / :func:`run_live` (or a policy's own
+    pair, ``policy.fused_runners()``): the serial planner and the split
+    scheme's arm subsets both pull through it. It keeps the per-arm reward
+    cache of the cached path and the output buffers, and pulls in Python the
+    one arm a loop stops at.
+
+    Parameters
+    ----------
+    source : reward source
+        ``n_arms``, ``pull(arms, j)`` and ``rewards_ahead`` or
+        ``live_grids()``/``kernel``; an optional ``arm_ids`` ((K,) int64) maps
+        its arms to the sampler's (an arm subset's view).
+    policy : Policy
+        A prepared policy with ``fused_state``.
+    mode : {"cached", "live"}
+        From :func:`fused_mode`.
+    cache_width : int
+        Rewards cached ahead per arm on the cached path.
+    """
+
+    def __init__(self, source, policy, mode: str, cache_width: int = 64) -> None:
+        self.source = source
+        self.policy = policy
+        self.mode = mode
+        self.cache_width = int(cache_width)
+        runners = policy.fused_runners() if hasattr(policy, "fused_runners") else None
+        self._run_cached, self._run_live = runners or (run_cached, run_live)
+        ids = getattr(source, "arm_ids", None)
+        n = int(source.n_arms)
+        self._ids = (np.arange(n, dtype=np.int64) if ids is None
+                     else np.ascontiguousarray(ids, dtype=np.int64))
+        self._cache = None
+        self._buf = (np.empty(0, np.int64), np.empty(0, np.uint8))
+
+    def run(self, key, posterior, counts: np.ndarray, room: int):
+        """Up to ``room`` pulls (at least one), updating ``posterior``, ``counts``
+        and the policy.
+
+        Parameters
+        ----------
+        key : uint64
+            Stream key of this stretch's decisions.
+        posterior : BetaPosterior
+        counts : (K,) int64
+            Pulls so far per arm (updated); arm ``k``'s next pull index.
+        room : int
+            Most pulls to make.
+
+        Returns
+        -------
+        arms : (n,) int64
+            The arms pulled, in order (a view of a buffer reused by the next call).
+        rewards : (n,) uint8
+        decide_s, sample_s : float
+            Seconds in the loop, and preparing or pulling in Python.
+        """
+        pc = time.perf_counter
+        t_a = pc()
+        if self._buf[0].shape[0] < room:
+            self._buf = (np.empty(room, np.int64), np.empty(room, np.uint8))
+        if self.mode == "cached" and self._cache is None:
+            # Rows start at pull 0 whatever the counts: an arm already past its
+            # row is refilled when it is decided. Where the rows end decides
+            # where a stretch stops (and the next draws a new stream key), so
+            # this geometry is part of what a seed produces: keep it.
+            n = posterior.n_arms
+            rewards, lengths = self.source.rewards_ahead(
+                np.arange(n), np.zeros(n, np.int64), self.cache_width)
+            self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8), np.zeros(n, np.int64),
+                           np.asarray(lengths, dtype=np.int64).copy())
+        out_arms, out_rewards = self._buf[0][:room], self._buf[1][:room]
+        state = self.policy.fused_state(posterior)
+        t_b = pc()
+        if self.mode == "cached":
+            done, pending = self._run_cached(key, posterior.alpha, posterior.beta, counts,
+                                             *self._cache, out_arms, out_rewards, state)
+        else:
+            grids, have = self.source.live_grids()
+            done, pending = self._run_live(key, posterior.alpha, posterior.beta, counts,
+                                           grids, have, self.source.kernel, self._ids,
+                                           out_arms, out_rewards, state)
+        t_c = pc()
+        sample = t_b - t_a
+        if pending >= 0:
+            out_arms[done] = pending
+            out_rewards[done] = self._pull_pending(int(pending), posterior, counts)
+            done += 1
+            sample += pc() - t_c
+        return out_arms[:done], out_rewards[:done], t_c - t_b, sample
+
+    def _pull_pending(self, arm: int, posterior, counts: np.ndarray) -> int:
+        """Pull ``arm`` in Python (refilling its cache row where there is one)."""
+        arms = np.array([arm], dtype=np.int64)
+        j = assign_pull_indices(counts, arms)
+        r = None
+        if self.mode == "cached":
+            rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
+            if lengths[0] > 0:
+                cache, base, avail = self._cache
+                cache[arm, : lengths[0]] = rewards[0, : lengths[0]]
+                base[arm] = j[0]
+                avail[arm] = lengths[0]
+                r = np.ascontiguousarray(rewards[0, :1], dtype=np.uint8)
+        if r is None:
+            r = np.asarray(self.source.pull(arms, j), dtype=np.uint8)
+        apply(self.policy, posterior, arms, r)
+        return int(r[0])

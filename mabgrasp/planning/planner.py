@@ -1,0 +1,351 @@
+"""The anytime bandit grasp planner (one process, no Ray).
+
+The planner ties a reward source (a :class:`~mabgrasp.planar.sampler.RewardSampler`, a
+replayed :class:`~mabgrasp.planar.sampler.OutcomeTable` or synthetic Bernoulli arms) to
+a policy and stopping rules.
+
+Batch semantics: at each decision the planner asks the policy how many pulls it
+may take before it must see their rewards (``policy.max_batch``): 1 for the
+paper's sequential policies (Thompson, Gittins, Bayes-UCB, top-two Thompson),
+2 for KL-LUCB's leader and challenger, and up to a whole schedule for uniform
+allocation, pruning (until the next pruning point) and sequential halving (until
+the end of a round). These batches give the same law as pulling one at a time.
+Batches are also cut at every trace/check point, so stopping rules are checked
+every ``check_every`` pulls, and the planner can be stopped between any two
+decisions (it is anytime) and returns its current best.
+
+Fused paths (:mod:`mabgrasp.planning.fused`): when the policy can decide inside numba
+(Thompson and top-two Thompson expose ``fused_state``), the planner runs whole
+stretches between check points in one numba loop, with rewards either looked up
+in a per-arm cache filled ahead of time (sources with ``rewards_ahead``: outcome
+tables, the experiments' replay, synthetic arms) or evaluated for exactly the
+decided (arm, pull) on the live sampler's cached shape grids (``live_grids``,
+common random numbers). Rewards are pure functions of (arm, pull index), so the
+result is the Python loop's; the live sampler is never asked ahead. On these
+paths ``decision_s`` covers the whole fused loop, rewards evaluated inside it
+included, and ``sampling_s`` what ran in Python (new shape grids, refills).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from mabgrasp.bandits.context import PolicyContext
+from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.posterior import BetaPosterior
+from mabgrasp.bandits.registry import make_policy
+from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
+from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
+from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.models.contract import model_of
+from mabgrasp.planning.fused import FusedLoop, fused_mode
+from mabgrasp.planning.result import PlanResult, Trace
+from mabgrasp.rng import (
+    TAG_PLANNER,
+    TAG_RECOMMEND,
+    DeferredGenerator,
+    check_seed,
+    generator,
+    generator_key,
+)
+
+__all__ = ["Planner", "PlanResult", "Trace", "assign_pull_indices", "build_stopping", "plan",
+           "as_problem", "pulls_to_within"]
+
+
+def build_stopping(max_pulls: int, epsilon: float | None = None, rule: str = "interval",
+                   level: float = 0.95) -> StoppingRule:
+    """The budget, optionally combined with Eq. 5 (``rule="interval"``) or the
+    separation rule (``rule="separation"``) at width ``epsilon``."""
+    stop: StoppingRule = AnyOf((Budget(int(max_pulls)),))
+    if epsilon is not None:
+        if rule == "interval":
+            stop = stop | IntervalWidth(epsilon, level)
+        elif rule == "separation":
+            stop = stop | Separation(epsilon, level)
+        else:
+            raise ConfigError(f"rule must be 'interval' or 'separation', got {rule!r}")
+    return stop
+
+
+def _budget_of(stop: StoppingRule) -> int | None:
+    rules = stop.rules if isinstance(stop, AnyOf) else (stop,)
+    for r in rules:
+        if isinstance(r, Budget):
+            return r.max_pulls
+    return None
+
+
+class Planner:
+    """Anytime planner over a reward source.
+
+    Parameters
+    ----------
+    source : object
+        Has ``n_arms`` and ``pull(arms, pulls) -> (n,) rewards``.
+    policy : Policy or str
+    stopping : StoppingRule
+        Must include a :class:`Budget` (the loop needs an end).
+    seed : int
+        Seeds the policy's generator.
+    check_every : int, optional
+        Pulls between trace rows and stopping checks; default ``max(1, T/500)``
+        capped at 100.
+    progress : bool
+        Show a tqdm progress bar.
+    alpha0, beta0 : float
+        Beta prior.
+    fused : bool
+        Allow the fused paths (see the module docstring); off, every pull goes
+        through the Python loop, which splits decision and sampling time exactly.
+    init_pulls : int
+        Pull every arm this many times first, in arm order, before the policy
+        decides (the authors' code pulled each arm once); these pulls count
+        towards the budget and the trace.
+    verify_pulls : int
+        After the plan, pull the returned grasp this many times at fresh pull
+        indices and attach their Clopper-Pearson interval
+        (:func:`mabgrasp.planning.verify.verify`; ``PlanResult.verified``): a 95% interval
+        that selection does not bias, unlike the own-pull ``ci_low, ci_high``.
+        Not counted in ``pulls``. 0 (default): off.
+    """
+
+    def __init__(self, source, policy: Policy | str, stopping: StoppingRule, *, seed: int = 0,
+                 check_every: int | None = None, progress: bool = False,
+                 alpha0: float = 1.0, beta0: float = 1.0, fused: bool = True,
+                 init_pulls: int = 0, verify_pulls: int = 0) -> None:
+        self.source = source
+        self.policy = make_policy(policy) if isinstance(policy, str) else policy
+        self.stopping = stopping
+        budget = _budget_of(stopping)
+        if budget is None:
+            raise ConfigError("the stopping rules must include a Budget")
+        self.budget = budget
+        self.seed = check_seed(seed)
+        n = int(source.n_arms)
+        self.posterior = BetaPosterior(n, alpha0, beta0)
+        self.counts = np.zeros(n, dtype=np.int64)
+        self.rng = generator(self.seed, TAG_PLANNER)
+        self.check_every = int(check_every or max(1, min(100, budget // 500)))
+        if self.check_every < 1:
+            raise ConfigError(f"check_every must be >= 1, got {check_every!r}")
+        self.progress = progress
+        self.init_pulls = check_int("init_pulls", init_pulls, 0)
+        self.verify_pulls = check_int("verify_pulls", verify_pulls, 0)
+        self._verified: dict = {}
+        self._init_total = min(self.init_pulls * n, budget)
+        self.policy.prepare(PolicyContext.for_source(source, budget, self.seed))
+        self.trace = Trace()
+        self.pulls = 0
+        self.stop_reason = "running"
+        self._t_decide = 0.0
+        self._t_sample = 0.0
+        self._t0 = None
+        self._elapsed = 0.0
+        self._fused = fused_mode(source, self.policy) if fused else None
+        self._loop = None
+
+    #: Rewards cached ahead per arm on the fused path.
+    cache_width = 64
+
+    def _python_step(self, room: int, t_a: float) -> None:
+        """One decision (a batch of up to ``room`` pulls where the policy allows)."""
+        k = batch_size(self.policy, self.posterior, room)
+        arms, j = step(self.policy, self.posterior, self.counts, self.rng, k)
+        self._pull(arms, j, t_a)
+
+    def _init_step(self, room: int, t_a: float) -> None:
+        """Pulls of the initial sweep (``init_pulls`` per arm, in arm order)."""
+        k = min(room, self._init_total - self.pulls)
+        arms = np.arange(self.pulls, self.pulls + k, dtype=np.int64) % self.posterior.n_arms
+        self._pull(arms, assign_pull_indices(self.counts, arms), t_a)
+
+    def _pull(self, arms: np.ndarray, j: np.ndarray, t_a: float) -> None:
+        """Pull decided ``arms`` at pull indices ``j`` and learn; time since ``t_a``
+        outside the sampler counts as deciding."""
+        pc = time.perf_counter
+        t_b = pc()
+        rewards = self.source.pull(arms, j)
+        t_c = pc()
+        apply(self.policy, self.posterior, arms, rewards)
+        self.pulls += int(arms.size)
+        self._t_decide += (t_b - t_a) + (pc() - t_c)
+        self._t_sample += t_c - t_b
+
+    def _fused_step(self, room: int) -> tuple[int, float, float]:
+        """Up to ``room`` pulls on a fused path; returns (pulls, decide s, sample s)."""
+        if self._loop is None:
+            self._loop = FusedLoop(self.source, self.policy, self._fused, self.cache_width)
+        arms, _, t_dec, t_smp = self._loop.run(generator_key(self.rng), self.posterior,
+                                               self.counts, room)
+        return int(arms.size), t_dec, t_smp
+
+    def _recommend_rng(self) -> DeferredGenerator:
+        # Tie-breaks of recommendations have a stream of their own, a function of
+        # (seed, pulls): how often the planner checks changes no decision. Made
+        # only if a recommendation draws (most find no tie).
+        return DeferredGenerator(self.seed, TAG_RECOMMEND, self.pulls)
+
+    def _record(self) -> bool:
+        best = self.policy.recommend(self.posterior, self._recommend_rng())
+        lo, hi = self.posterior.interval(best)
+        self.trace.append(self.pulls, best, self.posterior.mean(best), lo, hi,
+                          self._elapsed + (time.perf_counter() - self._t0))
+        fired = self.stopping.which(self.posterior, best, self.pulls)
+        if fired:
+            self.stop_reason = fired
+            return True
+        return False
+
+    def run(self, max_steps: int | None = None) -> PlanResult:
+        """Pull until a stopping rule fires (or ``max_steps`` more pulls).
+
+        Returns
+        -------
+        PlanResult
+        """
+        self._t0 = time.perf_counter()
+        bar = None
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=self.budget, unit="pull", desc=self.policy.name, leave=False)
+            bar.update(self.pulls)
+        limit = self.pulls + max_steps if max_steps is not None else None
+        done = self.stop_reason not in ("running", "paused")
+        if not done and not self.trace.pulls:
+            done = self._record()
+        pc = time.perf_counter
+        next_check = (self.pulls // self.check_every + 1) * self.check_every
+        while not done:
+            t_a = pc()
+            room = min(next_check, self.budget) - self.pulls
+            if limit is not None:
+                room = min(room, limit - self.pulls)
+            if room <= 0:
+                self.stop_reason = "paused"
+                break
+            if self.pulls < self._init_total:
+                self._init_step(room, t_a)
+            elif self._fused:
+                done_n, t_dec, t_smp = self._fused_step(room)
+                self.pulls += done_n
+                self._t_decide += t_dec
+                self._t_sample += t_smp
+            else:
+                self._python_step(room, t_a)
+            if self.pulls >= next_check or self.pulls >= self.budget:
+                t_d = pc()
+                done = self._record()
+                self._t_decide += pc() - t_d
+                next_check = (self.pulls // self.check_every + 1) * self.check_every
+                if bar is not None:
+                    bar.update(self.pulls - bar.n)
+        if bar is not None:
+            bar.close()
+        self._elapsed += time.perf_counter() - self._t0
+        return self.result()
+
+    def result(self) -> PlanResult:
+        """The current best (anytime)."""
+        best = self.policy.recommend(self.posterior, self._recommend_rng())
+        lo, hi = self.posterior.interval(best)
+        model = model_of(self.source)
+        grasp = model.grasp(int(best)) if model is not None else None
+        verified = None
+        if self.verify_pulls:
+            if best not in self._verified:
+                from mabgrasp.planning.verify import verify
+
+                self._verified[best] = verify(self.source, int(best), self.verify_pulls)
+            verified = self._verified[best]
+        return PlanResult(
+            best_arm=int(best), p_f=float(self.posterior.mean(best)), ci_low=float(lo),
+            ci_high=float(hi), pulls=int(self.pulls), wall_s=float(self._elapsed),
+            decision_s=float(self._t_decide), sampling_s=float(self._t_sample),
+            policy=self.policy.name, seed=self.seed, stop_reason=self.stop_reason,
+            trace=self.trace.arrays(), grasp=grasp, verified=verified,
+        )
+
+
+def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int = 1000,
+         max_pulls: int = 10_000, epsilon: float | None = None, rule: str = "interval",
+         seed: int = 0, crn: bool = True, check_every: int | None = None,
+         progress: bool = False, init_pulls: int = 0, verify_pulls: int = 0,
+         **problem_kwargs) -> PlanResult:
+    """Plan a grasp in this process.
+
+    Parameters
+    ----------
+    shape_or_problem : str, Path, Shape or GraspProblem
+        A built-in shape name, an image path, a :class:`~mabgrasp.planar.shapes.Shape`
+        or a ready :class:`~mabgrasp.planar.problem.GraspProblem`.
+    policy : str or Policy
+        One of ``mabgrasp.bandits.POLICY_NAMES`` or a policy object.
+    n_grasps : int
+        Candidate grasps ``K`` (ignored for a ready problem).
+    max_pulls : int
+        Budget ``T_s``.
+    epsilon : float, optional
+        Also stop by Eq. 5 (or the separation rule) at this width.
+    rule : {"interval", "separation"}
+    seed : int
+        Seeds the problem, the sampler and the policy: same seed, same answer.
+    crn : bool
+        Common random numbers in the sampler.
+    progress : bool
+        tqdm progress bar.
+    init_pulls : int
+        Pull every arm this many times before the policy decides (see :class:`Planner`).
+    verify_pulls : int
+        Fresh samples of the returned grasp for ``PlanResult.verified`` (see
+        :class:`Planner`; 0: off).
+    **problem_kwargs
+        Passed to :func:`~mabgrasp.planar.problem.build_problem`.
+
+    Returns
+    -------
+    PlanResult
+    """
+    problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
+    stop = build_stopping(max_pulls, epsilon, rule)
+    planner = Planner(problem.sampler(seed, crn=crn), policy, stop, seed=seed,
+                      check_every=check_every, progress=progress, init_pulls=init_pulls,
+                      verify_pulls=verify_pulls)
+    return planner.run()
+
+
+def as_problem(obj, *, n_grasps: int = 1000, seed: int = 0, grid_size: int = 40,
+               **problem_kwargs):
+    """Turn a shape spec, Shape or GraspProblem into a GraspProblem."""
+    from mabgrasp.planar.problem import GraspProblem, build_problem
+    from mabgrasp.planar.shapes import Shape, resolve_shape
+
+    if isinstance(obj, GraspProblem):
+        return obj
+    shape = obj if isinstance(obj, Shape) else resolve_shape(obj, grid_size=grid_size)
+    return build_problem(shape, n_grasps=n_grasps, seed=seed, **problem_kwargs)
+
+
+def pulls_to_within(trace_pulls: np.ndarray, trace_best: np.ndarray, true_pf: np.ndarray,
+                    tol: float = 0.03) -> float:
+    """First trace pull count after which the chosen grasp stays within ``tol``
+    (relative) of the best true P_F; ``inf`` if it never settles.
+
+    Parameters
+    ----------
+    trace_pulls : (T,) int
+    trace_best : (T,) int
+    true_pf : (K,) float
+        Ground-truth P_F (brute force).
+    """
+    best = float(np.max(true_pf))
+    ok = true_pf[np.asarray(trace_best)] >= (1.0 - tol) * best
+    if not ok[-1]:
+        return math.inf
+    bad = np.flatnonzero(~ok)
+    i = 0 if bad.size == 0 else bad[-1] + 1
+    return float(np.asarray(trace_pulls)[i])
