@@ -17,19 +17,13 @@ from mabgrasp.errors import ConfigError
 # The protocols and the configuration are imported when a command needs them:
 # building the parser must not load the pipeline (scipy, the GPIS).
 
-#: argparse attribute -> (section, key) of the configuration.
-PLAN_FLAGS = {
-    "policy": ("policy", "name"),
-    "gamma": ("policy", "gamma"),
+#: argparse attribute -> (section, key) of the model options (what the grasp
+#: problem is): every command that builds a problem takes these.
+MODEL_FLAGS = {
     "grasps": ("problem", "n_grasps"),
     "seed": ("problem", "seed"),
     "grid": ("problem", "grid_size"),
-    "max_pulls": ("stopping", "max_pulls"),
-    "epsilon": ("stopping", "epsilon"),
-    "rule": ("stopping", "rule"),
-    "verify": ("stopping", "verify_pulls"),
     "crn": ("sampling", "crn"),
-    "init_pulls": ("experiment", "init_pulls"),
     "sigma_psi": ("uncertainty", "sigma_psi"),
     "sigma_y": ("uncertainty", "sigma_y"),
     "sigma_phi": ("uncertainty", "sigma_phi"),
@@ -40,6 +34,19 @@ PLAN_FLAGS = {
     "mu_low": ("uncertainty", "mu_low"),
     "mu_high": ("uncertainty", "mu_high"),
     "pose_cov": ("uncertainty", "pose_cov"),
+}
+
+#: argparse attribute -> (section, key) of every configuration flag of ``plan``:
+#: the model options, the policy and the stopping rule.
+PLAN_FLAGS = {
+    **MODEL_FLAGS,
+    "policy": ("policy", "name"),
+    "gamma": ("policy", "gamma"),
+    "max_pulls": ("stopping", "max_pulls"),
+    "epsilon": ("stopping", "epsilon"),
+    "rule": ("stopping", "rule"),
+    "verify": ("stopping", "verify_pulls"),
+    "init_pulls": ("experiment", "init_pulls"),
 }
 
 
@@ -79,30 +86,20 @@ def pose_covariance(text: str) -> tuple:
         f"expected 3 (diagonal) or 9 (row-major 3x3) numbers, got {len(vals)}")
 
 
-def add_config_arguments(p: argparse.ArgumentParser) -> None:
-    """``--protocol``, ``--config`` and one flag per configuration field ``plan`` exposes."""
-    g = p.add_argument_group("configuration (flags > --config file > --protocol > defaults)")
+def add_model_arguments(p: argparse.ArgumentParser) -> None:
+    """The model options: ``--protocol``, ``--config`` and the flags of the problem,
+    the sampling and the uncertainty (:data:`MODEL_FLAGS`). ``plan``, ``evaluate``,
+    ``blur`` and ``config show`` take them from here, so they mean the same in each."""
+    g = p.add_argument_group("model (flags > --config file > --protocol > defaults)")
     g.add_argument("--protocol", type=protocol_name, default=None,
                    help="stated or original (default: the file's, else stated)")
     g.add_argument("--config", metavar="FILE", default=None,
                    help="TOML file of settings (see `mabgrasp config show`)")
-    g.add_argument("--policy", choices=POLICY_NAMES, default=None, help="default thompson")
     g.add_argument("--grasps", type=positive_int, default=None, help="candidate grasps K (1000)")
-    g.add_argument("--max-pulls", type=positive_int, default=None, help="pull budget T_s (10000)")
-    g.add_argument("--epsilon", type=open_unit, default=None,
-                   help="also stop when the stopping rule at this width fires")
-    g.add_argument("--rule", choices=("interval", "separation"), default=None,
-                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
-    g.add_argument("--verify", metavar="N", type=_int, default=None,
-                   help="N fresh samples of the returned grasp give its calibrated (Clopper-"
-                        "Pearson) 95%% interval; not counted in --max-pulls (default 0: off)")
-    g.add_argument("--gamma", type=open_unit, default=None, help="Gittins discount (0.98)")
     g.add_argument("--seed", type=_int, default=None, help="seed (0)")
     g.add_argument("--grid", type=_int, default=None, help="workspace size M (40)")
     g.add_argument("--independent", dest="crn", action="store_const", const=False, default=None,
                    help="independent shape samples per pull instead of common random numbers")
-    g.add_argument("--init-pulls", type=_int, default=None,
-                   help="pull every arm this many times first (stated 0, original 1)")
     for name, what in (("sigma-psi", "std of the axis angle (rad)"),
                        ("sigma-y", "std of each grasp-centre coordinate (cells)"),
                        ("sigma-phi", "std of the object rotation (rad)"),
@@ -117,6 +114,25 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--pose-cov", type=pose_covariance, default=None, metavar="A,B,C|9 NUMBERS",
                    help="pose covariance over (tx, ty, phi), cells^2 and rad^2: a diagonal or "
                         "a row-major 3x3; replaces sigma-t and sigma-phi")
+
+
+def add_config_arguments(p: argparse.ArgumentParser) -> None:
+    """The model options (:func:`add_model_arguments`) and those of the plan itself:
+    the policy and the stopping rule (:data:`PLAN_FLAGS`)."""
+    add_model_arguments(p)
+    g = p.add_argument_group("plan (flags > --config file > --protocol > defaults)")
+    g.add_argument("--policy", choices=POLICY_NAMES, default=None, help="default thompson")
+    g.add_argument("--max-pulls", type=positive_int, default=None, help="pull budget T_s (10000)")
+    g.add_argument("--epsilon", type=open_unit, default=None,
+                   help="also stop when the stopping rule at this width fires")
+    g.add_argument("--rule", choices=("interval", "separation"), default=None,
+                   help="stopping rule used with --epsilon (Eq. 5 interval width, or separation)")
+    g.add_argument("--verify", metavar="N", type=_int, default=None,
+                   help="N fresh samples of the returned grasp give its calibrated (Clopper-"
+                        "Pearson) 95%% interval; not counted in --max-pulls (default 0: off)")
+    g.add_argument("--gamma", type=open_unit, default=None, help="Gittins discount (0.98)")
+    g.add_argument("--init-pulls", type=_int, default=None,
+                   help="pull every arm this many times first (stated 0, original 1)")
 
 
 def resolve_args(args, default_protocol: str = "stated"):

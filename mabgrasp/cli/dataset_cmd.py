@@ -113,6 +113,6 @@ def register(sub) -> None:
     rsub = p.add_subparsers(dest="results_command", required=True, parser_class=type(p),
                             metavar="{summary}")
     s = rsub.add_parser("summary", help="counts, the P_F distribution and the failures")
-    s.add_argument("file", metavar="RESULTS.jsonl")
+    s.add_argument("file", metavar="RESULTS.jsonl", help="the --out file of `mabgrasp plan`")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_results_summary)

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from mabgrasp.cli.argtypes import open_unit as _open_unit
 from mabgrasp.cli.argtypes import positive_int as _positive_int
+from mabgrasp.cli.config_cmd import add_model_arguments
 from mabgrasp.cli.plan_args import ArgumentParser as _Parser
 from mabgrasp.cli.plan_args import add_plan_arguments
 from mabgrasp.errors import ConfigError, MabgraspError
@@ -112,21 +113,25 @@ def cmd_evaluate(args) -> int:
 
     import numpy as np
 
-    from mabgrasp.planning.planner import as_problem
+    from mabgrasp.cli.config_cmd import resolve_args
+    from mabgrasp.config.build import configured_problem
 
-    problem = as_problem(args.shape, n_grasps=args.grasps, seed=args.seed, grid_size=args.grid)
+    cfg = resolve_args(args)
+    proto = cfg.protocol
+    problem = configured_problem(cfg, args.shape)
     t = time.perf_counter()
-    bf = problem.sampler(args.seed, crn=not args.independent).brute_force(args.samples)
+    sampler = problem.sampler(proto.problem.seed, crn=proto.sampling.crn)
+    bf = sampler.brute_force(args.samples)
     dt = time.perf_counter() - t
     order = np.argsort(-bf.p_f)[: args.top]
     rows = [{"arm": int(k), "p_f": float(bf.p_f[k]), "std_err": float(bf.std_err[k])}
             for k in order]
     if args.json:
-        print(json.dumps({"shape": args.shape, "samples": args.samples, "seconds": dt,
-                          "top": rows}))
+        print(json.dumps({"shape": args.shape, "protocol": proto.name, "samples": args.samples,
+                          "seconds": dt, "top": rows}))
     else:
         print(f"{problem.n_arms} grasps x {args.samples} samples in {dt:.2f} s "
-              f"({problem.n_arms * args.samples / dt:,.0f} samples/s)")
+              f"({problem.n_arms * args.samples / dt:,.0f} samples/s, protocol {proto.name})")
         for r in rows:
             print(f"  arm {r['arm']:5d}  P_F {r['p_f']:.3f} +- {r['std_err']:.3f}")
     return 0
@@ -140,9 +145,18 @@ def cmd_shapes(args) -> int:
 
 
 def cmd_blur(args) -> int:
-    from mabgrasp.planning.planner import as_problem
+    import dataclasses
 
-    problem = as_problem(args.shape, n_grasps=1, seed=args.seed, grid_size=args.grid)
+    from mabgrasp.cli.config_cmd import resolve_args
+    from mabgrasp.config.build import configured_problem
+
+    cfg = resolve_args(args)
+    if args.grasps is None:
+        # The picture is of the GPIS alone: one candidate is enough to build it.
+        proto = cfg.protocol
+        proto = proto.replace(problem=dataclasses.replace(proto.problem, n_grasps=1))
+        cfg = dataclasses.replace(cfg, protocol=proto)
+    problem = configured_problem(cfg, args.shape)
     problem.gpis.save_blur(args.out, title=problem.shape.name)
     print(args.out)
     return 0
@@ -172,31 +186,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("evaluate", help="brute-force P_F of every candidate grasp")
-    p.add_argument("shape")
-    p.add_argument("--grasps", type=_positive_int, default=1000)
-    p.add_argument("--samples", type=_positive_int, default=100)
-    p.add_argument("--top", type=_positive_int, default=5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--grid", type=int, default=40)
-    p.add_argument("--independent", action="store_true")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("shape", help="image file or built-in shape name")
+    p.add_argument("--samples", type=_positive_int, default=100,
+                   help="shape samples per grasp (default 100)")
+    p.add_argument("--top", type=_positive_int, default=5,
+                   help="grasps of highest P_F to print (default 5)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_model_arguments(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("shapes", help="list the built-in shapes")
     p.set_defaults(func=cmd_shapes)
 
     p = sub.add_parser("blur", help="save the GPIS-Blur picture of a shape")
-    p.add_argument("shape")
-    p.add_argument("out")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--grid", type=int, default=40)
+    p.add_argument("shape", help="image file or built-in shape name")
+    p.add_argument("out", help="PNG file to write")
+    add_model_arguments(p)
     p.set_defaults(func=cmd_blur)
 
     p = sub.add_parser("gittins", help="prebuild and cache Gittins-index tables")
-    p.add_argument("--gamma", type=_open_unit, nargs="+", default=[0.98])
-    p.add_argument("--max-n", type=_positive_int, default=None)
-    p.add_argument("--cache-dir", default=None)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--gamma", type=_open_unit, nargs="+", default=[0.98],
+                   help="discounts to build tables for (default 0.98)")
+    p.add_argument("--max-n", type=_positive_int, default=None,
+                   help="largest alpha + beta tabulated exactly (default 1000 for gamma <= 0.99)")
+    p.add_argument("--cache-dir", default=None,
+                   help="where the tables are cached (default: mabgrasp's cache folder)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_gittins)
 
     from mabgrasp.cli.config_cmd import register as register_config

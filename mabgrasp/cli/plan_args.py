@@ -6,6 +6,7 @@ needs the other.
 from __future__ import annotations
 
 import argparse
+import re
 
 from mabgrasp.cli.argtypes import positive_float as _positive_float
 from mabgrasp.cli.argtypes import positive_int as _positive_int
@@ -13,8 +14,21 @@ from mabgrasp.cli.argtypes import positive_int as _positive_int
 __all__ = ["ArgumentParser", "add_plan_arguments"]
 
 
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+
+#: A negative number, or a list of numbers that starts with one (``-1,1,1`` of
+#: ``--pose-cov``, ``-2e-3;0;0``): a value, never an option. argparse's own
+#: pattern knows plain negative numbers only and reads a list as a flag.
+NEGATIVE_NUMBERS = re.compile(rf"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?:[,;]\s*{_NUMBER})*$")
+
+
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse with mabgrasp's error form: one line on stderr, exit code 2."""
+    """argparse with mabgrasp's error form (one line on stderr, exit code 2), and
+    negative-number lists read as values (:data:`NEGATIVE_NUMBERS`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBERS
 
     def error(self, message):
         self.exit(2, f"mabgrasp: error: {message}\n")

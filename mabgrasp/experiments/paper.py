@@ -172,7 +172,7 @@ def main(argv=None) -> int:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("name", nargs="+", choices=EXPERIMENTS)
+    p.add_argument("name", nargs="+", choices=EXPERIMENTS, help="experiments to run")
     p.add_argument("--quick", action="store_true", help="few objects, fewer pulls (~2 min)")
     p.add_argument("--dataset", default=None,
                    help="folder of silhouettes, e.g. ../shared/data/kimia99 (default: built-ins)")
@@ -183,15 +183,16 @@ def add_arguments(p) -> None:
     p.add_argument("--protocol", type=protocol_name, default="original",
                    help=f"{' or '.join(PROTOCOLS)}: what the paper's code did (default) or "
                         "its text taken literally")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the study (0)")
     p.add_argument("--runs", type=int, default=None,
                    help="objects of the main study (default 100 original, 50 stated)")
     p.add_argument("--table1-runs", type=int, default=None,
                    help="objects per Table I cell (default 10)")
     p.add_argument("--fig6-runs", type=int, default=None,
                    help="objects of Fig. 6 (default 20 original, 10 stated)")
-    p.add_argument("--processes", type=int, default=None)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--processes", type=int, default=None,
+                   help="worker processes (default: the CPU count)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
 def run_from_args(args) -> int:

@@ -58,7 +58,7 @@ def register(subparsers) -> None:
     s.add_argument("--port", type=_port, default=None, help="GCS port (default: a free port)")
     s.add_argument("--dashboard-port", type=_port, default=None,
                    help="dashboard / job server port (default: a free port)")
-    s.add_argument("--num-cpus", type=_count, default=2)
+    s.add_argument("--num-cpus", type=_count, default=2, help="CPUs of the cluster (default 2)")
     s.add_argument("--temp-dir", default=None,
                    help="Ray's temp dir, at most 42 characters (default: a new one in /tmp, "
                         "removed on stop)")
@@ -104,20 +104,20 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_status)
 
     p = subparsers.add_parser("logs", help="output of a job")
-    p.add_argument("job", metavar="JOB")
+    p.add_argument("job", metavar="JOB", help="job id (raysubmit_...)")
     p.add_argument("--follow", "-f", action="store_true", help="stream until the job ends")
     _add_connection(p)
     p.set_defaults(func=cmd_logs)
 
     p = subparsers.add_parser("cancel", help="stop a job")
-    p.add_argument("job", metavar="JOB")
+    p.add_argument("job", metavar="JOB", help="job id (raysubmit_...)")
     p.add_argument("--wait", action="store_true", help="wait until it has stopped")
     p.add_argument("--timeout", type=_seconds, default=60.0, help="with --wait (default 60)")
     _add_connection(p)
     p.set_defaults(func=cmd_cancel)
 
     p = subparsers.add_parser("result", help="print the plan JSON of a job (waits for it)")
-    p.add_argument("job", metavar="JOB")
+    p.add_argument("job", metavar="JOB", help="job id (raysubmit_...)")
     p.add_argument("--timeout", type=_seconds, default=None, help="give up after this many "
                    "seconds")
     _add_connection(p)

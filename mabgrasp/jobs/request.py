@@ -14,6 +14,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from mabgrasp.cli.plan_args import ArgumentParser as _CliParser
 from mabgrasp.errors import ConfigError, check_int, check_real
 
 # Stands in for the shape while locating it among the plan arguments.
@@ -76,7 +77,7 @@ class PlanRequest:
         return out + list(self.extra_args)
 
 
-class _ArgvParser(argparse.ArgumentParser):
+class _ArgvParser(_CliParser):
     # Library code: report bad plan arguments as ConfigError instead of exiting.
     def error(self, message):
         raise ConfigError(f"plan arguments: {message}")
