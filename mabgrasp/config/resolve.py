@@ -203,6 +203,12 @@ def resolve(protocol: str | None = None, file: str | Path | dict | None = None,
         if key not in SECTIONS:
             raise ConfigError(f"{where}unknown section {key!r}; valid sections: "
                               f"protocol, {', '.join(SECTIONS)}")
+    if name is not None:
+        # Checked even when a flag overrides it: the file is wrong either way.
+        try:
+            get_protocol(name)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}protocol: {exc}") from None
     proto = get_protocol(protocol or name or default_protocol)
     cfg = ResolvedConfig(protocol=proto)
     for layer, prefix in ((data, where), (overrides or {}, "")):

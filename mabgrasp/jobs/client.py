@@ -322,8 +322,9 @@ class Client:
                 msg = f"the cluster at {self._address} rejected the authentication token"
             else:
                 msg = (f"the cluster at {self._address} needs an authentication token and none "
-                       "was found (pass token=, set RAY_AUTH_TOKEN_PATH, or use the cluster's "
-                       "state file); or it has token auth disabled and this client sent one")
+                       "was found: give --state-file the state file `mabgrasp cluster start` "
+                       "wrote, or set RAY_AUTH_TOKEN_PATH to the cluster's token file; or it "
+                       "has token auth disabled and this client sent one")
             raise AuthError(msg) from None
         except (ConnectionError, requests.RequestException) as exc:
             raise ClusterError(f"lost the connection to {self._address} "

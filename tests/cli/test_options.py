@@ -88,3 +88,28 @@ def test_evaluate_takes_the_uncertainty_flags(capsys):
     assert main(argv) == 0
     noisy = json.loads(capsys.readouterr().out)["top"]
     assert fixed != noisy
+
+
+def test_config_file_with_unknown_protocol_names_the_file(tmp_path, capsys):
+    toml = tmp_path / "bad.toml"
+    toml.write_text('protocol = "nonsense"\n')
+    for extra in ([], ["--protocol", "original"]):
+        assert main(["config", "show", "--config", str(toml), *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"mabgrasp: error: {toml}: protocol:"), err
+        assert "nonsense" in err and len(err.splitlines()) == 1
+
+
+def test_missing_token_message_gives_a_command_line_hint():
+    from ray.exceptions import AuthenticationError
+
+    from mabgrasp.errors import AuthError
+    from mabgrasp.jobs.client import Client
+
+    client = Client.__new__(Client)  # no server: only the error translation is tested
+    client._address = "http://127.0.0.1:8265"
+    with pytest.raises(AuthError) as info, client._errors():
+        raise AuthenticationError("no token")
+    msg = str(info.value)
+    assert "token=" not in msg
+    assert "--state-file" in msg and "RAY_AUTH_TOKEN_PATH" in msg
