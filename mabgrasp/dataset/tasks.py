@@ -195,7 +195,8 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
 
 
 def expand_paths(specs) -> list[str]:
-    """Object keys of ``specs``: each folder becomes its image files (dataset order),
+    """Object keys of ``specs``: each folder becomes its image files and those of its
+    subfolders (dataset order, see :func:`~mabgrasp.planar.shapes.dataset_files`),
     files become absolute paths, built-in names stay; duplicates are dropped.
 
     Raises
@@ -214,7 +215,7 @@ def expand_paths(specs) -> list[str]:
         s = os.fspath(spec)
         p = Path(s)
         if p.is_dir():
-            for f in dataset_files(p):
+            for f in dataset_files(p, recursive=True):
                 out.setdefault(str(f.resolve()), None)
         elif p.is_file():
             out.setdefault(str(p.resolve()), None)

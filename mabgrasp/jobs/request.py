@@ -213,7 +213,8 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
             yield spec, tmp, spec
             return
         if path.is_dir():
-            files = dataset_files(path)  # raises DatasetError for an empty folder
+            # As `mabgrasp plan DIR` reads it: subfolders too (DatasetError when empty).
+            files = dataset_files(path, recursive=True)
             for f in files:
                 check_image(f)  # nothing that is not an image leaves this machine
             name = path.resolve().name or "shapes"
@@ -222,7 +223,9 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
             dest = Path(tmp) / name
             dest.mkdir()
             for f in files:
-                shutil.copy2(f, dest / f.name)
+                rel = f.relative_to(path)
+                (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(f, dest / rel)
         else:
             check_image(path)
             name = path.name

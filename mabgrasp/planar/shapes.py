@@ -9,6 +9,7 @@ the column, ``y`` the row.
 
 from __future__ import annotations
 
+import os
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -370,18 +371,34 @@ def parse_label(filename: str) -> str | None:
     return None
 
 
-def dataset_files(folder: str | Path) -> list[Path]:
-    """Image files of a dataset folder, sorted by (label, number, name)."""
+def dataset_files(folder: str | Path, *, recursive: bool = False) -> list[Path]:
+    """Image files of a dataset folder, sorted by (label, number, name).
+
+    Parameters
+    ----------
+    folder : path
+    recursive : bool
+        Also the images of its subfolders (hidden ones, ``.name``, excepted;
+        symbolic links to folders are not followed), each folder's files
+        together, folders in path order, the top level first.
+    """
     d = Path(folder)
     if not d.is_dir():
         raise DatasetError(f"dataset folder not found: {d}")
-    files = [p for p in d.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES]
+    dirs = [d]
+    if recursive:
+        for root, subdirs, _ in os.walk(d):
+            subdirs[:] = [s for s in subdirs if not s.startswith(".")]
+            dirs += [Path(root) / s for s in subdirs]
+    files = [p for sub in dirs for p in sub.iterdir()
+             if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES]
     if not files:
-        raise DatasetError(f"no image files in {d}")
+        raise DatasetError(f"no image files in {d}" + (" or its subfolders" if recursive else ""))
 
     def key(p: Path):
         nums = [int(t) for t in re.findall(r"\d+", p.stem)]
-        return (parse_label(p.name) or "", nums, p.name)
+        rel = p.parent.relative_to(d).parts
+        return (len(rel) > 0, rel, parse_label(p.name) or "", nums, p.name)
 
     return sorted(files, key=key)
 
