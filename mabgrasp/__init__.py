@@ -45,7 +45,7 @@ _LAZY = {
     "Uncertainty": "mabgrasp.planar.uncertainty",
     "Client": "mabgrasp.jobs.client",
     "PlanConfig": "mabgrasp.dataset.tasks",
-    "plan_many": "mabgrasp.distributed.objects",
+    "plan_many": "mabgrasp.dataset.run",
 }
 
 __all__ = [

@@ -60,6 +60,9 @@ def cmd_plan(args) -> int:
     if cfg.policy.name == "gittins":
         _gittins_notice(cfg.policy.gamma)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
+    if args.retry_failed and args.out is None:
+        raise ConfigError("--retry-failed retries the failures stored in an --out file: "
+                          "give --out")
     specs = [args.shape, *args.more_shapes]
     if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
         from mabgrasp.cli.dataset_cmd import cmd_plan_many

@@ -57,6 +57,9 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="JSONL", default=None,
                    help="with many objects: append one line per object here; a rerun skips "
                         "the objects already in it")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="with --out: plan again the objects whose stored line is a failure "
+                        "(without it a rerun skips them and exits 1 while any remain)")
     p.add_argument("--arms-per-round", type=_positive_int, default=None,
                    help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
     p.add_argument("--address", default=None,

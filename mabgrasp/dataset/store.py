@@ -16,7 +16,9 @@ Resume: an object is done when a line with its path, the same file sha256 and
 the same config hash exists (an error line counts: a corrupt file stays corrupt
 until its bytes change). A rerun skips those and never writes a second line for
 them, so after a crash or Ctrl-C only the objects that were in flight are
-planned again.
+planned again. A rerun asked to retry the stored failures
+(``mabgrasp plan --retry-failed``) plans those again and appends their new line;
+the last line of an object is its current one.
 """
 
 from __future__ import annotations
@@ -144,6 +146,7 @@ class ResultStore:
             os.close(self._fd)
             raise StoreError(f"{self.path} is in use by another run") from None
         self._done: set[bytes] = set()
+        self._failed: set[bytes] = set()
         self.repaired_bytes = 0
         self.unreadable_lines = 0
         self._load()
@@ -160,8 +163,10 @@ class ResultStore:
             self.repaired_bytes = len(tail)
         self.unreadable_lines = bad
         for rec in records:
-            self._done.add(_key(rec.get("path", ""), rec.get("sha256", ""),
-                                rec.get("config_hash", "")))
+            key = _key(rec.get("path", ""), rec.get("sha256", ""), rec.get("config_hash", ""))
+            self._done.add(key)
+            # The last line of a key decides: a retried failure that worked is done.
+            (self._failed.add if rec.get("result") is None else self._failed.discard)(key)
 
     def __len__(self) -> int:
         return len(self._done)
@@ -170,8 +175,18 @@ class ResultStore:
         """A line for this object, file content and config exists."""
         return _key(path, sha256, config_hash) in self._done
 
+    def is_failed(self, path: str, sha256: str, config_hash: str) -> bool:
+        """The current line for this object, file content and config is a failure."""
+        return _key(path, sha256, config_hash) in self._failed
+
+    @property
+    def failures(self) -> int:
+        """Objects (path, file content, config) whose current line is a failure."""
+        return len(self._failed)
+
     def append(self, outcome: ObjectOutcome) -> bool:
-        """Write the outcome's line (durably) unless the object is already done.
+        """Write the outcome's line (durably) unless the object is already done (a
+        stored failure is not: its retry's line is appended).
 
         Returns
         -------
@@ -180,7 +195,7 @@ class ResultStore:
         """
         t = outcome.task
         key = _key(t.path, t.sha256, t.config.hash())
-        if key in self._done:
+        if key in self._done and key not in self._failed:
             return False
         line = (json.dumps(record_of(outcome), separators=(",", ":")) + "\n").encode()
         view = memoryview(line)
@@ -192,6 +207,7 @@ class ResultStore:
             view = view[n:]
         os.fsync(self._fd)
         self._done.add(key)
+        (self._failed.discard if outcome.ok else self._failed.add)(key)
         return True
 
     def close(self) -> None:

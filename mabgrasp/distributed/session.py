@@ -14,6 +14,7 @@ while the probe fails within ``connect_timeout_s`` with a one-line
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
 import socket
@@ -229,7 +230,10 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
         if not local:
             _check_same_cluster(str(address).strip())
         return RaySession(started=False, address=None, startup_s=0.0, reused=True)
-    kwargs: dict = {"include_dashboard": False, "log_to_driver": log_to_driver}
+    # Ray's INFO lines ("Started a local Ray instance", "Connected to Ray cluster")
+    # are not mabgrasp's output: its loggers log warnings and errors only.
+    kwargs: dict = {"include_dashboard": False, "log_to_driver": log_to_driver,
+                    "logging_level": logging.WARNING}
     private = None
     if local:
         # Ray's temp dir inside a 0700 dir of ours: Ray makes its own dirs
