@@ -61,23 +61,26 @@ def record_of(outcome: ObjectOutcome) -> dict:
         "format": FORMAT, "path": t.path, "sha256": t.sha256, "config": t.config.to_dict(),
         "config_hash": t.config.hash(), "status": "ok" if outcome.ok else "error",
         "result": outcome.result, "error_type": outcome.error_type, "error": outcome.error,
-        "wall_s": outcome.wall_s, "node": outcome.node, "pid": outcome.pid,
+        "wall_s": outcome.wall_s, "node": outcome.node, "host": outcome.host,
+        "pid": outcome.pid,
         "finished_at": time.time(),
     }
 
 
-def _parse_lines(data: bytes) -> tuple[list[dict], int, int]:
+def _parse_lines(data: bytes) -> tuple[list[dict], int, list[int]]:
     """Records of the complete lines of ``data``, bytes that end the last good line,
-    and the number of unreadable complete lines."""
+    and the (1-based) numbers of the unreadable complete lines."""
     records = []
-    bad = 0
+    bad: list[int] = []
     good_end = 0
     pos = 0
+    number = 0
     while True:
         nl = data.find(b"\n", pos)
         if nl < 0:
             break
         line = data[pos:nl].strip()
+        number += 1
         if line:
             try:
                 rec = json.loads(line)
@@ -85,8 +88,8 @@ def _parse_lines(data: bytes) -> tuple[list[dict], int, int]:
                     raise ValueError("not a record")
                 records.append(rec)
                 good_end = nl + 1
-            except ValueError:
-                bad += 1
+            except ValueError:  # UnicodeDecodeError included
+                bad.append(number)
         else:
             good_end = nl + 1
         pos = nl + 1
@@ -161,7 +164,7 @@ class ResultStore:
             os.ftruncate(self._fd, good_end)
             os.fsync(self._fd)
             self.repaired_bytes = len(tail)
-        self.unreadable_lines = bad
+        self.unreadable_lines = len(bad)
         for rec in records:
             key = _key(rec.get("path", ""), rec.get("sha256", ""), rec.get("config_hash", ""))
             self._done.add(key)
@@ -241,22 +244,35 @@ def record_result(rec: dict):
 class StoreSummary:
     """Counts, the P_F distribution and the failures of a result file.
 
+    Every count is over the objects' current lines: the last line of each path
+    (a re-planned object, after its file changed or a retried failure, has
+    older lines, counted in ``superseded`` only).
+
     Attributes
     ----------
     planned, failed : int
+        Objects whose current line is a plan / a failure.
     configs : int
-        Distinct config hashes among the lines.
+        Distinct config hashes among the current lines.
     p_f : tuple of float
         (min, 10%, 25%, 50%, 75%, 90%, max) of the chosen grasps' P_F (empty
         when nothing was planned).
     p_f_mean : float
     failures : tuple of (path, error_type, error)
     wall_s : float
-        Sum of the objects' wall times.
+        Sum of the objects' wall times (current lines).
     nodes : int
-        Distinct worker nodes.
+        Distinct machines that planned (the host name a line records; a line
+        of an older mabgrasp without one counts its Ray node).
     histogram : tuple of (float, int)
         Chosen grasps per P_F bin of width 0.1: (bin start, count).
+    superseded : int
+        Older lines of re-planned objects.
+    unreadable : tuple of int
+        Numbers (1-based) of complete lines that are not records, skipped.
+    torn_tail : bool
+        The file ends in an incomplete line (a write a crash cut short; the
+        next run cuts it off and plans that object again).
     """
 
     planned: int
@@ -268,12 +284,27 @@ class StoreSummary:
     wall_s: float
     nodes: int
     histogram: tuple = ()
+    superseded: int = 0
+    unreadable: tuple = ()
+    torn_tail: bool = False
 
     def lines(self) -> list[str]:
         out = [f"{self.planned} planned, {self.failed} failed"
                f" ({self.configs} config{'s' if self.configs != 1 else ''},"
                f" {self.nodes} node{'s' if self.nodes != 1 else ''},"
                f" {self.wall_s:.1f} s of object time)"]
+        if self.superseded:
+            out.append(f"{self.superseded} older line{'s' if self.superseded != 1 else ''} of "
+                       "re-planned objects not counted")
+        if self.unreadable:
+            shown = ", ".join(str(n) for n in self.unreadable[:10])
+            more = ", ..." if len(self.unreadable) > 10 else ""
+            out.append(f"unreadable: {len(self.unreadable)} line"
+                       f"{'s' if len(self.unreadable) != 1 else ''} not records, skipped "
+                       f"(line {shown}{more})")
+        if self.torn_tail:
+            out.append("torn last line (an interrupted write): the next run plans that "
+                       "object again")
         if self.p_f:
             q = self.p_f
             out.append(f"P_F of the chosen grasps: mean {self.p_f_mean:.3f}  min {q[0]:.3f}  "
@@ -287,14 +318,35 @@ class StoreSummary:
 
 
 def summarize(path: str | os.PathLike[str]) -> StoreSummary:
-    """:class:`StoreSummary` of a result file."""
+    """:class:`StoreSummary` of a result file.
+
+    Raises
+    ------
+    StoreError
+        The file cannot be read, or is not a result store (it is not empty and
+        none of its lines is a record).
+    """
     import numpy as np
 
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise StoreError(f"cannot read {path}: {exc.strerror or exc}") from None
+    records, good_end, bad = _parse_lines(data)
+    if not records and data.strip():
+        raise StoreError(f"{path} is not a result store: no line of it is a record of "
+                         "`mabgrasp plan --out`")
+    tail = data[good_end:]
+    torn = bool(tail.strip()) and b"\n" not in tail
+    current: dict[str, dict] = {}
+    for rec in records:
+        current.pop(str(rec["path"]), None)  # re-inserted: input order of the last lines
+        current[str(rec["path"])] = rec
     pf, failures, configs, nodes = [], [], set(), set()
     wall = 0.0
-    for rec in read_records(path):
+    for rec in current.values():
         configs.add(rec.get("config_hash", ""))
-        nodes.add(rec.get("node", ""))
+        nodes.add(rec.get("host") or rec.get("node", ""))
         wall += float(rec.get("wall_s") or 0.0)
         res = rec.get("result")
         if res is None:
@@ -306,7 +358,8 @@ def summarize(path: str | os.PathLike[str]) -> StoreSummary:
         else ()
     counts = np.histogram(a, bins=10, range=(0.0, 1.0))[0] if a.size else np.zeros(0, int)
     bins = tuple((i / 10, int(n)) for i, n in enumerate(counts))
-    s = StoreSummary(planned=int(a.size), failed=len(failures), configs=len(configs),
-                     p_f=q, p_f_mean=float(a.mean()) if a.size else math.nan,
-                     failures=tuple(failures), wall_s=wall, nodes=len(nodes), histogram=bins)
-    return s
+    return StoreSummary(planned=int(a.size), failed=len(failures), configs=len(configs),
+                        p_f=q, p_f_mean=float(a.mean()) if a.size else math.nan,
+                        failures=tuple(failures), wall_s=wall, nodes=len(nodes),
+                        histogram=bins, superseded=len(records) - len(current),
+                        unreadable=tuple(bad), torn_tail=torn)

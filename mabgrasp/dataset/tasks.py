@@ -167,6 +167,9 @@ class ObjectOutcome:
         Ray node id of the worker (or this host's name outside Ray).
     pid : int
         Worker process id.
+    host : str
+        Host name of the worker's machine ("" when unknown): two runs on one
+        machine are one node to a summary, whatever their Ray node ids.
     """
 
     task: ObjectTask
@@ -176,6 +179,7 @@ class ObjectOutcome:
     wall_s: float
     node: str
     pid: int
+    host: str = ""
 
     @property
     def ok(self) -> bool:
@@ -265,7 +269,7 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
         err = one_line(str(exc) or err_type, _MAX_ERROR)
     return ObjectOutcome(task=task, result=result, error_type=err_type, error=err,
                          wall_s=time.perf_counter() - t0, node=node or socket.gethostname(),
-                         pid=os.getpid())
+                         pid=os.getpid(), host=socket.gethostname())
 
 
 def _plan(spec: str, cfg: PlanConfig) -> dict:
