@@ -20,12 +20,11 @@ from collections.abc import Iterable, Iterator
 
 import ray
 
-from mabgrasp.dataset.run import display_name
 from mabgrasp.dataset.tasks import ObjectOutcome, ObjectTask, plan_object
 from mabgrasp.distributed.tasks import DEFAULT_RETRIES, TaskFailure, TaskRunner
 from mabgrasp.errors import one_line
 
-__all__ = ["display_name", "plan_many", "plan_object_task", "run_tasks"]
+__all__ = ["plan_object_task", "run_tasks"]
 
 
 def plan_object_task(task: ObjectTask) -> ObjectOutcome:
@@ -63,20 +62,28 @@ def run_tasks(tasks: Iterable[ObjectTask], *, address: str | None = None,
                                max_retries=DEFAULT_RETRIES if max_retries is None
                                else max_retries)
     previous = _sigterm_handler()
+    terminated: list[int] = []
+
+    def on_sigterm(signum, frame) -> None:
+        terminated.append(signum)
+        raise SystemExit(128 + signum)
+
     try:
         run.start()
         _set_sigterm(previous if callable(previous) or previous == signal.SIG_IGN
-                     else _exit_on_sigterm)
+                     else on_sigterm)
         for task, value in run.imap_unordered(plan_object_task, tasks):
             yield _lost(task, value) if isinstance(value, TaskFailure) else value
+    except SystemExit:
+        # Inside ray.wait/ray.get Ray turns the handler's exception into its own
+        # SystemExit(1); the signal decides the exit code.
+        if terminated:
+            raise SystemExit(128 + terminated[0]) from None
+        raise
     finally:
         if own_runner:
             run.close()
         _set_sigterm(previous)
-
-
-def _exit_on_sigterm(signum, frame) -> None:
-    raise SystemExit(128 + signum)
 
 
 def _sigterm_handler():
@@ -88,10 +95,3 @@ def _set_sigterm(handler) -> None:
     if handler is None or threading.current_thread() is not threading.main_thread():
         return
     signal.signal(signal.SIGTERM, handler)
-
-
-def plan_many(*args, **kwargs) -> Iterator[ObjectOutcome]:
-    """:func:`mabgrasp.dataset.run.plan_many` (kept here for existing imports)."""
-    from mabgrasp.dataset.run import plan_many as _plan_many
-
-    return _plan_many(*args, **kwargs)

@@ -372,16 +372,9 @@ def parse_label(filename: str) -> str | None:
 
 
 def dataset_files(folder: str | Path, *, recursive: bool = False) -> list[Path]:
-    """Image files of a dataset folder, sorted by (label, number, name).
-
-    Parameters
-    ----------
-    folder : path
-    recursive : bool
-        Also the images of its subfolders (hidden ones, ``.name``, excepted;
-        symbolic links to folders are not followed), each folder's files
-        together, folders in path order, the top level first.
-    """
+    """Image files of a dataset folder, sorted by (label, number, name); with
+    ``recursive``, also those of its subfolders (not hidden ones, nor linked
+    ones), the top level first, then each subfolder's in path order."""
     d = Path(folder)
     if not d.is_dir():
         raise DatasetError(f"dataset folder not found: {d}")

@@ -242,9 +242,9 @@ def test_dataset_survives_losing_a_worker_node(cluster, kimia_dir, tmp_path):
     answer of a fault-free run, object by object."""
     import ray
 
+    from mabgrasp.dataset.run import plan_many
     from mabgrasp.dataset.store import read_records
     from mabgrasp.dataset.tasks import PlanConfig
-    from mabgrasp.distributed.objects import plan_many
 
     files = sorted(os.listdir(kimia_dir))[:12]
     paths = [str(kimia_dir / f) for f in files]
