@@ -240,8 +240,11 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
         # (sockets/, runtime_resources/, ...) 0777 whenever it creates them.
         import tempfile
 
-        private = tempfile.mkdtemp(prefix="mabgrasp-ray-", dir="/tmp" if os.path.isdir("/tmp")
-                                   else None)
+        parent = "/tmp" if os.path.isdir("/tmp") else tempfile.gettempdir()
+        # A run killed with -9 never removed its dir: the dirs of gone runs go now.
+        clean_stale_dirs(parent)
+        private = tempfile.mkdtemp(prefix=PRIVATE_PREFIX, dir=parent)
+        _write_owner(private)
         kwargs.update(address="local", num_cpus=int(num_cpus or os.cpu_count() or 1),
                       _node_ip_address=LOOPBACK, _temp_dir=os.path.join(private, "r"))
     else:
@@ -270,6 +273,98 @@ def connect(address: str | None = None, *, num_cpus: int | None = None,
         _restrict_session_dir()
     return RaySession(started=True, address=None if local else str(address).strip(),
                       startup_s=time.perf_counter() - t0, private_dir=private)
+
+
+#: Prefix of the private temp dir of a local Ray instance started by :func:`connect`.
+PRIVATE_PREFIX = "mabgrasp-ray-"
+#: File in that dir naming the process that owns it: ``"<pid> <start time>"``.
+_OWNER = "owner"
+
+
+def _start_time(pid: int) -> str:
+    """The start time of process ``pid`` in clock ticks since boot ("" if unknown):
+    with the pid it names one process, as a pid alone does not (pids are reused)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read().decode(errors="replace")
+    except OSError:
+        return ""
+    # Field 22; the command name (field 2) may hold spaces and parentheses.
+    return stat.rpartition(")")[2].split()[19]
+
+
+def _write_owner(private: str) -> None:
+    pid = os.getpid()
+    with contextlib.suppress(OSError), open(os.path.join(private, _OWNER), "w") as f:
+        f.write(f"{pid} {_start_time(pid)}\n")
+
+
+def _alive(pid: int, start: str) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return not start or _start_time(pid) in ("", start)
+
+
+def _in_use(path: str) -> bool:
+    """Some process has ``path`` on its command line (Ray's daemons name their
+    temp dir there)."""
+    needle = path.encode()
+    try:
+        pids = [d for d in os.listdir("/proc") if d.isdigit()]
+    except OSError:
+        return True  # no /proc: cannot tell, keep the dir
+    for pid in pids:
+        with contextlib.suppress(OSError), open(f"/proc/{pid}/cmdline", "rb") as f:
+            if needle in f.read():
+                return True
+    return False
+
+
+def clean_stale_dirs(parent: str = "/tmp", *, min_age_s: float = 60.0) -> list[str]:
+    """Remove the private Ray temp dirs (``mabgrasp-ray-*`` in ``parent``) of runs
+    that are gone, and return them.
+
+    A dir is gone when the process its ``owner`` file names has ended; a dir
+    without that file (an older mabgrasp's) when it is older than ``min_age_s``
+    and no process names it on its command line. Only this user's dirs are
+    looked at; the dir of a ``mabgrasp cluster start`` cluster (it holds the
+    cluster's token file) is ``mabgrasp cluster stop``'s to remove.
+    """
+    import shutil
+
+    from mabgrasp.jobs.state import TOKEN_FILE_NAME
+
+    removed = []
+    try:
+        entries = list(os.scandir(parent))
+    except OSError:
+        return removed
+    now = time.time()
+    for e in entries:
+        if not e.name.startswith(PRIVATE_PREFIX):
+            continue
+        try:
+            st = e.stat(follow_symlinks=False)
+        except OSError:
+            continue
+        if not e.is_dir(follow_symlinks=False) or st.st_uid != os.getuid():
+            continue
+        if os.path.exists(os.path.join(e.path, TOKEN_FILE_NAME)):
+            continue
+        try:
+            with open(os.path.join(e.path, _OWNER)) as f:
+                pid_text, _, start = f.read().strip().partition(" ")
+            stale = not _alive(int(pid_text), start.strip())
+        except (OSError, ValueError):
+            stale = now - st.st_mtime > min_age_s and not _in_use(e.path)
+        if stale:
+            shutil.rmtree(e.path, ignore_errors=True)
+            removed.append(e.path)
+    return removed
 
 
 def _restrict_session_dir() -> None:
