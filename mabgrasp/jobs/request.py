@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mabgrasp.cli.plan_args import ArgumentParser as _CliParser
-from mabgrasp.errors import ConfigError, check_int, check_real
+from mabgrasp.errors import ConfigError, ShapeError, check_int, check_real
 
 # Stands in for the shape while locating it among the plan arguments.
 _PROBE = "\0mabgrasp-shape\0"
@@ -109,6 +109,8 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
     ConfigError
         Arguments ``plan`` would reject, or ``--plot`` (its picture would stay in
         the job's discarded working dir).
+    ShapeError
+        SHAPE is neither a built-in shape nor a file or folder on this machine.
     """
     args = _plan_parser().parse_args([str(a) for a in argv])
     _one_shape(args)
@@ -150,6 +152,14 @@ def _one_shape(args: argparse.Namespace) -> None:
     if args.more_shapes:
         raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
                           f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
+    from mabgrasp.planar.shapes import builtin_names
+
+    spec = args.shape
+    if spec not in builtin_names() and not Path(spec).expanduser().exists():
+        # A job plans a built-in shape or a file it ships from here: anything else
+        # would only fail later, on the cluster.
+        raise ShapeError(f"{spec!r} is neither a file or folder here nor a built-in shape "
+                         f"({', '.join(builtin_names())})")
 
 
 def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
