@@ -21,6 +21,12 @@ import numpy as np
 from mabgrasp.errors import ConfigError, DatasetError, ShapeError, check_int
 from mabgrasp.planar.builtin_shapes import builtin_masks
 
+# read_image, check_image and binarize live in images.py; importable from here as before.
+from mabgrasp.planar.images import binarize as binarize
+from mabgrasp.planar.images import check_image as check_image
+from mabgrasp.planar.images import read_image as read_image
+from mabgrasp.planar.images import reduce_image, reduce_mask
+
 #: Smallest grid on which a grasp problem makes sense.
 MIN_GRID = 8
 
@@ -134,103 +140,6 @@ def _check_grid(grid_size: int) -> int:
     return check_int("grid_size", grid_size, MIN_GRID)
 
 
-def read_image(path: str | Path) -> np.ndarray:
-    """Read an image file as a 2-D grey-level array.
-
-    PNG, BMP, PGM/PBM/PPM, JPEG and TIFF go through OpenCV; GIF (the MPEG-7 set)
-    falls back to Pillow when the OpenCV build cannot decode it. An RGBA image
-    whose colour channels are uniform gives its alpha channel (the shape is in
-    the transparency); other colour images are converted to grey.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    (H, W) uint8 or uint16
-    """
-    p = Path(path)
-    if p.is_dir():
-        raise ShapeError(f"{p} is a folder, not an image file")
-    if not p.is_file():
-        raise ShapeError(f"shape file not found: {p}")
-    alpha = _alpha_mask(p)
-    if alpha is not None:
-        return alpha
-    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-    if img is None and p.suffix.lower() == ".gif":
-        try:
-            from PIL import Image
-
-            with Image.open(p) as im:
-                img = np.asarray(im.convert("L"))
-        except Exception:  # Pillow raises many types for a bad file
-            img = None
-    if img is None or img.ndim != 2 or img.size == 0:
-        raise ShapeError(f"cannot read an image from {p}")
-    return img
-
-
-def _alpha_mask(p: Path) -> np.ndarray | None:
-    """The alpha channel of an RGBA image whose colour channels are uniform.
-
-    Such images (a cut-out on a transparent background, every pixel one colour)
-    hold the shape only in alpha, and their grey levels are a single value.
-    None for any other image.
-    """
-    if p.suffix.lower() not in (".png", ".tif", ".tiff", ".webp"):
-        return None
-    raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if raw is None or raw.ndim != 3 or raw.shape[2] != 4:
-        return None
-    colour, alpha = raw[..., :3], raw[..., 3]
-    if (colour == colour[0, 0]).all() and alpha.min() != alpha.max():
-        return np.ascontiguousarray(alpha)
-    return None
-
-
-def check_image(path: str | Path) -> None:
-    """Raise :class:`ShapeError` unless ``path`` is an image file that decodes.
-
-    The job client calls it before uploading anything, so a mistyped argument
-    (a token file, a config) never leaves the machine.
-    """
-    read_image(path)
-
-
-def binarize(img: np.ndarray) -> np.ndarray:
-    """Foreground mask of a silhouette image, whatever its polarity.
-
-    The threshold is the midpoint of the grey range (Otsu for non-binary images).
-    The polarity is decided by the border: the colour that covers most of the
-    image border is background. Kimia-99 is white on black, MPEG-7 too, scans are
-    often the reverse.
-
-    Parameters
-    ----------
-    img : (H, W) array
-
-    Returns
-    -------
-    (H, W) bool
-        True on the object.
-    """
-    a = np.asarray(img)
-    if a.ndim != 2:
-        raise ShapeError(f"expected a 2-D image, got shape {a.shape}")
-    lo, hi = float(a.min()), float(a.max())
-    if hi == lo:
-        raise ShapeError("the silhouette is empty: the image has a single grey level")
-    a8 = ((a.astype(np.float64) - lo) * (255.0 / (hi - lo))).astype(np.uint8)
-    _, th = cv2.threshold(a8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    fg = th > 0
-    border = np.concatenate([fg[0], fg[-1], fg[:, 0], fg[:, -1]])
-    if border.mean() > 0.5:
-        fg = ~fg
-    return fg
-
-
 def largest_component(mask: np.ndarray, name: str = "shape") -> np.ndarray:
     """Keep the largest 8-connected component, warning when others are dropped.
 
@@ -265,13 +174,18 @@ def shape_from_mask(
     name: str = "shape",
     label: str | None = None,
     fill: float = DEFAULT_FILL,
+    block: int = 1,
+    source_size: tuple[int, int] | None = None,
 ) -> Shape:
     """Clean a foreground mask and place it in the ``M x M`` workspace.
 
-    The mask is padded (objects touching the border are common in Kimia-99),
-    reduced to its largest component, its signed distance computed at full
-    resolution and resampled so that the centre of mass sits at the grid centre
-    and the farthest object point lies ``fill * M / 2`` cells away.
+    A mask over :data:`~mabgrasp.planar.images.MAX_MASK_SIDE` (1024) pixels on a
+    side is first reduced by an integer factor to at most that (the frame
+    still maps to the source image's pixels). The mask is padded (objects
+    touching the border are common in Kimia-99), reduced to its largest
+    component, its signed distance computed and resampled so that the centre
+    of mass sits at the grid centre and the farthest object point lies
+    ``fill * M / 2`` cells away.
 
     Parameters
     ----------
@@ -281,6 +195,10 @@ def shape_from_mask(
     name, label : str
     fill : float
         In (0, 1].
+    block, source_size : int, (int, int), optional
+        ``mask`` is already reduced by the factor ``block`` from a source image of
+        ``source_size`` (height, width) pixels (:func:`load_shape` reduces the
+        grey image before binarising it); the frame maps to the source's pixels.
 
     Returns
     -------
@@ -292,6 +210,9 @@ def shape_from_mask(
     mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2:
         raise ShapeError(f"{name}: expected a 2-D mask, got shape {mask.shape}")
+    height0, width0 = source_size or mask.shape
+    mask, f = reduce_mask(mask)
+    f *= int(block)
     frac = float(mask.mean())
     if frac == 0.0:
         raise ShapeError(f"{name}: the silhouette is empty (no foreground pixels)")
@@ -327,10 +248,11 @@ def shape_from_mask(
     com = np.array([centre, centre])
     # Padded pixel indices -> corner-origin image coordinates: undo the pad, and
     # pixel index i is the centre i + 0.5 of its pixel.
-    frame = ImageFrame(origin=(cx - pad + 0.5, cy - pad + 0.5), centre=centre, scale=scale,
-                       width=int(mask.shape[1] - 2 * pad), height=int(mask.shape[0] - 2 * pad))
-    return Shape(name=name, label=name if label is None else label, sdf=sdf, com=com, scale=scale,
-                 frame=frame)
+    # A reduced pixel covers f x f source pixels: reduced point u is source f u.
+    frame = ImageFrame(origin=((cx - pad + 0.5) * f, (cy - pad + 0.5) * f), centre=centre,
+                       scale=scale * f, width=int(width0), height=int(height0))
+    return Shape(name=name, label=name if label is None else label, sdf=sdf, com=com,
+                 scale=scale * f, frame=frame)
 
 
 def load_shape(path: str | Path, *, grid_size: int = 40, label: str | None = None) -> Shape:
@@ -346,10 +268,13 @@ def load_shape(path: str | Path, *, grid_size: int = 40, label: str | None = Non
         Class label; parsed from the file name when omitted.
     """
     p = Path(path)
-    mask = binarize(read_image(p))
+    img = read_image(p)
+    size = img.shape
+    img, block = reduce_image(img)  # a camera frame binarised at ~1000 pixels a side
     if label is None:
         label = parse_label(p.name) or p.stem
-    return shape_from_mask(mask, grid_size=grid_size, name=p.stem, label=label)
+    return shape_from_mask(binarize(img), grid_size=grid_size, name=p.stem, label=label,
+                           block=block, source_size=size)
 
 
 _KIMIA = re.compile(r"^trainimage(\d+)_(\d+)\.\w+$", re.IGNORECASE)
