@@ -216,6 +216,8 @@ def expand_paths(specs) -> list[str]:
     builtin = set(builtin_names())
     out: dict[str, None] = {}
     for spec in ([specs] if isinstance(specs, str | os.PathLike) else specs):
+        if not isinstance(spec, str | os.PathLike):
+            raise ConfigError(f"paths: {spec!r} is not a path or a shape name")
         s = os.fspath(spec)
         p = Path(s)
         if p.is_dir():

@@ -366,8 +366,21 @@ def source_image(spec: str | Path) -> np.ndarray:
     return read_image(s)
 
 
-def resolve_shape(spec: str | Path, *, grid_size: int = 40) -> Shape:
-    """A built-in name or an image path, as the CLI's SHAPE argument."""
+def resolve_shape(spec: str | Path | np.ndarray, *, grid_size: int = 40) -> Shape:
+    """A built-in name or an image path, as the CLI's SHAPE argument, or a 2-D
+    array: a boolean mask (True on the object) or a grey image (binarised)."""
+    if isinstance(spec, np.ndarray):
+        what = f"the {spec.dtype} array of shape {spec.shape}"
+        if spec.ndim != 2:
+            raise ShapeError(f"{what} is not a silhouette: expected a 2-D (H, W) array")
+        try:
+            mask = spec if spec.dtype == bool else binarize(spec)
+            return shape_from_mask(mask, grid_size=grid_size, name="array")
+        except ShapeError as exc:
+            raise ShapeError(f"{what}: {str(exc).removeprefix('array: ')}") from None
+    if not isinstance(spec, str | os.PathLike):
+        raise ShapeError(f"a shape is a built-in name, an image path or a 2-D array, "
+                         f"got {type(spec).__name__}")
     s = str(spec)
     if s in builtin_masks():
         return builtin_shape(s, grid_size=grid_size)

@@ -60,7 +60,7 @@ def build_stopping(max_pulls: int, epsilon: float | None = None, rule: str = "in
                    level: float = 0.95) -> StoppingRule:
     """The budget, optionally combined with Eq. 5 (``rule="interval"``) or the
     separation rule (``rule="separation"``) at width ``epsilon``."""
-    stop: StoppingRule = AnyOf((Budget(int(max_pulls)),))
+    stop: StoppingRule = AnyOf((Budget(check_int("max_pulls", max_pulls, 1)),))
     if epsilon is not None:
         if rule == "interval":
             stop = stop | IntervalWidth(epsilon, level)
@@ -310,12 +310,28 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
     -------
     PlanResult
     """
-    problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
+    _check_problem_kwargs(problem_kwargs)
     stop = build_stopping(max_pulls, epsilon, rule)
+    problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
     planner = Planner(problem.sampler(seed, crn=crn), policy, stop, seed=seed,
                       check_every=check_every, progress=progress, init_pulls=init_pulls,
                       verify_pulls=verify_pulls)
     return planner.run()
+
+
+def _check_problem_kwargs(kwargs: dict) -> None:
+    """ConfigError naming an argument of :func:`plan` that neither it nor
+    :func:`~mabgrasp.planar.problem.build_problem` takes."""
+    import inspect
+
+    from mabgrasp.planar.problem import build_problem
+
+    known = [n for n in inspect.signature(build_problem).parameters
+             if n not in ("shape", "n_grasps", "seed")] + ["grid_size"]
+    unknown = sorted(set(kwargs) - set(known))
+    if unknown:
+        raise ConfigError(f"plan() got an unknown argument {unknown[0]!r}; besides its own "
+                          f"it takes the problem's: {', '.join(known)}")
 
 
 def as_problem(obj, *, n_grasps: int = 1000, seed: int = 0, grid_size: int = 40,
