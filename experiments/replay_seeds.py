@@ -47,7 +47,7 @@ import numpy as np
 from paths import KIMIA99, OUT
 
 from mabgrasp.experiments.curves import pulls_to_mean_within
-from mabgrasp.experiments.output import atomic_write_text
+from mabgrasp.experiments.output import atomic_write_text, curve_styles
 from mabgrasp.experiments.paper import settings
 from mabgrasp.experiments.parallel import StudyPool
 from mabgrasp.experiments.runs import checkpoints, run_problem, run_seed
@@ -293,9 +293,11 @@ def plot(grid: np.ndarray, readings: dict, path: Path, span=(800, 4000)) -> Path
     keep = (grid >= span[0]) & (grid <= span[1])
     x = grid[keep]
     for ax, (reading, curves) in zip(axes[0], readings.items(), strict=True):
-        for label, c in curves.items():
+        for (label, c), (colour, style) in zip(curves.items(), curve_styles(len(curves)),
+                                               strict=True):
             seeds = c[:, :, keep].mean(axis=0)  # (seeds, T): each seed's mean curve
-            line, = ax.plot(x, c[:, :, keep].mean(axis=(0, 1)), label=label, lw=1.6)
+            line, = ax.plot(x, c[:, :, keep].mean(axis=(0, 1)), label=label, lw=1.6,
+                            color=colour, ls=style)
             ax.fill_between(x, seeds.min(axis=0), seeds.max(axis=0), color=line.get_color(),
                             alpha=0.18, lw=0)
         ax.axhline(0.97, color="grey", lw=0.8, ls="--")

@@ -40,17 +40,33 @@ def _fmt_pulls(x: float) -> str:
     return "not reached" if not math.isfinite(x) else f"{int(x):,}"
 
 
+#: Colours of the curves of one plot (matplotlib's "tab10"), then line styles: a
+#: plot of up to 40 curves draws each in a pair of its own.
+CURVE_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+                 "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+CURVE_STYLES = ("-", "--", ":", "-.")
+
+
+def curve_styles(n: int) -> list[tuple[str, str]]:
+    """``(colour, line style)`` of ``n`` curves, all distinct up to 40 curves: the
+    ten colours solid first, then dashed, dotted and dash-dotted."""
+    k = len(CURVE_COLOURS)
+    return [(CURVE_COLOURS[i % k], CURVE_STYLES[(i // k) % len(CURVE_STYLES)])
+            for i in range(n)]
+
+
 def _curve_plot(grid, curves: dict, ylabel: str, title: str, path: Path, *, ref=None,
                 logx: bool = False) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for label, arr in curves.items():
+    for (label, arr), (colour, style) in zip(curves.items(), curve_styles(len(curves)),
+                                             strict=True):
         keep = ~np.isnan(arr).any(axis=0)
         g, a = grid[keep], arr[:, keep]
         mean = a.mean(axis=0)
         se = a.std(axis=0, ddof=1) / math.sqrt(a.shape[0]) if a.shape[0] > 1 else 0 * mean
-        ax.plot(g, mean, label=label, lw=1.4)
-        ax.fill_between(g, mean - se, mean + se, alpha=0.2)
+        ax.plot(g, mean, label=label, lw=1.4, color=colour, ls=style)
+        ax.fill_between(g, mean - se, mean + se, alpha=0.2, color=colour)
     if ref is not None:
         ax.axhline(ref, color="k", lw=0.8, ls=":")
     if logx:

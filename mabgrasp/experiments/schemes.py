@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from mabgrasp.experiments.curves import last_record, normalised_at, pulls_to_mean_within
-from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv
+from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv, curve_styles
 from mabgrasp.experiments.parallel import _cached
 from mabgrasp.experiments.runs import prepare_run, run_problem
 from mabgrasp.experiments.study import StudyConfig
@@ -54,8 +54,9 @@ def exp_distributed(ctx) -> str:
                 out / "distributed_pulls.png", ref=0.97)
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for k, arr in curves.items():
-        ax.plot(walls[k], arr.mean(axis=0), label=k)
+    for (k, arr), (colour, style) in zip(curves.items(), curve_styles(len(curves)),
+                                         strict=True):
+        ax.plot(walls[k], arr.mean(axis=0), label=k, color=colour, ls=style)
     ax.set_xlabel("wall-clock seconds")
     ax.set_ylabel("P_F(chosen) / P_F(best)")
     ax.axhline(0.97, color="k", lw=0.8, ls=":")
