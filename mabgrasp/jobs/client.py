@@ -49,6 +49,7 @@ from mabgrasp.jobs.request import (
     _locate_shape,
     _staged,
     check_job_args,
+    check_shape_here,
     parse_plan_argv,
     staged_argv,
 )
@@ -391,6 +392,7 @@ class Client:
         """
         argv = [str(a) for a in argv]
         args, at = _locate_shape(argv)
+        check_shape_here(args)
         folder = Path(args.shape).expanduser().is_dir()
         if num_cpus is None:
             num_cpus = 0.0 if folder else 1.0

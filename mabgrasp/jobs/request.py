@@ -114,6 +114,7 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
     """
     args = _plan_parser().parse_args([str(a) for a in argv])
     _one_shape(args)
+    check_shape_here(args)
     check_job_args(args)
     return args
 
@@ -152,6 +153,10 @@ def _one_shape(args: argparse.Namespace) -> None:
     if args.more_shapes:
         raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
                           f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
+
+
+def check_shape_here(args: argparse.Namespace) -> None:
+    """ShapeError unless the parsed SHAPE is a built-in name or a local file or folder."""
     from mabgrasp.planar.shapes import builtin_names
 
     spec = args.shape
