@@ -127,6 +127,9 @@ def check_job_args(args: argparse.Namespace) -> None:
         from mabgrasp.cli.config_cmd import resolve_args
 
         resolve_args(args)
+    if args.retry_failed:
+        raise ConfigError("--retry-failed is not supported for submitted jobs: it retries "
+                          "the failures of an --out file, which stays local")
     if args.out is not None:
         raise ConfigError("--out is not supported for submitted jobs: the file would stay "
                           "in the job's working dir; read the results with `mabgrasp result`")

@@ -27,3 +27,11 @@ def test_parse_plan_argv_refuses_a_missing_file_keeps_builtins(tmp_path):
     img = tmp_path / "x.png"
     img.write_bytes(b"")
     assert parse_plan_argv([str(img)]).shape == str(img)
+
+
+def test_submit_refuses_retry_failed():
+    from mabgrasp.errors import ConfigError
+    from mabgrasp.jobs.request import parse_plan_argv
+
+    with pytest.raises(ConfigError, match="--retry-failed"):
+        parse_plan_argv(["fish", "--retry-failed"])
