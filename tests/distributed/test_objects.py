@@ -68,10 +68,13 @@ def test_mixed_folder_cli_one_error_line_each_exit_1(ray_session, mixed, tmp_pat
             # The same object planned serially in this process: the same answer.
             ref = plan_object(make_task(0, r["path"], CFG)).result
             assert answer(r["result"]) == answer(ref)
-    # A rerun plans nothing and writes nothing.
+    # A rerun plans nothing and writes nothing, and exits 1 while the two stored
+    # failures remain (--retry-failed would plan them again).
     size = out.stat().st_size
-    assert main(argv) == 0
-    assert "0 planned, 0 failed, 7 already in" in capsys.readouterr().out
+    assert main(argv) == 1
+    text = capsys.readouterr().out
+    assert "0 planned, 0 failed, 7 already in" in text
+    assert "2 objects failed in an earlier run" in text
     assert out.stat().st_size == size
 
 
