@@ -112,7 +112,8 @@ def plot_scales(tables: dict, path) -> None:
     path : str or Path
         PNG written atomically.
     """
-    from mabgrasp.planar.plotting import _pyplot, save_figure
+    from mabgrasp.pictures import pyplot as _pyplot
+    from mabgrasp.pictures import save_figure
 
     plt = _pyplot()
     positions = list(tables)

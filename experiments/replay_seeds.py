@@ -285,7 +285,8 @@ def plot(grid: np.ndarray, readings: dict, path: Path, span=(800, 4000)) -> Path
     path : Path
         PNG written atomically.
     """
-    from mabgrasp.planar.plotting import _pyplot, save_figure
+    from mabgrasp.pictures import pyplot as _pyplot
+    from mabgrasp.pictures import save_figure
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(readings), figsize=(5.2 * len(readings), 4.0),

@@ -2,12 +2,37 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import pytest
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 KIMIA = SHARED / "data" / "kimia99"
+
+# The outside test model (tests/plugins/mabgrasp_toy.py and its entry point):
+# on this process's path and on that of every process it starts, Ray's
+# workers and the job clusters included, before any of them starts.
+PLUGINS = Path(__file__).resolve().parent / "plugins"
+if str(PLUGINS) not in sys.path:
+    sys.path.insert(0, str(PLUGINS))
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    p for p in (str(PLUGINS), os.environ.get("PYTHONPATH", "")) if p)
+
+
+@pytest.fixture()
+def toy_model_file(tmp_path):
+    """``toy_model_file(name, n_arms, best, seed=0)``: a ``.toy`` input of the outside
+    test model, written under ``tmp_path``."""
+    import json
+
+    def write(name: str, n_arms: int, best: int, seed: int = 0) -> Path:
+        path = tmp_path / f"{name}.toy"
+        path.write_text(json.dumps({"n_arms": n_arms, "best": best, "seed": seed}))
+        return path
+
+    return write
 
 
 @pytest.fixture(scope="session")

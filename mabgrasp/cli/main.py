@@ -51,7 +51,7 @@ def cmd_plan(args) -> int:
     from pathlib import Path
 
     from mabgrasp.cli.config_cmd import resolve_args
-    from mabgrasp.planar.frames import describe_frames, plan_json
+    from mabgrasp.planning.output import describe_frames, plan_json
 
     cfg = resolve_args(args, default_protocol="stated")
     if args.top is not None and args.parallel != "none":
@@ -67,15 +67,13 @@ def cmd_plan(args) -> int:
     problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.plot:
-        from mabgrasp.planar.plotting import plot_plan
-
-        plot_plan(problem, result, d.get("pixel"), args.shape, args.plot)
+        problem.plot(args.plot, result, d, args.shape)
     if args.json:
         d["shape"] = args.shape
         print(json.dumps(d))
     else:
         g = result.grasp or {}
-        print(f"shape {problem.shape.name}: best grasp {result.best_arm} of {problem.n_arms}")
+        print(f"shape {problem.name}: best grasp {result.best_arm} of {problem.n_arms}")
         print(f"  P_F {result.p_f:.3f}  95% CI [{result.ci_low:.3f}, {result.ci_high:.3f}]"
               " (its own pulls)")
         v = result.verified

@@ -195,34 +195,10 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
 
 
 def expand_paths(specs) -> list[str]:
-    """Object keys of ``specs``: each folder becomes its image files (dataset order),
-    files become absolute paths, built-in names stay; duplicates are dropped.
+    """Object keys of ``specs``: :func:`mabgrasp.models.registry.expand_inputs`."""
+    from mabgrasp.models.registry import expand_inputs
 
-    Raises
-    ------
-    DatasetError
-        A folder without images.
-    ShapeError
-        A spec that is neither a file, a folder nor a built-in shape.
-    """
-    from mabgrasp.errors import ShapeError
-    from mabgrasp.planar.shapes import builtin_names, dataset_files
-
-    builtin = set(builtin_names())
-    out: dict[str, None] = {}
-    for spec in ([specs] if isinstance(specs, str | os.PathLike) else specs):
-        s = os.fspath(spec)
-        p = Path(s)
-        if p.is_dir():
-            for f in dataset_files(p):
-                out.setdefault(str(f.resolve()), None)
-        elif p.is_file():
-            out.setdefault(str(p.resolve()), None)
-        elif s in builtin:
-            out.setdefault(s, None)
-        else:
-            raise ShapeError(f"{s!r} is neither a folder, a file nor a built-in shape")
-    return list(out)
+    return expand_inputs(specs)
 
 
 def make_task(index: int, path: str, config: PlanConfig) -> ObjectTask:
@@ -270,7 +246,7 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
 def _plan(spec: str, cfg: PlanConfig) -> dict:
     from mabgrasp.config.build import plan_configured
     from mabgrasp.config.resolve import resolve
-    from mabgrasp.planar.frames import plan_json
+    from mabgrasp.planning.output import plan_json
 
     if cfg.settings is not None:
         resolved = resolve(file=cfg.settings)

@@ -19,7 +19,7 @@ from mabgrasp.distributed.sample_pool import SamplePool
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.settings import resolve_source
 from mabgrasp.errors import ConfigError, check_int
-from mabgrasp.planar.sampler import BruteForce
+from mabgrasp.models.outcomes import BruteForce
 
 
 @dataclass(frozen=True)

@@ -145,19 +145,22 @@ def resolve_source(problem, *, seed: int = 0, crn: bool = True, source=None):
 
     Parameters
     ----------
-    problem : GraspProblem or reward source
-        A grasp problem gives ``problem.sampler(seed, crn=crn)``; anything else
-        with ``n_arms`` and ``pull(arms, pulls)`` (e.g. BernoulliArms or an
-        OutcomeTable) is used as it is.
+    problem : GraspModel or reward source
+        A grasp model (:class:`~mabgrasp.models.contract.GraspModel`) gives
+        ``problem.sampler(seed, crn=crn)``; anything else with ``n_arms`` and
+        ``pull(arms, pulls)`` (a :class:`~mabgrasp.models.contract.RewardSource`,
+        e.g. BernoulliArms or an OutcomeTable) is used as it is.
     source : reward source, optional
         Overrides ``problem``.
     """
+    from mabgrasp.models.contract import GraspModel
+
     src = source if source is not None else problem
-    if source is None and callable(getattr(problem, "sampler", None)) \
-            and hasattr(problem, "candidates"):
+    if source is None and isinstance(problem, GraspModel):
         src = problem.sampler(seed, crn=crn)
+    # A message naming the mistake beats an AttributeError deep in a round.
     if not (hasattr(src, "n_arms") and callable(getattr(src, "pull", None))):
-        raise ConfigError(f"expected a GraspProblem or a reward source with n_arms and pull(), "
+        raise ConfigError(f"expected a GraspModel or a reward source with n_arms and pull(), "
                           f"got {type(src).__name__}")
     n = int(src.n_arms)
     if n < 1:

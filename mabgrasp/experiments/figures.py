@@ -19,7 +19,8 @@ from mabgrasp.experiments.curves import (
 from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv
 from mabgrasp.experiments.parallel import _cached_study
 from mabgrasp.experiments.runs import checkpoints, run_problem
-from mabgrasp.planar.plotting import _pyplot, save_figure
+from mabgrasp.pictures import pyplot as _pyplot
+from mabgrasp.pictures import save_figure
 
 #: The paper's numbers, for the side-by-side tables.
 PAPER_PULLS_3PCT = {"uniform": 40_000, "pruning": 20_000, "thompson": 4000, "gittins": 4000}
@@ -215,8 +216,6 @@ def exp_fig4(ctx) -> str:
 
 def exp_fig5(ctx) -> str:
     """Fig. 5: GPIS-Blur of 3 objects with each method's grasp after 10,000 pulls."""
-    from mabgrasp.planar.plotting import draw_blur, draw_grasp
-
     cfg, out = ctx["study"], ctx["out"]
     res = _cached_study(cfg, ctx, "study")
     grid = checkpoints(cfg)
@@ -227,18 +226,13 @@ def exp_fig5(ctx) -> str:
     n = min(3, len(res))
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.4))
     axes = np.atleast_1d(axes)
-    colors = ["k", "tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan",
-              "tab:olive", "tab:pink", "tab:brown"]
     for ax, r in zip(axes, res[:n], strict=False):
         _, problem = run_problem(cfg, r["index"])
         truth = np.asarray(r["truth"])
-        draw_blur(ax, problem.gpis)
         arms = [int(np.argmax(truth))] + [int(r["policies"][p.label]["best"][col])
                                          for p in cfg.policies]
-        for i, (arm, lab) in enumerate(zip(arms, labels, strict=True)):
-            draw_grasp(ax, problem.grasp(arm), colors[i % len(colors)],
-                       f"{lab}: {truth[arm]:.2f}")
-        ax.legend(fontsize=6, loc="lower left", framealpha=0.8)
+        problem.draw(ax, arms, [f"{lab}: {truth[arm]:.2f}"
+                                for arm, lab in zip(arms, labels, strict=True)])
         ax.set_title(f"{Path(r['spec']).stem} (true P_F after {t_at:,} pulls)", fontsize=8)
     save_figure(fig, out / "fig5_grasps.png")
     return "\n".join([f"## Fig. 5: chosen grasps on GPIS-Blur (`{cfg.protocol}`)", "",

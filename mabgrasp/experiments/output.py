@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mabgrasp.planar.plotting import _pyplot, save_figure
+from mabgrasp.pictures import pyplot as _pyplot
+from mabgrasp.pictures import save_figure
 
 
 def ensure_dir(path: str | Path) -> Path:

@@ -71,13 +71,11 @@ class HybridSource:
 
 def object_list(dataset: str | None) -> list:
     """Shape specs to draw objects from: image paths, or built-in names."""
+    from mabgrasp.models.registry import builtin_names, input_files
+
     if dataset is None:
-        from mabgrasp.planar.shapes import builtin_names
-
         return builtin_names()
-    from mabgrasp.planar.shapes import dataset_files
-
-    return [str(p) for p in dataset_files(dataset)]
+    return [str(p) for p in input_files(dataset)]
 
 
 def run_seed(cfg: StudyConfig, i: int) -> int:

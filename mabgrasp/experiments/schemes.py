@@ -10,7 +10,8 @@ from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv
 from mabgrasp.experiments.parallel import _cached
 from mabgrasp.experiments.runs import prepare_run, run_problem
 from mabgrasp.experiments.study import StudyConfig
-from mabgrasp.planar.plotting import _pyplot, save_figure
+from mabgrasp.pictures import pyplot as _pyplot
+from mabgrasp.pictures import save_figure
 
 
 def exp_distributed(ctx) -> str:
@@ -80,7 +81,7 @@ def _distributed_run(cfg: StudyConfig, i: int) -> dict:
         return prepare_run(cfg, i)
     from mabgrasp.experiments.runs import HybridSource, run_seed
     from mabgrasp.experiments.shared_runs import shared_table
-    from mabgrasp.planar.sampler import OutcomeTable
+    from mabgrasp.models.outcomes import OutcomeTable
 
     _, problem = run_problem(cfg, i)
     sampler, outcomes, truth = shared_table(problem, cfg, run_seed(cfg, i))

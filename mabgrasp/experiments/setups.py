@@ -151,16 +151,15 @@ def build_run_problem(protocol: str, spec: str, *, n_grasps: int, seed: int,
     -------
     GraspProblem
     """
-    from mabgrasp.config.presets import get_protocol
-    from mabgrasp.planar.shapes import resolve_shape
+    from mabgrasp.config.presets import build_problem, get_protocol
 
     proto = get_protocol(protocol)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        shape = resolve_shape(spec, grid_size=proto.problem.grid_size)
     if overrides:
         proto = proto.replace(uncertainty=protocol_uncertainty(protocol, overrides))
-    return proto.build_problem(shape, n_grasps=n_grasps, seed=seed)
+    with warnings.catch_warnings():
+        # Studies build hundreds of problems: per-object warnings would bury the bar.
+        warnings.simplefilter("ignore")
+        return build_problem(spec, proto, n_grasps=n_grasps, seed=seed)
 
 
 def with_uncertainty(problem, protocol: str, overrides: tuple):

@@ -198,7 +198,7 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
     the duration of the submission (Ray uploads the working dir while
     submitting); so is the ``config`` file, as :data:`STAGED_CONFIG`.
     """
-    from mabgrasp.planar.shapes import builtin_names, check_image, dataset_files
+    from mabgrasp.models.registry import builtin_names, check_input, input_files
 
     path = Path(spec).expanduser()
     local = spec not in builtin_names() and (path.is_file() or path.is_dir())
@@ -212,9 +212,9 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
             yield spec, tmp, spec
             return
         if path.is_dir():
-            files = dataset_files(path)  # raises DatasetError for an empty folder
+            files = input_files(path)  # raises DatasetError for an empty folder
             for f in files:
-                check_image(f)  # nothing that is not an image leaves this machine
+                check_input(f)  # nothing that is not model input leaves this machine
             name = path.resolve().name or "shapes"
             if not re.fullmatch(r"[\w.-]+", name) or name.startswith("-"):
                 name = "shapes"
@@ -223,7 +223,7 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
             for f in files:
                 shutil.copy2(f, dest / f.name)
         else:
-            check_image(path)
+            check_input(path)
             name = path.name
             if name.startswith("-") or name in builtin_names():
                 # Neither an option nor a built-in shape to the job's argparse.

@@ -29,6 +29,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
@@ -177,8 +178,45 @@ class GraspModel(abc.ABC):
         """A hex digest of everything that determines the rewards (the store's key)."""
 
     @abc.abstractmethod
-    def draw(self, ax: Any, arms: Sequence[int]) -> None:
-        """Draw the object with ``arms`` on a matplotlib axes (best first)."""
+    def draw(self, ax: Any, arms: Sequence[int], labels: Sequence[str] | None = None) -> None:
+        """Draw the object with ``arms`` on a matplotlib axes, each in its own
+        colour (best first), with a legend of ``labels`` when given."""
+
+    def plot(self, path: str | Path, result: Any, output: dict[str, Any], spec: Any) -> Path:
+        """Save the plan's picture as PNG: :meth:`draw` of the chosen arm (models
+        may add panels, e.g. the input image).
+
+        Parameters
+        ----------
+        path : str or Path
+        result : PlanResult
+        output : dict
+            The plan's ``--json`` object (:func:`mabgrasp.planning.output.plan_json`).
+        spec : str, Path or object
+            The input as given.
+        """
+        from mabgrasp.pictures import pyplot, save_figure
+
+        fig, ax = pyplot().subplots(figsize=(4.5, 4.5))
+        self.draw(ax, [result.best_arm], [f"{result.policy}: P_F {result.p_f:.2f}"])
+        ax.set_title(f"{self.name} ({result.pulls} pulls)", fontsize=9)
+        return save_figure(fig, path)
+
+    @property
+    def name(self) -> str:
+        """The object's name in messages (default: the model kind)."""
+        return self.kind
+
+    def frames(
+        self, arm: int, grasp: dict[str, Any] | None, *, pixel_size: float | None = None
+    ) -> dict[str, Any]:
+        """Further frames of ``arm``'s grasp for output (default: none).
+
+        A model read from an image returns its ``pixel`` frame and, given
+        ``pixel_size`` (metres per pixel), its ``metric`` frame; a model in
+        metres needs none.
+        """
+        return {}
 
 
 def model_of(source: object) -> GraspModel | None:

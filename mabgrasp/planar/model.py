@@ -1,18 +1,72 @@
-"""The planar model's entry in the model registry (:mod:`mabgrasp.models.registry`)."""
+"""The planar model's entry in the model registry (:mod:`mabgrasp.models.registry`).
+
+Kept light: the registry reads :data:`SUFFIXES` and :func:`names` to route
+inputs without loading the pipeline (numba, OpenCV, SciPy).
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from mabgrasp.planar.problem import GraspProblem
+from mabgrasp.errors import ConfigError
 
-__all__ = ["build"]
+if TYPE_CHECKING:
+    from mabgrasp.planar.problem import GraspProblem
+
+__all__ = ["SUFFIXES", "build", "check", "names", "order"]
+
+#: Image file endings read as silhouettes (OpenCV's decoders).
+SUFFIXES = frozenset(
+    {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpeg", ".tif", ".tiff"}
+)
 
 
-def build(spec: Any, cfg: Any) -> GraspProblem:
+def names() -> list[str]:
+    """The built-in procedural shapes, planned without a file."""
+    from mabgrasp.planar.builtin_shapes import builtin_masks
+
+    return list(builtin_masks())
+
+
+def check(path: str | Path) -> None:
+    """Raise :class:`~mabgrasp.errors.ShapeError` unless ``path`` decodes as an image."""
+    from mabgrasp.planar.shapes import check_image
+
+    check_image(path)
+
+
+def order(files: Sequence[Path]) -> list[Path]:
+    """Image files in dataset order: by class label, then the numbers in the name."""
+    from mabgrasp.planar.shapes import dataset_order
+
+    return dataset_order(files)
+
+
+def build(spec: Any, cfg: Any = None, **options: Any) -> GraspProblem:
     """The grasp problem of ``spec`` (an image path, a built-in name, a Shape or a
-    silhouette array) under ``cfg.protocol`` (:class:`~mabgrasp.config.presets.Protocol`).
-    """
-    from mabgrasp.config.presets import build_problem
+    silhouette array).
 
-    return build_problem(spec, cfg.protocol)
+    Parameters
+    ----------
+    spec : str, Path, Shape or array
+    cfg : ResolvedConfig, optional
+        Build under ``cfg.protocol`` (:class:`~mabgrasp.config.presets.Protocol`).
+    **options
+        Without ``cfg``: ``grid_size`` (default 40) and the keyword arguments of
+        :func:`~mabgrasp.planar.problem.build_problem` (``n_grasps``, ``seed``,
+        ``uncertainty``, ...), whose defaults are the paper's text.
+    """
+    if cfg is not None:
+        from mabgrasp.config.presets import build_problem as build_under
+
+        if options:
+            raise ConfigError(f"options {sorted(options)} go with cfg=None only")
+        return build_under(spec, cfg.protocol)
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import Shape, resolve_shape
+
+    grid_size = options.pop("grid_size", 40)
+    shape = spec if isinstance(spec, Shape) else resolve_shape(spec, grid_size=grid_size)
+    return build_problem(shape, **options)

@@ -10,38 +10,13 @@ uncertainty.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 from scipy import special
 
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Save a figure atomically (temp file, then rename), so no half-written PNG."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=path.suffix or ".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    _pyplot().close(fig)
-    return path
+from mabgrasp.pictures import pyplot, save_figure
 
 
 def blur_image(gpis, upsample: int = 8) -> np.ndarray:
@@ -84,6 +59,11 @@ def draw_blur(ax, gpis, upsample: int = 8) -> None:
     ax.set_ylim(m - 0.5, -0.5)
     ax.set_xticks([])
     ax.set_yticks([])
+
+
+#: Colours of grasps drawn together, in order (the first is the best or the truth).
+GRASP_COLOURS = ("k", "tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple",
+                 "tab:cyan", "tab:olive", "tab:pink", "tab:brown")
 
 
 def draw_grasp(ax, grasp: dict, color: str = "tab:red", label: str | None = None,
@@ -133,7 +113,7 @@ def plot_gpis_blur(gpis, path: str | Path, grasps: Sequence[dict] | None = None,
     labels : sequence of str, optional
         Legend entries, one per grasp.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(4, 4))
     draw_blur(ax, gpis, upsample)
     colors = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan",
@@ -164,7 +144,7 @@ def plot_plan(problem, result, pixel: dict | None, shape_spec, path: str | Path,
     """
     from mabgrasp.planar.shapes import source_image
 
-    plt = _pyplot()
+    plt = pyplot()
     panels = 2 if pixel is not None else 1
     fig, axes = plt.subplots(1, panels, figsize=(4 * panels, 4), squeeze=False)
     ax = axes[0, 0]

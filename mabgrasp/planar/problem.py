@@ -10,6 +10,7 @@ import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -99,14 +100,36 @@ class GraspProblem(GraspModel):
         h.update(repr((self.uncertainty, self.jaw_width, self.candidates.start_radius)).encode())
         return h.hexdigest()
 
-    def draw(self, ax: Any, arms: Sequence[int]) -> None:
-        """The GPIS-Blur picture with ``arms`` drawn on it (the first in red)."""
-        from mabgrasp.planar.plotting import draw_blur, draw_grasp
+    @property
+    def name(self) -> str:
+        return self.shape.name
+
+    def frames(
+        self, arm: int, grasp: dict[str, Any] | None, *, pixel_size: float | None = None
+    ) -> dict[str, Any]:
+        """``pixel`` and (with ``pixel_size``) ``metric`` frames of the grasp
+        (:func:`mabgrasp.planar.frames.frame_objects`)."""
+        from mabgrasp.planar.frames import frame_objects
+
+        return frame_objects(self, arm, grasp, pixel_size)
+
+    def plot(self, path: str | Path, result: Any, output: dict[str, Any], spec: Any) -> Path:
+        """The workspace's GPIS-Blur with the grasp, and the input image with it
+        (:func:`mabgrasp.planar.plotting.plot_plan`)."""
+        from mabgrasp.planar.plotting import plot_plan
+
+        return plot_plan(self, result, output.get("pixel"), spec, path)
+
+    def draw(self, ax: Any, arms: Sequence[int], labels: Sequence[str] | None = None) -> None:
+        """The GPIS-Blur picture with ``arms`` drawn on it (:data:`GRASP_COLOURS`)."""
+        from mabgrasp.planar.plotting import GRASP_COLOURS, draw_blur, draw_grasp
 
         draw_blur(ax, self.gpis)
         for i, arm in enumerate(arms):
-            draw_grasp(ax, self.grasp(int(arm)), "tab:red" if i == 0 else "tab:blue",
-                       m=self.grid_size)
+            draw_grasp(ax, self.grasp(int(arm)), GRASP_COLOURS[i % len(GRASP_COLOURS)],
+                       labels[i] if labels is not None else None)
+        if labels is not None:
+            ax.legend(fontsize=6, loc="lower left", framealpha=0.8)
 
 
 def build_problem(

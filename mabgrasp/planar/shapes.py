@@ -19,6 +19,7 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError, DatasetError, ShapeError, check_int
 from mabgrasp.planar.builtin_shapes import builtin_masks
+from mabgrasp.planar.model import SUFFIXES as _IMAGE_SUFFIXES
 
 #: Smallest grid on which a grasp problem makes sense.
 MIN_GRID = 8
@@ -27,7 +28,6 @@ MIN_GRID = 8
 #: mass is scaled to, so that pose perturbations rarely push it off the grid.
 DEFAULT_FILL = 0.85
 
-_IMAGE_SUFFIXES = {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpeg", ".tif", ".tiff"}
 
 
 @dataclass(frozen=True)
@@ -378,6 +378,11 @@ def dataset_files(folder: str | Path) -> list[Path]:
     files = [p for p in d.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES]
     if not files:
         raise DatasetError(f"no image files in {d}")
+    return dataset_order(files)
+
+
+def dataset_order(files) -> list[Path]:
+    """``files`` sorted by (class label, the numbers in the name, name)."""
 
     def key(p: Path):
         nums = [int(t) for t in re.findall(r"\d+", p.stem)]

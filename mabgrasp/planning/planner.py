@@ -40,7 +40,7 @@ from mabgrasp.bandits.registry import make_policy
 from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError, check_int
-from mabgrasp.models.contract import model_of
+from mabgrasp.models.contract import GraspModel, model_of
 from mabgrasp.planning.fused import FusedLoop, fused_mode
 from mabgrasp.planning.result import PlanResult, Trace
 from mabgrasp.rng import (
@@ -280,9 +280,9 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
 
     Parameters
     ----------
-    shape_or_problem : str, Path, Shape or GraspProblem
+    shape_or_problem : str, Path, Shape or GraspModel
         A built-in shape name, an image path, a :class:`~mabgrasp.planar.shapes.Shape`
-        or a ready :class:`~mabgrasp.planar.problem.GraspProblem`.
+        or a ready grasp model (:class:`~mabgrasp.models.contract.GraspModel`).
     policy : str or Policy
         One of ``mabgrasp.bandits.POLICY_NAMES`` or a policy object.
     n_grasps : int
@@ -304,7 +304,8 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
         Fresh samples of the returned grasp for ``PlanResult.verified`` (see
         :class:`Planner`; 0: off).
     **problem_kwargs
-        Passed to :func:`~mabgrasp.planar.problem.build_problem`.
+        The model's own options (planar: ``grid_size`` and those of
+        :func:`~mabgrasp.planar.problem.build_problem`).
 
     Returns
     -------
@@ -318,16 +319,15 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
     return planner.run()
 
 
-def as_problem(obj, *, n_grasps: int = 1000, seed: int = 0, grid_size: int = 40,
-               **problem_kwargs):
-    """Turn a shape spec, Shape or GraspProblem into a GraspProblem."""
-    from mabgrasp.planar.problem import GraspProblem, build_problem
-    from mabgrasp.planar.shapes import Shape, resolve_shape
+def as_problem(obj, *, n_grasps: int = 1000, seed: int = 0, **options) -> GraspModel:
+    """The grasp model of ``obj`` built from keyword options (no configuration):
+    :func:`mabgrasp.models.registry.build_model` with ``cfg=None``; a ready model
+    is returned as it is (``n_grasps`` and ``seed`` then do not apply)."""
+    from mabgrasp.models.registry import build_model
 
-    if isinstance(obj, GraspProblem):
+    if isinstance(obj, GraspModel) and not options:
         return obj
-    shape = obj if isinstance(obj, Shape) else resolve_shape(obj, grid_size=grid_size)
-    return build_problem(shape, n_grasps=n_grasps, seed=seed, **problem_kwargs)
+    return build_model(obj, None, n_grasps=n_grasps, seed=seed, **options)
 
 
 def pulls_to_within(trace_pulls: np.ndarray, trace_best: np.ndarray, true_pf: np.ndarray,

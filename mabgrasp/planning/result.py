@@ -115,7 +115,8 @@ class PlanResult:
         if not trace:
             d.pop("trace")
         g = d.pop("grasp") or {}
-        d.update({k: g.get(k) for k in ("j1", "j2", "contacts")})
+        # A planar grasp without geometry still writes its keys (as None).
+        d.update({k: None for k in ("j1", "j2", "contacts")} if not g else g)
         return d
 
     def to_json(self, **kwargs) -> str:

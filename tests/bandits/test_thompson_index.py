@@ -7,7 +7,7 @@ from scipy import special, stats
 from mabgrasp.bandits import BernoulliArms, make_policy
 from mabgrasp.bandits._beta import upper_quantile, upper_tail
 from mabgrasp.bandits.thompson_index import _LADDER, _S, _rung, _skip_rung, new_state, ts_choose
-from mabgrasp.planar.sampler import OutcomeTable
+from mabgrasp.models.outcomes import OutcomeTable
 from mabgrasp.planning.planner import Planner, build_stopping
 
 

@@ -11,10 +11,11 @@ import pytest
 
 from mabgrasp.cli.main import main
 from mabgrasp.errors import ConfigError
-from mabgrasp.planar.frames import grasp_in_image, plan_json, scaled
+from mabgrasp.planar.frames import grasp_in_image, scaled
 from mabgrasp.planar.quality.contacts import MARCH_STEP, contacts_batch
 from mabgrasp.planar.quality.geometry import grasp_contacts
 from mabgrasp.planar.shapes import ImageFrame, load_shape
+from mabgrasp.planning.output import plan_json
 from mabgrasp.planning.planner import PlanResult
 
 # A 120 x 60 px rectangle, off-centre, in a 400 x 300 image: pixels

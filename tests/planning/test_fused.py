@@ -9,7 +9,7 @@ from mabgrasp.bandits import make_policy
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.distributed.subset import SubsetSource
-from mabgrasp.planar.sampler import OutcomeTable
+from mabgrasp.models.outcomes import OutcomeTable
 from mabgrasp.planning.fused import FusedLoop, fused_mode
 from mabgrasp.rng import generator, generator_key
 

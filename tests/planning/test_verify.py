@@ -11,7 +11,7 @@ from mabgrasp.bandits import BernoulliArms
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.cli.main import main
 from mabgrasp.errors import ConfigError
-from mabgrasp.planar.sampler import OutcomeTable
+from mabgrasp.models.outcomes import OutcomeTable
 from mabgrasp.planning.planner import Planner, build_stopping, plan
 from mabgrasp.planning.result import PlanResult
 from mabgrasp.planning.verify import VERIFY_START, clopper_pearson, verify
