@@ -1,0 +1,69 @@
+site_name: mabgrasp
+site_description: Multi-armed-bandit grasp planning for planar objects under uncertainty
+docs_dir: docs
+site_dir: site
+strict: true
+exclude_docs: |
+  gen_config_reference.py
+  hooks.py
+  griffe_lazy.py
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+hooks:
+  - docs/hooks.py
+
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.details
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            filters: ["!^_"]
+            extensions:
+              - docs/griffe_lazy.py:LazyNames
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Planning your own object: own-object.md
+  - Meshes (not yet available): meshes.md
+  - Uncertainty and configuration: uncertainty.md
+  - Configuration fields: config-fields.md
+  - Protocols and the reproduction: reproduction.md
+  - Datasets and the result store: datasets.md
+  - Clusters and jobs: clusters.md
+  - Benchmarks: benchmarks.md
+  - Correlated grasps: correlated.md
+  - Design: design.md
+  - API reference:
+      - Planning: api/planning.md
+      - Jobs client: api/client.md
+      - Errors: api/errors.md
+      - Bandits: api/bandits.md
+      - Random streams: api/rng.md
+  - Changelog: changelog.md
