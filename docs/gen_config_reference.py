@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mabgrasp.config import SECTIONS, _toml_value, resolve  # noqa: E402
+from mabgrasp.config.resolve import SECTIONS, _toml_value, resolve  # noqa: E402
 
 
 def _param_docs(cls) -> dict[str, str]:
@@ -48,8 +48,8 @@ def _param_docs(cls) -> dict[str, str]:
 def _plan_flags() -> dict[tuple[str, str], str]:
     """``(section, key) -> "--flag"`` for the keys ``mabgrasp plan`` sets from a flag."""
     try:
-        from mabgrasp.cli import build_parser
-        from mabgrasp.config_cli import PLAN_FLAGS
+        from mabgrasp.cli.config_cmd import PLAN_FLAGS
+        from mabgrasp.cli.main import build_parser
     except ImportError:  # the command line moved: no flag column
         return {}
     parser = build_parser()
