@@ -3,6 +3,11 @@ site_description: Multi-armed-bandit grasp planning for planar objects under unc
 docs_dir: docs
 site_dir: site
 strict: true
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 exclude_docs: |
   gen_config_reference.py
   hooks.py
