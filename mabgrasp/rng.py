@@ -131,9 +131,9 @@ def generator(seed: int, tag: int, *counters: int) -> np.random.Generator:
 class DeferredGenerator:
     """:func:`generator` of ``(seed, tag, *counters)``, made on first use.
 
-    Building a seeded Generator costs ~10 us (its seed sequence; ``python -m
-    timeit`` here); the planner hands one to every recommendation for
-    tie-breaks, which most recommendations never draw. The draws, when made, are the same
+    Building a seeded Generator costs microseconds (its seed sequence); the
+    planner hands one to every recommendation for tie-breaks, which most
+    recommendations never draw. The draws, when made, are the same
     Generator's: attribute access forwards to it.
     """
 

@@ -8,16 +8,15 @@ serves three jobs: count every row, each pair once, into both its rows
 (:func:`fill_rows`), in arm order within the row's memory, so the writes
 stream. Buckets whose bounding box is out of reach are skipped.
 
-The fill examines each pair from both its rows, twice the distance work of
-the former walk that took each pair once and wrote both ends, but that second
-write landed in a random row of the ~``8 nnz``-byte arrays: at K = 100,000
+The fill examines each pair from both its rows, twice the distance work of a
+walk that takes each pair once and writes both ends, but that second write
+would land in a random row of the ~``8 nnz``-byte arrays: at K = 100,000
 (1.6 GiB) the cache misses cost more than the doubled work. Rows are
 independent, so blocks of them are filled by threads (GIL released).
 
-Row order is the former walk's, so the lists are identical to its, entry for
-entry (tested): the arm itself (weight 1), then the neighbours sorted before it
-in bucket order, ascending, then those after it in the walk's bucket order.
-Row order decides ties in :func:`truncate`.
+Row order (tested): the arm itself (weight 1), then the neighbours sorted
+before it in bucket order, ascending, then those after it in the walk's bucket
+order. Row order decides ties in :func:`truncate`.
 """
 
 from __future__ import annotations
@@ -278,9 +277,8 @@ def count_all(es, r2, key, start, boxes, nx, ny, nb, sub, wrap):
 @numba.njit(cache=True)
 def _alloc(nnz):
     # Allocated by numba, not numpy: numpy asks for transparent huge pages on
-    # large arrays, and the compaction that can set off cost ~4 s for the
-    # 1.6 GiB at K = 100,000 here (measured), against ~0.7 s of plain page
-    # faults.
+    # large arrays, and the compaction that can set off costs several times
+    # the plain page faults for the 1.6 GiB at K = 100,000.
     return np.empty(nnz, np.int32), np.empty(nnz, np.float32)
 
 
@@ -307,9 +305,8 @@ def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = 
     Blocks of rows go to ``workers`` threads as each thread comes free, so a
     thread stalled by other work on a shared machine holds up one block, not a
     fixed half of the rows: numba's ``prange`` splits the rows evenly up
-    front, and under load that made two threads up to 2.5x slower than one
-    here (measured). Rows are independent, so the lists do not depend on the
-    split.
+    front, and under load that can make two threads slower than one. Rows
+    are independent, so the lists do not depend on the split.
 
     Parameters
     ----------

@@ -41,17 +41,8 @@ from mabgrasp.rng import generator_key
 
 #: The default kernel of ``thompson-corr`` and ``ttts-corr``: lines (the axis
 #: line's foot, ``KernelConfig.position = "line"``), ``l_c = 0.75`` cells,
-#: ``l_psi = 0.15`` rad. Chosen on held-out runs (study seed 1, never the
-#: reported ones; ``python experiments/correlated.py --runs 0 --scales 100
-#: --position line``, and ``--position center``, 16 scales each, both
-#: protocols) by this rule, fixed after reading those tables (so chosen on
-#: held-out runs, though not blind) and before the costs: among the line settings
-#: whose two policies cost <= 15 us a pull in ``experiments/bench_policies.py``
-#: (0.75 cells with 0.07, 0.1 or 0.15 rad), the fewest pulls to 3% under
-#: ``original``, ties broken by the normalised P_F at 15,000 pulls under
-#: ``stated``. There it reached 3% at 1,600 pulls (the former default, centres
-#: at 1.5 cells and 0.15 rad: 1,700) and P_F 0.9567 +- 0.0039 under ``stated``
-#: (former 0.9452 +- 0.0048).
+#: ``l_psi = 0.15`` rad. How it was chosen, on held-out runs, is in the docs
+#: (``docs/correlated.md``, "Why lines, at 0.75 cells and 0.15 rad").
 DEFAULT_KERNEL = KernelConfig(center_scale=0.75, angle_scale=0.15, position="line")
 
 
@@ -86,12 +77,8 @@ class CorrelatedThompson(Policy):
         1000); None leaves it uncapped (Dex-Net's model). Under a Gaussian
         reading, neighbours whose mean is off the arm's by ``b`` are worth at
         most ``p (1 - p) / b**2`` pseudo-counts, so the cap is that bound:
-        1000 is ``b`` ~ 0.0095 at ``p`` ~ 0.9. Chosen on 100 held-out runs
-        (``python experiments/correlated.py --runs 0 --ablation 100
-        --protocols original``, study seed 1, never the reported runs): cap
-        20 reached 3% of the best at 2,100 pulls, 60 at 1,800, 200, 1000 and
-        uncapped at 1,700; at 15,000 pulls 1000 was the best (normalised P_F
-        0.9975 against 0.9955 uncapped and 0.9966 at cap 20).
+        1000 is ``b`` ~ 0.0095 at ``p`` ~ 0.9. The study that chose it is in
+        the docs (``docs/correlated.md``, "Why the cap is 1000").
     recommend : {"mean", "lcb"}
         Best arm by the smoothed posterior mean, or by its lower bound at
         ``level`` (equal-tailed).
@@ -282,10 +269,10 @@ class CorrelatedTopTwo(CorrelatedThompson):
     as the posterior concentrates, which is why Shang et al. ("Fixed-confidence
     guarantees for Bayesian best-arm identification", AISTATS 2020) propose
     T3C, a challenger minimising a transportation cost to ``I``; this is not
-    T3C. On ``experiments/bench_policies.py``'s problem (K = 1000, 10,000
-    pulls) the fallback served ~4,000 of the ~5,000 challengers with
-    ``max_tries = 1``, ~3,700 with 10 and ~3,000 with 100, at 1.9, 5.3 and 35
-    argmax draws a pull.
+    T3C. Each re-draw is a whole argmax whose leader's neighbours, changed at
+    every pull, are drawn in full, so re-draws are what this policy's
+    decisions cost; how often the fallback serves and what each re-draw costs
+    is in the docs (``docs/correlated.md``, "Top-two Thompson's challenger").
 
     Parameters
     ----------
@@ -293,11 +280,7 @@ class CorrelatedTopTwo(CorrelatedThompson):
         Leader probability in (0, 1).
     max_tries : int
         Re-draws for the challenger before the fallback, ``>= 0`` (default 1;
-        top-two Thompson's ``ttts`` uses 100: here each re-draw is a whole
-        argmax whose leader neighbours, changed at every pull, are drawn in
-        full: on that problem, at the former cap of 20, 10 re-draws cost 20 us a
-        pull, 2 cost 11.8, 1 10.5 and 0 10.3, best of 3 at load ~1 on 2 vCPUs;
-        at the cap of 1000 with the line kernel, 1 re-draw costs 13.3-13.5 us).
+        top-two Thompson's ``ttts`` uses 100). 0 always takes the fallback.
     **kwargs
         As :class:`CorrelatedThompson`.
     """
@@ -322,10 +305,8 @@ class DexNetCorrelated(CorrelatedThompson):
     center_scale, angle_scale : float
         Kernel length scales over the axis centre (its features, as Dex-Net
         1.0's, know nothing of lines): default :class:`KernelConfig`'s 1.5
-        cells and 0.15 rad, ``thompson-corr``'s former default and among the
-        best centre settings under ``original`` on the held-out runs that
-        chose :data:`DEFAULT_KERNEL` (under ``stated`` wider centre scales did
-        better: 0.960 at 4 cells and 0.25 rad against 0.945 at 1.5 and 0.15).
+        cells and 0.15 rad, among the best centre settings under ``original``
+        on the held-out runs that chose :data:`DEFAULT_KERNEL`.
     level : float
         Level of the recommendation's interval (Dex-Net: 0.5).
     """

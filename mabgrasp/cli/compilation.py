@@ -18,7 +18,8 @@ import sys
 from collections.abc import Iterator
 from typing import TextIO
 
-#: Seconds the first ``mabgrasp plan`` compiles on a 2-vCPU machine (measured, see README).
+#: Seconds the first-run notice announces: the first ``mabgrasp plan``'s compile
+#: on a 2-core machine (``docs/benchmarks.md``).
 PLAN_COMPILE_S = 12
 
 

@@ -51,7 +51,7 @@ def new_subsets(m: int, options: dict | None) -> list:
 class WarmActors:
     """Actors kept alive between plans, so consecutive plans skip their start-up.
 
-    Creating an actor costs seconds here (a new process importing mabgrasp and
+    Creating an actor costs seconds (a new process importing mabgrasp and
     numba). Pass one ``WarmActors`` to several :func:`plan_distributed` calls
     inside one Ray session; each plan re-sends its source and configuration
     (tagged with a new version), exactly as after a restart. ``actor_options``

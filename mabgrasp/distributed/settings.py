@@ -50,13 +50,12 @@ class DistributedConfig:
         ``max(2 M sub_batch, M min_round_pulls, budget / 25)``.
     min_round_pulls : int
         Split scheme, default rounds: at least this many pulls per subset a
-        round (default 500). The driver spends ~5 ms a round here (two
+        round (default 500). The driver spends milliseconds a round (two
         submissions, a wait, a get, a sync); a subset's round must carry more
-        work than that or the subsets wait for the driver: at K = 1000 (~7 us a
-        pull) 190-pull rounds left them idle ~40% of a plan, 500-pull rounds
-        keep them busy (``experiments/bench_distributed.py --only overhead``).
-        Fewer rounds mean coarser stopping checks: a rule fires at most two
-        rounds late (one round in flight, one for the verdict).
+        work than that or the subsets wait for the driver (the measurement is
+        in ``docs/benchmarks.md``, ``experiments/bench_distributed.py --only
+        overhead``). Fewer rounds mean coarser stopping checks: a rule fires at
+        most two rounds late (one round in flight, one for the verdict).
     sub_batch : int, optional
         Split scheme: arms a subset draws per decision;
         default ``max(32, n_s // 32)`` for subsets of ``n_s`` arms (see

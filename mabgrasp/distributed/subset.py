@@ -76,12 +76,11 @@ def _widen(v):
 def pack_state(state: dict) -> bytes:
     """A policy's ``state_dict()`` as compressed bytes, the subsets' checkpoint on
     the wire: Thompson's index state is ~240 KB at 500 arms, mostly constant,
-    which Ray would move through the object store every round (~3 ms a round
-    here); compressed it is ~6 KB and travels inline. Integer arrays are first
-    stored in the narrowest type that holds their values (Thompson's are small
-    indices in int64): lossless, and zlib then has a quarter of the bytes to
-    compress (0.5 ms -> ~0.1 ms a round at 500 arms). Only this package's own
-    actors produce it (no user input is unpickled)."""
+    which Ray would move through the object store every round; compressed it
+    is ~6 KB and travels inline. Integer arrays are first stored in the
+    narrowest type that holds their values (Thompson's are small indices in
+    int64): lossless, and zlib then has a quarter of the bytes to compress.
+    Only this package's own actors produce it (no user input is unpickled)."""
     return zlib.compress(pickle.dumps(_narrow(state), protocol=5), 1)
 
 

@@ -9,8 +9,8 @@ coarse (tenths of a second to minutes), so Ray's per-call cost (~1 ms) is
 small either way; plain tasks give each unit its own retries on a lost worker
 or node (``max_retries``), a result per unit as soon as it is done (the store
 writes it at once), an exact cap on units running at once, and no extra
-executor, block format or object-store traffic between stages. The README's
-"Planning datasets" section has the measurements.
+executor, block format or object-store traffic between stages. The
+measurements are in ``docs/benchmarks.md`` ("Planning datasets").
 
 Window: at most ``workers`` tasks are in flight. The next unit is submitted as
 soon as one finishes (before its result is handed on), so the workers stay

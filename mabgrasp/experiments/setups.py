@@ -1,6 +1,6 @@
 """What each protocol means for the experiments: problems, samples, truth, sweeps.
 
-Two protocols (issue 11, ``../shared/paper-protocol.md``):
+Two protocols (``../shared/paper-protocol.md``):
 
 * ``original``: what the paper's MATLAB code did (GitHub ``jeffmahler/GPIS``,
   commits ``3d25aa9``, ``fcc3984``, ``38a95ae``): a shared 1000-sample outcome
@@ -8,7 +8,7 @@ Two protocols (issue 11, ``../shared/paper-protocol.md``):
   every arm pulled once first (counted), pruning every 1,500 pulls, a
   40,000-pull horizon for every policy, and its Table I sweeps;
 * ``stated``: the paper's text taken literally, sampled live with fresh
-  ground truth (the experiments as they were before issue 11).
+  ground truth.
 
 The observation, GPIS, candidate and uncertainty settings of a protocol belong
 to the library (:mod:`mabgrasp.config.presets`); this module only builds a run's

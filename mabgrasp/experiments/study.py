@@ -22,7 +22,7 @@ class PolicySpec:
         return make_policy(self.name, **dict(self.kwargs))
 
 
-#: The correlated-reward policies (issue 15) and Dex-Net 1.0's rule as their baseline.
+#: The correlated-reward policies and Dex-Net 1.0's rule as their baseline.
 CORRELATED = ("thompson-corr", "ttts-corr", "dexnet")
 
 

@@ -58,7 +58,7 @@ class GPISConfig:
         gradient observation is 0 (the truncated SDF is flat there, as the
         code's normals were). Needs ``prior = "zero"``. Only the SDF is sampled;
         sampling the gradients jointly (the code's contact normals) is not done
-        (see the README for what it would cost).
+        (``experiments/bench_protocols.py`` measures what it would cost).
 
     Notes
     -----

@@ -120,8 +120,9 @@ def _default_n_lambda(K: int) -> int:
     return int(min(16384, max(4096, 2 ** math.floor(math.log2(max(r, 1.0))))))
 
 
-#: Lattice updates a second of a table build on two vCPUs, from the measured
-#: builds (gamma 0.999, max_n 300: 74 s; gamma 0.99, max_n 1000: 28-35 s).
+#: Lattice updates a second of a table build on a 2-core machine: the rate
+#: :func:`build_seconds` assumes, from the builds of
+#: ``experiments/bench_gittins.py`` (``docs/benchmarks.md``).
 _UPDATES_PER_S = 1.2e9
 
 

@@ -127,9 +127,8 @@ def build_table(
 
     Calibration over a uniform grid of ``n_lambda`` retirement rates in [0, 1]
     (:mod:`mabgrasp.bandits.gittins`); each rate is one backward sweep of the lattice rooted at
-    ``(1, 1)`` down to diagonal ``max_n + H``. Measured on two cores:
-    ``gamma = 0.99, max_n = 1000`` in well under a minute (see
-    ``experiments/bench_gittins.py``).
+    ``(1, 1)`` down to diagonal ``max_n + H``. Build times are in
+    ``docs/benchmarks.md`` ("Gittins tables", ``experiments/bench_gittins.py``).
 
     Parameters
     ----------

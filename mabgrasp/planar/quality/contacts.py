@@ -7,9 +7,9 @@ central-difference gradient of the interpolated SDF at the contact.
 Coordinates are ``(x, y)`` with ``grid[y, x]``.
 
 The helpers are plain ``njit`` functions, not ``inline="always"``: numba's IR
-inlining copied ``march`` and ``bilinear`` into every caller and doubled the
-first compile of :func:`evaluate_one` (6.2 s -> 3.5 s without it, quiet machine),
-while LLVM inlines them anyway (the kernel measured as fast or faster, 0.99-1.25x).
+inlining would copy ``march`` and ``bilinear`` into every caller and about
+double the first compile of :func:`evaluate_one`, while LLVM inlines them
+anyway, so the kernel runs as fast (figures in ``docs/benchmarks.md``).
 """
 
 from __future__ import annotations
