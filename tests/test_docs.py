@@ -33,10 +33,12 @@ def test_docs_build_strict(tmp_path):
 
 def test_config_reference_is_current(tmp_path):
     """docs/config-fields.md is what docs/gen_config_reference.py writes today."""
+    spec = importlib.util.spec_from_file_location(
+        "gen_config_reference", ROOT / "docs" / "gen_config_reference.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
     out = tmp_path / "config-fields.md"
-    proc = subprocess.run([sys.executable, str(ROOT / "docs" / "gen_config_reference.py"),
-                           str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    gen.main(str(out))
     current = (ROOT / "docs" / "config-fields.md").read_text(encoding="utf-8")
     assert out.read_text(encoding="utf-8") == current, (
         "docs/config-fields.md is stale: run `python docs/gen_config_reference.py`")
