@@ -11,7 +11,7 @@ validation:
 exclude_docs: |
   gen_config_reference.py
   hooks.py
-  griffe_lazy.py
+  griffe_mabgrasp.py
 
 theme:
   name: material
@@ -53,7 +53,8 @@ plugins:
             merge_init_into_class: true
             filters: ["!^_"]
             extensions:
-              - docs/griffe_lazy.py:LazyNames
+              - docs/griffe_mabgrasp.py:LazyNames
+              - docs/griffe_mabgrasp.py:SphinxRoles
 
 nav:
   - Home: index.md

@@ -1,4 +1,8 @@
-"""Griffe extension: document the names a package loads lazily.
+"""Griffe extensions for mabgrasp's API reference.
+
+:class:`LazyNames` documents the names a package loads lazily;
+:class:`SphinxRoles` turns the docstrings' Sphinx roles into Markdown.
+
 
 ``mabgrasp`` and ``mabgrasp.bandits`` import their public names on first use
 (PEP 562 ``__getattr__`` over a ``_LAZY`` table of name -> module), so a
@@ -11,8 +15,11 @@ the table says it lives) without importing the package.
 from __future__ import annotations
 
 import ast
+import re
 
-from griffe import Alias, Extension, Module
+from griffe import Alias, Extension, Module, Object
+
+_ROLE = re.compile(r":(?:py:)?(?:class|func|meth|mod|data|attr|exc|obj|const|term):`(~?)([^`<]+?)`")
 
 
 class LazyNames(Extension):
@@ -32,3 +39,20 @@ class LazyNames(Extension):
             # Top-level tables name full modules; a subpackage's, its submodules.
             target = module if module.startswith("mabgrasp") else f"{mod.path}.{module}"
             mod.set_member(name, Alias(name, f"{target}.{name}", parent=mod))
+
+
+class SphinxRoles(Extension):
+    """Show ``:class:`~a.b.C``` as ``C`` and ``:func:`a.b``` as ``a.b``, in code.
+
+    The docstrings are written for Sphinx; mkdocstrings renders Markdown,
+    where the roles would appear verbatim. A role becomes an inline code span
+    of the name Sphinx would show (the last component after ``~``).
+    """
+
+    def on_instance(self, *, obj: Object, **kwargs) -> None:
+        doc = obj.docstring
+        if doc is None or ":`" not in doc.value:
+            return
+        doc.value = _ROLE.sub(
+            lambda m: "`" + (m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2)) + "`",
+            doc.value)
