@@ -18,6 +18,18 @@ def test_readme_is_short():
     assert len(lines) <= 150, f"README.md has {len(lines)} lines; move detail into docs/"
 
 
+#: Lab-notebook phrases: a measured figure belongs in docs/benchmarks.md with its
+#: command and the machine's size, not with the session or the load it was taken at.
+DIARY = ("this session", "last session", "earlier build", "previous build", "load ~")
+
+
+def test_docs_are_reference_not_diary():
+    pages = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    found = [f"{p.relative_to(ROOT)}: {phrase!r}" for p in pages
+             for phrase in DIARY if phrase in p.read_text(encoding="utf-8").lower()]
+    assert not found, found
+
+
 @pytest.mark.skipif(importlib.util.find_spec("mkdocs") is None, reason="mkdocs not installed")
 def test_docs_build_strict(tmp_path):
     # Not --quiet: mkdocs then drops warnings before --strict counts them.
