@@ -24,7 +24,7 @@ from mabgrasp.models.outcomes import BruteForce
 
 @dataclass(frozen=True)
 class DistributedBruteForce(BruteForce):
-    """:class:`~mabgrasp.planar.sampler.BruteForce` plus how the pool computed it.
+    """:class:`~mabgrasp.models.outcomes.BruteForce` plus how the pool computed it.
 
     Attributes
     ----------

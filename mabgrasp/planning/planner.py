@@ -1,7 +1,7 @@
 """The anytime bandit grasp planner (one process, no Ray).
 
 The planner ties a reward source (a :class:`~mabgrasp.planar.sampler.RewardSampler`, a
-replayed :class:`~mabgrasp.planar.sampler.OutcomeTable` or synthetic Bernoulli arms) to
+replayed :class:`~mabgrasp.models.outcomes.OutcomeTable` or synthetic Bernoulli arms) to
 a policy and stopping rules.
 
 Batch semantics: at each decision the planner asks the policy how many pulls it
