@@ -1,6 +1,6 @@
 """What each protocol means for the experiments: problems, samples, truth, sweeps.
 
-Two protocols (issue 11, ``../shared/paper-protocol.md``):
+Two protocols (``../shared/paper-protocol.md``):
 
 * ``original``: what the paper's MATLAB code did (GitHub ``jeffmahler/GPIS``,
   commits ``3d25aa9``, ``fcc3984``, ``38a95ae``): a shared 1000-sample outcome
@@ -8,7 +8,7 @@ Two protocols (issue 11, ``../shared/paper-protocol.md``):
   every arm pulled once first (counted), pruning every 1,500 pulls, a
   40,000-pull horizon for every policy, and its Table I sweeps;
 * ``stated``: the paper's text taken literally, sampled live with fresh
-  ground truth (the experiments as they were before issue 11).
+  ground truth.
 
 The observation, GPIS, candidate and uncertainty settings of a protocol belong
 to the library (:mod:`mabgrasp.config.presets`); this module only builds a run's
@@ -151,16 +151,15 @@ def build_run_problem(protocol: str, spec: str, *, n_grasps: int, seed: int,
     -------
     GraspProblem
     """
-    from mabgrasp.config.presets import get_protocol
-    from mabgrasp.planar.shapes import resolve_shape
+    from mabgrasp.config.presets import build_problem, get_protocol
 
     proto = get_protocol(protocol)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        shape = resolve_shape(spec, grid_size=proto.problem.grid_size)
     if overrides:
         proto = proto.replace(uncertainty=protocol_uncertainty(protocol, overrides))
-    return proto.build_problem(shape, n_grasps=n_grasps, seed=seed)
+    with warnings.catch_warnings():
+        # Studies build hundreds of problems: per-object warnings would bury the bar.
+        warnings.simplefilter("ignore")
+        return build_problem(spec, proto, n_grasps=n_grasps, seed=seed)
 
 
 def with_uncertainty(problem, protocol: str, overrides: tuple):

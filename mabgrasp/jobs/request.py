@@ -160,7 +160,7 @@ def _one_shape(args: argparse.Namespace) -> None:
 
 def check_shape_here(args: argparse.Namespace) -> None:
     """ShapeError unless the parsed SHAPE is a built-in name or a local file or folder."""
-    from mabgrasp.planar.shapes import builtin_names
+    from mabgrasp.models.registry import builtin_names
 
     spec = args.shape
     if spec not in builtin_names() and not Path(spec).expanduser().exists():
@@ -217,7 +217,7 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
     the duration of the submission (Ray uploads the working dir while
     submitting); so is the ``config`` file, as :data:`STAGED_CONFIG`.
     """
-    from mabgrasp.planar.shapes import builtin_names, check_image, dataset_files
+    from mabgrasp.models.registry import builtin_names, check_input, input_files
 
     path = Path(spec).expanduser()
     local = spec not in builtin_names() and (path.is_file() or path.is_dir())
@@ -232,9 +232,9 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
             return
         if path.is_dir():
             # As `mabgrasp plan DIR` reads it: subfolders too (DatasetError when empty).
-            files = dataset_files(path, recursive=True)
+            files = input_files(path, recursive=True)
             for f in files:
-                check_image(f)  # nothing that is not an image leaves this machine
+                check_input(f)  # nothing that is not model input leaves this machine
             name = path.resolve().name or "shapes"
             if not re.fullmatch(r"[\w.-]+", name) or name.startswith("-"):
                 name = "shapes"
@@ -245,7 +245,7 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
                 (dest / rel).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(f, dest / rel)
         else:
-            check_image(path)
+            check_input(path)
             name = path.name
             if name.startswith("-") or name in builtin_names():
                 # Neither an option nor a built-in shape to the job's argparse.

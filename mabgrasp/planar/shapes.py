@@ -26,6 +26,7 @@ from mabgrasp.planar.images import binarize as binarize
 from mabgrasp.planar.images import check_image as check_image
 from mabgrasp.planar.images import read_image as read_image
 from mabgrasp.planar.images import reduce_image, reduce_mask
+from mabgrasp.planar.model import SUFFIXES as _IMAGE_SUFFIXES
 
 #: Smallest grid on which a grasp problem makes sense.
 MIN_GRID = 8
@@ -34,7 +35,6 @@ MIN_GRID = 8
 #: mass is scaled to, so that pose perturbations rarely push it off the grid.
 DEFAULT_FILL = 0.85
 
-_IMAGE_SUFFIXES = {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpeg", ".tif", ".tiff"}
 
 
 @dataclass(frozen=True)
@@ -296,27 +296,23 @@ def parse_label(filename: str) -> str | None:
     return None
 
 
-def dataset_files(folder: str | Path, *, recursive: bool = False) -> list[Path]:
-    """Image files of a dataset folder, sorted by (label, number, name); with
-    ``recursive``, also those of its subfolders (not hidden ones, nor linked
-    ones), the top level first, then each subfolder's in path order."""
+def dataset_files(folder: str | Path) -> list[Path]:
+    """Image files of a dataset folder, sorted by (label, number, name)."""
     d = Path(folder)
     if not d.is_dir():
         raise DatasetError(f"dataset folder not found: {d}")
-    dirs = [d]
-    if recursive:
-        for root, subdirs, _ in os.walk(d):
-            subdirs[:] = [s for s in subdirs if not s.startswith(".")]
-            dirs += [Path(root) / s for s in subdirs]
-    files = [p for sub in dirs for p in sub.iterdir()
-             if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES]
+    files = [p for p in d.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES]
     if not files:
-        raise DatasetError(f"no image files in {d}" + (" or its subfolders" if recursive else ""))
+        raise DatasetError(f"no image files in {d}")
+    return dataset_order(files)
+
+
+def dataset_order(files) -> list[Path]:
+    """``files`` sorted by (class label, the numbers in the name, name)."""
 
     def key(p: Path):
         nums = [int(t) for t in re.findall(r"\d+", p.stem)]
-        rel = p.parent.relative_to(d).parts
-        return (len(rel) > 0, rel, parse_label(p.name) or "", nums, p.name)
+        return (parse_label(p.name) or "", nums, p.name)
 
     return sorted(files, key=key)
 
