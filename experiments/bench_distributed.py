@@ -136,11 +136,8 @@ def bench_startup(ctx: dict) -> None:
     t0 = time.perf_counter()
     ray.get([w.ping.remote() for w in warm.workers_for(2)])
     t1 = time.perf_counter()
-    ray.get([s.ping.remote() for s in warm.subsets_for(2)]
-            + [warm.coordinator_for().start.remote()])
-    t2 = time.perf_counter()
-    print(f"actor start-up: 2 sample workers {t1 - t0:.2f} s, 2 subset actors + coordinator "
-          f"{t2 - t1:.2f} s (paid once; later plans reuse them)")
+    print(f"actor start-up: 2 workers (sample workers and subset hosts) {t1 - t0:.2f} s "
+          f"(paid once; later plans reuse them)")
     ctx["warm"] = warm
 
 
@@ -349,7 +346,7 @@ def bench_overhead(ctx: dict, quick: bool) -> None:
         print(f"{scheme} M={m}: {r.wall_s:.2f} s{tries} ({budget / r.wall_s:,.0f} pulls/s), "
               f"{x['rounds']} rounds ({1e3 * r.wall_s / x['rounds']:.2f} ms each), "
               f"{x['syncs']} syncs; coordinator: {over:.3f} ms/round seen by the driver, "
-              f"{x['coordinator_busy_ms_per_sync']:.3f} ms/sync inside the actor; "
+              f"{x['coordinator_busy_ms_per_sync']:.3f} ms/sync inside it; "
               f"{r.wall_s / r0.wall_s:.2f}x the serial wall time  [{load()}]")
         if scheme == "split":
             ctx["summary"]["split M=2, K=1000, wall vs serial"] = f"{r.wall_s / r0.wall_s:.2f}x"

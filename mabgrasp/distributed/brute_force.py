@@ -8,13 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import ray
 
-from mabgrasp.distributed.actors import (
-    WarmActors,
-    acquire_workers,
-    check_capacity,
-    check_warm,
-    kill_actors,
-)
+from mabgrasp.distributed.actors import WarmActors, acquire_workers, check_warm
+from mabgrasp.distributed.ray_helpers import check_capacity, kill_actors
 from mabgrasp.distributed.sample_pool import SamplePool
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.settings import resolve_source
@@ -97,7 +92,7 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
     session = connect(address)
     handles: list = []
     try:
-        check_capacity(workers)
+        check_capacity(workers, f"{workers} sample workers")
         t0 = time.perf_counter()
         ref = ray.put(src)
         handles, version = acquire_workers(actors, workers,

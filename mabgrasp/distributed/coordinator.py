@@ -1,17 +1,18 @@
-"""The coordinator actor and the arm-subset actors.
+"""The coordinator: the one owner of a distributed plan's global posterior.
 
-:class:`Coordinator` (``num_cpus=0``) holds the authoritative global posterior.
-Updates arrive as ``(key, arms, rewards)`` with a unique key per update (``(round,)``
-for a batch round, ``(round, subset)`` for a split round, ``("contest", subset)`` for the
-split scheme's final contest); a key seen before is ignored, so a retried call
-can never count a sample twice, and ``sum(alpha + beta - 2)`` is exactly the
-number of samples applied. After each sync it picks the global best arm (the
-best posterior mean, over all arms or over the subset leaders), its credible
-interval, and checks the stopping rules (budget, Eq. 5 interval width,
-separation) on the global posterior. :meth:`Coordinator.progress` answers while a
-plan runs.
-
-The arm-subset actors of the split scheme are in :mod:`mabgrasp.distributed.subset`.
+:class:`Coordinator` lives in the driver (it was an actor, whose round trip
+cost more than its work: see :mod:`~mabgrasp.distributed.facade`). The split
+scheme's updates arrive as ``(key, arms, rewards)`` with a unique key per
+update (``(round, subset)`` for a split round, ``("contest", subset)`` for its
+final contest); a key seen before is ignored, so a retried round can never
+count a sample twice, and ``sum(alpha + beta - 2)`` is exactly the number of
+samples applied. The batch scheme's policy decides on the coordinator's
+posterior itself and updates it as rounds come in, so :meth:`Coordinator.count`
+only records them (key ``(round,)``). After each sync it picks the global
+best arm (the best posterior mean, over all arms or over the subset leaders),
+its credible interval, and checks the stopping rules (budget, Eq. 5 interval
+width, separation) on the global posterior. :meth:`Coordinator.progress`
+answers while a plan runs.
 """
 
 from __future__ import annotations
@@ -22,14 +23,14 @@ from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import ray
 
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.stopping import StoppingRule
 from mabgrasp.planning.result import Trace
 from mabgrasp.rng import TAG_COORD, generator
 
-__all__ = ["Coordinator", "CoordinatorActor", "Verdict"]
+__all__ = ["Coordinator", "Verdict"]
+
 
 @dataclass(frozen=True)
 class Verdict:
@@ -98,10 +99,6 @@ class Coordinator:
         self.syncs = 0
         self._t0 = time.perf_counter()
 
-    def reset(self, n_arms: int, stopping: StoppingRule, seed: int = 0, **kwargs) -> None:
-        """Start over for a new plan (a reused actor); same arguments as the constructor."""
-        self.__init__(n_arms, stopping, seed, **kwargs)
-
     def start(self) -> None:
         """Start the plan clock (trace times are seconds since this call)."""
         self._t0 = time.perf_counter()
@@ -144,6 +141,32 @@ class Coordinator:
             self.pulls += int(arms.size)
             self.applied.add(key)
             applied += int(arms.size)
+        return self._judge(round_index, leaders, check, applied, t0)
+
+    def count(self, round_index: int, done: Sequence[tuple[Hashable, int]],
+              leaders: np.ndarray | None = None, check: bool = True) -> Verdict:
+        """Record batches already applied to :attr:`posterior` by its one user
+        (the batch scheme), then as :meth:`sync`.
+
+        Parameters
+        ----------
+        round_index : int
+            The last round included.
+        done : sequence of (key, n)
+            Each batch's key and its number of samples.
+        leaders, check
+            As for :meth:`sync`.
+        """
+        t0 = time.perf_counter()
+        applied = 0
+        for key, n in done:
+            self.pulls += int(n)
+            self.applied.add(key)
+            applied += int(n)
+        return self._judge(round_index, leaders, check, applied, t0)
+
+    def _judge(self, round_index: int, leaders, check: bool, applied: int,
+               t0: float) -> Verdict:
         self.round = max(self.round, int(round_index))
         best = self._pick_best(leaders, round_index)
         lo, hi = self.posterior.interval(best, self.level)
@@ -191,10 +214,3 @@ class Coordinator:
         h = hashlib.sha256(np.ascontiguousarray(self.posterior.alpha).tobytes())
         h.update(np.ascontiguousarray(self.posterior.beta).tobytes())
         return h.hexdigest()
-
-    def node_id(self) -> str:
-        return ray.get_runtime_context().get_node_id()
-
-
-#: The coordinator actor class (``num_cpus=0``).
-CoordinatorActor = ray.remote(num_cpus=0)(Coordinator)

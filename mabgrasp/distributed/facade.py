@@ -3,9 +3,12 @@ facade over the package's rooms: :mod:`~mabgrasp.distributed.settings` (settings
 :mod:`~mabgrasp.distributed.actors` (actor lifecycle), :mod:`~mabgrasp.distributed.batch`
 and :mod:`~mabgrasp.distributed.split` (the two schemes' loops),
 :mod:`~mabgrasp.distributed.brute_force`, and the actors themselves
-(:mod:`~mabgrasp.distributed.workers`, :mod:`~mabgrasp.distributed.coordinator`).
+(:mod:`~mabgrasp.distributed.workers`) and the coordinator
+(:mod:`~mabgrasp.distributed.coordinator`). A scheme is an object behind the
+:class:`~mabgrasp.distributed.scheme.Scheme` interface; this module picks it by
+name and never asks which one it runs.
 
-Two schemes share one coordinator:
+Two schemes share one coordinator, in the driver:
 
 ``batch``
     One policy, in this process, draws ``M = arms_per_round`` arms per round
@@ -13,12 +16,14 @@ Two schemes share one coordinator:
     top-M, uniform). The pool evaluates the round; the posterior is updated with
     all ``M`` rewards. To hide the round trip, ``rounds_in_flight`` rounds are
     pipelined: round ``r`` is drawn from the posterior after rounds ``< r -
-    rounds_in_flight + 1`` (1 gives the plain batch law). Every ``sync_every``
-    rounds the updates go to the coordinator, which checks the stopping rules.
+    rounds_in_flight + 1`` (1 gives the plain batch law). The policy draws from
+    the coordinator's posterior itself; every ``sync_every`` rounds the
+    coordinator checks the stopping rules.
 ``split``
     The arms are divided into ``M`` disjoint random subsets (Glazebrook &
-    Wilkinson's split for parallel Gittins). Each :class:`SubsetActor` runs its
-    own policy on its subset and samples its own arms; after every round
+    Wilkinson's split for parallel Gittins), hosted on ``min(M, workers)``
+    worker actors. Each :class:`SubsetActor` runs its own policy on its
+    subset and samples its own arms; after every round
     the coordinator merges the subsets' samples, keeps the global best (the best
     posterior mean among the subset leaders) and checks the stopping rules
     globally. A final contest then gives each of the ``M`` leaders the same
@@ -33,42 +38,42 @@ in flight when a rule fires never depends on timing). The answer for a seed
 therefore does not depend on completion order, on the number of workers, or on
 worker or subset-actor failures.
 
-Fault tolerance: the coordinator holds the authoritative posterior and applies
-each batch once by its key. Workers and subset actors restart
-(``max_restarts``); lost batches are re-sent with the same ``(arm, pull)``
-indices; a restarted subset actor is re-sent its checkpoint and re-runs the
-round.
+Fault tolerance: the coordinator holds the one posterior, in the driver, and
+applies each batch once by its key. Workers restart (``max_restarts``); lost
+batches are re-sent with the same ``(arm, pull)`` indices; the subsets of a
+restarted host are re-sent their checkpoints and re-run the round.
+
+Resources: every actor that computes is a worker reserving one CPU
+(``num_cpus=1``), so Ray never places more of them on a node than it has
+CPUs; the coordinator is not an actor. It was one (``num_cpus=0``, pinned to
+the driver's node, called by the driver only), and measured against the same
+object in the driver (fish, K = 1000, Thompson, 10,000 pulls, 2 workers,
+seed 0, six interleaved runs each, identical posterior digests; medians):
+batch M = 8, 5.05 s against 3.76 s of plan wall time (0.85-1.8 ms against
+0.05-0.07 ms of driver time a round); split M = 2, 0.79 s against 0.37 s.
+Its round trip earned nothing.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import ray
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.registry import make_policy_with
-from mabgrasp.bandits.step import warm_up
-from mabgrasp.distributed.actors import (
-    WarmActors,
-    acquire_workers,
-    check_capacity,
-    check_warm,
-    kill_actors,
-    new_coordinator,
-)
+from mabgrasp.distributed.actors import WarmActors, check_warm
 from mabgrasp.distributed.batch import BatchScheme
 from mabgrasp.distributed.brute_force import DistributedBruteForce, brute_force_distributed
-from mabgrasp.distributed.coordinator import Verdict
-from mabgrasp.distributed.sample_pool import SamplePool
+from mabgrasp.distributed.coordinator import Coordinator, Verdict
+from mabgrasp.distributed.ray_helpers import check_capacity, kill_actors, node_id
+from mabgrasp.distributed.scheme import PlanContext, Scheme, Timing
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.settings import DistributedConfig, resolve_source
 from mabgrasp.distributed.split import SplitScheme
-from mabgrasp.distributed.workers import SYSTEM_FAILURES, get_each
-from mabgrasp.errors import ClusterError, ConfigError, check_int
+from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.models.contract import model_of
 from mabgrasp.planning.planner import build_stopping
 from mabgrasp.planning.result import PlanResult
@@ -76,6 +81,10 @@ from mabgrasp.planning.verify import check_fresh, verify
 
 __all__ = ["DistributedConfig", "DistributedPlan", "DistributedBruteForce", "WarmActors",
            "plan_distributed", "brute_force_distributed", "resolve_source"]
+
+#: The schemes by name (``DistributedConfig.scheme``).
+SCHEMES: dict[str, Callable[[DistributedConfig], Scheme]] = {
+    "batch": BatchScheme, "split": SplitScheme}
 
 
 def _make_policy(policy: str | Policy, gamma: float) -> Policy:
@@ -86,35 +95,19 @@ def _make_policy(policy: str | Policy, gamma: float) -> Policy:
     return make_policy_with(policy, {"gamma": gamma})
 
 
-@dataclass
-class _Timing:
-    decide_s: float = 0.0
-    coord_wait_s: float = 0.0
-    coord_submit_s: float = 0.0
-    syncs: int = 0
-    rounds: int = 0
-    restores: int = 0
-    subset_decide_s: float = 0.0
-    subset_sample_s: float = 0.0
-    subset_steps: int = 0
-    failures: list = field(default_factory=list)
-
-class DistributedPlan(BatchScheme, SplitScheme):
-    """One distributed plan: its actors, its loop and its result.
+class DistributedPlan:
+    """One distributed plan: its scheme, its coordinator and its result.
 
     Created and run by :func:`plan_distributed`; the ``on_round`` hook receives
-    it, so callers can watch a running plan (``coordinator.progress``) or, in
+    it, so callers can watch a running plan (``coordinator.progress()``) or, in
     tests, kill the node of an actor (:meth:`actor_nodes`).
 
     Attributes
     ----------
-    workers : list of ActorHandle
-    subsets : list of ActorHandle
-        Arm-subset actors (split scheme).
-    subset_arms : list of (n_s,) int64
-    coordinator : ActorHandle
-    pool : SamplePool
-        The driver's pool (batch rounds, contest).
+    scheme : Scheme
+        The batch or split scheme (its actors and loop).
+    coordinator : Coordinator
+        The global posterior, best arm, stopping rules and trace (in this process).
     """
 
     def __init__(self, source, policy: Policy, cfg: DistributedConfig, *,
@@ -122,135 +115,61 @@ class DistributedPlan(BatchScheme, SplitScheme):
                  progress: bool = False, actor_options: dict | None = None,
                  warm: WarmActors | None = None) -> None:
         self.source = source
-        self.warm = warm
-        self._version = 0
         self.policy = policy
         self.cfg = cfg
-        self.n_arms = int(source.n_arms)
+        self.warm = warm
         self.on_round = on_round
         self.progress = progress
         self.actor_options = dict(actor_options or {})
-        self.workers: list = []
-        self.subsets: list = []
-        self.subset_arms: list = []
-        self.coordinator = None
-        self.pool: SamplePool | None = None
-        self._source_ref = None
-        self._policy_ref = None
-        self.timing = _Timing()
+        self.scheme: Scheme = SCHEMES[cfg.scheme](cfg)
+        stop = build_stopping(cfg.max_pulls - self.scheme.contest_pulls(), cfg.epsilon,
+                              cfg.rule)
+        self.coordinator = Coordinator(int(source.n_arms), stop, cfg.seed)
+        self.timing = Timing()
         self.setup_s = 0.0
+        self.ctx: PlanContext | None = None
         self._bar = None
-        self._policy_states: list = []
-        self._leaders = None
-        self._sub_batch = 0
 
-    # -- set-up and tear-down ---------------------------------------------
+    @property
+    def actors(self) -> list:
+        """Handles of the worker actors this plan uses."""
+        return self.scheme.actors()
+
     def setup(self) -> None:
-        """Put the source in the object store once, start (or reuse) and load the actors."""
+        """Put the source in the object store once; start (or reuse) and configure the actors."""
         t0 = time.perf_counter()
-        cfg = self.cfg
-        warm = self.warm
-        self._source_ref = ray.put(self.source)
-        loads = []
-        if cfg.scheme == "split":
-            # Subsets sample their own arms: no sample pool.
-            self._version = warm.next_version() if warm is not None else 0
-        else:
-            self.workers, self._version = acquire_workers(warm, cfg.workers,
-                                                           self.actor_options.get("worker"))
-            loads = [w.load.remote(self._source_ref, self._version) for w in self.workers]
-            self.pool = SamplePool(self.workers, self._source_ref, self._version,
-                                   max_in_flight_per_worker=cfg.max_in_flight_per_worker,
-                                   recovery_timeout_s=cfg.recovery_timeout_s)
-        stop = self._main_stopping()
-        if warm is not None:
-            self.coordinator = warm.coordinator_for(self.actor_options.get("coordinator"))
-            ready = [self.coordinator.reset.remote(self.n_arms, stop, cfg.seed)]
-        else:
-            self.coordinator = new_coordinator(self.actor_options.get("coordinator"),
-                                                self.n_arms, stop, cfg.seed)
-            ready = []
-        warmups = [w.warmup.remote() for w in self.workers]
-        if cfg.scheme == "split":
-            self._start_subsets()
-        else:
-            warm_up(self.policy, min(2, self.n_arms))
-        self._wait_ready(loads + ready + warmups + [self.coordinator.start.remote()],
-                         "actors to start")
+        self.ctx = PlanContext(
+            source=self.source, source_ref=ray.put(self.source), policy=self.policy,
+            cfg=self.cfg, coordinator=self.coordinator, warm=self.warm,
+            actor_options=self.actor_options, on_round=self._hook,
+            on_verdict=self._show, timing=self.timing)
+        self.ctx.wait_ready(self.scheme.start(self.ctx), "actors to start")
+        self.coordinator.start()
         self.setup_s = time.perf_counter() - t0
 
-    def _wait_ready(self, refs: list, what: str) -> list:
-        _, pending = ray.wait(refs, num_returns=len(refs), timeout=self.cfg.setup_timeout_s)
-        if pending:
-            raise ClusterError(f"timed out after {self.cfg.setup_timeout_s:.0f} s waiting for "
-                               f"{what} ({len(pending)} of {len(refs)} not ready; are "
-                               f"{self.cfg.workers} CPUs free?)")
-        try:
-            return ray.get(refs)
-        except SYSTEM_FAILURES as exc:
-            raise ClusterError(f"{what} failed: {type(exc).__name__}") from None
-
-    def _contest_total(self) -> int:
-        cfg = self.cfg
-        m = cfg.arms_per_round
-        if cfg.scheme != "split" or m == 1 or cfg.contest_fraction == 0:
-            return 0
-        per = max(1, int(round(cfg.contest_fraction * cfg.max_pulls / m)))
-        total = per * m
-        # The main phase must still give every subset a pull.
-        return total if cfg.max_pulls - total >= m else 0
-
-    def _main_budget(self) -> int:
-        return self.cfg.max_pulls - self._contest_total()
-
-    def _main_stopping(self):
-        return build_stopping(self._main_budget(), self.cfg.epsilon, self.cfg.rule)
     def teardown(self) -> None:
         """Kill every actor this plan started (warm actors are kept for the next plan)."""
         if self.warm is None:
-            kill_actors([*self.subsets, *self.workers, self.coordinator])
-        self.subsets, self.workers, self.coordinator = [], [], None
-        self._source_ref = self._policy_ref = None
+            kill_actors(self.scheme.actors())
+        self.ctx = None
 
     def actor_nodes(self) -> dict:
-        """Node id of every actor: ``{"workers": [...], "subsets": [...], "coordinator": id}``."""
-        refs = [a.node_id.remote() for a in self.workers + self.subsets]
-        ids = ray.get(refs + [self.coordinator.node_id.remote()], timeout=60)
-        nw = len(self.workers)
-        return {"workers": ids[:nw], "subsets": ids[nw:-1], "coordinator": ids[-1]}
+        """Node id of every actor: ``{"workers": [...], "subsets": [...], "coordinator": id}``
+        (the coordinator's is the driver's)."""
+        return {**self.scheme.nodes(), "coordinator": node_id()}
 
-    # -- shared helpers ------------------------------------------------------
     def _hook(self, round_index: int) -> None:
         if self.on_round is not None:
             self.on_round(self, round_index)
 
-    def _sync(self, round_index: int, updates: list, leaders, check: bool = True):
-        t0 = time.perf_counter()
-        ref = self.coordinator.sync.remote(round_index, updates, leaders, check)
-        self.timing.coord_submit_s += time.perf_counter() - t0
-        self.timing.syncs += 1
-        return ref
-
-    def _coordinator_get(self, ref):
-        try:
-            return ray.get(ref)
-        except SYSTEM_FAILURES as exc:
-            raise ClusterError(f"the coordinator actor failed: {type(exc).__name__}") from None
-
-    def _verdict(self, ref) -> Verdict:
-        t0 = time.perf_counter()
-        v = self._coordinator_get(ref)
-        self.timing.coord_wait_s += time.perf_counter() - t0
+    def _show(self, v: Verdict) -> None:
         if self._bar is not None:
             self._bar.update(v.pulls - self._bar.n)
             self._bar.set_postfix(best=v.best, p_f=f"{v.mean:.3f}", refresh=False)
-        return v
 
-    # -- batch scheme --------------------------------------------------------
     def run(self) -> PlanResult:
         """Run the plan (after :meth:`setup`) and return its result."""
         cfg = self.cfg
-        self._leaders = None
         if self.progress:
             from tqdm.auto import tqdm
 
@@ -258,85 +177,45 @@ class DistributedPlan(BatchScheme, SplitScheme):
                              desc=f"{self.policy.name} ({cfg.scheme})")
         t0 = time.perf_counter()
         try:
-            if cfg.scheme == "batch":
-                self._run_batch()
-            else:
-                self._run_split()
-            final = self._coordinator_get(self.coordinator.result.remote())
+            self.scheme.run(self.ctx)
+            final = self.coordinator.result()
         finally:
             if self._bar is not None:
                 self._bar.close()
                 self._bar = None
         wall = time.perf_counter() - t0
-        return self._result(final, wall, self._actor_stats())
+        return self._result(final, wall)
 
-    def _actor_stats(self) -> list[dict]:
-        """Each worker's and subset's counters, after the plan.
-
-        The answer is already in: an actor whose node is being replaced (a
-        restart after the last round, or a live node the health check gave up
-        on under load) is asked again until ``recovery_timeout_s``, then
-        reported with zero counts rather than failing the finished plan.
-        """
-        actors = self.workers + self.subsets
-        out: list = [None] * len(actors)
-        deadline = time.monotonic() + self.cfg.recovery_timeout_s
-        while True:
-            todo = [i for i, v in enumerate(out) if v is None]
-            if not todo:
-                return out
-            for i, v in zip(todo, get_each([actors[i].stats.remote() for i in todo]),
-                            strict=True):
-                if not isinstance(v, BaseException):
-                    out[i] = v
-                elif time.monotonic() > deadline:
-                    out[i] = {"samples": 0, "compute_s": 0.0}
-                    self.timing.failures.append(f"stats of actor {i}: {type(v).__name__}")
-            if any(v is None for v in out):
-                time.sleep(0.2)
-
-    def _result(self, final: dict, wall: float, stats: list) -> PlanResult:
+    def _result(self, final: dict, wall: float) -> PlanResult:
         cfg, tm = self.cfg, self.timing
+        report = self.scheme.report(self.ctx)
         best = int(final["best"])
         model = model_of(self.source)
         grasp = model.grasp(best) if model is not None else None
-        pool_resubmitted = self.pool.stats.resubmitted if self.pool is not None else 0
-        pool_failures = list(self.pool.stats.failures) if self.pool is not None else []
-        nw = len(self.workers)
-        sampling = sum(float(s["compute_s"]) for s in stats[:nw]) + tm.subset_sample_s
         extra = {
             "scheme": cfg.scheme, "workers": cfg.workers, "arms_per_round": cfg.arms_per_round,
             "rounds": tm.rounds, "syncs": tm.syncs,
             "rounds_in_flight": cfg.rounds_in_flight,
             "coordinator_busy_ms_per_sync": 1e3 * final["busy_s"] / max(1, tm.syncs),
-            "coordinator_overhead_ms_per_round": 1e3 * (
-                tm.coord_wait_s + tm.coord_submit_s) / max(1, tm.rounds),
+            "coordinator_overhead_ms_per_round": 1e3 * tm.coord_s / max(1, tm.rounds),
             "setup_s": self.setup_s,
             "samples_evaluated": int(round(final["counted"])),
             "updates_applied": int(final["updates"]),
             "posterior_sha256": final["posterior_sha256"],
             "duplicates_ignored": int(final["duplicates"]),
-            "resubmitted_batches": pool_resubmitted,
-            "worker_failures": pool_failures + list(tm.failures),
-            "subset_restores": tm.restores,
-            "worker_samples": [int(s["samples"]) for s in stats[:nw]],
-            "worker_compute_s": [float(s["compute_s"]) for s in stats[:nw]],
+            "resubmitted_batches": 0, "subset_restores": 0,
+            "worker_samples": report.worker_samples,
+            "worker_compute_s": report.worker_compute_s,
             "stop_round": final["stop_round"],
             "best_arm_pulls": int(final["best_pulls"]),
         }
-        if cfg.scheme == "split":
-            extra.update(subsets=len(self.subsets), subset_sizes=[a.size for a in self.subset_arms],
-                         contest_pulls=self._contest_total(),
-                         leaders=None if self._leaders is None else self._leaders.tolist(),
-                         subset_decide_s=tm.subset_decide_s, subset_steps=tm.subset_steps,
-                         subset_sample_s=tm.subset_sample_s,
-                         subset_samples=[int(s["samples"]) for s in stats[nw:]],
-                         sub_batch=self._sub_batch)
+        extra.update(report.extra)
+        extra["worker_failures"] = list(extra.get("worker_failures", [])) + list(tm.failures)
         return PlanResult(
             best_arm=best, p_f=float(final["mean"]), ci_low=float(final["ci_low"]),
             ci_high=float(final["ci_high"]), pulls=int(final["pulls"]), wall_s=float(wall),
-            decision_s=float(tm.decide_s + tm.subset_decide_s), sampling_s=float(sampling),
-            policy=self.policy.name, seed=int(cfg.seed),
+            decision_s=float(tm.decide_s + report.decide_s),
+            sampling_s=float(report.sampling_s), policy=self.policy.name, seed=int(cfg.seed),
             stop_reason=final["stop"] or "budget", trace=final["trace"], grasp=grasp,
             extra=extra,
         )
@@ -363,7 +242,8 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     scheme : {"batch", "split"}
         See the module docstring.
     workers : int
-        Sample-worker actors, ``>= 1`` (``num_cpus=1`` each).
+        Worker actors, ``>= 1`` (``num_cpus=1`` each): the batch scheme's
+        sample workers, or the split scheme's subset hosts (``min(M, workers)``).
     arms_per_round : int
         ``M``: arms per round (batch) or subsets (split), ``1 <= M <= K``.
     max_pulls : int
@@ -386,8 +266,9 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     on_round : callable, optional
         ``on_round(plan, round)`` after each round is submitted (monitoring).
     actor_options : dict, optional
-        Extra Ray options by role: ``{"worker": {...}, "subset": {...},
-        "coordinator": {...}}`` (e.g. custom ``resources``).
+        Extra Ray options of the workers a plan creates, by scheme:
+        ``{"worker": {...}}`` (batch), ``{"subset": {...}}`` (split), e.g.
+        custom ``resources``.
     actors : WarmActors, optional
         Reuse these actors (and leave them running) instead of starting new ones.
     verify_pulls : int
@@ -427,10 +308,9 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     session = connect(address)
     run = None
     try:
-        if cfg.scheme == "batch":
-            check_capacity(cfg.workers)
         run = DistributedPlan(src, pol, cfg, on_round=on_round, progress=progress,
                               actor_options=actor_options, warm=actors)
+        check_capacity(run.scheme.cpus(), f"{run.scheme.cpus()} worker actors")
         run.setup()
         result = run.run()
     finally:

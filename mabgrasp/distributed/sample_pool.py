@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import ray
 
-from mabgrasp.distributed.workers import SYSTEM_FAILURES, StaleSourceError, compact_indices
+from mabgrasp.distributed.ray_helpers import SYSTEM_FAILURES, compact_indices
+from mabgrasp.distributed.workers import StaleSourceError
 from mabgrasp.errors import ClusterError, ConfigError, check_int
 
 __all__ = ["SamplePool", "PoolStats"]

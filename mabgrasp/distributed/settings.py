@@ -22,9 +22,10 @@ class DistributedConfig:
     ----------
     scheme : {"batch", "split"}
     workers : int
-        Sample-worker actors (``num_cpus=1`` each), ``>= 1``, for the batch
-        scheme and brute force; the split scheme's subsets sample their own
-        arms and start none.
+        Worker actors (``num_cpus=1`` each), ``>= 1``: sample workers of the
+        batch scheme and brute force; the split scheme's subsets sample their
+        own arms on ``min(M, workers)`` of them (subset ``s`` on worker
+        ``s mod W``; the answer does not depend on ``W``).
     arms_per_round : int
         ``M``: arms drawn per round (batch) or number of subsets (split);
         ``1 <= M <= K`` (checked against ``K`` by :func:`plan_distributed`).

@@ -1,6 +1,11 @@
-"""The split scheme: ``M`` arm-subset actors, each running the policy on its
-own arms and sampling them itself, synced once a round, then a contest of
-the leaders (see :mod:`mabgrasp.distributed.facade`)."""
+"""The split scheme: ``M`` arm subsets, each running the policy on its own arms
+and sampling them itself on a worker actor, synced once a round, then a
+contest of the leaders (see :mod:`mabgrasp.distributed.facade`).
+
+Subset ``s`` is hosted by worker ``s mod W`` (``W = min(M, workers)``, one CPU
+each). A subset's rounds depend only on its seed stream and checkpoint, so the
+answer is the same for any ``W``.
+"""
 
 from __future__ import annotations
 
@@ -10,15 +15,15 @@ from collections import deque
 import numpy as np
 import ray
 
-from mabgrasp.bandits.context import PolicyContext
-from mabgrasp.distributed.actors import new_subsets
-from mabgrasp.distributed.subset import (
-    StaleStateError,
-    SubsetConfig,
-)
-from mabgrasp.distributed.workers import SYSTEM_FAILURES, get_each
+from mabgrasp.distributed.actors import acquire_workers
+from mabgrasp.distributed.ray_helpers import SYSTEM_FAILURES, collect_stats, get_each
+from mabgrasp.distributed.scheme import PlanContext, SchemeReport
+from mabgrasp.distributed.settings import DistributedConfig
+from mabgrasp.distributed.subset import StaleStateError, SubsetConfig
 from mabgrasp.errors import ClusterError
 from mabgrasp.rng import TAG_SPLIT, generator
+
+__all__ = ["SplitScheme", "contest_shares", "draw_subsets"]
 
 
 def draw_subsets(policy, n_arms: int, m: int, seed: int) -> list[np.ndarray]:
@@ -78,49 +83,113 @@ def contest_shares(leaders: np.ndarray, starts: np.ndarray, n: int, m: int,
 
 
 class SplitScheme:
-    """The split loop of :class:`~mabgrasp.distributed.facade.DistributedPlan`."""
+    """The split scheme (:class:`~mabgrasp.distributed.scheme.Scheme`): ``M``
+    arm subsets on ``min(M, workers)`` worker actors, synced once a round, and
+    a final contest of their leaders.
+
+    Parameters
+    ----------
+    cfg : DistributedConfig
+    """
+
+    def __init__(self, cfg: DistributedConfig) -> None:
+        self.cfg = cfg
+        self.hosts: list = []
+        self.subset_arms: list = []
+        self.ctx: PlanContext | None = None
+        self._version = 0
+        self._sub_batch = 0
+        self._policy_ref = None
+        self._policy_states: list = []
+        self._leaders: np.ndarray | None = None
+        self.restores = 0
+        self.decide_s = self.sample_s = 0.0
+        self.steps = 0
+
+    def cpus(self) -> int:
+        return min(self.cfg.arms_per_round, self.cfg.workers)
+
+    def contest_pulls(self) -> int:
+        cfg = self.cfg
+        m = cfg.arms_per_round
+        if m == 1 or cfg.contest_fraction == 0:
+            return 0
+        per = max(1, int(round(cfg.contest_fraction * cfg.max_pulls / m)))
+        total = per * m
+        # The main phase must still give every subset a pull.
+        return total if cfg.max_pulls - total >= m else 0
+
+    def _main_budget(self) -> int:
+        return self.cfg.max_pulls - self.contest_pulls()
+
+    def _host(self, s: int):
+        return self.hosts[s % len(self.hosts)]
 
     def _subset_config(self, s: int) -> SubsetConfig:
         return SubsetConfig(subset_id=s, arms=self.subset_arms[s], seed=self.cfg.seed,
-                            context=self._subset_context(s), source=[self._source_ref],
+                            context=self._subset_context(s), source=[self.ctx.source_ref],
                             source_version=self._version, sub_batch=self._sub_batch)
 
-    def _subset_context(self, s: int) -> PolicyContext:
+    def _subset_context(self, s: int):
         """What subset ``s``'s policy is told: its arms' grasp features, its budget."""
-        full = PolicyContext.for_source(self.source, self.cfg.max_pulls, seed=self.cfg.seed)
-        return full.subset(self.subset_arms[s],
-                           max(1, self._main_budget() // len(self.subset_arms)))
+        return self.ctx.policy_context().subset(
+            self.subset_arms[s], max(1, self._main_budget() // len(self.subset_arms)))
 
-    def _start_subsets(self) -> None:
+    def start(self, ctx: PlanContext) -> list:
+        """Draw the subsets, acquire their hosts and restore every subset's start."""
         cfg = self.cfg
+        self.ctx = ctx
         m = cfg.arms_per_round
-        self.subset_arms = draw_subsets(self.policy, self.n_arms, m, cfg.seed)
+        self.subset_arms = draw_subsets(ctx.policy, ctx.n_arms, m, cfg.seed)
         self._sub_batch = cfg.sub_batch_for(max(a.size for a in self.subset_arms))
-        self._policy_ref = ray.put(self.policy)
-        if self.warm is not None:
-            self.subsets = self.warm.subsets_for(m, self.actor_options.get("subset"))
-        else:
-            self.subsets = new_subsets(m, self.actor_options.get("subset"))
-        self._wait_ready([
-            sub.restore.remote(0, self._subset_config(s), self._policy_ref,
-                               (np.ones(a.size), np.ones(a.size)), None)
-            for s, (sub, a) in enumerate(zip(self.subsets, self.subset_arms, strict=True))
+        self._policy_ref = ray.put(ctx.policy)
+        self.hosts, self._version = acquire_workers(ctx.warm, self.cpus(),
+                                                    ctx.actor_options.get("subset"))
+        ctx.wait_ready([
+            self._host(s).restore_subset.remote(s, 0, self._subset_config(s), self._policy_ref,
+                                                (np.ones(a.size), np.ones(a.size)), None)
+            for s, a in enumerate(self.subset_arms)
         ], "arm-subset actors")
+        return []
+
+    def actors(self) -> list:
+        return list(self.hosts)
+
+    def nodes(self) -> dict[str, list[str]]:
+        ids = ray.get([h.node_id.remote() for h in self.hosts], timeout=60)
+        return {"workers": [], "subsets": [ids[s % len(ids)] for s in range(len(self.subset_arms))]}
+
+    def report(self, ctx: PlanContext) -> SchemeReport:
+        calls = [lambda s=s: self._host(s).subset_stats.remote(s)
+                 for s in range(len(self.subset_arms))]
+        stats = collect_stats(calls, self.cfg.recovery_timeout_s, {"samples": 0},
+                              ctx.timing.failures)
+        return SchemeReport(
+            decide_s=self.decide_s, sampling_s=self.sample_s, worker_samples=[],
+            worker_compute_s=[],
+            extra={"subsets": len(self.subset_arms), "subset_hosts": len(self.hosts),
+                   "subset_sizes": [a.size for a in self.subset_arms],
+                   "contest_pulls": self.contest_pulls(),
+                   "leaders": None if self._leaders is None else self._leaders.tolist(),
+                   "subset_decide_s": self.decide_s, "subset_steps": self.steps,
+                   "subset_sample_s": self.sample_s,
+                   "subset_samples": [int(s["samples"]) for s in stats],
+                   "subset_restores": self.restores, "sub_batch": self._sub_batch})
 
     def _round_sizes(self, n_total: int) -> list[int]:
-        m = len(self.subsets)
+        m = len(self.subset_arms)
         base, extra = divmod(n_total, m)
         return [base + (1 if s < extra else 0) for s in range(m)]
 
     def _submit_split_round(self, r: int, calls: dict) -> dict:
-        """Send round ``r``: ``calls[s](actor)`` submits subset ``s``'s share."""
-        refs = {call(self.subsets[s]): s for s, call in calls.items()}
-        self._hook(r)
+        """Send round ``r``: ``calls[s](host)`` submits subset ``s``'s share."""
+        refs = {call(self._host(s)): s for s, call in calls.items()}
+        self.ctx.on_round(r)
         return refs
 
     @staticmethod
     def _pull_calls(r: int, sizes: list[int]) -> dict:
-        return {s: (lambda sub, n=n: sub.run_round.remote(r, n))
+        return {s: (lambda host, s=s, n=n: host.run_subset_round.remote(s, r, n))
                 for s, n in enumerate(sizes) if n > 0}
 
     def _collect_split_round(self, r: int, refs: dict, calls: dict) -> dict:
@@ -140,24 +209,20 @@ class SplitScheme:
                 time.sleep(0.05)
                 continue
             # All at once: a wait and a get for the round, not one of each per
-            # subset (the driver's calls pace the rounds; see workers.get_each).
+            # subset (the driver's calls pace the rounds; see ray_helpers.get_each).
             ready, _ = ray.wait(list(waiting), num_returns=len(waiting), timeout=0.2)
             for ref, res in zip(ready, get_each(ready, (StaleStateError, *SYSTEM_FAILURES)),
                                 strict=True):
                 s = waiting.pop(ref)
                 if isinstance(res, BaseException):
-                    exc = res  # a lost actor or a stale subset
+                    exc = res  # a lost host or a stale subset
                     t_fail = first_failure.setdefault(s, time.monotonic())
                     if time.monotonic() - t_fail > cfg.recovery_timeout_s:
                         raise ClusterError(f"arm-subset actor {s} did not recover within "
                                            f"{cfg.recovery_timeout_s:.0f} s "
                                            f"({type(exc).__name__})") from None
-                    if isinstance(exc, StaleStateError):
-                        # A restore that failed for want of the coordinator's
-                        # checkpoint would loop here; make that failure loud.
-                        self._coordinator_get(self.coordinator.node_id.remote())
-                    else:
-                        self.timing.failures.append(f"subset {s}: {type(exc).__name__}")
+                    if not isinstance(exc, StaleStateError):
+                        self.ctx.timing.failures.append(f"subset {s}: {type(exc).__name__}")
                     retry_at[s] = time.monotonic() + (
                         0.0 if isinstance(exc, StaleStateError) else 0.2)
                     continue
@@ -165,16 +230,17 @@ class SplitScheme:
         return results
 
     def _restore_and_run(self, s: int, r: int, call):
-        sub = self.subsets[s]
-        self.timing.restores += 1
-        state = self.coordinator.slice.remote(self.subset_arms[s])
-        sub.restore.remote(r, self._subset_config(s), self._policy_ref, state,
-                           self._policy_states[s])
-        return call(sub)
+        host = self._host(s)
+        self.restores += 1
+        state = self.ctx.coordinator.slice(self.subset_arms[s])
+        host.restore_subset.remote(s, r, self._subset_config(s), self._policy_ref, state,
+                                   self._policy_states[s])
+        return call(host)
 
-    def _run_split(self) -> None:
+    def run(self, ctx: PlanContext) -> None:
+        self.ctx = ctx
         cfg = self.cfg
-        m = len(self.subsets)
+        m = len(self.subset_arms)
         main_budget = self._main_budget()
         per_round = cfg.round_pulls or max(2 * m * self._sub_batch, m * cfg.min_round_pulls,
                                            main_budget // 25)
@@ -209,40 +275,39 @@ class SplitScheme:
                 leaders[s] = res.leader
                 leader_pulls[s] = res.leader_pulls
                 self._policy_states[s] = res.policy_state
-                self.timing.subset_decide_s += res.decide_s
-                self.timing.subset_sample_s += res.sample_s
-                self.timing.subset_steps += res.steps
+                self.decide_s += res.decide_s
+                self.sample_s += res.sample_s
+                self.steps += res.steps
                 updates.append(((r, s), res.arms, res.rewards))
-            self.timing.decide_s += pc() - t0
-            # Act on the previous round's verdict (it had a whole round to
-            # arrive): the rounds in flight when a rule fires still run and count,
-            # so which rounds run is fixed by the round sequence, not by timing.
-            if previous is not None and self._verdict(previous).stop:
+            ctx.timing.decide_s += pc() - t0
+            # Act on the previous round's verdict: the rounds in flight when a
+            # rule fires still run and count, so which rounds run is fixed by
+            # the round sequence, not by timing.
+            if previous is not None and ctx.verdict(previous).stop:
                 stop = True
-            previous = self._sync(r, updates, leaders.copy())
-            self.timing.rounds += 1
+            previous = ctx.sync(r, updates, leaders.copy())
+            ctx.timing.rounds += 1
         r = r_next
-        self._verdict(previous)
+        ctx.verdict(previous)
         self._contest(r, leaders, leader_pulls)
 
     def _contest(self, r: int, leaders: np.ndarray, leader_pulls: np.ndarray) -> None:
         """The final contest, as one more round: every leader's next
         ``total / m`` pulls, shared among the subsets by pull index
         (:func:`contest_shares`)."""
-        total = self._contest_total()
+        total = self.contest_pulls()
         if total == 0:
             return
-        shares = contest_shares(leaders, leader_pulls, total // leaders.size, len(self.subsets),
-                                int(getattr(self.source, "shape_block", 1)))
-        calls = {s: (lambda sub, a=a, p=p: sub.evaluate.remote(r, a, p))
+        block = int(getattr(self.ctx.source, "shape_block", 1))
+        shares = contest_shares(leaders, leader_pulls, total // leaders.size,
+                                len(self.subset_arms), block)
+        calls = {s: (lambda host, s=s, a=a, p=p: host.evaluate_subset.remote(s, r, a, p))
                  for s, (a, p) in enumerate(shares) if a.size}
         results = self._collect_split_round(r, self._submit_split_round(r, calls), calls)
         updates = []
         for s in sorted(results):
             res = results[s]
-            self.timing.subset_sample_s += res.sample_s
+            self.sample_s += res.sample_s
             updates.append((("contest", s), res.arms, res.rewards))
-        self._verdict(self._sync(r, updates, leaders.copy(), check=False))
+        self.ctx.verdict(self.ctx.sync(r, updates, leaders.copy(), check=False))
         self._leaders = leaders.copy()
-
-    # -- the whole run -------------------------------------------------------

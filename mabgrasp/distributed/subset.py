@@ -1,7 +1,8 @@
 """The split scheme's arm-subset actors and the messages they exchange.
 
 :class:`SubsetActor` runs one policy on one disjoint subset of the arms (the
-Glazebrook–Wilkinson split) and samples its own pulls on its own CPU, through
+Glazebrook–Wilkinson split) and samples its own pulls on the CPU of the worker
+actor that hosts it (:meth:`~mabgrasp.distributed.workers.SampleWorker.restore_subset`), through
 the same fused numba loop as the serial planner
 (:class:`~mabgrasp.planning.fused.FusedLoop`) when the policy has one, with the
 subset's arms mapped to the sampler's (:class:`SubsetSource`). It works in
@@ -27,13 +28,12 @@ from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.step import apply, batch_size, step, warm_up
-from mabgrasp.distributed.workers import compact_indices
+from mabgrasp.distributed.ray_helpers import compact_indices, node_id
 from mabgrasp.errors import MabgraspError, check_int
 from mabgrasp.planning.fused import FusedLoop, fused_mode
 from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator, generator_key
 
-__all__ = ["StaleStateError", "SubsetActor", "SubsetActorActor", "SubsetConfig",
-           "SubsetRound", "SubsetSource"]
+__all__ = ["StaleStateError", "SubsetActor", "SubsetConfig", "SubsetRound", "SubsetSource"]
 
 
 class StaleStateError(MabgraspError):
@@ -297,7 +297,7 @@ class SubsetActor:
         return {"samples": self.samples}
 
     def node_id(self) -> str:
-        return ray.get_runtime_context().get_node_id()
+        return node_id()
 
     def ping(self) -> int:
         return -1 if self.config is None else self.config.subset_id
@@ -378,9 +378,3 @@ class SubsetRound:
     sample_s: float
     steps: int
     leader_pulls: int
-
-
-#: The arm-subset actor class. It computes, but asks Ray for no CPU so that warm
-#: sample workers of earlier batch plans do not starve it; the split scheme
-#: spreads the subsets over the nodes (``SPREAD``) and starts no sample workers.
-SubsetActorActor = ray.remote(num_cpus=0)(SubsetActor)

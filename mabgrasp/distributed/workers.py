@@ -1,4 +1,5 @@
-"""Sample-worker actors: each holds a reward source and evaluates batches of pulls.
+"""Worker actors, one CPU each: they evaluate batches of pulls (the batch
+scheme, brute force) or host arm subsets (the split scheme).
 
 A :class:`SampleWorker` holds one reward source (a
 :class:`~mabgrasp.planar.sampler.RewardSampler` with its grasp problem, or synthetic
@@ -10,6 +11,13 @@ retry on another node, returns exactly the rewards a serial run would see.
 
 The client side, :class:`~mabgrasp.distributed.sample_pool.SamplePool`, is in
 :mod:`mabgrasp.distributed.sample_pool`.
+
+In the split scheme a worker hosts one or more
+:class:`~mabgrasp.distributed.subset.SubsetActor` objects (subset ``s`` on
+worker ``s mod W``), so every actor that computes reserves the CPU it uses
+(``num_cpus=1``) and one pool of warm workers serves both schemes. A subset's
+rounds depend only on ``(seed, subset, round)`` and its checkpoint, never on
+its host, so the answer does not depend on how many workers host the subsets.
 """
 
 from __future__ import annotations
@@ -20,57 +28,11 @@ import time
 import numpy as np
 import ray
 
+from mabgrasp.distributed.ray_helpers import node_id
+from mabgrasp.distributed.subset import StaleStateError, SubsetActor, SubsetRound
 from mabgrasp.errors import MabgraspError, check_int
 
-__all__ = ["SampleWorker", "SampleWorkerActor", "StaleSourceError", "start_workers",
-           "SYSTEM_FAILURES", "compact_indices"]
-
-#: Errors that mean "the worker or its node went away", as opposed to an error
-#: raised by the sampler itself (a ``RayTaskError``), which is re-raised.
-
-SYSTEM_FAILURES: tuple[type[BaseException], ...] = (
-    ray.exceptions.RayActorError,
-    ray.exceptions.ObjectLostError,
-    ray.exceptions.WorkerCrashedError,
-    ray.exceptions.NodeDiedError,
-    ray.exceptions.LocalRayletDiedError,
-)
-
-
-def get_each(refs: list, failures: tuple[type[BaseException], ...] = SYSTEM_FAILURES) -> list:
-    """``ray.get`` of each ref, a failure (one of ``failures``: a lost actor, a
-    stale subset) in place of its value: one call when none failed (~0.25 ms
-    of driver CPU a call), one per ref otherwise. Other errors propagate."""
-    try:
-        return ray.get(refs)
-    except failures:
-        pass
-    out = []
-    for ref in refs:
-        try:
-            out.append(ray.get(ref))
-        except failures as exc:
-            out.append(exc)
-    return out
-
-
-def compact_indices(a) -> np.ndarray:
-    """Indices in the narrowest of uint16, int32 and int64 that holds them, for the wire.
-
-    Arm indices of up to 65,536 grasps fit 2 bytes: a 20,000-pull batch is then
-    40 KB and travels inline (Ray sends arguments under 100 KB without the
-    object store). Receivers widen them again (see ``_writable``).
-    """
-    a = np.asarray(a)
-    if a.size == 0:
-        return np.ascontiguousarray(a, dtype=np.uint16)
-    lo, hi = int(a.min()), int(a.max())
-    if lo >= 0 and hi <= np.iinfo(np.uint16).max:
-        return np.ascontiguousarray(a, dtype=np.uint16)
-    if lo >= np.iinfo(np.int32).min and hi <= np.iinfo(np.int32).max:
-        return np.ascontiguousarray(a, dtype=np.int32)
-    return np.ascontiguousarray(a, dtype=np.int64)
-
+__all__ = ["SampleWorker", "SampleWorkerActor", "StaleSourceError", "start_workers"]
 
 def _writable(a) -> np.ndarray:
     # Read-only arrays (see SampleWorker) would make numba compile again; a
@@ -107,6 +69,7 @@ class SampleWorker:
         self.worker_id = int(worker_id)
         self.source = None
         self.version: int | None = None
+        self._subsets: dict[int, SubsetActor] = {}
         self._reset_stats()
         if source is not None:
             self.load(source, version)
@@ -202,10 +165,41 @@ class SampleWorker:
                 "compute_s": self.compute_s, "version": self.version, "node": self.node_id()}
 
     def node_id(self) -> str:
-        return ray.get_runtime_context().get_node_id()
+        return node_id()
 
     def ping(self) -> int:
         return self.worker_id
+
+    # The split scheme: this worker hosts arm subsets (see the module docstring).
+    def restore_subset(self, subset: int, *args) -> int:
+        """:meth:`SubsetActor.restore` of subset ``subset`` (created on first use)."""
+        return self._subsets.setdefault(int(subset), SubsetActor()).restore(*args)
+
+    def _subset(self, subset: int) -> SubsetActor:
+        sub = self._subsets.get(int(subset))
+        if sub is None:
+            raise StaleStateError(f"worker {self.worker_id} holds no state of subset {subset} "
+                                  f"(it was restarted)")
+        return sub
+
+    def run_subset_round(self, subset: int, round_index: int, n_pulls: int) -> SubsetRound:
+        """:meth:`SubsetActor.run_round` of subset ``subset``.
+
+        Raises
+        ------
+        StaleStateError
+            This worker does not hold the state the round starts from.
+        """
+        return self._subset(subset).run_round(round_index, n_pulls)
+
+    def evaluate_subset(self, subset: int, round_index: int, arms: np.ndarray,
+                        pulls: np.ndarray) -> SubsetRound:
+        """:meth:`SubsetActor.evaluate` of subset ``subset`` (the split contest)."""
+        return self._subset(subset).evaluate(round_index, arms, pulls)
+
+    def subset_stats(self, subset: int) -> dict:
+        """Samples subset ``subset`` evaluated since its source was loaded."""
+        return self._subset(subset).stats()
 
 
 #: The actor class; created with :func:`start_workers`.

@@ -50,7 +50,7 @@ def batch_runs(ray_session, warm, clear_arms):
 
     def watch(plan, r):
         if r % 40 == 0:
-            seen.append(ray_session.get(plan.coordinator.progress.remote()))
+            seen.append(plan.coordinator.progress())
 
     two = _plan(clear_arms, scheme="batch", workers=2, arms_per_round=8, on_round=watch,
                 actors=warm)
@@ -61,7 +61,9 @@ def batch_runs(ray_session, warm, clear_arms):
 @pytest.fixture(scope="module")
 def split_runs(ray_session, warm, clear_arms):
     warm_run = _plan(clear_arms, scheme="split", arms_per_round=2, actors=warm)
-    fresh_run = _plan(clear_arms, scheme="split", arms_per_round=2)
+    # The warm workers hold the session's 2 CPUs: the fresh ones ask for none.
+    fresh_run = _plan(clear_arms, scheme="split", arms_per_round=2,
+                      actor_options={"subset": {"num_cpus": 0}})
     return warm_run, fresh_run
 
 
@@ -274,17 +276,19 @@ def test_connect_rejects_malformed_addresses():
 def test_a_plan_kills_the_actors_it_started(ray_session, clear_arms, scheme):
     # Without warm actors a plan starts its own; after it returns every one of
     # them is dead. The module's warm actors keep the session's 2 CPUs, so this
-    # plan's worker asks for none.
+    # plan's worker asks for none (deliberately: test_reservations checks the
+    # CPUs a plan reserves).
     from ray.exceptions import RayActorError
 
     started = []
 
     def grab(plan, r):
         if not started:
-            started.extend([*plan.workers, *plan.subsets, plan.coordinator])
+            started.extend(plan.actors)
 
     r = _plan(clear_arms, scheme=scheme, workers=1, arms_per_round=2, max_pulls=400,
-              on_round=grab, actor_options={"worker": {"num_cpus": 0}})
+              on_round=grab, actor_options={"worker": {"num_cpus": 0},
+                                            "subset": {"num_cpus": 0}})
     assert r.pulls == 400 and started
     # ray.kill is asynchronous: an actor may answer a call or two before it goes.
     for actor in started:
@@ -329,7 +333,7 @@ def test_distributed_plan_verifies_its_grasp_with_fresh_samples(warm, clear_arms
 
 
 def test_get_each_puts_a_lost_actors_failure_in_its_place(ray_session):
-    from mabgrasp.distributed.workers import get_each
+    from mabgrasp.distributed.ray_helpers import get_each
 
     @ray_session.remote(num_cpus=0)
     class Echo:

@@ -34,6 +34,39 @@ def test_coordinator_applies_each_batch_once_and_stops_globally():
     assert list(res["trace"]["pulls"]) == [10, 10, 50, 50]
 
 
+def test_coordinator_count_records_what_its_posterior_user_applied():
+    # The batch scheme updates the coordinator's posterior itself; count then
+    # judges exactly as sync would have after applying the same batches.
+    arms = np.array([2, 2, 1, 0, 2])
+    rewards = np.array([1, 1, 0, 0, 1], dtype=np.uint8)
+    applied = Coordinator(3, build_stopping(100), seed=4)
+    counted = Coordinator(3, build_stopping(100), seed=4)
+    a = applied.sync(0, [((0,), arms, rewards)])
+    counted.posterior.update(arms, rewards)
+    c = counted.count(0, [((0,), arms.size)])
+    assert a == c
+    assert applied.result()["posterior_sha256"] == counted.result()["posterior_sha256"]
+    assert counted.result()["updates"] == 1 and counted.result()["counted"] == 5
+
+
+def test_both_schemes_are_strategies_behind_one_interface():
+    import inspect
+
+    from mabgrasp.distributed import facade
+    from mabgrasp.distributed.batch import BatchScheme
+    from mabgrasp.distributed.scheme import Scheme
+    from mabgrasp.distributed.split import SplitScheme
+
+    members = {n for n, _ in inspect.getmembers(Scheme, inspect.isfunction)
+               if not n.startswith("_")}
+    for cls in (BatchScheme, SplitScheme):
+        assert members <= set(dir(cls)), cls
+        assert not set(cls.__mro__) - {cls, object}, "a scheme is not a mixin"
+    source = inspect.getsource(facade)
+    for branch in ('scheme == "', "scheme != \"", 'scheme in ("', "isinstance(self.scheme"):
+        assert branch not in source
+
+
 def test_posterior_digest_tells_apart_the_same_counts_on_other_arms():
     stop = build_stopping(1000)
     a, b, c = (Coordinator(3, stop) for _ in range(3))
@@ -70,7 +103,7 @@ def test_resolve_source_accepts_problems_and_reward_sources(clear_arms):
 
 
 def test_compact_indices_round_trip_at_every_width():
-    from mabgrasp.distributed.workers import compact_indices
+    from mabgrasp.distributed.ray_helpers import compact_indices
 
     for arr, dtype in ((np.array([0, 7, 65_535]), np.uint16),
                        (np.array([-1, 5]), np.int32),
