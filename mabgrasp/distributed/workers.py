@@ -12,6 +12,15 @@ retry on another node, returns exactly the rewards a serial run would see.
 The client side, :class:`~mabgrasp.distributed.sample_pool.SamplePool`, is in
 :mod:`mabgrasp.distributed.sample_pool`.
 
+Why a worker starts empty and is sent its source (:meth:`SampleWorker.load`)
+rather than constructed with it: measured on 2 workers (fish, K = 1000 grasp
+sampler; 2 cores shared, 4 runs, medians), creating them with the source took
+6.47 s, creating them empty and loading it 6.61 s, and loading a new source
+into warm workers 0.09 s. Construction is no faster for a fresh plan, and a
+plan that reuses warm workers would have to create new ones (70x slower), so
+the source versions and :class:`StaleSourceError` stay: they are what lets a
+restarted or reused worker be told it holds another plan's source.
+
 In the split scheme a worker hosts one or more
 :class:`~mabgrasp.distributed.subset.SubsetActor` objects (subset ``s`` on
 worker ``s mod W``), so every actor that computes reserves the CPU it uses
