@@ -58,6 +58,8 @@ def wait_ready(refs: list, timeout_s: float, what: str, hint: str = "") -> list:
         Some are not ready in time (``hint`` says why that may be), or an
         actor was lost.
     """
+    if not refs:
+        return []
     _, pending = ray.wait(refs, num_returns=len(refs), timeout=timeout_s)
     if pending:
         raise ClusterError(f"timed out after {timeout_s:.0f} s waiting for {what} "

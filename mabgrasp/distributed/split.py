@@ -145,12 +145,10 @@ class SplitScheme:
         self._policy_ref = ray.put(ctx.policy)
         self.hosts, self._version = acquire_workers(ctx.warm, self.cpus(),
                                                     ctx.actor_options.get("subset"))
-        ctx.wait_ready([
-            self._host(s).restore_subset.remote(s, 0, self._subset_config(s), self._policy_ref,
-                                                (np.ones(a.size), np.ones(a.size)), None)
-            for s, a in enumerate(self.subset_arms)
-        ], "arm-subset actors")
-        return []
+        return [self._host(s).restore_subset.remote(s, 0, self._subset_config(s),
+                                                    self._policy_ref,
+                                                    (np.ones(a.size), np.ones(a.size)), None)
+                for s, a in enumerate(self.subset_arms)]
 
     def actors(self) -> list:
         return list(self.hosts)

@@ -55,7 +55,9 @@ class StaleSourceError(MabgraspError):
 
 
 class SampleWorker:
-    """Evaluates batches of ``(arm, pull index)`` pairs on one reward source.
+    """Evaluates batches of ``(arm, pull index)`` pairs on one reward source,
+    or hosts arm subsets of the split scheme (:meth:`restore_subset`,
+    :meth:`run_subset_round`, :meth:`evaluate_subset`).
 
     Parameters
     ----------
@@ -207,8 +209,10 @@ class SampleWorker:
         return self._subset(subset).evaluate(round_index, arms, pulls)
 
     def subset_stats(self, subset: int) -> dict:
-        """Samples subset ``subset`` evaluated since its source was loaded."""
-        return self._subset(subset).stats()
+        """Samples subset ``subset`` evaluated since its source was loaded (none
+        after a restart, as a restarted subset actor would report)."""
+        sub = self._subsets.get(int(subset))
+        return {"samples": 0} if sub is None else sub.stats()
 
 
 #: The actor class; created with :func:`start_workers`.
