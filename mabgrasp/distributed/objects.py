@@ -18,8 +18,6 @@ import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-import ray
-
 from mabgrasp.dataset.tasks import (
     ObjectOutcome,
     ObjectTask,
@@ -28,6 +26,7 @@ from mabgrasp.dataset.tasks import (
     make_task,
     plan_object,
 )
+from mabgrasp.distributed.ray_helpers import node_id
 from mabgrasp.distributed.tasks import DEFAULT_RETRIES, TaskFailure, TaskRunner
 from mabgrasp.errors import one_line
 
@@ -36,7 +35,7 @@ __all__ = ["plan_many", "plan_object_task"]
 
 def plan_object_task(task: ObjectTask) -> ObjectOutcome:
     """The body of an object task: :func:`plan_object` tagged with the Ray node."""
-    return plan_object(task, node=ray.get_runtime_context().get_node_id())
+    return plan_object(task, node=node_id())
 
 
 def _lost(task: ObjectTask, failure: TaskFailure) -> ObjectOutcome:
