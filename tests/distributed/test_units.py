@@ -62,6 +62,9 @@ def test_both_schemes_are_strategies_behind_one_interface():
     for cls in (BatchScheme, SplitScheme):
         assert members <= set(dir(cls)), cls
         assert not set(cls.__mro__) - {cls, object}, "a scheme is not a mixin"
+    from mabgrasp.distributed.settings import SCHEMES
+
+    assert tuple(facade.SCHEMES) == SCHEMES  # every valid name has its strategy
     source = inspect.getsource(facade)
     for branch in ('scheme == "', "scheme != \"", 'scheme in ("', "isinstance(self.scheme"):
         assert branch not in source
