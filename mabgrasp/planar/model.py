@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mabgrasp.errors import ConfigError
+from mabgrasp.planar.formats import IMAGE_SUFFIXES, dataset_order
 
 if TYPE_CHECKING:
     from mabgrasp.planar.problem import GraspProblem
@@ -18,9 +19,7 @@ if TYPE_CHECKING:
 __all__ = ["SUFFIXES", "build", "check", "names", "order"]
 
 #: Image file endings read as silhouettes (OpenCV's decoders).
-SUFFIXES = frozenset(
-    {".png", ".gif", ".bmp", ".pgm", ".pbm", ".ppm", ".jpg", ".jpeg", ".tif", ".tiff"}
-)
+SUFFIXES = IMAGE_SUFFIXES
 
 
 def names() -> list[str]:
@@ -39,8 +38,6 @@ def check(path: str | Path) -> None:
 
 def order(files: Sequence[Path]) -> list[Path]:
     """Image files in dataset order: by class label, then the numbers in the name."""
-    from mabgrasp.planar.shapes import dataset_order
-
     return dataset_order(files)
 
 

@@ -9,7 +9,6 @@ the column, ``y`` the row.
 
 from __future__ import annotations
 
-import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +18,8 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError, DatasetError, ShapeError, check_int
 from mabgrasp.planar.builtin_shapes import builtin_masks
-from mabgrasp.planar.model import SUFFIXES as _IMAGE_SUFFIXES
+from mabgrasp.planar.formats import IMAGE_SUFFIXES as _IMAGE_SUFFIXES
+from mabgrasp.planar.formats import dataset_order, parse_label
 
 #: Smallest grid on which a grasp problem makes sense.
 MIN_GRID = 8
@@ -351,25 +351,6 @@ def load_shape(path: str | Path, *, grid_size: int = 40, label: str | None = Non
     return shape_from_mask(mask, grid_size=grid_size, name=p.stem, label=label)
 
 
-_KIMIA = re.compile(r"^trainimage(\d+)_(\d+)\.\w+$", re.IGNORECASE)
-_MPEG7 = re.compile(r"^(.+)-(\d+)\.\w+$")
-
-
-def parse_label(filename: str) -> str | None:
-    """Class label from a dataset file name.
-
-    ``trainimage<class>_<n>.png`` (Brown/Kimia-99) gives ``<class>``;
-    ``<class>-<n>.gif`` (MPEG-7 CE-Shape-1) gives ``<class>``; otherwise None.
-    """
-    m = _KIMIA.match(filename)
-    if m:
-        return m.group(1)
-    m = _MPEG7.match(filename)
-    if m:
-        return m.group(1)
-    return None
-
-
 def dataset_files(folder: str | Path) -> list[Path]:
     """Image files of a dataset folder, sorted by (label, number, name)."""
     d = Path(folder)
@@ -379,16 +360,6 @@ def dataset_files(folder: str | Path) -> list[Path]:
     if not files:
         raise DatasetError(f"no image files in {d}")
     return dataset_order(files)
-
-
-def dataset_order(files) -> list[Path]:
-    """``files`` sorted by (class label, the numbers in the name, name)."""
-
-    def key(p: Path):
-        nums = [int(t) for t in re.findall(r"\d+", p.stem)]
-        return (parse_label(p.name) or "", nums, p.name)
-
-    return sorted(files, key=key)
 
 
 def load_dataset(folder: str | Path, *, grid_size: int = 40) -> list[Shape]:
