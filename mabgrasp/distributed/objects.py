@@ -18,9 +18,8 @@ import signal
 import threading
 from collections.abc import Iterable, Iterator
 
-import ray
-
 from mabgrasp.dataset.tasks import ObjectOutcome, ObjectTask, plan_object
+from mabgrasp.distributed.ray_helpers import node_id
 from mabgrasp.distributed.tasks import DEFAULT_RETRIES, TaskFailure, TaskRunner
 from mabgrasp.errors import one_line
 
@@ -29,7 +28,7 @@ __all__ = ["plan_object_task", "run_tasks"]
 
 def plan_object_task(task: ObjectTask) -> ObjectOutcome:
     """The body of an object task: :func:`plan_object` tagged with the Ray node."""
-    return plan_object(task, node=ray.get_runtime_context().get_node_id())
+    return plan_object(task, node=node_id())
 
 
 def _lost(task: ObjectTask, failure: TaskFailure) -> ObjectOutcome:
