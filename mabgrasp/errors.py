@@ -23,6 +23,12 @@ class ShapeError(MabgraspError):
     """A silhouette could not be read or is unusable (empty, fills the frame, ...)."""
 
 
+class MeshError(ShapeError, ValueError):
+    """A mesh could not be read or is unusable (not a mesh, empty, non-finite,
+    in millimetres, too large, no grasp fits the gripper), or a gripper file is
+    invalid. The message is one line and names the file or setting."""
+
+
 class DatasetError(ShapeError):
     """A dataset folder is missing, empty or its file names do not parse."""
 

@@ -1,0 +1,208 @@
+"""Closing a parallel-jaw gripper on a sampled signed distance (3D).
+
+The sampled SDF is the mean grid plus, with shape uncertainty, one smooth
+perturbation grid (:mod:`mabgrasp.mesh.field`), both trilinear. A grasp is a
+centre ``c``, a unit closing axis ``a`` and a unit approach ``b``; the jaws
+open to ``half = max_width / 2`` on either side of ``c`` and close along
+``-+a`` (as the 2D jaws of Laskey et al., Sec. III, march along the grasp axis).
+
+It fails if, at the open width, a finger or the palm is in the object, or if
+anything lies behind the palm within the gripper's cross-section (the path the
+hand came along): six lines on the two pads' inner faces, from the finger tip
+back to the grid's edge, and three lines from the palm face back. Lines are
+checked by sphere tracing, which needs the field to be a distance (the mean
+grid is one to ~0.15 cells; a perturbation of a few mm with a correlation
+length of 10 mm changes slopes by well under one), with a floor on the step.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+__all__ = ["Surface", "close_jaws", "field_at", "field_grad"]
+
+
+class Surface(NamedTuple):
+    """One sampled signed distance: the mean grid plus a perturbation grid.
+
+    Attributes
+    ----------
+    sdf : (nx, ny, nz) float32
+        Mean signed distance (m), node ``(i, j, k)`` at ``origin + cell * (i, j, k)``.
+    origin : (3,) float64
+    cell : float
+    inv_cell : float
+    hi : (3,) float64
+        Far corner of the mean grid (m): lines stop there.
+    has_field : bool
+        Whether ``delta`` is added (shape uncertainty on).
+    delta : (cx, cy, cz) float32
+        Perturbation (m) on its own coarser grid.
+    f_origin : (3,) float64
+    f_inv_cell : float
+    """
+
+    sdf: np.ndarray
+    origin: np.ndarray
+    cell: float
+    inv_cell: float
+    hi: np.ndarray
+    has_field: bool
+    delta: np.ndarray
+    f_origin: np.ndarray
+    f_inv_cell: float
+
+#: Smallest sphere-tracing step (cells) and the contact tolerance (cells).
+MIN_STEP = 0.5
+TOL = 0.02
+
+
+@numba.njit(cache=True, inline="always")
+def _tri(values, ox, oy, oz, inv, x, y, z):
+    nx, ny, nz = values.shape
+    gx = min(max((x - ox) * inv, 0.0), nx - 1.000001)
+    gy = min(max((y - oy) * inv, 0.0), ny - 1.000001)
+    gz = min(max((z - oz) * inv, 0.0), nz - 1.000001)
+    i, j, k = int(gx), int(gy), int(gz)
+    fx, fy, fz = gx - i, gy - j, gz - k
+    c00 = values[i, j, k] + fx * (values[i + 1, j, k] - values[i, j, k])
+    c10 = values[i, j + 1, k] + fx * (values[i + 1, j + 1, k] - values[i, j + 1, k])
+    c01 = values[i, j, k + 1] + fx * (values[i + 1, j, k + 1] - values[i, j, k + 1])
+    c11 = values[i, j + 1, k + 1] + fx * (values[i + 1, j + 1, k + 1] - values[i, j + 1, k + 1])
+    c0 = c00 + fy * (c10 - c00)
+    c1 = c01 + fy * (c11 - c01)
+    return c0 + fz * (c1 - c0)
+
+
+@numba.njit(cache=True, inline="always")
+def field_at(g, x, y, z):
+    """The sampled signed distance (m) at ``(x, y, z)``; ``g`` is a
+    :class:`~mabgrasp.mesh.kernel.Surface`."""
+    d = _tri(g.sdf, g.origin[0], g.origin[1], g.origin[2], g.inv_cell, x, y, z)
+    if g.has_field:
+        d += _tri(g.delta, g.f_origin[0], g.f_origin[1], g.f_origin[2], g.f_inv_cell, x, y, z)
+    return d
+
+
+@numba.njit(cache=True, inline="always")
+def field_grad(g, x, y, z):
+    """Unit outward normal: the central-difference gradient of :func:`field_at`
+    with a half-cell step (smoother than the trilinear cell's own slope)."""
+    h = 0.5 * g.cell
+    gx = field_at(g, x + h, y, z) - field_at(g, x - h, y, z)
+    gy = field_at(g, x, y + h, z) - field_at(g, x, y - h, z)
+    gz = field_at(g, x, y, z + h) - field_at(g, x, y, z - h)
+    s = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if s == 0.0:
+        return 0.0, 0.0, 0.0
+    return gx / s, gy / s, gz / s
+
+
+@numba.njit(cache=True)
+def _free_line(g, px, py, pz, dx, dy, dz, length):
+    """Whether the segment ``p + s d`` (``0 <= s <= length``, ``d`` unit) is out
+    of the object, by sphere tracing."""
+    s = 0.0
+    floor = MIN_STEP * g.cell
+    while s <= length:
+        x, y, z = px + s * dx, py + s * dy, pz + s * dz
+        if (x < g.origin[0] or y < g.origin[1] or z < g.origin[2]
+                or x > g.hi[0] or y > g.hi[1] or z > g.hi[2]):
+            return True  # left the grid: nothing of the object beyond
+        d = field_at(g, x, y, z)
+        if d <= 0.0:
+            return False
+        s += max(d, floor)
+    return field_at(g, px + length * dx, py + length * dy, pz + length * dz) > 0.0
+
+
+@numba.njit(cache=True)
+def _march(g, px, py, pz, dx, dy, dz, length):
+    """Distance along ``d`` from ``p`` to the first surface crossing within
+    ``length`` (sub-voxel: the last step is cut where the field, linear along
+    it, crosses zero), or -1."""
+    s = 0.0
+    floor = MIN_STEP * g.cell
+    prev = field_at(g, px, py, pz)
+    if prev <= 0.0:
+        return -1.0
+    while s < length:
+        step = max(prev, floor)
+        s2 = min(s + step, length)
+        d = field_at(g, px + s2 * dx, py + s2 * dy, pz + s2 * dz)
+        if d <= TOL * g.cell:
+            if d <= 0.0:
+                return s + (s2 - s) * prev / (prev - d)
+            return s2
+        s, prev = s2, d
+    return -1.0
+
+
+@numba.njit(cache=True)
+def close_jaws(g, grip, c, a, b, out):
+    """Close the jaws at centre ``c`` along axis ``a`` with approach ``b``.
+
+    Parameters
+    ----------
+    g : Surface
+        The sampled SDF (mean grid and perturbation).
+    grip : (6,) float64
+        ``half_open, min_width, pad_width, pad_height, finger_length, reach``
+        (m); ``reach`` bounds the lines checked behind the palm (the grid's
+        diagonal).
+    c, a, b : (3,) float64
+        Centre (m), unit closing axis, unit approach (``b`` perpendicular to ``a``).
+    out : (12,) float64
+        Receives the contacts ``x1, x2`` and inward unit normals ``n1, n2``
+        (``x1`` on the ``-a`` side).
+
+    Returns
+    -------
+    int
+        0 closed on the object; 1 collision at the open width or on the
+        approach; 2 a jaw met nothing; 3 contacts closer than ``min_width``.
+    """
+    half, min_w, pad_w, pad_h, fl, reach = grip[0], grip[1], grip[2], grip[3], grip[4], grip[5]
+    ex = a[1] * b[2] - a[2] * b[1]
+    ey = a[2] * b[0] - a[0] * b[2]
+    ez = a[0] * b[1] - a[1] * b[0]
+    tip = 0.5 * pad_h
+    # Fingers: inner pad faces at +-half, three lines across each, from the
+    # tip back along -b to the palm face and beyond (the approach path).
+    for side in (-1.0, 1.0):
+        for across in (-0.5, 0.0, 0.5):
+            px = c[0] + side * half * a[0] + across * pad_w * ex + tip * b[0]
+            py = c[1] + side * half * a[1] + across * pad_w * ey + tip * b[1]
+            pz = c[2] + side * half * a[2] + across * pad_w * ez + tip * b[2]
+            if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], reach):
+                return 1
+    # Palm: three lines between the fingers, from the palm face back.
+    for along in (-0.5, 0.0, 0.5):
+        px = c[0] + along * half * a[0] - fl * b[0]
+        py = c[1] + along * half * a[1] - fl * b[1]
+        pz = c[2] + along * half * a[2] - fl * b[2]
+        if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], reach):
+            return 1
+    s1 = _march(g, c[0] - half * a[0], c[1] - half * a[1], c[2] - half * a[2],
+                a[0], a[1], a[2], 2.0 * half)
+    if s1 < 0.0:
+        return 2
+    s2 = _march(g, c[0] + half * a[0], c[1] + half * a[1], c[2] + half * a[2],
+                -a[0], -a[1], -a[2], 2.0 * half)
+    if s2 < 0.0:
+        return 2
+    if 2.0 * half - s1 - s2 < min_w:
+        return 3
+    for q in range(3):
+        out[q] = c[q] + (s1 - half) * a[q]
+        out[3 + q] = c[q] + (half - s2) * a[q]
+    n1 = field_grad(g, out[0], out[1], out[2])
+    n2 = field_grad(g, out[3], out[4], out[5])
+    for q in range(3):
+        out[6 + q] = -n1[q]
+        out[9 + q] = -n2[q]
+    return 0
