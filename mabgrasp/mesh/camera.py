@@ -19,8 +19,9 @@ import numpy as np
 __all__ = ["camera_pose", "observed_points"]
 
 
-def camera_pose(center: np.ndarray, azimuth_deg: float, elevation_deg: float,
-                distance: float) -> tuple[np.ndarray, np.ndarray]:
+def camera_pose(
+    center: np.ndarray, azimuth_deg: float, elevation_deg: float, distance: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Camera position and world-to-camera rotation (rows: right, down, forward).
 
     Returns
@@ -75,9 +76,16 @@ def _zbuffer(cam_tri, f, w, h):
     return depth
 
 
-def observed_points(vertices: np.ndarray, faces: np.ndarray, *, azimuth: float,
-                    elevation: float, distance: float, fov: float,
-                    pixels: int) -> np.ndarray:
+def observed_points(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    azimuth: float,
+    elevation: float,
+    distance: float,
+    fov: float,
+    pixels: int,
+) -> np.ndarray:
     """The surface points a depth camera sees, in the mesh frame.
 
     Parameters

@@ -25,7 +25,7 @@ from mabgrasp.mesh.closure import fc_nguyen
 from mabgrasp.mesh.jaws import MIN_STEP, Surface, close_jaws, field_at, field_grad
 from mabgrasp.rng import TAG_CANDIDATES, generator
 
-__all__ = ["Candidates", "mean_surface", "sample_candidates"]
+__all__ = ["Candidates", "grasp_geometry", "mean_surface", "sample_candidates"]
 
 #: Counter that keeps these Generators apart from the planar candidates'.
 _MESH_COUNTER = 3
@@ -64,9 +64,17 @@ class Candidates:
 def mean_surface(sdf) -> Surface:
     """The :class:`~mabgrasp.mesh.jaws.Surface` of an SDF grid with no perturbation."""
     hi = sdf.origin + sdf.cell * (np.asarray(sdf.shape, float) - 1.0)
-    return Surface(sdf.values, np.asarray(sdf.origin, float), float(sdf.cell),
-                   1.0 / float(sdf.cell), hi, False, np.zeros((2, 2, 2), np.float32),
-                   np.zeros(3), 1.0)
+    return Surface(
+        sdf.values,
+        np.asarray(sdf.origin, float),
+        float(sdf.cell),
+        1.0 / float(sdf.cell),
+        hi,
+        False,
+        np.zeros((2, 2, 2), np.float32),
+        np.zeros(3),
+        1.0,
+    )
 
 
 @numba.njit(cache=True)
@@ -123,7 +131,7 @@ def _try_axes(g, grip, pts, u, mu, n_appr, phases, out_c, out_a, out_b, out_geo)
         for r in range(n_appr):
             ang = phases[e] + 2.0 * math.pi * r / n_appr
             b = math.cos(ang) * w1 + math.sin(ang) * w2
-            if close_jaws(g, grip, c, v, b, geo) != 0:
+            if close_jaws(g, grip, c[0], c[1], c[2], v[0], v[1], v[2], b[0], b[1], b[2], geo) != 0:
                 continue
             if not fc_nguyen(geo[0:3], geo[6:9], geo[3:6], geo[9:12], mu):
                 continue
@@ -135,8 +143,67 @@ def _try_axes(g, grip, pts, u, mu, n_appr, phases, out_c, out_a, out_b, out_geo)
     return count
 
 
-def sample_candidates(mesh, sdf, grip: np.ndarray, *, n_grasps: int, n_approaches: int,
-                      mu: float, seed: int, max_rounds: int = 40) -> Candidates:
+@numba.njit(cache=True)
+def _geometry(g, grip, c, a, b, out):
+    status = np.empty(c.shape[0], np.int64)
+    for e in range(c.shape[0]):
+        status[e] = close_jaws(
+            g,
+            grip,
+            c[e, 0],
+            c[e, 1],
+            c[e, 2],
+            a[e, 0],
+            a[e, 1],
+            a[e, 2],
+            b[e, 0],
+            b[e, 1],
+            b[e, 2],
+            out[e],
+        )
+    return status
+
+
+def grasp_geometry(
+    sdf, grip: np.ndarray, centers: np.ndarray, axes: np.ndarray, approaches: np.ndarray
+) -> np.ndarray:
+    """Contacts and inward normals of grasps on the mean shape.
+
+    Parameters
+    ----------
+    sdf : SdfGrid
+    grip : (6,) float64
+    centers, axes, approaches : (K, 3) float64
+
+    Returns
+    -------
+    (K, 12) float64
+        ``x1, x2, n1, n2``; zeros where the jaws do not close without collision.
+    """
+    out = np.zeros((centers.shape[0], 12))
+    status = _geometry(
+        mean_surface(sdf),
+        grip,
+        np.ascontiguousarray(centers),
+        np.ascontiguousarray(axes),
+        np.ascontiguousarray(approaches),
+        out,
+    )
+    out[status != 0] = 0.0
+    return out
+
+
+def sample_candidates(
+    mesh,
+    sdf,
+    grip: np.ndarray,
+    *,
+    n_grasps: int,
+    n_approaches: int,
+    mu: float,
+    seed: int,
+    max_rounds: int = 40,
+) -> Candidates:
     """``n_grasps`` antipodal candidates (fewer only if the sampler runs dry).
 
     Parameters
@@ -183,8 +250,19 @@ def sample_candidates(mesh, sdf, grip: np.ndarray, *, n_grasps: int, n_approache
         cap = per_round * n_approaches
         oc, oa, ob = np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3))
         og = np.empty((cap, 12))
-        n = _try_axes(g, grip, np.ascontiguousarray(pts), u, float(mu), int(n_approaches),
-                      phases, oc, oa, ob, og)
+        n = _try_axes(
+            g,
+            grip,
+            np.ascontiguousarray(pts),
+            u,
+            float(mu),
+            int(n_approaches),
+            phases,
+            oc,
+            oa,
+            ob,
+            og,
+        )
         parts.append((oc[:n], oa[:n], ob[:n], og[:n]))
         have += n
         if have >= n_grasps:
@@ -196,6 +274,10 @@ def sample_candidates(mesh, sdf, grip: np.ndarray, *, n_grasps: int, n_approache
             f"{grip[1] * 1000:.1f} mm minimum width, or every approach collides)"
         )
     c, a, b, geo = (np.concatenate([p[i] for p in parts])[:n_grasps] for i in range(4))
-    return Candidates(centers=c, axes=a, approaches=b,
-                      contacts=geo[:, :6].reshape(-1, 2, 3).copy(),
-                      normals=geo[:, 6:].reshape(-1, 2, 3).copy())
+    return Candidates(
+        centers=c,
+        axes=a,
+        approaches=b,
+        contacts=geo[:, :6].reshape(-1, 2, 3).copy(),
+        normals=geo[:, 6:].reshape(-1, 2, 3).copy(),
+    )

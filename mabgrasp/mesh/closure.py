@@ -30,38 +30,43 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["contact_wrenches", "fc_lp", "fc_nguyen", "positive_span"]
+__all__ = [
+    "contact_wrenches",
+    "fc_lp",
+    "fc_lp_into",
+    "fc_nguyen",
+    "fill_wrenches",
+    "positive_span",
+    "scratch",
+]
 
 _EPS = 1e-9
 
 
 @numba.njit(cache=True, inline="always")
-def _tangents(n, v):
+def _tangents(nx, ny, nz, vx, vy, vz):
     """Unit tangents ``t1, t2`` at normal ``n``: ``t1`` along ``v``'s part
     perpendicular to ``n`` (any perpendicular if ``v`` is parallel)."""
-    d = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
-    t = np.empty(3)
-    for a in range(3):
-        t[a] = v[a] - d * n[a]
-    s = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+    d = vx * nx + vy * ny + vz * nz
+    tx, ty, tz = vx - d * nx, vy - d * ny, vz - d * nz
+    s = math.sqrt(tx * tx + ty * ty + tz * tz)
     if s < 1e-9:
-        e = np.zeros(3)
-        e[np.argmin(np.abs(n))] = 1.0
-        t[0] = n[1] * e[2] - n[2] * e[1]
-        t[1] = n[2] * e[0] - n[0] * e[2]
-        t[2] = n[0] * e[1] - n[1] * e[0]
-        s = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-    t /= s
-    t2 = np.empty(3)
-    t2[0] = n[1] * t[2] - n[2] * t[1]
-    t2[1] = n[2] * t[0] - n[0] * t[2]
-    t2[2] = n[0] * t[1] - n[1] * t[0]
-    return t, t2
+        ax, ay, az = abs(nx), abs(ny), abs(nz)
+        if ax <= ay and ax <= az:
+            tx, ty, tz = 0.0, -nz, ny
+        elif ay <= az:
+            tx, ty, tz = nz, 0.0, -nx
+        else:
+            tx, ty, tz = -ny, nx, 0.0
+        s = math.sqrt(tx * tx + ty * ty + tz * tz)
+    tx, ty, tz = tx / s, ty / s, tz / s
+    return tx, ty, tz, ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
 
 
 @numba.njit(cache=True)
-def contact_wrenches(x1, n1, x2, n2, mu, facets, torsion):
-    """The ``(6, 2 * facets + 4)`` wrench generators of two soft contacts.
+def fill_wrenches(x1, n1, x2, n2, mu, facets, torsion, w):
+    """Write the ``(6, 2 * facets + 4)`` wrench generators of two soft contacts
+    into ``w`` (no allocation: the kernel calls this once a pull).
 
     Parameters
     ----------
@@ -75,91 +80,96 @@ def contact_wrenches(x1, n1, x2, n2, mu, facets, torsion):
         Facets per linearised cone.
     torsion : float
         Torsional friction radius (m).
-
-    Returns
-    -------
-    (6, 2 * facets + 4) float64
+    w : (6, >= 2 * facets + 4) float64
     """
-    r = 0.5 * (x1 + x2)
-    dx = x2 - x1
-    half = 0.5 * math.sqrt(dx[0] ** 2 + dx[1] ** 2 + dx[2] ** 2)
-    rho = max(half, 1e-6)
-    w = np.empty((6, 2 * facets + 4))
+    rx, ry, rz = 0.5 * (x1[0] + x2[0]), 0.5 * (x1[1] + x2[1]), 0.5 * (x1[2] + x2[2])
+    dx, dy, dz = x2[0] - x1[0], x2[1] - x1[1], x2[2] - x1[2]
+    rho = max(0.5 * math.sqrt(dx * dx + dy * dy + dz * dz), 1e-6)
     col = 0
     for c in range(2):
         x = x1 if c == 0 else x2
         n = n1 if c == 0 else n2
-        v = dx if c == 0 else -dx
-        t1, t2 = _tangents(n, v)
-        arm = (x - r) / rho
+        sg = 1.0 if c == 0 else -1.0
+        nx, ny, nz = n[0], n[1], n[2]
+        t1x, t1y, t1z, t2x, t2y, t2z = _tangents(nx, ny, nz, sg * dx, sg * dy, sg * dz)
+        ax, ay, az = (x[0] - rx) / rho, (x[1] - ry) / rho, (x[2] - rz) / rho
         for ll in range(facets + 2):
-            f = n.copy()
+            fx, fy, fz = nx, ny, nz
             extra = 0.0
             if ll < facets:
                 th = 2.0 * math.pi * ll / facets
-                f += mu * (math.cos(th) * t1 + math.sin(th) * t2)
+                cs, sn = mu * math.cos(th), mu * math.sin(th)
+                fx += cs * t1x + sn * t2x
+                fy += cs * t1y + sn * t2y
+                fz += cs * t1z + sn * t2z
             else:
                 extra = (1.0 if ll == facets else -1.0) * mu * torsion / rho
-            w[0, col] = f[0]
-            w[1, col] = f[1]
-            w[2, col] = f[2]
-            w[3, col] = arm[1] * f[2] - arm[2] * f[1] + extra * n[0]
-            w[4, col] = arm[2] * f[0] - arm[0] * f[2] + extra * n[1]
-            w[5, col] = arm[0] * f[1] - arm[1] * f[0] + extra * n[2]
+            w[0, col] = fx
+            w[1, col] = fy
+            w[2, col] = fz
+            w[3, col] = ay * fz - az * fy + extra * nx
+            w[4, col] = az * fx - ax * fz + extra * ny
+            w[5, col] = ax * fy - ay * fx + extra * nz
             col += 1
+
+
+@numba.njit(cache=True)
+def contact_wrenches(x1, n1, x2, n2, mu, facets, torsion):
+    """The ``(6, 2 * facets + 4)`` wrench generators of two soft contacts
+    (see :func:`fill_wrenches`)."""
+    w = np.empty((6, 2 * facets + 4))
+    fill_wrenches(x1, n1, x2, n2, mu, facets, torsion, w)
     return w
 
 
 @numba.njit(cache=True)
-def _rank6(w, tol):
-    """Whether ``w`` ((6, n)) has rank 6: Gaussian elimination with full pivoting
-    on a copy; pivots below ``tol`` times the largest entry count as zero."""
-    a = w.copy()
-    rows, cols = a.shape
-    scale = np.abs(a).max()
-    if scale == 0.0:
+def _rank6(w, ncol, tol):
+    """Whether the first ``ncol`` columns of ``w`` ((6, n)) have rank 6: the
+    6 x 6 Gram matrix ``w w^T`` is factored (symmetric elimination with
+    diagonal pivoting); a pivot below ``tol`` times the largest diagonal
+    counts as zero."""
+    gram = np.empty((6, 6))
+    for i in range(6):
+        for j in range(i, 6):
+            acc = 0.0
+            for c in range(ncol):
+                acc += w[i, c] * w[j, c]
+            gram[i, j] = acc
+            gram[j, i] = acc
+    scale = 0.0
+    for i in range(6):
+        scale = max(scale, gram[i, i])
+    if scale <= 0.0:
         return False
-    used = np.zeros(cols, np.bool_)
-    for r in range(rows):
-        best, bc = 0.0, -1
-        for c in range(cols):
-            if not used[c]:
-                m = abs(a[r, c])
-                if m > best:
-                    best, bc = m, c
-        # Partial pivoting over the remaining rows too.
-        br = r
-        for rr in range(r, rows):
-            for c in range(cols):
-                if not used[c] and abs(a[rr, c]) > best:
-                    best, bc, br = abs(a[rr, c]), c, rr
-        if best <= tol * scale:
+    done = np.zeros(6, np.bool_)
+    for _ in range(6):
+        p, best = -1, 0.0
+        for i in range(6):
+            if not done[i] and gram[i, i] > best:
+                p, best = i, gram[i, i]
+        if p < 0 or best <= tol * scale:
             return False
-        if br != r:
-            for c in range(cols):
-                a[r, c], a[br, c] = a[br, c], a[r, c]
-        used[bc] = True
-        p = a[r, bc]
-        for rr in range(r + 1, rows):
-            fac = a[rr, bc] / p
-            if fac != 0.0:
-                for c in range(cols):
-                    a[rr, c] -= fac * a[r, c]
+        done[p] = True
+        for i in range(6):
+            if not done[i]:
+                f = gram[i, p] / best
+                for j in range(6):
+                    gram[i, j] -= f * gram[p, j]
     return True
 
 
 @numba.njit(cache=True)
-def _max_margin(w):
+def _max_margin(w, n, tab, basis):
     """``max t`` over ``lam >= t``, ``sum lam = 1``, ``w lam = 0`` (or -1 if
     infeasible), by a two-phase tableau simplex with Bland's rule.
 
     Variables: ``s = lam - t >= 0`` (n of them), ``t >= 0``, and one artificial
     per row. Rows: ``w s + t (w 1) = 0`` (6) and ``1 s + n t = 1``.
     """
-    d, n = w.shape
+    d = w.shape[0]
     m = d + 1
     nv = n + 1 + m  # s, t, artificials
-    tab = np.zeros((m + 1, nv + 1))
+    tab[: m + 1, : nv + 1] = 0.0
     for i in range(d):
         tot = 0.0
         for j in range(n):
@@ -172,7 +182,6 @@ def _max_margin(w):
     tab[d, nv] = 1.0
     for i in range(m):
         tab[i, n + 1 + i] = 1.0
-    basis = np.empty(m, np.int64)
     for i in range(m):
         basis[i] = n + 1 + i
     for phase in range(2):
@@ -206,8 +215,10 @@ def _max_margin(w):
             for i in range(m):
                 if tab[i, enter] > _EPS:
                     ratio = tab[i, nv] / tab[i, enter]
-                    if leave < 0 or ratio < best - 1e-12 or (
-                        abs(ratio - best) <= 1e-12 and basis[i] < basis[leave]
+                    if (
+                        leave < 0
+                        or ratio < best - 1e-12
+                        or (abs(ratio - best) <= 1e-12 and basis[i] < basis[leave])
                     ):
                         leave, best = i, ratio
             if leave < 0:
@@ -230,12 +241,34 @@ def _max_margin(w):
 
 
 @numba.njit(cache=True)
+def _spans(w, n, tab, basis):
+    if not _rank6(w, n, 1e-9):
+        return False
+    return _max_margin(w, n, tab, basis) > 1e-9
+
+
+@numba.njit(cache=True)
 def positive_span(w):
     """Whether the columns of ``w`` ((6, n)) positively span R^6 (origin strictly
     inside their convex hull)."""
-    if not _rank6(w, 1e-9):
+    n = w.shape[1]
+    return _spans(w, n, np.empty((8, n + 9)), np.empty(7, np.int64))
+
+
+@numba.njit(cache=True)
+def scratch(facets):
+    """Buffers for :func:`fc_lp_into` at ``facets`` facets: wrenches, tableau, basis."""
+    n = 2 * facets + 4
+    return np.empty((6, n)), np.empty((8, n + 9)), np.empty(7, np.int64)
+
+
+@numba.njit(cache=True)
+def fc_lp_into(x1, n1, x2, n2, mu, facets, torsion, w, tab, basis):
+    """:func:`fc_lp` with caller-owned buffers (from :func:`scratch`)."""
+    if mu <= 0.0:
         return False
-    return _max_margin(w) > 1e-9
+    fill_wrenches(x1, n1, x2, n2, mu, facets, torsion, w)
+    return _spans(w, 2 * facets + 4, tab, basis)
 
 
 @numba.njit(cache=True)
@@ -248,7 +281,8 @@ def fc_lp(x1, n1, x2, n2, mu, facets, torsion):
     """
     if mu <= 0.0:
         return False  # frictionless: two contacts never close in 3D
-    return positive_span(contact_wrenches(x1, n1, x2, n2, mu, facets, torsion))
+    w, tab, basis = scratch(facets)
+    return fc_lp_into(x1, n1, x2, n2, mu, facets, torsion, w, tab, basis)
 
 
 @numba.njit(cache=True)
@@ -266,11 +300,11 @@ def fc_nguyen(x1, n1, x2, n2, mu):
     -------
     bool
     """
-    dx = x2 - x1
-    dn = math.sqrt(dx[0] ** 2 + dx[1] ** 2 + dx[2] ** 2)
+    dx, dy, dz = x2[0] - x1[0], x2[1] - x1[1], x2[2] - x1[2]
+    dn = math.sqrt(dx * dx + dy * dy + dz * dz)
     if dn <= 0.0 or mu <= 0.0:
         return False
-    c = math.cos(math.atan(mu))
-    c1 = (dx[0] * n1[0] + dx[1] * n1[1] + dx[2] * n1[2]) / dn
-    c2 = -(dx[0] * n2[0] + dx[1] * n2[1] + dx[2] * n2[2]) / dn
+    c = 1.0 / math.sqrt(1.0 + mu * mu)  # cos(atan(mu))
+    c1 = (dx * n1[0] + dy * n1[1] + dz * n1[2]) / dn
+    c2 = -(dx * n2[0] + dy * n2[1] + dz * n2[2]) / dn
     return c1 > c and c2 > c

@@ -115,8 +115,15 @@ class MeshConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        ints = {"grid": 16, "padding": 2, "max_faces": 1, "camera_pixels": 16,
-                "friction_cone": 3, "n_grasps": 1, "n_approaches": 1}
+        ints = {
+            "grid": 16,
+            "padding": 2,
+            "max_faces": 1,
+            "camera_pixels": 16,
+            "friction_cone": 3,
+            "n_grasps": 1,
+            "n_approaches": 1,
+        }
         for name, low in ints.items():
             object.__setattr__(self, name, check_int(f"mesh.{name}", getattr(self, name), low))
         if self.friction_cone > 32:
@@ -126,21 +133,31 @@ class MeshConfig:
         if 2 * self.padding >= self.grid - 2:
             raise ConfigError(f"mesh.padding {self.padding} leaves no room in grid {self.grid}")
         reals = {
-            "scale": (0.0, None, True), "camera_azimuth": (-360.0, 360.0, False),
-            "camera_elevation": (-90.0, 90.0, False), "camera_distance": (0.0, None, True),
-            "camera_fov": (1.0, 170.0, False), "sensor_noise": (0.0, None, False),
-            "shape_noise": (0.0, None, False), "length_scale": (0.0, None, True),
-            "sigma_t": (0.0, None, False), "sigma_r": (0.0, None, False),
-            "sigma_grasp_t": (0.0, None, False), "sigma_grasp_r": (0.0, None, False),
-            "mu_mean": (0.0, None, False), "mu_std": (0.0, None, False),
-            "torsion": (0.0, None, True), "candidate_mu": (0.0, None, True),
+            "scale": (0.0, None, True),
+            "camera_azimuth": (-360.0, 360.0, False),
+            "camera_elevation": (-90.0, 90.0, False),
+            "camera_distance": (0.0, None, True),
+            "camera_fov": (1.0, 170.0, False),
+            "sensor_noise": (0.0, None, False),
+            "shape_noise": (0.0, None, False),
+            "length_scale": (0.0, None, True),
+            "sigma_t": (0.0, None, False),
+            "sigma_r": (0.0, None, False),
+            "sigma_grasp_t": (0.0, None, False),
+            "sigma_grasp_r": (0.0, None, False),
+            "mu_mean": (0.0, None, False),
+            "mu_std": (0.0, None, False),
+            "torsion": (0.0, None, True),
+            "candidate_mu": (0.0, None, True),
         }
         for name, (low, high, open_low) in reals.items():
             v = check_real(f"mesh.{name}", getattr(self, name), low, high, low_open=open_low)
             object.__setattr__(self, name, v)
         if self.shape_noise > 0 and self.sensor_noise > self.shape_noise:
-            raise ConfigError(f"mesh.sensor_noise {self.sensor_noise:g} must not exceed "
-                              f"mesh.shape_noise {self.shape_noise:g}")
+            raise ConfigError(
+                f"mesh.sensor_noise {self.sensor_noise:g} must not exceed "
+                f"mesh.shape_noise {self.shape_noise:g}"
+            )
         if self.closure not in _CLOSURES:
             raise ConfigError(f"mesh.closure must be one of {_CLOSURES}, got {self.closure!r}")
         if not isinstance(self.gripper, str) or not self.gripper:

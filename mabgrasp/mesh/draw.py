@@ -35,8 +35,7 @@ def draw_model(model, ax: Any, arms: list[int]) -> Any:
     if faces.shape[0] > MAX_FACES:
         pick = np.random.default_rng(0).choice(faces.shape[0], MAX_FACES, replace=False)
         faces = faces[pick]
-    poly = Poly3DCollection(mesh.vertices[faces], alpha=0.25, facecolor="0.6",
-                            edgecolor="none")
+    poly = Poly3DCollection(mesh.vertices[faces], alpha=0.25, facecolor="0.6", edgecolor="none")
     ax.add_collection3d(poly)
     cand = model.candidates
     for rank, k in enumerate(arms):

@@ -110,8 +110,15 @@ def _factor(n: int, cell: float, ell: float) -> np.ndarray:
     return u * np.sqrt(np.clip(lam, 0.0, None))[None, :]
 
 
-def build_field(lo: np.ndarray, hi: np.ndarray, observed: np.ndarray, *, sensor_noise: float,
-                shape_noise: float, length_scale: float) -> ShapeField:
+def build_field(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    observed: np.ndarray,
+    *,
+    sensor_noise: float,
+    shape_noise: float,
+    length_scale: float,
+) -> ShapeField:
     """The shape field over the box ``[lo, hi]`` given the observed points.
 
     Parameters
@@ -142,8 +149,9 @@ def build_field(lo: np.ndarray, hi: np.ndarray, observed: np.ndarray, *, sensor_
     w = 1.0 - np.exp(-0.5 * (d / length_scale) ** 2)
     var = sensor_noise**2 + (shape_noise**2 - sensor_noise**2) * w
     std = np.sqrt(var).reshape(tuple(dims))
-    return ShapeField(origin=origin, cell=float(cell), factors=factors, std=std,
-                      length_scale=float(length_scale))
+    return ShapeField(
+        origin=origin, cell=float(cell), factors=factors, std=std, length_scale=float(length_scale)
+    )
 
 
 def field_memory(shape: ShapeField) -> int:

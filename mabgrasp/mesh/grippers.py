@@ -63,14 +63,17 @@ class Gripper:
                 continue
             v = getattr(self, f.name)
             try:
-                check_real(f"gripper {self.name!r} {f.name}", v, 0.0, 1.0,
-                           low_open=f.name != "min_width")
+                check_real(
+                    f"gripper {self.name!r} {f.name}", v, 0.0, 1.0, low_open=f.name != "min_width"
+                )
             except ConfigError as exc:
                 raise MeshError(str(exc)) from None
             object.__setattr__(self, f.name, float(v))
         if self.min_width >= self.max_width:
-            raise MeshError(f"gripper {self.name!r}: min_width {self.min_width:g} m must be "
-                            f"below max_width {self.max_width:g} m")
+            raise MeshError(
+                f"gripper {self.name!r}: min_width {self.min_width:g} m must be "
+                f"below max_width {self.max_width:g} m"
+            )
         if self.finger_length < 0.5 * self.pad_height:
             raise MeshError(f"gripper {self.name!r}: finger_length must be >= pad_height / 2")
 
@@ -82,12 +85,36 @@ class Gripper:
 GRIPPERS: dict[str, Gripper] = {
     g.name: g
     for g in (
-        Gripper("robotiq-2f85", max_width=0.085, min_width=0.002, pad_width=0.022,
-                pad_height=0.037, pad_depth=0.008, finger_length=0.045, palm_depth=0.02),
-        Gripper("franka", max_width=0.08, min_width=0.002, pad_width=0.018,
-                pad_height=0.02, pad_depth=0.008, finger_length=0.045, palm_depth=0.02),
-        Gripper("yumi", max_width=0.05, min_width=0.002, pad_width=0.02,
-                pad_height=0.02, pad_depth=0.005, finger_length=0.03, palm_depth=0.02),
+        Gripper(
+            "robotiq-2f85",
+            max_width=0.085,
+            min_width=0.002,
+            pad_width=0.022,
+            pad_height=0.037,
+            pad_depth=0.008,
+            finger_length=0.045,
+            palm_depth=0.02,
+        ),
+        Gripper(
+            "franka",
+            max_width=0.08,
+            min_width=0.002,
+            pad_width=0.018,
+            pad_height=0.02,
+            pad_depth=0.008,
+            finger_length=0.045,
+            palm_depth=0.02,
+        ),
+        Gripper(
+            "yumi",
+            max_width=0.05,
+            min_width=0.002,
+            pad_width=0.02,
+            pad_height=0.02,
+            pad_depth=0.005,
+            finger_length=0.03,
+            palm_depth=0.02,
+        ),
     )
 }
 
@@ -112,8 +139,10 @@ def load_gripper(spec: str | Path | Gripper) -> Gripper:
         return GRIPPERS[key]
     path = Path(key)
     if path.suffix.lower() not in (".toml", ".json"):
-        raise MeshError(f"unknown gripper {key!r} (presets: {', '.join(sorted(GRIPPERS))}; "
-                        "or a .toml / .json file)")
+        raise MeshError(
+            f"unknown gripper {key!r} (presets: {', '.join(sorted(GRIPPERS))}; "
+            "or a .toml / .json file)"
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -9,7 +9,8 @@ open to ``half = max_width / 2`` on either side of ``c`` and close along
 It fails if, at the open width, a finger or the palm is in the object, or if
 anything lies behind the palm within the gripper's cross-section (the path the
 hand came along): six lines on the two pads' inner faces, from the finger tip
-back to the grid's edge, and three lines from the palm face back. Lines are
+back to the palm face, and three lines (at both fingers and midway) from the
+palm face back to the grid's edge. Lines are
 checked by sphere tracing, which needs the field to be a distance (the mean
 grid is one to ~0.15 cells; a perturbation of a few mm with a correlation
 length of 10 mm changes slopes by well under one), with a floor on the step.
@@ -55,6 +56,7 @@ class Surface(NamedTuple):
     delta: np.ndarray
     f_origin: np.ndarray
     f_inv_cell: float
+
 
 #: Smallest sphere-tracing step (cells) and the contact tolerance (cells).
 MIN_STEP = 0.5
@@ -110,8 +112,14 @@ def _free_line(g, px, py, pz, dx, dy, dz, length):
     floor = MIN_STEP * g.cell
     while s <= length:
         x, y, z = px + s * dx, py + s * dy, pz + s * dz
-        if (x < g.origin[0] or y < g.origin[1] or z < g.origin[2]
-                or x > g.hi[0] or y > g.hi[1] or z > g.hi[2]):
+        if (
+            x < g.origin[0]
+            or y < g.origin[1]
+            or z < g.origin[2]
+            or x > g.hi[0]
+            or y > g.hi[1]
+            or z > g.hi[2]
+        ):
             return True  # left the grid: nothing of the object beyond
         d = field_at(g, x, y, z)
         if d <= 0.0:
@@ -143,8 +151,9 @@ def _march(g, px, py, pz, dx, dy, dz, length):
 
 
 @numba.njit(cache=True)
-def close_jaws(g, grip, c, a, b, out):
-    """Close the jaws at centre ``c`` along axis ``a`` with approach ``b``.
+def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
+    """Close the jaws at centre ``c`` along axis ``a`` with approach ``b``
+    (given as scalars: the kernel keeps them in registers).
 
     Parameters
     ----------
@@ -154,11 +163,12 @@ def close_jaws(g, grip, c, a, b, out):
         ``half_open, min_width, pad_width, pad_height, finger_length, reach``
         (m); ``reach`` bounds the lines checked behind the palm (the grid's
         diagonal).
-    c, a, b : (3,) float64
-        Centre (m), unit closing axis, unit approach (``b`` perpendicular to ``a``).
+    c0, c1, c2, a0, a1, a2, b0, b1, b2 : float
+        Centre ``c`` (m), unit closing axis ``a``, unit approach ``b``
+        (perpendicular to ``a``).
     out : (12,) float64
-        Receives the contacts ``x1, x2`` and inward unit normals ``n1, n2``
-        (``x1`` on the ``-a`` side).
+        May alias the inputs' storage; receives the contacts ``x1, x2`` and
+        inward unit normals ``n1, n2`` (``x1`` on the ``-a`` side).
 
     Returns
     -------
@@ -167,32 +177,45 @@ def close_jaws(g, grip, c, a, b, out):
         approach; 2 a jaw met nothing; 3 contacts closer than ``min_width``.
     """
     half, min_w, pad_w, pad_h, fl, reach = grip[0], grip[1], grip[2], grip[3], grip[4], grip[5]
+    c = (c0, c1, c2)
+    a = (a0, a1, a2)
+    b = (b0, b1, b2)
     ex = a[1] * b[2] - a[2] * b[1]
     ey = a[2] * b[0] - a[0] * b[2]
     ez = a[0] * b[1] - a[1] * b[0]
     tip = 0.5 * pad_h
     # Fingers: inner pad faces at +-half, three lines across each, from the
-    # tip back along -b to the palm face and beyond (the approach path).
+    # tip back along -b to the palm face.
     for side in (-1.0, 1.0):
         for across in (-0.5, 0.0, 0.5):
             px = c[0] + side * half * a[0] + across * pad_w * ex + tip * b[0]
             py = c[1] + side * half * a[1] + across * pad_w * ey + tip * b[1]
             pz = c[2] + side * half * a[2] + across * pad_w * ez + tip * b[2]
-            if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], reach):
+            if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], tip + fl):
                 return 1
-    # Palm: three lines between the fingers, from the palm face back.
-    for along in (-0.5, 0.0, 0.5):
+    # Palm and the path the hand came along: three lines from the palm face
+    # back to the grid's edge, at both fingers and between them.
+    for along in (-1.0, 0.0, 1.0):
         px = c[0] + along * half * a[0] - fl * b[0]
         py = c[1] + along * half * a[1] - fl * b[1]
         pz = c[2] + along * half * a[2] - fl * b[2]
         if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], reach):
             return 1
-    s1 = _march(g, c[0] - half * a[0], c[1] - half * a[1], c[2] - half * a[2],
-                a[0], a[1], a[2], 2.0 * half)
+    s1 = _march(
+        g, c[0] - half * a[0], c[1] - half * a[1], c[2] - half * a[2], a[0], a[1], a[2], 2.0 * half
+    )
     if s1 < 0.0:
         return 2
-    s2 = _march(g, c[0] + half * a[0], c[1] + half * a[1], c[2] + half * a[2],
-                -a[0], -a[1], -a[2], 2.0 * half)
+    s2 = _march(
+        g,
+        c[0] + half * a[0],
+        c[1] + half * a[1],
+        c[2] + half * a[2],
+        -a[0],
+        -a[1],
+        -a[2],
+        2.0 * half,
+    )
     if s2 < 0.0:
         return 2
     if 2.0 * half - s1 - s2 < min_w:

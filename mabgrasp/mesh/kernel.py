@@ -30,12 +30,19 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from mabgrasp.mesh.closure import fc_lp, fc_nguyen
+from mabgrasp.mesh.closure import fc_lp_into, fc_nguyen, scratch
 from mabgrasp.mesh.jaws import Surface, close_jaws
 from mabgrasp.rng import STREAM_APPROACH, STREAM_FRICTION, STREAM_POSE, normal_pair
 
-__all__ = ["CLOSURE_LP", "CLOSURE_NGUYEN", "MeshKernel", "evaluate_batch", "exp_so3",
-           "simulate_batch"]
+__all__ = [
+    "CLOSURE_LP",
+    "CLOSURE_NGUYEN",
+    "MeshKernel",
+    "evaluate_batch",
+    "exp_so3",
+    "exp_so3_into",
+    "simulate_batch",
+]
 
 CLOSURE_LP, CLOSURE_NGUYEN = 0, 1
 
@@ -107,12 +114,14 @@ class MeshKernel(NamedTuple):
 
 
 @numba.njit(cache=True)
-def exp_so3(wx, wy, wz):
-    """The rotation ``exp([w]_x)`` (Rodrigues), (3, 3)."""
+def exp_so3_into(wx, wy, wz, r):
+    """Write the rotation ``exp([w]_x)`` (Rodrigues' formula) into ``r`` (3, 3)."""
     th = math.sqrt(wx * wx + wy * wy + wz * wz)
-    r = np.eye(3)
+    for i in range(3):
+        for j in range(3):
+            r[i, j] = 1.0 if i == j else 0.0
     if th < 1e-12:
-        return r
+        return
     kx, ky, kz = wx / th, wy / th, wz / th
     s, c = math.sin(th), 1.0 - math.cos(th)
     r[0, 0] -= c * (ky * ky + kz * kz)
@@ -124,6 +133,13 @@ def exp_so3(wx, wy, wz):
     r[2, 0] += c * kx * kz - s * ky
     r[1, 2] += c * ky * kz - s * kx
     r[2, 1] += c * ky * kz + s * kx
+
+
+@numba.njit(cache=True)
+def exp_so3(wx, wy, wz):
+    """The rotation ``exp([w]_x)``, (3, 3)."""
+    r = np.empty((3, 3))
+    exp_so3_into(wx, wy, wz, r)
     return r
 
 
@@ -141,9 +157,10 @@ def _friction(kern, k, j):
 
 
 @numba.njit(cache=True)
-def _simulate(delta, k, j, kern, out):
+def _simulate(delta, k, j, kern, out, rot):
     """Close the jaws of (arm ``k``, pull ``j``); contacts into ``out`` (12,),
-    in the object's frame. Returns the :func:`close_jaws` status and ``mu``."""
+    in the object's frame; ``rot`` (2, 3, 3) and ``out`` are scratch. Returns
+    the :func:`~mabgrasp.mesh.jaws.close_jaws` status and ``mu``."""
     pose_i = 0 if kern.crn else k + 1
     t0, t1 = normal_pair(kern.key, STREAM_POSE, pose_i, j, 0)
     t2, w0 = normal_pair(kern.key, STREAM_POSE, pose_i, j, 1)
@@ -152,34 +169,58 @@ def _simulate(delta, k, j, kern, out):
     g2, r0 = normal_pair(kern.key, STREAM_APPROACH, k, j, 1)
     r1, r2 = normal_pair(kern.key, STREAM_APPROACH, k, j, 2)
     mu = _friction(kern, k, j)
-    ro = exp_so3(kern.sigma_r * w0, kern.sigma_r * w1, kern.sigma_r * w2)
-    rg = exp_so3(kern.sigma_gr * r0, kern.sigma_gr * r1, kern.sigma_gr * r2)
+    ro, rg = rot[0], rot[1]
+    exp_so3_into(kern.sigma_r * w0, kern.sigma_r * w1, kern.sigma_r * w2, ro)
+    exp_so3_into(kern.sigma_gr * r0, kern.sigma_gr * r1, kern.sigma_gr * r2, rg)
     ca = kern.centers[k]
     aa = kern.axes[k]
     ba = kern.approaches[k]
-    # Gripper pose about the grasp centre, then the object's inverse pose.
-    q = np.empty(3)
-    q[0] = ca[0] + kern.sigma_gt * g0 - kern.com[0] - kern.sigma_t * t0
-    q[1] = ca[1] + kern.sigma_gt * g1 - kern.com[1] - kern.sigma_t * t1
-    q[2] = ca[2] + kern.sigma_gt * g2 - kern.com[2] - kern.sigma_t * t2
-    c = ro.T @ q + kern.com
-    a = ro.T @ (rg @ aa)
-    b = ro.T @ (rg @ ba)
-    g = Surface(kern.sdf, kern.origin, kern.cell, 1.0 / kern.cell, kern.hi, kern.has_field,
-                delta, kern.f_origin, 1.0 / kern.f_cell)
-    status = close_jaws(g, kern.grip, c, a, b, out)
+    # Gripper pose about the grasp centre, then the object's inverse pose:
+    # c = Ro^T (c' - com - t) + com, a = Ro^T Rg a0, b = Ro^T Rg b0.
+    q0 = ca[0] + kern.sigma_gt * g0 - kern.com[0] - kern.sigma_t * t0
+    q1 = ca[1] + kern.sigma_gt * g1 - kern.com[1] - kern.sigma_t * t1
+    q2 = ca[2] + kern.sigma_gt * g2 - kern.com[2] - kern.sigma_t * t2
+    cab = out[0:9]
+    for i in range(3):
+        cab[i] = ro[0, i] * q0 + ro[1, i] * q1 + ro[2, i] * q2 + kern.com[i]
+    for i in range(3):
+        ga0 = rg[0, 0] * aa[0] + rg[0, 1] * aa[1] + rg[0, 2] * aa[2]
+        ga1 = rg[1, 0] * aa[0] + rg[1, 1] * aa[1] + rg[1, 2] * aa[2]
+        ga2 = rg[2, 0] * aa[0] + rg[2, 1] * aa[1] + rg[2, 2] * aa[2]
+        cab[3 + i] = ro[0, i] * ga0 + ro[1, i] * ga1 + ro[2, i] * ga2
+        gb0 = rg[0, 0] * ba[0] + rg[0, 1] * ba[1] + rg[0, 2] * ba[2]
+        gb1 = rg[1, 0] * ba[0] + rg[1, 1] * ba[1] + rg[1, 2] * ba[2]
+        gb2 = rg[2, 0] * ba[0] + rg[2, 1] * ba[1] + rg[2, 2] * ba[2]
+        cab[6 + i] = ro[0, i] * gb0 + ro[1, i] * gb1 + ro[2, i] * gb2
+    g = Surface(
+        kern.sdf,
+        kern.origin,
+        kern.cell,
+        1.0 / kern.cell,
+        kern.hi,
+        kern.has_field,
+        delta,
+        kern.f_origin,
+        1.0 / kern.f_cell,
+    )
+    c0, c1, c2 = cab[0], cab[1], cab[2]
+    a0, a1, a2 = cab[3], cab[4], cab[5]
+    b0, b1, b2 = cab[6], cab[7], cab[8]
+    status = close_jaws(g, kern.grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out)
     return status, mu
 
 
 @numba.njit(cache=True)
-def _reward(delta, k, j, kern, out):
-    status, mu = _simulate(delta, k, j, kern, out)
+def _reward(delta, k, j, kern, out, rot, w, tab, basis):
+    status, mu = _simulate(delta, k, j, kern, out, rot)
     if status != 0:
         return 0.0
     if kern.closure == CLOSURE_NGUYEN:
         ok = fc_nguyen(out[0:3], out[6:9], out[3:6], out[9:12], mu)
     else:
-        ok = fc_lp(out[0:3], out[6:9], out[3:6], out[9:12], mu, kern.facets, kern.torsion)
+        ok = fc_lp_into(
+            out[0:3], out[6:9], out[3:6], out[9:12], mu, kern.facets, kern.torsion, w, tab, basis
+        )
     return 1.0 if ok else 0.0
 
 
@@ -198,8 +239,10 @@ def evaluate_batch(deltas, slots, arms, pulls, kern, out):
         Receives 1.0 (force closure) or 0.0.
     """
     buf = np.empty(12)
+    rot = np.empty((2, 3, 3))
+    w, tab, basis = scratch(kern.facets)
     for e in range(arms.shape[0]):
-        out[e] = _reward(deltas[slots[e]], arms[e], pulls[e], kern, buf)
+        out[e] = _reward(deltas[slots[e]], arms[e], pulls[e], kern, buf, rot, w, tab, basis)
 
 
 @numba.njit(cache=True)
@@ -219,8 +262,9 @@ def simulate_batch(deltas, slots, arms, pulls, kern):
     status = np.empty(n, np.int64)
     geo = np.zeros((n, 12))
     mus = np.empty(n)
+    rot = np.empty((2, 3, 3))
     for e in range(n):
-        s, mu = _simulate(deltas[slots[e]], arms[e], pulls[e], kern, geo[e])
+        s, mu = _simulate(deltas[slots[e]], arms[e], pulls[e], kern, geo[e], rot)
         status[e] = s
         mus[e] = mu
     return status, geo, mus

@@ -76,7 +76,11 @@ def count_faces(path: Path) -> int | None:
                 return None
             if suffix == ".off":
                 lines = [ln for ln in head.split(b"\n") if ln.strip() and not ln.startswith(b"#")]
-                nums = lines[1].split() if lines and lines[0].strip() == b"OFF" else lines[0][3:].split()
+                nums = (
+                    lines[1].split()
+                    if lines and lines[0].strip() == b"OFF"
+                    else lines[0][3:].split()
+                )
                 return int(nums[1])
             if suffix == ".stl" and not head.lstrip().startswith(b"solid"):
                 return int(np.frombuffer(head[80:84], dtype="<u4")[0]) if len(head) >= 84 else None
@@ -133,8 +137,10 @@ def load_mesh(path: str | Path, *, scale: float = 1.0, max_faces: int = 2_000_00
     try:
         loaded = trimesh.load(str(p), force="mesh", process=True)
     except Exception as exc:  # trimesh raises many types for unreadable files
-        raise MeshError(f"{p.name} is not a readable mesh: {type(exc).__name__}: "
-                        f"{' '.join(str(exc).split())[:160]}") from None
+        raise MeshError(
+            f"{p.name} is not a readable mesh: {type(exc).__name__}: "
+            f"{' '.join(str(exc).split())[:160]}"
+        ) from None
     faces = getattr(loaded, "faces", None)
     verts = getattr(loaded, "vertices", None)
     if verts is None:
@@ -142,12 +148,19 @@ def load_mesh(path: str | Path, *, scale: float = 1.0, max_faces: int = 2_000_00
     if faces is None or len(faces) == 0:
         what = "a point cloud" if verts is not None and len(verts) else "empty"
         raise MeshError(f"{p.name} has no faces ({what}): a triangle mesh is needed")
-    return mesh_from_arrays(np.asarray(verts), np.asarray(faces), name=p.stem, scale=scale,
-                            max_faces=max_faces)
+    return mesh_from_arrays(
+        np.asarray(verts), np.asarray(faces), name=p.stem, scale=scale, max_faces=max_faces
+    )
 
 
-def mesh_from_arrays(vertices: np.ndarray, faces: np.ndarray, *, name: str = "mesh",
-                     scale: float = 1.0, max_faces: int = 2_000_000) -> Mesh:
+def mesh_from_arrays(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    name: str = "mesh",
+    scale: float = 1.0,
+    max_faces: int = 2_000_000,
+) -> Mesh:
     """A :class:`Mesh` of vertex and face arrays, checked as :func:`load_mesh` does.
 
     Parameters

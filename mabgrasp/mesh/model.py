@@ -25,7 +25,7 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError
 from mabgrasp.mesh.camera import observed_points
-from mabgrasp.mesh.candidates import Candidates, sample_candidates
+from mabgrasp.mesh.candidates import Candidates, grasp_geometry, sample_candidates
 from mabgrasp.mesh.config import MeshConfig
 from mabgrasp.mesh.field import ShapeField, build_field
 from mabgrasp.mesh.grippers import Gripper, load_gripper
@@ -49,8 +49,14 @@ def quaternion_wxyz(r: np.ndarray) -> np.ndarray:
     i = int(np.argmax(d))
     if i == 0:
         w = 0.5 * np.sqrt(1.0 + t)
-        q = np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
-                      (r[1, 0] - r[0, 1]) / (4 * w)])
+        q = np.array(
+            [
+                w,
+                (r[2, 1] - r[1, 2]) / (4 * w),
+                (r[0, 2] - r[2, 0]) / (4 * w),
+                (r[1, 0] - r[0, 1]) / (4 * w),
+            ]
+        )
     else:
         a = i - 1
         b, c = (a + 1) % 3, (a + 2) % 3
@@ -86,9 +92,17 @@ class MeshGraspModel(GraspModel):
 
     kind = "mesh"
 
-    def __init__(self, mesh: Mesh, config: MeshConfig, gripper: Gripper, sdf: SdfGrid,
-                 shape_field: ShapeField | None, candidates: Candidates, com: np.ndarray,
-                 observed: np.ndarray) -> None:
+    def __init__(
+        self,
+        mesh: Mesh,
+        config: MeshConfig,
+        gripper: Gripper,
+        sdf: SdfGrid,
+        shape_field: ShapeField | None,
+        candidates: Candidates,
+        com: np.ndarray,
+        observed: np.ndarray,
+    ) -> None:
         self.mesh = mesh
         self.config = config
         self.gripper = gripper
@@ -106,25 +120,87 @@ class MeshGraspModel(GraspModel):
         """``half_open, min_width, pad_width, pad_height, finger_length, reach`` (m)."""
         g = self.gripper
         reach = float(np.linalg.norm(np.asarray(self.sdf.shape) * self.sdf.cell))
-        return np.array([0.5 * g.max_width, g.min_width, g.pad_width, g.pad_height,
-                         g.finger_length, reach])
+        return np.array(
+            [0.5 * g.max_width, g.min_width, g.pad_width, g.pad_height, g.finger_length, reach]
+        )
 
     def pack_kernel(self, key: np.uint64, crn: bool) -> MeshKernel:
         """The kernel inputs of this model under stream key ``key``."""
         cfg, f, s = self.config, self.shape_field, self.sdf
         c = self.candidates
         return MeshKernel(
-            sdf=s.values, origin=np.asarray(s.origin, float), cell=float(s.cell),
+            sdf=s.values,
+            origin=np.asarray(s.origin, float),
+            cell=float(s.cell),
             hi=s.origin + s.cell * (np.asarray(s.shape, float) - 1.0),
             has_field=f is not None,
             f_origin=np.asarray(f.origin if f is not None else np.zeros(3), float),
             f_cell=float(f.cell if f is not None else 1.0),
-            centers=c.centers, axes=c.axes, approaches=c.approaches,
-            key=np.uint64(key), crn=bool(crn), com=self.com,
-            sigma_t=cfg.sigma_t, sigma_r=cfg.sigma_r, sigma_gt=cfg.sigma_grasp_t,
-            sigma_gr=cfg.sigma_grasp_r, mu_mean=cfg.mu_mean, mu_std=cfg.mu_std,
-            grip=self.grip_array(), facets=cfg.friction_cone, torsion=cfg.torsion,
+            centers=c.centers,
+            axes=c.axes,
+            approaches=c.approaches,
+            key=np.uint64(key),
+            crn=bool(crn),
+            com=self.com,
+            sigma_t=cfg.sigma_t,
+            sigma_r=cfg.sigma_r,
+            sigma_gt=cfg.sigma_grasp_t,
+            sigma_gr=cfg.sigma_grasp_r,
+            mu_mean=cfg.mu_mean,
+            mu_std=cfg.mu_std,
+            grip=self.grip_array(),
+            facets=cfg.friction_cone,
+            torsion=cfg.torsion,
             closure=CLOSURE_LP if cfg.closure == "lp" else CLOSURE_NGUYEN,
+        )
+
+    def with_grasps(
+        self, centers: np.ndarray, axes: np.ndarray, approaches: np.ndarray
+    ) -> MeshGraspModel:
+        """A copy of this model whose candidates are the given grasps.
+
+        Parameters
+        ----------
+        centers : (K, 3) float
+            Grasp centres (m, mesh frame).
+        axes, approaches : (K, 3) float
+            Closing axes and approach directions (normalised here; the
+            approach is made perpendicular to the axis).
+
+        Returns
+        -------
+        MeshGraspModel
+            Contacts and normals are those on the mean shape (zeros where the
+            jaws do not close there).
+        """
+        c = np.ascontiguousarray(centers, dtype=np.float64).reshape(-1, 3)
+        a = np.asarray(axes, dtype=np.float64).reshape(-1, 3)
+        b = np.asarray(approaches, dtype=np.float64).reshape(-1, 3)
+        if not (c.shape == a.shape == b.shape) or c.shape[0] == 0:
+            raise ConfigError("centers, axes and approaches must be (K, 3) arrays of one K >= 1")
+        a = a / np.linalg.norm(a, axis=1, keepdims=True)
+        b = b - np.sum(a * b, axis=1, keepdims=True) * a
+        norm = np.linalg.norm(b, axis=1, keepdims=True)
+        if not (norm > 1e-9).all():
+            raise ConfigError("an approach is parallel to its closing axis")
+        b = b / norm
+        geo = grasp_geometry(self.sdf, self.grip_array(), c, a, b)
+        cand = Candidates(
+            centers=c,
+            axes=np.ascontiguousarray(a),
+            approaches=np.ascontiguousarray(b),
+            contacts=geo[:, :6].reshape(-1, 2, 3).copy(),
+            normals=geo[:, 6:].reshape(-1, 2, 3).copy(),
+        )
+        return MeshGraspModel(
+            self.mesh,
+            self.config,
+            self.gripper,
+            self.sdf,
+            self.shape_field,
+            cand,
+            self.com,
+            self.observed,
         )
 
     def sampler(self, seed: int = 0, *, crn: bool = True) -> MeshRewardSampler:
@@ -146,7 +222,8 @@ class MeshGraspModel(GraspModel):
         c = self.candidates
         r = self.rotation(k)
         return {
-            "frame": "mesh", "unit": "m",
+            "frame": "mesh",
+            "unit": "m",
             "center": c.centers[k].tolist(),
             "rotation": r.tolist(),
             "quaternion": quaternion_wxyz(r).tolist(),
@@ -160,9 +237,15 @@ class MeshGraspModel(GraspModel):
         }
 
     def fingerprint(self) -> str:
-        payload = json.dumps({"model": MODEL_VERSION, "mesh": self.mesh.digest,
-                              "config": self.config.to_dict(),
-                              "gripper": self.gripper.to_dict()}, sort_keys=True)
+        payload = json.dumps(
+            {
+                "model": MODEL_VERSION,
+                "mesh": self.mesh.digest,
+                "config": self.config.to_dict(),
+                "gripper": self.gripper.to_dict(),
+            },
+            sort_keys=True,
+        )
         return hashlib.sha256(payload.encode()).hexdigest()
 
     def draw(self, ax: Any, arms: Sequence[int]) -> None:
@@ -218,17 +301,34 @@ def build(spec: str | Path | Mesh, cfg: Any = None) -> MeshGraspModel:
         com = sdf.origin + sdf.cell * inside.mean(axis=0)
     else:
         com = 0.5 * (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0))
-    observed = observed_points(mesh.vertices, mesh.faces, azimuth=config.camera_azimuth,
-                               elevation=config.camera_elevation,
-                               distance=config.camera_distance, fov=config.camera_fov,
-                               pixels=config.camera_pixels)
+    observed = observed_points(
+        mesh.vertices,
+        mesh.faces,
+        azimuth=config.camera_azimuth,
+        elevation=config.camera_elevation,
+        distance=config.camera_distance,
+        fov=config.camera_fov,
+        pixels=config.camera_pixels,
+    )
     field = None
     if config.shape_noise > 0:
         hi = sdf.origin + sdf.cell * (np.asarray(sdf.shape, float) - 1.0)
-        field = build_field(sdf.origin, hi, observed, sensor_noise=config.sensor_noise,
-                            shape_noise=config.shape_noise, length_scale=config.length_scale)
+        field = build_field(
+            sdf.origin,
+            hi,
+            observed,
+            sensor_noise=config.sensor_noise,
+            shape_noise=config.shape_noise,
+            length_scale=config.length_scale,
+        )
     model = MeshGraspModel(mesh, config, gripper, sdf, field, None, com, observed)  # type: ignore[arg-type]
     model.candidates = sample_candidates(
-        mesh, sdf, model.grip_array(), n_grasps=config.n_grasps,
-        n_approaches=config.n_approaches, mu=config.candidate_mu, seed=config.seed)
+        mesh,
+        sdf,
+        model.grip_array(),
+        n_grasps=config.n_grasps,
+        n_approaches=config.n_approaches,
+        mu=config.candidate_mu,
+        seed=config.seed,
+    )
     return model

@@ -43,8 +43,9 @@ class MeshRewardSampler:
     #: Rewards are pure functions of (seed, arm, pull) for any pull index.
     fresh_pulls = True
 
-    def __init__(self, model, seed: int = 0, *, crn: bool = True,
-                 cache_bytes: int = 512 * 2**20) -> None:
+    def __init__(
+        self, model, seed: int = 0, *, crn: bool = True, cache_bytes: int = 512 * 2**20
+    ) -> None:
         self.model = model
         self.seed = int(seed)
         self.crn = bool(crn)
@@ -95,8 +96,13 @@ class MeshRewardSampler:
         if not self.crn:
             out = np.empty((arms.size, *self._field.shape), np.float32)
             for e in range(arms.size):
-                z = normals_block(self._key, STREAM_SHAPE_INDEPENDENT, arms[e : e + 1],
-                                  int(pulls[e]), self._field.size)
+                z = normals_block(
+                    self._key,
+                    STREAM_SHAPE_INDEPENDENT,
+                    arms[e : e + 1],
+                    int(pulls[e]),
+                    self._field.size,
+                )
                 out[e] = self._field.sample(z)[0]
             return out, np.arange(arms.size, dtype=np.int64)
         if pulls.size == 1:

@@ -61,7 +61,9 @@ class SdfGrid:
 
     def __post_init__(self) -> None:
         if self.values.ndim != 3 or min(self.values.shape) < 2:
-            raise ConfigError(f"an SDF grid must be 3D with >= 2 nodes a side, got {self.values.shape}")
+            raise ConfigError(
+                f"an SDF grid must be 3D with >= 2 nodes a side, got {self.values.shape}"
+            )
         if not self.cell > 0:
             raise ConfigError(f"cell must be > 0, got {self.cell!r}")
 
@@ -108,8 +110,9 @@ def grid_layout(lo: np.ndarray, hi: np.ndarray, grid: int, padding: int):
     return origin, cell, dims
 
 
-def build_sdf(vertices: np.ndarray, faces: np.ndarray, grid: int = 100,
-              padding: int = 5) -> SdfGrid:
+def build_sdf(
+    vertices: np.ndarray, faces: np.ndarray, grid: int = 100, padding: int = 5
+) -> SdfGrid:
     """The signed-distance grid of a triangle mesh.
 
     Parameters
