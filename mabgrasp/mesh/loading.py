@@ -135,7 +135,7 @@ def load_mesh(path: str | Path, *, scale: float = 1.0, max_faces: int = 2_000_00
             f"(limit {max_faces:,} faces); simplify the mesh first"
         )
     try:
-        loaded = trimesh.load(str(p), force="mesh", process=True)
+        loaded = trimesh.load(str(p), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise MeshError(
             f"{p.name} is not a readable mesh: {type(exc).__name__}: "
