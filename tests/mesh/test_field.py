@@ -14,8 +14,9 @@ N = 3000  # samples; the standard error of a variance estimate is sqrt(2 / N) = 
 
 
 def _model():
-    cfg = MeshConfig(grid=40, n_grasps=20, shape_noise=0.004, sensor_noise=0.0005,
-                     length_scale=0.012)
+    cfg = MeshConfig(
+        grid=40, n_grasps=20, shape_noise=0.004, sensor_noise=0.0005, length_scale=0.012
+    )
     return build(box((0.03, 0.04, 0.05)), cfg)
 
 

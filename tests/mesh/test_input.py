@@ -62,9 +62,11 @@ def test_nan_vertices(tmp_path):
 def test_ten_million_faces_refused_before_loading(tmp_path):
     p = tmp_path / "huge.ply"
     # A header declaring 10^7 faces and no body: refusal must not read further.
-    p.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 5000000\n"
-                  b"property float x\nproperty float y\nproperty float z\n"
-                  b"element face 10000000\nproperty list uchar int vertex_indices\nend_header\n")
+    p.write_bytes(
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 5000000\n"
+        b"property float x\nproperty float y\nproperty float z\n"
+        b"element face 10000000\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     with pytest.raises(MeshError) as e:
         load_mesh(p)
     assert "10,000,000 faces" in _one_line(e) and "GiB" in _one_line(e)
@@ -87,8 +89,11 @@ def test_gripper_file_with_negative_width(tmp_path):
         load_gripper(str(p))
     assert "max_width" in _one_line(e)
     t = tmp_path / "ok.toml"
-    t.write_text("\n".join(f"{k} = {json.dumps(v)}" for k, v in GRIPPERS["franka"].to_dict().items()
-                           if k != "name"))
+    t.write_text(
+        "\n".join(
+            f"{k} = {json.dumps(v)}" for k, v in GRIPPERS["franka"].to_dict().items() if k != "name"
+        )
+    )
     assert load_gripper(str(t)).max_width == GRIPPERS["franka"].max_width
     with pytest.raises(MeshError, match="unknown gripper"):
         load_gripper("robotiq-9000")
@@ -102,8 +107,14 @@ def test_config_round_trips_through_toml_and_validates():
     cfg = MeshConfig(grid=80, sigma_t=0.004, gripper="franka", closure="nguyen", seed=7)
     back = MeshConfig.from_dict(tomllib.loads(_toml(cfg.to_dict())))
     assert back == cfg
-    for bad in ({"grid": 8}, {"sigma_t": -1.0}, {"closure": "hull"}, {"mu_mean": float("nan")},
-                {"sensor_noise": 0.01, "shape_noise": 0.001}, {"n_grasps": 0}):
+    for bad in (
+        {"grid": 8},
+        {"sigma_t": -1.0},
+        {"closure": "hull"},
+        {"mu_mean": float("nan")},
+        {"sensor_noise": 0.01, "shape_noise": 0.001},
+        {"n_grasps": 0},
+    ):
         with pytest.raises(ConfigError):
             MeshConfig(**bad)
     with pytest.raises(ConfigError, match="unknown mesh settings"):

@@ -18,8 +18,16 @@ from mabgrasp.models.contract import GraspModel
 from .solids import box, sphere
 
 #: No noise at all: a pull is the mean shape's geometry at mu = 0.5.
-EXACT = MeshConfig(grid=48, shape_noise=0.0, sigma_t=0.0, sigma_r=0.0, sigma_grasp_t=0.0,
-                   sigma_grasp_r=0.0, mu_std=0.0, n_grasps=100)
+EXACT = MeshConfig(
+    grid=48,
+    shape_noise=0.0,
+    sigma_t=0.0,
+    sigma_r=0.0,
+    sigma_grasp_t=0.0,
+    sigma_grasp_r=0.0,
+    mu_std=0.0,
+    n_grasps=100,
+)
 
 
 def _rewards(model, n=16):
@@ -87,12 +95,19 @@ def test_contract_and_output(noisy_box):
     np.testing.assert_allclose(r[:, 0], g["axis"])
     # The quaternion (w, x, y, z) rotates e_x to the closing axis.
     w, x, y, z = g["quaternion"]
-    q_rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    q_rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     np.testing.assert_allclose(q_rot, r, atol=1e-9)
     assert len(m.fingerprint()) == 64
-    assert m.fingerprint() != build(box((0.03, 0.05, 0.07)), m.config.replace(sigma_t=0.004)).fingerprint()
+    assert (
+        m.fingerprint()
+        != build(box((0.03, 0.05, 0.07)), m.config.replace(sigma_t=0.004)).fingerprint()
+    )
 
 
 def test_contacts_on_the_surface_and_width_within_opening(noisy_box):
@@ -147,8 +162,9 @@ def test_equivariance_under_a_rigid_motion():
     bm = b.with_grasps(c.centers @ rot.T + shift, c.axes @ rot.T, c.approaches @ rot.T)
     ok = np.linalg.norm(bm.candidates.contacts[:, 0], axis=1) > 0
     assert ok.mean() > 0.8
-    np.testing.assert_allclose(bm.candidates.contacts[ok] - shift, c.contacts[ok] @ rot.T,
-                               atol=0.5 * a.sdf.cell)
+    np.testing.assert_allclose(
+        bm.candidates.contacts[ok] - shift, c.contacts[ok] @ rot.T, atol=0.5 * a.sdf.cell
+    )
     n = 400
     pa = a.sampler(4).brute_force(n)
     pb = bm.sampler(4).brute_force(n)
@@ -160,5 +176,6 @@ def test_equivariance_under_a_rigid_motion():
 
 def test_quaternion_of_identity_and_half_turn():
     np.testing.assert_allclose(quaternion_wxyz(np.eye(3)), [1, 0, 0, 0])
-    np.testing.assert_allclose(quaternion_wxyz(np.diag([1.0, -1.0, -1.0])), [0, 1, 0, 0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        quaternion_wxyz(np.diag([1.0, -1.0, -1.0])), [0, 1, 0, 0], atol=1e-12
+    )
