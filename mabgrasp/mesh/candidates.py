@@ -172,7 +172,7 @@ def grasp_geometry(
     Parameters
     ----------
     sdf : SdfGrid
-    grip : (6,) float64
+    grip : (7,) float64
     centers, axes, approaches : (K, 3) float64
 
     Returns
@@ -212,7 +212,7 @@ def sample_candidates(
         The object (metres).
     sdf : SdfGrid
         Its mean signed distance.
-    grip : (6,) float64
+    grip : (7,) float64
         Gripper figures as :func:`mabgrasp.mesh.jaws.close_jaws` takes them.
     n_grasps, n_approaches : int
     mu : float

@@ -14,7 +14,7 @@ Defaults and their sources:
   (GPIS in the spirit of Laskey et al., Sec. IV; ``shape_noise = 0`` is the exact
   mesh, Dex-Net 1.0's setting).
 - camera: azimuth 45 deg, elevation 30 deg, 0.5 m from the mesh's centre, 60 deg
-  field of view, 160 x 120 pixels: a wrist or head camera looking down at the
+  field of view, 320 x 240 pixels: a wrist or head camera looking down at the
   object from one side.
 - ``friction_cone = 8`` facets, ``torsion = 0.005`` m (soft-finger torsional
   friction, moment <= torsion * mu * normal force; Dex-Net's soft-finger model).
@@ -95,7 +95,7 @@ class MeshConfig:
     camera_elevation: float = 30.0
     camera_distance: float = 0.5
     camera_fov: float = 60.0
-    camera_pixels: int = 160
+    camera_pixels: int = 320
     sensor_noise: float = 0.0005
     shape_noise: float = 0.003
     length_scale: float = 0.01

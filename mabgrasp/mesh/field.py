@@ -30,7 +30,6 @@ Ch. 5).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -152,11 +151,3 @@ def build_field(
     return ShapeField(
         origin=origin, cell=float(cell), factors=factors, std=std, length_scale=float(length_scale)
     )
-
-
-def field_memory(shape: ShapeField) -> int:
-    """Bytes of one float32 sample."""
-    return 4 * shape.size
-
-
-_ = math  # math kept for docstring formulas' readers

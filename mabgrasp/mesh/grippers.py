@@ -41,9 +41,9 @@ class Gripper:
     pad_depth : float
         Finger thickness along the closing axis (outside the pad face).
     finger_length : float
-        From the pad centre back to the palm face along the approach.
-    palm_depth : float
-        Palm thickness along the approach (checked for collision as a slab).
+        From the pad centre back to the palm face along the approach. The palm
+        and the arm behind it are taken to fill the gripper's cross-section all
+        the way back (the path the hand came along), so no palm depth is needed.
     """
 
     name: str
@@ -53,7 +53,6 @@ class Gripper:
     pad_height: float
     pad_depth: float
     finger_length: float
-    palm_depth: float
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -93,7 +92,6 @@ GRIPPERS: dict[str, Gripper] = {
             pad_height=0.037,
             pad_depth=0.008,
             finger_length=0.045,
-            palm_depth=0.02,
         ),
         Gripper(
             "franka",
@@ -103,7 +101,6 @@ GRIPPERS: dict[str, Gripper] = {
             pad_height=0.02,
             pad_depth=0.008,
             finger_length=0.045,
-            palm_depth=0.02,
         ),
         Gripper(
             "yumi",
@@ -113,7 +110,6 @@ GRIPPERS: dict[str, Gripper] = {
             pad_height=0.02,
             pad_depth=0.005,
             finger_length=0.03,
-            palm_depth=0.02,
         ),
     )
 }

@@ -9,7 +9,8 @@ open to ``half = max_width / 2`` on either side of ``c`` and close along
 It fails if, at the open width, a finger or the palm is in the object, or if
 anything lies behind the palm within the gripper's cross-section (the path the
 hand came along): six lines on the two pads' inner faces, from the finger tip
-back to the palm face, and three lines (at both fingers and midway) from the
+back to the palm face, and three lines (at both fingers' outer faces and
+midway) from the
 palm face back to the grid's edge. Lines are
 checked by sphere tracing, which needs the field to be a distance (the mean
 grid is one to ~0.15 cells; a perturbation of a few mm with a correlation
@@ -159,10 +160,10 @@ def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
     ----------
     g : Surface
         The sampled SDF (mean grid and perturbation).
-    grip : (6,) float64
-        ``half_open, min_width, pad_width, pad_height, finger_length, reach``
-        (m); ``reach`` bounds the lines checked behind the palm (the grid's
-        diagonal).
+    grip : (7,) float64
+        ``half_open, min_width, pad_width, pad_height, finger_length, reach,
+        pad_depth`` (m); ``reach`` bounds the lines checked behind the palm
+        (the grid's diagonal).
     c0, c1, c2, a0, a1, a2, b0, b1, b2 : float
         Centre ``c`` (m), unit closing axis ``a``, unit approach ``b``
         (perpendicular to ``a``).
@@ -194,11 +195,12 @@ def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
             if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], tip + fl):
                 return 1
     # Palm and the path the hand came along: three lines from the palm face
-    # back to the grid's edge, at both fingers and between them.
+    # back to the grid's edge, at both fingers' outer faces and midway.
+    outer = half + grip[6]
     for along in (-1.0, 0.0, 1.0):
-        px = c[0] + along * half * a[0] - fl * b[0]
-        py = c[1] + along * half * a[1] - fl * b[1]
-        pz = c[2] + along * half * a[2] - fl * b[2]
+        px = c[0] + along * outer * a[0] - fl * b[0]
+        py = c[1] + along * outer * a[1] - fl * b[1]
+        pz = c[2] + along * outer * a[2] - fl * b[2]
         if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], reach):
             return 1
     s1 = _march(

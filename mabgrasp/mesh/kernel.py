@@ -78,8 +78,9 @@ class MeshKernel(NamedTuple):
         Object and gripper pose noise (m, rad).
     mu_mean, mu_std : float
         Friction law.
-    grip : (6,) float64
-        ``half_open, min_width, pad_width, pad_height, finger_length, reach`` (m).
+    grip : (7,) float64
+        ``half_open, min_width, pad_width, pad_height, finger_length, reach,
+        pad_depth`` (m).
     facets : int
         Friction-cone facets.
     torsion : float

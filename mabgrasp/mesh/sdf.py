@@ -1,11 +1,13 @@
 """A padded signed-distance grid of a triangle mesh, with trilinear lookups.
 
 Distances are exact point-to-triangle distances (Ericson, *Real-Time Collision
-Detection*, 2005, Sec. 5.1.5) in a narrow band of cells around every triangle;
-beyond the band each node takes the exact distance to the triangle closest to
-its nearest band node (a one-pass closest-triangle propagation, as Bridson's
-``makelevelset3`` sweeps do, with scipy's exact Euclidean distance transform
-finding the nearest band node).
+Detection*, 2005, Sec. 5.1.5) in a band of ``BAND`` cells around every
+triangle. Beyond the band, each node first takes the exact distance to the
+triangle closest to its nearest band node (scipy's exact Euclidean distance
+transform finds that node), then two raster sweeps pass closest triangles
+between neighbours, as Bridson's ``makelevelset3`` does with eight. Measured
+errors are in ``_OCTANTS``' comment; every distance is that of some triangle,
+so it can only overestimate, by at most ~0.15 cells off the band.
 
 The sign comes from ray-parity voting: along each grid axis, every column of
 nodes is crossed by the mesh at known heights; a node's parity below and above
@@ -13,9 +15,13 @@ it are two votes, so three axes give six. On a closed mesh all six agree. A
 column through a hole in a scan has an odd number of crossings and splits its
 two votes one-one, so a node is misread only if all three of its columns pass
 through holes (then the tie is read as outside). Parity ignores face
-orientation, so inverted or mixed windings (``spray.obj``) read right too, which
-a winding number would not. ``experiments/bench_mesh.py`` measures the sign on
-the five non-watertight OCRTOC scans.
+orientation, so inverted or mixed windings (``spray.obj``, whose volume is
+negative) read right too, which a winding number would not.
+``experiments/bench_mesh.py`` measures the sign on the five non-watertight
+OCRTOC scans against points on which seven random rays agree: the six votes
+read all of them right but one of 27 inside ``clear_box_2`` (924 open edges),
+where the z axis alone reads a quarter right and Open3D's single-ray parity
+disagrees with the votes on 16% of the grid's nodes.
 """
 
 from __future__ import annotations
