@@ -166,10 +166,14 @@ def bench_sign(n_points: int) -> None:
         z_pt = z_in[tuple(node.T)]
         six_in = d < 0
         ki, ko = known_in & clear, known_out & clear
+        o3d_in = _open3d_inside(m, pts)
+        o3d_txt = ""
+        if o3d_in is not None:
+            o3d_txt = f"; Open3D {np.mean(o3d_in[ki]):.3f} / {np.mean(~o3d_in[ko]):.3f}"
         print(
-            f"  {name:17s} known inside {ki.sum():3d}: six votes {np.mean(six_in[ki]):.3f}, "
-            f"z only {np.mean(z_pt[ki]):.3f} negative; known outside {ko.sum():3d}: six votes "
-            f"{np.mean(~six_in[ko]):.3f}, z only {np.mean(~z_pt[ko]):.3f} positive"
+            f"  {name:17s} known inside {ki.sum():3d}, outside {ko.sum():3d}, read right by: "
+            f"six votes {np.mean(six_in[ki]):.3f} / {np.mean(~six_in[ko]):.3f}, "
+            f"z axis only {np.mean(z_pt[ki]):.3f} / {np.mean(~z_pt[ko]):.3f}{o3d_txt}"
         )
 
 

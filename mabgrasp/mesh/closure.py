@@ -43,7 +43,7 @@ __all__ = [
 _EPS = 1e-9
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _tangents(nx, ny, nz, vx, vy, vz):
     """Unit tangents ``t1, t2`` at normal ``n``: ``t1`` along ``v``'s part
     perpendicular to ``n`` (any perpendicular if ``v`` is parallel)."""

@@ -9,10 +9,14 @@ Defaults and their sources:
 - ``sigma_grasp_t = 0.0025`` m, ``sigma_grasp_r = 0.05`` rad: gripper pose
   noise (mabgrasp's choice: half the object's, a calibrated arm's error).
 - ``sensor_noise = 0.0005`` m: a structured-light depth sensor at ~0.5 m.
-- ``shape_noise = 0.003`` m, ``length_scale = 0.01`` m: the standard
+- ``shape_noise = 0.002`` m, ``length_scale = 0.015`` m: the standard
   deviation of the SDF where the camera saw nothing and its correlation length
   (GPIS in the spirit of Laskey et al., Sec. IV; ``shape_noise = 0`` is the exact
-  mesh, Dex-Net 1.0's setting).
+  mesh, Dex-Net 1.0's setting). The field's slope, which tilts the contact
+  normals, has standard deviation ``shape_noise / length_scale`` per axis
+  (0.13, ~8 deg, against the 27 deg friction cone at mu = 0.5); 3 mm over
+  10 mm tilted normals by ~17 deg and halved the mean P_F on blue_cup
+  (0.51 -> 0.28).
 - camera: azimuth 45 deg, elevation 30 deg, 0.5 m from the mesh's centre, 60 deg
   field of view, 320 x 240 pixels: a wrist or head camera looking down at the
   object from one side.
@@ -97,8 +101,8 @@ class MeshConfig:
     camera_fov: float = 60.0
     camera_pixels: int = 320
     sensor_noise: float = 0.0005
-    shape_noise: float = 0.003
-    length_scale: float = 0.01
+    shape_noise: float = 0.002
+    length_scale: float = 0.015
     sigma_t: float = 0.005
     sigma_r: float = 0.1
     sigma_grasp_t: float = 0.0025

@@ -64,7 +64,7 @@ MIN_STEP = 0.5
 TOL = 0.02
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _tri(values, ox, oy, oz, inv, x, y, z):
     nx, ny, nz = values.shape
     gx = min(max((x - ox) * inv, 0.0), nx - 1.000001)
@@ -81,7 +81,7 @@ def _tri(values, ox, oy, oz, inv, x, y, z):
     return c0 + fz * (c1 - c0)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def field_at(g, x, y, z):
     """The sampled signed distance (m) at ``(x, y, z)``; ``g`` is a
     :class:`~mabgrasp.mesh.kernel.Surface`."""
@@ -91,7 +91,7 @@ def field_at(g, x, y, z):
     return d
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def field_grad(g, x, y, z):
     """Unit outward normal: the central-difference gradient of :func:`field_at`
     with a half-cell step (smoother than the trilinear cell's own slope)."""

@@ -144,7 +144,7 @@ def exp_so3(wx, wy, wz):
     return r
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _friction(kern, k, j):
     z, _ = normal_pair(kern.key, STREAM_FRICTION, k, j, 0)
     mu = kern.mu_mean + kern.mu_std * z

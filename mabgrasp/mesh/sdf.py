@@ -161,7 +161,7 @@ def build_sdf(
     return SdfGrid(values=values, origin=origin, cell=cell)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _closest_sq(px, py, pz, t):
     """Squared distance from ``p`` to triangle ``t`` ((3, 3)), Ericson's regions."""
     ax, ay, az = t[0, 0], t[0, 1], t[0, 2]
@@ -368,7 +368,7 @@ def _parity_inside(g: np.ndarray, dims: np.ndarray) -> np.ndarray:
     return _parity_votes(g, np.asarray(dims, dtype=np.int64)) >= 4
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def sdf_at(values, origin, cell, p):
     """Trilinear signed distance at point ``p`` ((3,) m); clamped to the grid."""
     nx, ny, nz = values.shape

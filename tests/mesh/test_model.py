@@ -179,3 +179,19 @@ def test_quaternion_of_identity_and_half_turn():
     np.testing.assert_allclose(
         quaternion_wxyz(np.diag([1.0, -1.0, -1.0])), [0, 1, 0, 0], atol=1e-12
     )
+
+
+def test_draw_renders_a_png_headless(noisy_box, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mabgrasp.mesh.draw import save_png
+
+    save_png(noisy_box, str(tmp_path / "g.png"), [0, 1, 2])
+    assert (tmp_path / "g.png").stat().st_size > 10_000
+    fig, ax = plt.subplots()  # a 2D axes is replaced by a 3D one in place
+    noisy_box.draw(ax, [0])
+    assert any(hasattr(a, "zaxis") for a in fig.axes)
+    plt.close(fig)
