@@ -43,6 +43,14 @@ __all__ = ["SdfGrid", "build_sdf", "grid_layout", "sdf_at", "sdf_gradient"]
 #: eight octants (Bridson's), which cost four times as much.
 _OCTANTS = [(1, 1, 1), (-1, -1, -1)]
 
+#: Peak bytes per node while building: distances (8), closest triangles (8),
+#: the EDT's index arrays (3 x 8), its mask and the votes (2), float32 values (4),
+#: rounded up.
+BYTES_PER_NODE = 56
+
+#: Largest grid built (about 4.5 GiB at the peak).
+MAX_NODES = 80_000_000
+
 #: Half-width (cells) of the band of exact distances around each triangle.
 BAND = 2.0
 
@@ -139,6 +147,13 @@ def build_sdf(
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.ascontiguousarray(faces, dtype=np.int64)
     origin, cell, dims = grid_layout(v.min(axis=0), v.max(axis=0), grid, padding)
+    nodes = int(np.prod(dims))
+    if nodes > MAX_NODES:
+        raise ConfigError(
+            f"mesh.grid {grid} makes {nodes:,} SDF nodes, "
+            f"~{nodes * BYTES_PER_NODE / 2**30:.1f} GiB to build (limit {MAX_NODES:,} nodes); "
+            "use a smaller grid"
+        )
     tri = np.ascontiguousarray(v[f])  # (F, 3, 3)
     g = (tri - origin) / cell  # triangles in grid units
     dist = np.full(tuple(dims), np.inf)

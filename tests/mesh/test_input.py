@@ -128,3 +128,13 @@ def test_build_reads_cfg_mesh_or_defaults():
 
     m = build(box(), SimpleNamespace(mesh=MeshConfig(grid=32, n_grasps=10, shape_noise=0.0)))
     assert m.config.grid == 32 and m.n_arms <= 10
+
+
+def test_huge_grid_refused_by_its_memory_estimate():
+    from mabgrasp.mesh.sdf import build_sdf
+
+    from .solids import box
+
+    m = box()
+    with pytest.raises(ConfigError, match="mesh.grid 1000.*GiB"):
+        build_sdf(m.vertices, m.faces, grid=1000)
