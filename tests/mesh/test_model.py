@@ -195,3 +195,18 @@ def test_draw_renders_a_png_headless(noisy_box, tmp_path):
     noisy_box.draw(ax, [0])
     assert any(hasattr(a, "zaxis") for a in fig.axes)
     plt.close(fig)
+
+
+def test_sampler_pickles_and_independent_sampling_reproduces(noisy_box):
+    import pickle
+
+    s = noisy_box.sampler(5)
+    arms = np.arange(noisy_box.n_arms).repeat(2)
+    pulls = np.tile([0, 33], noisy_box.n_arms)
+    a = s.pull(arms, pulls)
+    b = pickle.loads(pickle.dumps(s)).pull(arms, pulls)  # as Ray ships it to a worker
+    np.testing.assert_array_equal(a, b)
+    ind = noisy_box.sampler(5, crn=False)
+    c = ind.pull(arms[:60], pulls[:60])
+    np.testing.assert_array_equal(c, noisy_box.sampler(5, crn=False).pull(arms[:60], pulls[:60]))
+    assert c.dtype == np.float64 and set(np.unique(c)) <= {0.0, 1.0}
