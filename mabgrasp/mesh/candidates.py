@@ -1,6 +1,6 @@
 """Candidate grasps by antipodal sampling on the mesh surface.
 
-As Dex-Net's ``AntipodalGraspSampler`` (Mahler et al., ICRA 2016, Sec. VI): a
+As Dex-Net's ``AntipodalGraspSampler`` (Mahler et al., ICRA 2016; BerkeleyAutomation/dex-net): a
 point on the surface (area-weighted), a closing direction drawn inside its
 friction cone (half-angle ``atan(candidate_mu)``, pointing into the object), the
 opposite contact where that line leaves the object (marched in the SDF), kept

@@ -3,15 +3,15 @@
 Defaults and their sources:
 
 - ``grid = 100``, ``padding = 5``: Dex-Net 1.0's SDF (Mahler et al., ICRA 2016,
-  Sec. VI: 100^3 nodes, 5 cells of padding); here the longest side has 100 nodes.
+  100^3 nodes, 5 cells of padding); here the longest side has 100 nodes.
 - ``sigma_t = 0.005`` m, ``sigma_r = 0.1`` rad, friction ``N(0.5, 0.1)``:
-  Dex-Net 1.0's object-pose and friction uncertainty (Sec. VI).
+  Dex-Net 1.0's object-pose and friction uncertainty.
 - ``sigma_grasp_t = 0.0025`` m, ``sigma_grasp_r = 0.05`` rad: gripper pose
   noise (mabgrasp's choice: half the object's, a calibrated arm's error).
 - ``sensor_noise = 0.0005`` m: a structured-light depth sensor at ~0.5 m.
 - ``shape_noise = 0.002`` m, ``length_scale = 0.015`` m: the standard
   deviation of the SDF where the camera saw nothing and its correlation length
-  (GPIS in the spirit of Laskey et al., Sec. IV; ``shape_noise = 0`` is the exact
+  (GPIS in the spirit of Laskey et al.; ``shape_noise = 0`` is the exact
   mesh, Dex-Net 1.0's setting). The field's slope, which tilts the contact
   normals, has standard deviation ``shape_noise / length_scale`` per axis
   (0.13, ~8 deg, against the 27 deg friction cone at mu = 0.5); 3 mm over

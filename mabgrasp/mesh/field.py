@@ -1,6 +1,6 @@
 """Shape uncertainty in 3D: the SDF as a Gaussian field with Kronecker structure.
 
-Following the GPIS of Laskey et al. (Sec. IV) for volumes, the sampled signed
+Following the GPIS shape model of Laskey et al. for volumes, the sampled signed
 distance is ``sdf(x) = m(x) + delta(x)``: ``m`` is the mean (the mesh's own SDF,
 which the observation is taken to agree with), and ``delta`` a zero-mean
 Gaussian field

@@ -18,10 +18,11 @@ through holes (then the tie is read as outside). Parity ignores face
 orientation, so inverted or mixed windings (``spray.obj``, whose volume is
 negative) read right too, which a winding number would not.
 ``experiments/bench_mesh.py`` measures the sign on the five non-watertight
-OCRTOC scans against points on which seven random rays agree: the six votes
-read all of them right but one of 27 inside ``clear_box_2`` (924 open edges),
-where the z axis alone reads a quarter right and Open3D's single-ray parity
-disagrees with the votes on 16% of the grid's nodes.
+OCRTOC scans against random points on which seven random rays agree: with 300
+points a mesh the six votes read every one right (with 150, all but one of 27
+inside ``clear_box_2``, 924 open edges), where the z axis alone reads 20% of
+``clear_box_2``'s inside points right and Open3D's ray parity 91% of its
+outside ones.
 """
 
 from __future__ import annotations
