@@ -32,6 +32,10 @@ class PolicyContext:
         centre when these arms are a subset of it, so a subset's kernel is the
         whole problem's (:class:`~mabgrasp.bandits.similarity.GraspFeatures`);
         None: these centres' mean.
+    embedding : (K, D) float64, optional
+        3D grasps embedded for the correlated kernel
+        (:func:`~mabgrasp.bandits.embedding.grasp_embedding`), when the arms are
+        3D grasps; the kernel is ``exp(-|e_i - e_j|^2 / 2)``.
     """
 
     n_arms: int
@@ -40,6 +44,7 @@ class PolicyContext:
     angles: np.ndarray | None = field(default=None, repr=False)
     seed: int = 0
     origin: np.ndarray | None = field(default=None, repr=False)
+    embedding: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "n_arms", check_int("n_arms", self.n_arms, 1))
@@ -53,6 +58,10 @@ class PolicyContext:
             raise ConfigError(f"angles must have shape ({k},), got {np.shape(self.angles)}")
         if self.origin is not None and np.shape(self.origin) != (2,):
             raise ConfigError(f"origin must have shape (2,), got {np.shape(self.origin)}")
+        if self.embedding is not None and (np.ndim(self.embedding) != 2
+                                           or np.shape(self.embedding)[0] != k):
+            raise ConfigError(f"embedding must have shape ({k}, D), got "
+                              f"{np.shape(self.embedding)}")
 
     def subset(self, arms, budget: int | None = None) -> PolicyContext:
         """The context of ``arms`` alone (a split-scheme subset), ``budget`` its own.
@@ -62,6 +71,9 @@ class PolicyContext:
         subset is this context's restricted to it.
         """
         arms = np.asarray(arms, dtype=np.int64)
+        if self.embedding is not None:
+            return PolicyContext(arms.size, budget, seed=self.seed,
+                                 embedding=self.embedding[arms])
         if self.centers is None or self.angles is None:
             return PolicyContext(arms.size, budget, seed=self.seed)
         origin = self.centers.mean(axis=0) if self.origin is None else self.origin
@@ -80,4 +92,10 @@ class PolicyContext:
             f = model.features()
             if f.dim == 2 and f.n_arms == n:
                 return cls(n, budget, centers=f.centers, angles=f.angles(), seed=seed)
+            if f.dim == 3 and f.n_arms == n:
+                from mabgrasp.bandits.embedding import grasp_embedding
+
+                approaches = f.approaches if f.approaches is not None else np.zeros_like(f.axes)
+                return cls(n, budget, seed=seed,
+                           embedding=grasp_embedding(f.centers, f.axes, approaches))
         return cls(n, budget, seed=seed)

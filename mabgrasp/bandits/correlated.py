@@ -123,6 +123,7 @@ class CorrelatedThompson(Policy):
         self.delta = float(delta)
         self.lists = None
         self._features = None
+        self._embedded = False
         if features is not None:
             self.set_features(features)
 
@@ -134,6 +135,7 @@ class CorrelatedThompson(Policy):
     def set_features(self, features) -> None:
         """Build the neighbour lists of these grasps (once per problem)."""
         self._features = GraspFeatures.of(features)
+        self._embedded = False
         self.lists = neighbour_lists(self.kernel, self._features)
 
     def split_arms(self, m: int, rng: np.random.Generator) -> list:
@@ -159,7 +161,16 @@ class CorrelatedThompson(Policy):
         """
         super().prepare(context)
         n = self.n_arms
-        if getattr(context, "centers", None) is not None:
+        embedding = getattr(context, "embedding", None)
+        if embedding is not None:
+            # 3D grasps: the kernel of the context's embedding (its length
+            # scales are the embedding's, not this policy's planar kernel's).
+            from mabgrasp.bandits.embedding import embedding_lists
+
+            self._features = None
+            self.lists = embedding_lists(embedding, self.kernel.tol)
+            self._embedded = True
+        elif getattr(context, "centers", None) is not None:
             new, f = GraspFeatures.of(context), self._features
             same = (f is not None and f.n_arms == n
                     and all(np.array_equal(getattr(f, a), getattr(new, a))
@@ -168,6 +179,7 @@ class CorrelatedThompson(Policy):
                 self.set_features(new)
         if self.lists is None or self.lists.n_arms != n:
             self._features = None
+            self._embedded = False
             self.lists = _identity_lists(n)
         self.fs = new_corr_state(n)
         self.index_f, self.index_i, self.index_g, self._ladder = new_index_state(n)
@@ -176,7 +188,7 @@ class CorrelatedThompson(Policy):
     @property
     def correlated(self) -> bool:
         """True when grasp features link the arms (False: plain Thompson)."""
-        return self._features is not None
+        return self._features is not None or self._embedded
 
     def load_state_dict(self, state: dict) -> None:
         super().load_state_dict(state)

@@ -34,7 +34,19 @@ MODEL_FLAGS = {
     "mu_low": ("uncertainty", "mu_low"),
     "mu_high": ("uncertainty", "mu_high"),
     "pose_cov": ("uncertainty", "pose_cov"),
+    "mesh_scale": ("mesh", "scale"),
+    "mesh_grid": ("mesh", "grid"),
+    "gripper": ("mesh", "gripper"),
+    "shape_noise": ("mesh", "shape_noise"),
+    "sigma_r": ("mesh", "sigma_r"),
+    "closure": ("mesh", "closure"),
 }
+
+#: Flags that mean the same quantity in the mesh model's own units (metres):
+#: for a mesh input they set ``[mesh]`` instead of ``[uncertainty]``.
+MESH_ALIASES = {("uncertainty", "sigma_t"): ("mesh", "sigma_t"),
+                ("uncertainty", "mu_mean"): ("mesh", "mu_mean"),
+                ("uncertainty", "sigma_mu"): ("mesh", "mu_std")}
 
 #: argparse attribute -> (section, key) of every configuration flag of ``plan``:
 #: the model options, the policy and the stopping rule.
@@ -114,6 +126,20 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--pose-cov", type=pose_covariance, default=None, metavar="A,B,C|9 NUMBERS",
                    help="pose covariance over (tx, ty, phi), cells^2 and rad^2: a diagonal or "
                         "a row-major 3x3; replaces sigma-t and sigma-phi")
+    m = p.add_argument_group("3D meshes (for a mesh input --sigma-t is metres, and --mu-mean "
+                             "and --sigma-mu set the mesh's friction)")
+    m.add_argument("--mesh-scale", type=_number, default=None,
+                   help="factor applied to the mesh's coordinates (0.001 for millimetres; 1)")
+    m.add_argument("--mesh-grid", type=_int, default=None,
+                   help="SDF nodes along the mesh's longest side (100)")
+    m.add_argument("--gripper", default=None, metavar="NAME|FILE",
+                   help="gripper preset (robotiq-2f85, franka, yumi) or a TOML/JSON file")
+    m.add_argument("--shape-noise", type=_number, default=None,
+                   help="SDF std where the camera saw nothing (m; 0: the exact mesh; 0.002)")
+    m.add_argument("--sigma-r", type=_number, default=None,
+                   help="std of the object rotation, per axis (rad; 0.1)")
+    m.add_argument("--closure", choices=("lp", "nguyen"), default=None,
+                   help="force closure: exact LP on the soft-finger wrenches, or Nguyen's test")
 
 
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
@@ -140,8 +166,19 @@ def resolve_args(args, default_protocol: str = "stated"):
     :func:`mabgrasp.config.resolve.resolve`)."""
     from mabgrasp.config.resolve import flag_overrides, resolve
 
+    overrides = flag_overrides(args, PLAN_FLAGS)
+    if _is_mesh(getattr(args, "shape", None)):
+        for (sec, key), (to_sec, to_key) in MESH_ALIASES.items():
+            if key in overrides.get(sec, {}):
+                overrides.setdefault(to_sec, {})[to_key] = overrides[sec].pop(key)
     return resolve(getattr(args, "protocol", None), getattr(args, "config", None),
-                   flag_overrides(args, PLAN_FLAGS), default_protocol=default_protocol)
+                   overrides, default_protocol=default_protocol)
+
+
+def _is_mesh(spec) -> bool:
+    from mabgrasp.models.registry import model_kind
+
+    return spec is not None and model_kind(spec) == "mesh"
 
 
 def cmd_config_show(args) -> int:

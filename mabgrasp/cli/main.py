@@ -84,8 +84,8 @@ def cmd_plan(args) -> int:
         if v is not None:
             print(f"  verified P_F {v.p_f:.3f}  {100 * v.level:.0f}% CI [{v.ci_low:.3f}, "
                   f"{v.ci_high:.3f}] from {v.pulls} fresh samples (Clopper-Pearson)")
-        print(f"  jaws {_fmt(g.get('j1'))} -> {_fmt(g.get('j2'))}  contacts "
-              f"{[_fmt(c) for c in g['contacts']] if g.get('contacts') else 'none on mean shape'}")
+        for line in _grasp_lines(g):
+            print(f"  {line}")
         print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
               f"(stopped by {result.stop_reason})")
         for line in describe_frames(d):
@@ -103,6 +103,18 @@ def _gittins_notice(gamma: float, max_n: int | None = None,
     msg = build_notice(gamma, max_n, cache_dir)
     if msg:
         print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
+
+
+def _grasp_lines(g: dict) -> list[str]:
+    """The chosen grasp's geometry as text: planar jaws and contacts (grid
+    cells), or a 3D gripper pose (metres)."""
+    if "center" in g and "quaternion" in g:
+        q = ", ".join(f"{v:.3f}" for v in g["quaternion"])
+        c = ", ".join(f"{1e3 * v:.1f}" for v in g["center"])
+        return [f"gripper centre ({c}) mm  quaternion [w, x, y, z] [{q}]  "
+                f"width {1e3 * g['width']:.1f} mm"]
+    contacts = [_fmt(c) for c in g["contacts"]] if g.get("contacts") else "none on mean shape"
+    return [f"jaws {_fmt(g.get('j1'))} -> {_fmt(g.get('j2'))}  contacts {contacts}"]
 
 
 def _fmt(p) -> str:

@@ -14,6 +14,8 @@ an optional top-level ``protocol = "original"`` and one table per section:
 ``[sampling]``     :class:`~mabgrasp.config.presets.SamplingSettings`
 ``[truth]``        :class:`~mabgrasp.config.presets.TruthSettings`
 ``[experiment]``   :class:`~mabgrasp.config.presets.ExperimentSettings`
+``[mesh]``         :class:`~mabgrasp.mesh.config.MeshConfig` (3D inputs; its
+                   ``n_grasps`` and ``seed`` are ``[problem]``'s)
 ``[policy]``       :class:`PolicySettings`
 ``[stopping]``     :class:`StoppingSettings`
 
@@ -37,6 +39,7 @@ from pathlib import Path
 from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.config.presets import PROTOCOL_NAMES, Protocol, get_protocol
 from mabgrasp.errors import ConfigError, check_int, check_real
+from mabgrasp.mesh.config import MeshConfig
 
 #: Policies ``mabgrasp plan`` can run.
 POLICIES = POLICY_NAMES
@@ -109,6 +112,13 @@ class ResolvedConfig:
     protocol: Protocol
     policy: PolicySettings = field(default_factory=PolicySettings)
     stopping: StoppingSettings = field(default_factory=StoppingSettings)
+    mesh: MeshConfig = field(default_factory=MeshConfig)
+
+    def mesh_model(self) -> MeshConfig:
+        """The mesh model's settings: ``[mesh]`` with ``[problem]``'s ``n_grasps``
+        and ``seed`` (one meaning each, whatever the input)."""
+        p = self.protocol.problem
+        return dataclasses.replace(self.mesh, n_grasps=p.n_grasps, seed=p.seed)
 
     def section(self, name: str):
         """The settings object of section ``name``."""
@@ -119,7 +129,10 @@ class ResolvedConfig:
 
 _PROTOCOL_SECTIONS = ("problem", "shape", "observation", "gpis", "candidates", "uncertainty",
                       "sampling", "truth", "experiment")
-_PLAN_SECTIONS = ("policy", "stopping")
+_PLAN_SECTIONS = ("mesh", "policy", "stopping")
+
+#: Fields of a section that another section sets: section -> {key: where}.
+_SET_ELSEWHERE = {"mesh": {"n_grasps": "problem.n_grasps", "seed": "problem.seed"}}
 
 #: Sections of a configuration file, in the order :func:`to_toml` writes them.
 SECTIONS = _PROTOCOL_SECTIONS + _PLAN_SECTIONS
@@ -139,8 +152,11 @@ def _apply(obj, section: str, values: dict, where: str):
     if not isinstance(values, dict):
         raise ConfigError(f"{where}{section} must be a table of keys, got {values!r}")
     fields = {f.name: f for f in dataclasses.fields(obj)}
+    elsewhere = _SET_ELSEWHERE.get(section, {})
     changes = {}
     for key, value in values.items():
+        if key in elsewhere:
+            raise ConfigError(f"{where}{section}.{key} is set by {elsewhere[key]}")
         if key not in fields:
             raise ConfigError(f"{where}unknown key {section}.{key}; valid keys: "
                               f"{', '.join(fields)}")
@@ -266,7 +282,8 @@ def to_toml(cfg: ResolvedConfig) -> str:
         obj = cfg.section(section)
         lines += ["", f"[{section}]"]
         for f in dataclasses.fields(obj):
-            lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
+            if f.name not in _SET_ELSEWHERE.get(section, {}):
+                lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
     return "\n".join(lines) + "\n"
 
 

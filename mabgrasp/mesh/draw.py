@@ -12,7 +12,7 @@ __all__ = ["draw_model", "save_png"]
 MAX_FACES = 4000
 
 
-def draw_model(model, ax: Any, arms: list[int]) -> Any:
+def draw_model(model, ax: Any, arms: list[int], labels: list[str] | None = None) -> Any:
     """Draw ``model``'s mesh and the grasps ``arms`` (best first, the first in red).
 
     ``ax`` is a matplotlib axes; a 2D one is replaced in its figure by a 3D axes
@@ -41,7 +41,8 @@ def draw_model(model, ax: Any, arms: list[int]) -> Any:
     for rank, k in enumerate(arms):
         col = "tab:red" if rank == 0 else "tab:blue"
         p = cand.contacts[k]
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=col, lw=2 if rank == 0 else 1)
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=col, lw=2 if rank == 0 else 1,
+                label=labels[rank] if labels is not None else None)
         ax.scatter(p[:, 0], p[:, 1], p[:, 2], color=col, s=10)
         c = cand.centers[k]
         tail = c - model.gripper.finger_length * cand.approaches[k]
@@ -55,6 +56,8 @@ def draw_model(model, ax: Any, arms: list[int]) -> Any:
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title(f"{mesh.name}: {len(arms)} grasp(s)")
+    if labels is not None:
+        ax.legend(fontsize=7, loc="upper left")
     return ax
 
 

@@ -34,8 +34,9 @@ from mabgrasp.mesh.loading import Mesh, load_mesh
 from mabgrasp.mesh.sampler import MeshRewardSampler
 from mabgrasp.mesh.sdf import SdfGrid, build_sdf
 from mabgrasp.models.contract import ArmFeatures, GraspModel
+from mabgrasp.models.registry import MESH_SUFFIXES
 
-__all__ = ["MeshGraspModel", "build", "quaternion_wxyz"]
+__all__ = ["SUFFIXES", "MeshGraspModel", "build", "check", "names", "order", "quaternion_wxyz"]
 
 #: Bumped when the reward model changes meaning (part of the fingerprint).
 MODEL_VERSION = "mesh-1"
@@ -208,7 +209,8 @@ class MeshGraspModel(GraspModel):
         return MeshRewardSampler(self, seed, crn=crn)
 
     def features(self) -> ArmFeatures:
-        return ArmFeatures(centers=self.candidates.centers, axes=self.candidates.axes, unit="m")
+        c = self.candidates
+        return ArmFeatures(centers=c.centers, axes=c.axes, unit="m", approaches=c.approaches)
 
     def rotation(self, arm: int) -> np.ndarray:
         """(3, 3) columns: closing axis, approach, their cross product."""
@@ -249,28 +251,70 @@ class MeshGraspModel(GraspModel):
         )
         return hashlib.sha256(payload.encode()).hexdigest()
 
-    def draw(self, ax: Any, arms: Sequence[int]) -> None:
+    @property
+    def name(self) -> str:
+        return self.mesh.name
+
+    def draw(self, ax: Any, arms: Sequence[int], labels: Sequence[str] | None = None) -> None:
+        """The mesh with the grasps ``arms`` (best first, in red) on a 3D axes (a 2D
+        one is replaced by a 3D one at its place)."""
         from mabgrasp.mesh.draw import draw_model
 
-        draw_model(self, ax, list(arms))
+        draw_model(self, ax, list(arms), list(labels) if labels is not None else None)
+
+    def plot(self, path: str | Path, result: Any, output: dict[str, Any], spec: Any) -> Path:
+        """The mesh with the chosen grasp and, with ``--top``, the top grasps (PNG)."""
+        from mabgrasp.pictures import pyplot, save_figure
+
+        fig = pyplot().figure(figsize=(6, 6))
+        ax = fig.add_subplot(projection="3d")
+        arms = [row["arm"] for row in output.get("top") or []] or [result.best_arm]
+        if arms[0] != result.best_arm:
+            arms = [result.best_arm, *[a for a in arms if a != result.best_arm]]
+        labels = [f"{result.policy}: P_F {result.p_f:.2f}"] + [f"arm {a}" for a in arms[1:]]
+        self.draw(ax, arms, labels)
+        return save_figure(fig, path)
 
 
-def _config_of(cfg: Any) -> MeshConfig:
+def _config_of(cfg: Any, options: dict[str, Any]) -> MeshConfig:
+    """The settings of a build: ``cfg`` (a MeshConfig, a resolved configuration or
+    None for the defaults), or without one :class:`MeshConfig`\\ (**options)."""
+    from mabgrasp.config.resolve import ResolvedConfig
+
+    if options:
+        if cfg is not None:
+            raise ConfigError(f"options {sorted(options)} go with cfg=None only")
+        return MeshConfig.from_dict(options)
     if cfg is None:
         return MeshConfig()
     if isinstance(cfg, MeshConfig):
         return cfg
-    inner = getattr(cfg, "mesh", None)
-    if inner is None:
-        return MeshConfig()
-    if isinstance(inner, MeshConfig):
-        return inner
-    if isinstance(inner, dict):
-        return MeshConfig.from_dict(inner)
-    raise ConfigError(f"cfg.mesh must be a MeshConfig or a table, got {type(inner).__name__}")
+    if isinstance(cfg, ResolvedConfig):
+        return cfg.mesh_model()
+    raise ConfigError(f"a mesh model is built from a MeshConfig or a resolved configuration, "
+                      f"got {type(cfg).__name__}")
 
 
-def build(spec: str | Path | Mesh, cfg: Any = None) -> MeshGraspModel:
+#: Mesh file endings (trimesh's loaders), for the model registry.
+SUFFIXES = MESH_SUFFIXES
+
+
+def names() -> list[str]:
+    """No mesh is planned without a file."""
+    return []
+
+
+def check(path: str | Path) -> None:
+    """Raise :class:`~mabgrasp.errors.MeshError` unless ``path`` loads as a mesh."""
+    load_mesh(path)
+
+
+def order(files: Sequence[Path]) -> list[Path]:
+    """Mesh files of a dataset folder, by name."""
+    return sorted(files, key=lambda p: p.name)
+
+
+def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGraspModel:
     """The mesh grasp model of ``spec`` under ``cfg``.
 
     Parameters
@@ -278,8 +322,12 @@ def build(spec: str | Path | Mesh, cfg: Any = None) -> MeshGraspModel:
     spec : str, Path or Mesh
         A mesh file (OBJ, STL, PLY, OFF, GLB; metres, or scaled by
         ``mesh.scale``) or a loaded mesh.
-    cfg : MeshConfig, an object with a ``mesh`` attribute, or None
-        Settings (None: the defaults).
+    cfg : MeshConfig, ResolvedConfig or None
+        Settings: a MeshConfig, the ``[mesh]`` section of a resolved
+        configuration (with ``[problem]``'s ``n_grasps`` and ``seed``), or None
+        for the defaults.
+    **options
+        Without ``cfg``: :class:`MeshConfig` fields.
 
     Returns
     -------
@@ -290,7 +338,7 @@ def build(spec: str | Path | Mesh, cfg: Any = None) -> MeshGraspModel:
     MeshError
         Unreadable or unusable mesh, bad gripper, or no candidate grasp.
     """
-    config = _config_of(cfg)
+    config = _config_of(cfg, options)
     gripper = load_gripper(config.gripper)
     if isinstance(spec, Mesh):
         mesh = spec

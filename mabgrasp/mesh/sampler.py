@@ -46,7 +46,8 @@ class MeshRewardSampler:
     def __init__(
         self, model, seed: int = 0, *, crn: bool = True, cache_bytes: int = 512 * 2**20
     ) -> None:
-        self.model = model
+        #: The grasp model (the contract names a source's model ``problem``).
+        self.problem = model
         self.seed = int(seed)
         self.crn = bool(crn)
         self._key = seed_key(self.seed)
@@ -67,7 +68,7 @@ class MeshRewardSampler:
 
     @property
     def n_arms(self) -> int:
-        return self.model.n_arms
+        return self.problem.n_arms
 
     @property
     def shape_block(self) -> int:

@@ -85,12 +85,15 @@ class ArmFeatures:
     planar_angles : (K,) float64, optional
         Planar models only: the axis angles (rad) the model itself holds, so a
         kernel reads them exactly rather than through ``arctan2`` of ``axes``.
+    approaches : (K, 3) float64, optional
+        3D models: unit approach directions of the gripper.
     """
 
     centers: np.ndarray = field(repr=False)
     axes: np.ndarray = field(repr=False)
     unit: str = "cell"
     planar_angles: np.ndarray | None = field(default=None, repr=False)
+    approaches: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         c = np.ascontiguousarray(self.centers, dtype=np.float64)
@@ -111,6 +114,11 @@ class ArmFeatures:
             if c.shape[1] != 2 or ang.shape != (c.shape[0],):
                 raise ConfigError(f"planar_angles must be (K,) for planar grasps, got {ang.shape}")
             object.__setattr__(self, "planar_angles", ang)
+        if self.approaches is not None:
+            p = np.ascontiguousarray(self.approaches, dtype=np.float64)
+            if c.shape[1] != 3 or p.shape != c.shape:
+                raise ConfigError(f"approaches must be (K, 3) for 3D grasps, got {p.shape}")
+            object.__setattr__(self, "approaches", p)
         object.__setattr__(self, "centers", c)
         object.__setattr__(self, "axes", a)
 

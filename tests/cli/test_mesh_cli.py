@@ -1,0 +1,83 @@
+"""``mabgrasp plan`` of a mesh file, and a dataset folder that mixes a mesh and an
+image: the 3D model reached through the same command line as the planar one."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mabgrasp.dataset.store import read_records
+
+ROOT = Path(__file__).resolve().parents[2]
+MESH = ["--grasps", "60", "--max-pulls", "400", "--mesh-grid", "40", "--seed", "2",
+        "--no-progress"]
+
+
+def _cli(*argv: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mabgrasp", *argv], capture_output=True,
+                          text=True, cwd=ROOT, timeout=900)
+
+
+@pytest.fixture()
+def box_ply(tmp_path) -> Path:
+    import trimesh
+
+    path = tmp_path / "box.ply"
+    trimesh.creation.box(extents=(0.04, 0.05, 0.07)).export(path)
+    return path
+
+
+def test_plan_a_mesh_file_gives_a_gripper_pose_in_metres(box_ply, tmp_path):
+    png = tmp_path / "box.png"
+    r = _cli("plan", str(box_ply), *MESH, "--policy", "thompson-corr", "--sigma-t", "0.004",
+             "--gripper", "franka", "--top", "2", "--plot", str(png), "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["policy"] == "thompson-corr" and d["pulls"] == 400
+    rot = np.asarray(d["rotation"])
+    np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-9)
+    assert 0 < d["width"] <= 0.08 + 1e-9  # franka's opening (m)
+    assert np.abs(np.asarray(d["center"])).max() < 0.05  # inside the box's extent
+    assert len(d["top"]) == 2 and png.stat().st_size > 0
+
+
+def test_mesh_flags_reach_the_mesh_section(box_ply):
+    r = _cli("config", "show", "--gripper", "franka", "--shape-noise", "0",
+             "--mesh-scale", "0.5")
+    assert r.returncode == 0, r.stderr
+    mesh = r.stdout.split("[mesh]")[1].split("\n[")[0]
+    assert 'gripper = "franka"' in mesh and "shape_noise = 0.0" in mesh
+    assert "scale = 0.5" in mesh and "n_grasps" not in mesh  # [problem]'s, once
+
+
+def test_a_millimetre_mesh_is_refused_naming_the_scale_flag(tmp_path):
+    import trimesh
+
+    path = tmp_path / "mm.stl"
+    trimesh.creation.box(extents=(40.0, 50.0, 70.0)).export(path)
+    r = _cli("plan", str(path), *MESH)
+    assert r.returncode == 2
+    assert r.stderr.startswith("mabgrasp: error:") and "--mesh-scale" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.ray
+def test_a_folder_mixing_a_mesh_and_an_image_plans_both(box_ply, tmp_path, kimia_dir):
+    d = tmp_path / "mixed"
+    d.mkdir()
+    shutil.copy(box_ply, d / "box.ply")
+    image = sorted(kimia_dir.iterdir())[0]
+    shutil.copy(image, d / image.name)
+    out = tmp_path / "out.jsonl"
+    r = _cli("plan", str(d), *MESH, "--grid", "24", "--out", str(out), "--workers", "2")
+    assert r.returncode == 0, r.stderr
+    rows = {Path(rec["path"]).name: rec for rec in read_records(out)}
+    assert set(rows) == {"box.ply", image.name}
+    assert "quaternion" in rows["box.ply"]["result"]
+    assert "pixel" in rows[image.name]["result"]
