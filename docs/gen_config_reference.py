@@ -25,9 +25,10 @@ from mabgrasp.config.resolve import SECTIONS, _toml_value, resolve  # noqa: E402
 
 
 def _param_docs(cls) -> dict[str, str]:
-    """Field name -> its description, from the class's ``Parameters`` section."""
+    """Field name -> its description, from the class's ``Parameters`` (or
+    ``Attributes``) section."""
     doc = inspect.getdoc(cls) or ""
-    m = re.search(r"Parameters\n-+\n(.*?)(?:\n\n[A-Z][a-z]+\n-+\n|\Z)", doc, re.S)
+    m = re.search(r"(?:Parameters|Attributes)\n-+\n(.*?)(?:\n\n[A-Z][a-z]+\n-+\n|\Z)", doc, re.S)
     if not m:
         return {}
     out: dict[str, str] = {}
