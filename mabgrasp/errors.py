@@ -156,3 +156,11 @@ def one_line(text: object, limit: int = 300) -> str:
     (default 300; error messages from Ray and the Jobs API can span pages)."""
     flat = " ".join(str(text).split())
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+class MissingExtraError(MabgraspError):
+    """An optional dependency is not installed; the message names the extra to install."""
+
+
+class SimulationError(MabgraspError):
+    """A physics check cannot run: its input is not a plan, or its object has changed."""
