@@ -54,6 +54,10 @@ def cmd_plan(args) -> int:
     from mabgrasp.frames import describe_frames, plan_json
 
     cfg = resolve_args(args, default_protocol="stated")
+    if args.simulate:
+        from mabgrasp.physics.cli import check_simulate_option
+
+        check_simulate_option(args)
     if args.top is not None and args.parallel != "none":
         raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
     if cfg.policy.name == "gittins":
@@ -66,12 +70,19 @@ def cmd_plan(args) -> int:
         return cmd_plan_many(args, specs, cfg)
     problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
+    if args.simulate:
+        from mabgrasp.physics.cli import simulate_after_plan
+
+        simulate_after_plan(args, problem, result, d)
     if args.plot:
         from mabgrasp.plotting import plot_plan
 
         plot_plan(problem, result, d.get("pixel"), args.shape, args.plot)
     if args.json:
+        from mabgrasp.physics.cli import provenance
+
         d["shape"] = args.shape
+        d.update(provenance(cfg, args.shape))  # what mabgrasp simulate rebuilds it from
         print(json.dumps(d))
     else:
         g = result.grasp or {}
@@ -90,6 +101,10 @@ def cmd_plan(args) -> int:
             print(f"  {line}")
         if args.plot:
             print(f"  picture: {args.plot}")
+        if args.simulate:
+            from mabgrasp.physics.cli import describe
+
+            print(f"  {describe(d['simulated'])}")
     return 0
 
 
@@ -169,6 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plan", help="plan a grasp for one shape (or a folder of shapes)")
     add_plan_arguments(p)
+    p.add_argument("--simulate", metavar="N", type=_positive_int, default=None,
+                   help='also run N lift-and-shake trials of the grasp in MuJoCo '
+                        '(pip install "mabgrasp[sim]")')
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("evaluate", help="brute-force P_F of every candidate grasp")
@@ -215,10 +233,13 @@ def _add_layer_commands(sub) -> None:
     register_jobs(sub)
     register_results(sub)
     register_experiments(sub)
+    from mabgrasp.physics.cli import register as register_physics
+
+    register_physics(sub)
 
 
 #: Commands that may compile numba kernels (the others never import numba).
-_COMPILING = frozenset({"plan", "evaluate", "blur", "gittins", "experiment"})
+_COMPILING = frozenset({"plan", "evaluate", "blur", "gittins", "experiment", "simulate"})
 
 
 def _stdout_closed() -> int:

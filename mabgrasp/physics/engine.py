@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from mabgrasp.errors import MissingExtraError
 
 #: The install command the error names.
@@ -10,6 +12,10 @@ EXTRA_HINT = 'pip install "mabgrasp[sim]"'
 
 def require_mujoco():
     """The ``mujoco`` module, or :class:`MissingExtraError` naming the ``sim`` extra."""
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        # MuJoCo picks its OpenGL backend when first imported; without a display
+        # only an offscreen one (EGL here) can render pictures. Simulation needs none.
+        os.environ["MUJOCO_GL"] = "egl"
     try:
         import mujoco
     except ImportError:

@@ -1,0 +1,151 @@
+"""Issue 24's physics check: P_F against simulated lift-and-shake success.
+
+    python experiments/physics.py [--dataset DIR] [--objects 20] [--noise 1 2]
+                                  [--workers 2] [--quick] [--out DIR]
+
+For each of ``--objects`` Kimia-99 shapes (every ``99 / objects``-th file, so
+every class appears) and each noise factor (1: the stated protocol; 2: every
+standard deviation doubled), :func:`mabgrasp.physics.experiment.object_study`
+picks 20 candidates spread over P_F (10 trials each) and five single picks
+(Thompson after 10,000 pulls, Dex-Net's rule, random, nominal, best
+Ferrari-Canny; 20 trials each). Writes ``physics.json`` (every trial) and
+``physics_pf_vs_success.png`` / ``physics_picks.png`` under ``--out``
+(default ``experiments/out/physics``) and prints the figures of the README's
+"Physics check" section.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from paths import KIMIA99  # noqa: E402
+
+
+def _study(args: tuple) -> dict:
+    from threadpoolctl import threadpool_limits
+
+    from mabgrasp.physics.experiment import object_study
+
+    spec, noise, kw = args
+    # One BLAS thread per worker: objects fill the cores, and a GPIS fit's
+    # answer must not depend on the thread count (mabgrasp.dataset).
+    with threadpool_limits(1):
+        return object_study(spec, noise=noise, **kw)
+
+
+def _plots(records: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from mabgrasp.physics.experiment import PICKS, analyse
+
+    noises = sorted({r["noise"] for r in records})
+    fig, axes = plt.subplots(1, len(noises), figsize=(5 * len(noises), 4.2), squeeze=False)
+    for ax, nz in zip(axes[0], noises, strict=True):
+        rec = [r for r in records if r["noise"] == nz]
+        p = [s["p_f"] for r in rec for s in r["spread"]]
+        y = [s["successes"] / s["trials"] for r in rec for s in r["spread"]]
+        jitter = np.random.default_rng(0).uniform(-0.015, 0.015, len(y))
+        ax.scatter(p, np.array(y) + jitter, s=9, alpha=0.5)
+        a = analyse(rec)
+        ax.set_title(f"noise x{nz:g}: Spearman {a['spearman']:.2f}, AUC {a['auc']:.2f}")
+        ax.set_xlabel("P_F (model, 1000 samples)")
+        ax.set_ylabel("simulated success rate (10 trials)")
+        ax.set_ylim(-0.05, 1.05)
+    fig.tight_layout()
+    fig.savefig(out / "physics_pf_vs_success.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    width = 0.8 / len(noises)
+    for i, nz in enumerate(noises):
+        a = analyse([r for r in records if r["noise"] == nz])["picks"]
+        vals = [a[k]["success"] for k in PICKS]
+        ax.bar(np.arange(len(PICKS)) + i * width, vals, width, label=f"noise x{nz:g}")
+    ax.set_xticks(np.arange(len(PICKS)) + width * (len(noises) - 1) / 2, PICKS)
+    ax.set_ylabel("mean simulated success")
+    ax.set_ylim(0, 1)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "physics_picks.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", default=str(KIMIA99))
+    ap.add_argument("--objects", type=int, default=20)
+    ap.add_argument("--noise", type=float, nargs="+", default=[1.0, 2.0])
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="3 objects, 8 candidates, 5 trials")
+    ap.add_argument("--out", default=str(HERE / "out" / "physics"))
+    args = ap.parse_args(argv)
+
+    from mabgrasp.physics.engine import engine_version
+    from mabgrasp.physics.experiment import PICKS, analyse
+    from mabgrasp.shapes import dataset_files
+
+    files = dataset_files(args.dataset)
+    n_obj = 3 if args.quick else args.objects
+    step = max(1, len(files) // n_obj)
+    specs = [str(f) for f in files[::step][:n_obj]]
+    kw = {"seed": args.seed}
+    if args.quick:
+        kw.update(spread=8, trials=5, baseline_trials=5, pulls=2000)
+    tasks = [(s, nz, kw) for nz in args.noise for s in specs]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    records = []
+    with get_context("spawn").Pool(args.workers) as pool:
+        for i, rec in enumerate(pool.imap(_study, tasks), 1):
+            records.append(rec)
+            print(f"[{i}/{len(tasks)}] {Path(rec['shape']).stem} noise x{rec['noise']:g}: "
+                  f"{rec['pieces']} pieces, thompson {rec['picks']['thompson']['successes']}"
+                  f"/{rec['picks']['thompson']['trials']}, "
+                  f"{sum(rec['seconds'][k] for k in ('screen', 'plan', 'refine', 'simulate')):.0f} s",
+                  flush=True)
+    wall = time.perf_counter() - t0
+    summary = {nz: analyse([r for r in records if r["noise"] == nz]) for nz in args.noise}
+    n_trials = sum(r["seconds"]["trials"] for r in records)
+    sim_s = sum(r["seconds"]["simulate"] for r in records)
+    doc = {"engine": engine_version(), "wall_s": wall, "workers": args.workers,
+           "cpus": os.cpu_count(), "trials": n_trials, "simulate_s": sim_s,
+           "summary": {f"{k:g}": v for k, v in summary.items()}, "records": records}
+    (out / "physics.json").write_text(json.dumps(doc, indent=1))
+    _plots(records, out)
+    print(f"\n{len(specs)} objects x {len(args.noise)} noise levels, {n_trials} trials, "
+          f"{wall / 60:.1f} min wall on {args.workers} workers ({os.cpu_count()} cores); "
+          f"{sim_s / n_trials:.3f} s per trial (scene build included)")
+    for nz, a in summary.items():
+        so = a.get("spearman_objects", {})
+        print(f"noise x{nz:g}: Spearman {a['spearman']:.3f} pooled over {a['candidates']} "
+              f"candidates (per object median {so.get('median', float('nan')):.2f}, "
+              f"IQR {so.get('q25', float('nan')):.2f}..{so.get('q75', float('nan')):.2f}), "
+              f"AUC {a['auc']:.3f}, trial success {a['trial_success']:.3f}")
+        for k in PICKS:
+            p = a["picks"][k]
+            print(f"  {k:14s} success {p['success']:.3f}  mean P_F {p['p_f']:.3f}")
+        d = a.get("robust_minus_nominal")
+        if d:
+            print(f"  thompson - nominal: {100 * d['mean']:+.1f} pp "
+                  f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]")
+    print(f"wrote {out / 'physics.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

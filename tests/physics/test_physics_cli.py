@@ -1,0 +1,60 @@
+"""``mabgrasp simulate`` and ``plan --simulate``: bad input is one line and exit 2."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+
+import pytest
+
+from mabgrasp.cli import main
+
+
+def _err(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("mabgrasp: error:")
+    return err
+
+
+def test_a_file_that_is_not_a_plan_is_refused(tmp_path, capsys):
+    f = tmp_path / "x.json"
+    f.write_text(json.dumps({"hello": 1}))
+    assert main(["simulate", str(f)]) == 2
+    assert "not a plan" in _err(capsys)
+    f.write_text("no json here\n")
+    assert main(["simulate", str(f)]) == 2
+    assert "not a plan" in _err(capsys)
+
+
+def test_a_plan_of_a_changed_file_is_refused(tmp_path, capsys, kimia_dir):
+    img = tmp_path / "shape.png"
+    shutil.copy(sorted(kimia_dir.glob("*.png"))[0], img)
+    plan = {"shape": str(img), "sha256": "0" * 64, "best_arm": 0, "seed": 0}
+    f = tmp_path / "plan.json"
+    f.write_text(json.dumps(plan))
+    assert main(["simulate", str(f)]) == 2
+    assert "has changed since it was planned" in _err(capsys)
+
+
+def test_missing_engine_names_the_extra(monkeypatch, capsys):
+    monkeypatch.delitem(sys.modules, "mujoco", raising=False)
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now raises ImportError
+    assert main(["plan", "box", "--grasps", "5", "--max-pulls", "5", "--simulate", "2"]) == 2
+    assert 'pip install "mabgrasp[sim]"' in _err(capsys)
+
+
+def test_plan_then_simulate_round_trip(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    args = ["plan", "box", "--grasps", "20", "--max-pulls", "200", "--json"]
+    assert main([*args, "--simulate", "3"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    sim = d["simulated"]
+    assert sim["trials"] == 3 and sim["arm"] == d["best_arm"]
+    f = tmp_path / "plan.json"
+    f.write_text(json.dumps(d))
+    assert main(["simulate", str(f), "--trials", "3", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)["simulated"]
+    # Same plan, same seed: the same trials as the plan's own --simulate.
+    assert {k: again[k] for k in ("successes", "reasons", "seed")} == \
+        {k: sim[k] for k in ("successes", "reasons", "seed")}
