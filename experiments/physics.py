@@ -113,36 +113,52 @@ def main(argv=None) -> int:
     with get_context("spawn").Pool(args.workers) as pool:
         for i, rec in enumerate(pool.imap(_study, tasks), 1):
             records.append(rec)
-            print(f"[{i}/{len(tasks)}] {Path(rec['shape']).stem} noise x{rec['noise']:g}: "
-                  f"{rec['pieces']} pieces, thompson {rec['picks']['thompson']['successes']}"
-                  f"/{rec['picks']['thompson']['trials']}, "
-                  f"{sum(rec['seconds'][k] for k in ('screen', 'plan', 'refine', 'simulate')):.0f} s",
-                  flush=True)
+            busy = sum(rec["seconds"][k] for k in ("screen", "plan", "refine", "simulate"))
+            print(
+                f"[{i}/{len(tasks)}] {Path(rec['shape']).stem} noise x{rec['noise']:g}: "
+                f"{rec['pieces']} pieces, thompson {rec['picks']['thompson']['successes']}"
+                f"/{rec['picks']['thompson']['trials']}, "
+                f"{busy:.0f} s",
+                flush=True,
+            )
     wall = time.perf_counter() - t0
     summary = {nz: analyse([r for r in records if r["noise"] == nz]) for nz in args.noise}
     n_trials = sum(r["seconds"]["trials"] for r in records)
     sim_s = sum(r["seconds"]["simulate"] for r in records)
-    doc = {"engine": engine_version(), "wall_s": wall, "workers": args.workers,
-           "cpus": os.cpu_count(), "trials": n_trials, "simulate_s": sim_s,
-           "summary": {f"{k:g}": v for k, v in summary.items()}, "records": records}
+    doc = {
+        "engine": engine_version(),
+        "wall_s": wall,
+        "workers": args.workers,
+        "cpus": os.cpu_count(),
+        "trials": n_trials,
+        "simulate_s": sim_s,
+        "summary": {f"{k:g}": v for k, v in summary.items()},
+        "records": records,
+    }
     (out / "physics.json").write_text(json.dumps(doc, indent=1))
     _plots(records, out)
-    print(f"\n{len(specs)} objects x {len(args.noise)} noise levels, {n_trials} trials, "
-          f"{wall / 60:.1f} min wall on {args.workers} workers ({os.cpu_count()} cores); "
-          f"{sim_s / n_trials:.3f} s per trial (scene build included)")
+    print(
+        f"\n{len(specs)} objects x {len(args.noise)} noise levels, {n_trials} trials, "
+        f"{wall / 60:.1f} min wall on {args.workers} workers ({os.cpu_count()} cores); "
+        f"{sim_s / n_trials:.3f} s per trial (scene build included)"
+    )
     for nz, a in summary.items():
         so = a.get("spearman_objects", {})
-        print(f"noise x{nz:g}: Spearman {a['spearman']:.3f} pooled over {a['candidates']} "
-              f"candidates (per object median {so.get('median', float('nan')):.2f}, "
-              f"IQR {so.get('q25', float('nan')):.2f}..{so.get('q75', float('nan')):.2f}), "
-              f"AUC {a['auc']:.3f}, trial success {a['trial_success']:.3f}")
+        print(
+            f"noise x{nz:g}: Spearman {a['spearman']:.3f} pooled over {a['candidates']} "
+            f"candidates (per object median {so.get('median', float('nan')):.2f}, "
+            f"IQR {so.get('q25', float('nan')):.2f}..{so.get('q75', float('nan')):.2f}), "
+            f"AUC {a['auc']:.3f}, trial success {a['trial_success']:.3f}"
+        )
         for k in PICKS:
             p = a["picks"][k]
             print(f"  {k:14s} success {p['success']:.3f}  mean P_F {p['p_f']:.3f}")
         d = a.get("robust_minus_nominal")
         if d:
-            print(f"  thompson - nominal: {100 * d['mean']:+.1f} pp "
-                  f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]")
+            print(
+                f"  thompson - nominal: {100 * d['mean']:+.1f} pp "
+                f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
+            )
     print(f"wrote {out / 'physics.json'}")
     return 0
 

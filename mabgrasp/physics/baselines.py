@@ -98,8 +98,8 @@ def ferrari_canny(problem) -> np.ndarray:
     -------
     (K,) float64
     """
-    from mabgrasp.quality.contacts import MARCH_STEP, contacts_batch
     from mabgrasp.quality.closure import force_closure
+    from mabgrasp.quality.contacts import MARCH_STEP, contacts_batch
 
     mean = np.ascontiguousarray(problem.gpis.mean, dtype=np.float64)
     com = np.asarray(problem.com, dtype=np.float64)
@@ -108,10 +108,14 @@ def ferrari_canny(problem) -> np.ndarray:
     mu = nominal_mu(problem.uncertainty)
     cand = problem.candidates
     k = len(cand)
-    ok, c1, n1, c2, n2 = contacts_batch(mean[None], np.zeros(k, dtype=np.int64),
-                                        np.ascontiguousarray(cand.centers, dtype=np.float64),
-                                        np.ascontiguousarray(cand.angles, dtype=np.float64),
-                                        float(cand.start_radius), float(MARCH_STEP))
+    ok, c1, n1, c2, n2 = contacts_batch(
+        mean[None],
+        np.zeros(k, dtype=np.int64),
+        np.ascontiguousarray(cand.centers, dtype=np.float64),
+        np.ascontiguousarray(cand.angles, dtype=np.float64),
+        float(cand.start_radius),
+        float(MARCH_STEP),
+    )
     ok &= np.linalg.norm(c2 - c1, axis=1) <= problem.jaw_width
     # The planner's own test first: epsilon is computed only where it says force
     # closure (about 15% of the candidates on Kimia-99 shapes).

@@ -29,8 +29,10 @@ def provenance(cfg, spec: str) -> dict:
     from mabgrasp.dataset import file_sha256
 
     p = Path(spec)
-    return {"sha256": file_sha256(p) if p.is_file() else "",
-            "settings": tomllib.loads(to_toml(cfg))}
+    return {
+        "sha256": file_sha256(p) if p.is_file() else "",
+        "settings": tomllib.loads(to_toml(cfg)),
+    }
 
 
 def _as_plan(d: object, where: str) -> dict:
@@ -41,13 +43,23 @@ def _as_plan(d: object, where: str) -> dict:
         if d.get("status") != "ok" or not isinstance(d.get("result"), dict):
             return {"shape": d["path"], "error": d.get("error") or "the plan failed"}
         settings = (d.get("config") or {}).get("settings")
-        return {"shape": d["path"], "sha256": d.get("sha256"), "settings": settings,
-                "result": d["result"]}
+        return {
+            "shape": d["path"],
+            "sha256": d.get("sha256"),
+            "settings": settings,
+            "result": d["result"],
+        }
     if "best_arm" not in d or "shape" not in d:
-        raise SimulationError(f"{where} is not a plan result (no best_arm and shape: write it "
-                              "with mabgrasp plan SHAPE --json or --out)")
-    return {"shape": d["shape"], "sha256": d.get("sha256"), "settings": d.get("settings"),
-            "result": d}
+        raise SimulationError(
+            f"{where} is not a plan result (no best_arm and shape: write it "
+            "with mabgrasp plan SHAPE --json or --out)"
+        )
+    return {
+        "shape": d["shape"],
+        "sha256": d.get("sha256"),
+        "settings": d.get("settings"),
+        "result": d,
+    }
 
 
 def read_plans(path: str) -> list[dict]:
@@ -95,9 +107,11 @@ def check_unchanged(plan: dict, allow_changed: bool = False) -> bool:
         return False
     now = file_sha256(spec)
     if now != recorded and not allow_changed:
-        raise SimulationError(f"{spec} has changed since it was planned (sha256 "
-                              f"{recorded[:12]}... then, {now[:12] or 'unreadable'}... now): "
-                              "plan it again, or pass --allow-changed")
+        raise SimulationError(
+            f"{spec} has changed since it was planned (sha256 "
+            f"{recorded[:12]}... then, {now[:12] or 'unreadable'}... now): "
+            "plan it again, or pass --allow-changed"
+        )
     return now != recorded
 
 
@@ -127,13 +141,16 @@ def rebuild_problem(plan: dict, *, allow_changed: bool = False):
     if not changed and result.get("j1") is not None:
         g = grasp_geometry(problem, arm)
         if not np.allclose(g["j1"], result["j1"], atol=1e-6):
-            raise SimulationError(f"the rebuilt problem of {spec} does not match the plan (other "
-                                  "settings or code version): its grasp's jaws differ")
+            raise SimulationError(
+                f"the rebuilt problem of {spec} does not match the plan (other "
+                "settings or code version): its grasp's jaws differ"
+            )
     return problem, cfg, changed
 
 
-def simulate_plan(plan: dict, trials: int, *, seed: int | None = None, config=None,
-                  allow_changed: bool = False) -> dict:
+def simulate_plan(
+    plan: dict, trials: int, *, seed: int | None = None, config=None, allow_changed: bool = False
+) -> dict:
     """The plan's result dict with ``simulated`` added (see the module docstring)."""
     from mabgrasp.physics.simulate import simulate_grasp
 
@@ -150,17 +167,22 @@ def simulate_plan(plan: dict, trials: int, *, seed: int | None = None, config=No
 def _trial_config(args):
     from mabgrasp.physics.config import TrialConfig
 
-    kw = {k: getattr(args, k) for k in ("grip_force", "thickness", "cell_size")
-          if getattr(args, k) is not None}
+    kw = {
+        k: getattr(args, k)
+        for k in ("grip_force", "thickness", "cell_size")
+        if getattr(args, k) is not None
+    }
     return TrialConfig(**kw)
 
 
 def describe(sim: dict) -> str:
     """One line of a ``simulated`` object."""
     reasons = ", ".join(f"{k} {v}" for k, v in sim["reasons"].items())
-    return (f"simulated: {sim['successes']}/{sim['trials']} held ({100 * sim['rate']:.0f}%, "
-            f"{100 * sim['level']:.0f}% CI [{sim['ci_low']:.2f}, {sim['ci_high']:.2f}], "
-            f"Clopper-Pearson; {reasons}) in {sim['engine']}")
+    return (
+        f"simulated: {sim['successes']}/{sim['trials']} held ({100 * sim['rate']:.0f}%, "
+        f"{100 * sim['level']:.0f}% CI [{sim['ci_low']:.2f}, {sim['ci_high']:.2f}], "
+        f"Clopper-Pearson; {reasons}) in {sim['engine']}"
+    )
 
 
 def cmd_simulate(args) -> int:
@@ -177,8 +199,9 @@ def cmd_simulate(args) -> int:
         if "error" in plan:
             print(f"{plan['shape']}: not simulated ({plan['error']})", file=sys.stderr)
             continue
-        d = simulate_plan(plan, args.trials, seed=args.seed, config=cfg,
-                          allow_changed=args.allow_changed)
+        d = simulate_plan(
+            plan, args.trials, seed=args.seed, config=cfg, allow_changed=args.allow_changed
+        )
         if args.picture:
             d["simulated"]["picture"] = _picture(plan, d, cfg, args.picture)
         if args.json:
@@ -201,8 +224,9 @@ def _picture(plan: dict, d: dict, cfg, path: str) -> str:
     problem, _, _ = rebuild_problem(plan, allow_changed=True)
     scene = build_scene(object_geometry(problem, cfg), cfg)
     pose = trial_poses(problem, int(d["best_arm"]), 1, d["simulated"]["seed"], cfg)[0]
-    kind, _ = trial_strip(scene, pose, path, title=f"{Path(d['shape']).stem} grasp "
-                          f"{d['best_arm']} trial 0:")
+    kind, _ = trial_strip(
+        scene, pose, path, title=f"{Path(d['shape']).stem} grasp {d['best_arm']} trial 0:"
+    )
     return kind
 
 
@@ -212,8 +236,10 @@ def check_simulate_option(args) -> None:
         from mabgrasp.physics.engine import require_mujoco
 
         if args.parallel != "none" or args.more_shapes or Path(args.shape).is_dir() or args.out:
-            raise ConfigError("--simulate checks one plan: plan a single shape, or run "
-                              "mabgrasp simulate on the result file")
+            raise ConfigError(
+                "--simulate checks one plan: plan a single shape, or run "
+                "mabgrasp simulate on the result file"
+            )
         require_mujoco()
 
 
@@ -222,8 +248,9 @@ def simulate_after_plan(args, problem, result, d: dict) -> None:
     from mabgrasp.physics.config import TrialConfig
     from mabgrasp.physics.simulate import simulate_grasp
 
-    sim = simulate_grasp(problem, result.best_arm, args.simulate, seed=result.seed,
-                         config=TrialConfig())
+    sim = simulate_grasp(
+        problem, result.best_arm, args.simulate, seed=result.seed, config=TrialConfig()
+    )
     d["simulated"] = {**sim.to_dict(), "shape_changed": False}
 
 
@@ -231,19 +258,27 @@ def register(sub) -> None:
     """Add ``simulate`` to the ``mabgrasp`` subcommands."""
     from mabgrasp.argtypes import positive_float, positive_int
 
-    p = sub.add_parser("simulate", help="physics check of planned grasps in MuJoCo "
-                                        '(needs pip install "mabgrasp[sim]")')
+    p = sub.add_parser(
+        "simulate",
+        help='physics check of planned grasps in MuJoCo (needs pip install "mabgrasp[sim]")',
+    )
     p.add_argument("result", help="a plan's --json output, or a result store (JSONL)")
     p.add_argument("--trials", type=positive_int, default=20, help="trials per plan (20)")
     p.add_argument("--seed", type=int, default=None, help="seed of the draws (the plan's)")
-    p.add_argument("--allow-changed", action="store_true",
-                   help="simulate even if the shape file changed since the plan (said so)")
-    p.add_argument("--picture", metavar="PNG", default=None,
-                   help="save a strip of frames of the first trial")
+    p.add_argument(
+        "--allow-changed",
+        action="store_true",
+        help="simulate even if the shape file changed since the plan (said so)",
+    )
+    p.add_argument(
+        "--picture", metavar="PNG", default=None, help="save a strip of frames of the first trial"
+    )
     p.add_argument("--grip-force", type=positive_float, default=None, help="newtons (10)")
-    p.add_argument("--thickness", type=positive_float, default=None,
-                   help="prism height in metres (0.03)")
-    p.add_argument("--cell-size", type=positive_float, default=None,
-                   help="metres per grid cell (0.0025)")
+    p.add_argument(
+        "--thickness", type=positive_float, default=None, help="prism height in metres (0.03)"
+    )
+    p.add_argument(
+        "--cell-size", type=positive_float, default=None, help="metres per grid cell (0.0025)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object per plan")
     p.set_defaults(func=cmd_simulate)

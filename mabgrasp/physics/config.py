@@ -82,16 +82,33 @@ class TrialConfig:
     outline_tolerance: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("cell_size", "thickness", "density", "grip_force", "close_speed",
-                     "max_opening", "pad_thickness", "pad_width", "pad_height", "lift_height",
-                     "lift_time", "shake_freq", "timestep", "impratio", "outline_tolerance"):
-            object.__setattr__(self, name, check_real(name, getattr(self, name), 0.0,
-                                                      low_open=True))
+        for name in (
+            "cell_size",
+            "thickness",
+            "density",
+            "grip_force",
+            "close_speed",
+            "max_opening",
+            "pad_thickness",
+            "pad_width",
+            "pad_height",
+            "lift_height",
+            "lift_time",
+            "shake_freq",
+            "timestep",
+            "impratio",
+            "outline_tolerance",
+        ):
+            object.__setattr__(
+                self, name, check_real(name, getattr(self, name), 0.0, low_open=True)
+            )
         for name in ("table_friction", "shake_accel"):
             object.__setattr__(self, name, check_real(name, getattr(self, name), 0.0))
         if self.pad_height >= self.thickness:
-            raise ConfigError(f"pad_height ({self.pad_height} m) must be below the prism's "
-                              f"thickness ({self.thickness} m): the pads would touch the table")
+            raise ConfigError(
+                f"pad_height ({self.pad_height} m) must be below the prism's "
+                f"thickness ({self.thickness} m): the pads would touch the table"
+            )
 
     @property
     def shake_amplitude(self) -> float:

@@ -19,8 +19,9 @@ def require_mujoco():
     try:
         import mujoco
     except ImportError:
-        raise MissingExtraError(f"physics simulation needs MuJoCo, the 'sim' extra: "
-                                f"{EXTRA_HINT}") from None
+        raise MissingExtraError(
+            f"physics simulation needs MuJoCo, the 'sim' extra: {EXTRA_HINT}"
+        ) from None
     return mujoco
 
 

@@ -51,9 +51,15 @@ def scaled_noise(u, factor: float):
     cov = None
     if u.pose_cov is not None:
         cov = tuple(tuple(x * factor * factor for x in row) for row in u.pose_cov)
-    return dataclasses.replace(u, sigma_psi=u.sigma_psi * factor, sigma_y=u.sigma_y * factor,
-                               sigma_mu=u.sigma_mu * factor, sigma_phi=u.sigma_phi * factor,
-                               sigma_t=u.sigma_t * factor, pose_cov=cov)
+    return dataclasses.replace(
+        u,
+        sigma_psi=u.sigma_psi * factor,
+        sigma_y=u.sigma_y * factor,
+        sigma_mu=u.sigma_mu * factor,
+        sigma_phi=u.sigma_phi * factor,
+        sigma_t=u.sigma_t * factor,
+        pose_cov=cov,
+    )
 
 
 def pick_spread(p_f: np.ndarray, n: int) -> np.ndarray:
@@ -80,10 +86,20 @@ def pick_spread(p_f: np.ndarray, n: int) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-def object_study(spec: str, *, noise: float = 1.0, n_grasps: int = 1000, spread: int = 20,
-                 trials: int = 10, baseline_trials: int = 20, pulls: int = 10_000,
-                 screen_samples: int = 100, refine_samples: int = 1000, seed: int = 0,
-                 config: TrialConfig | None = None) -> dict:
+def object_study(
+    spec: str,
+    *,
+    noise: float = 1.0,
+    n_grasps: int = 1000,
+    spread: int = 20,
+    trials: int = 10,
+    baseline_trials: int = 20,
+    pulls: int = 10_000,
+    screen_samples: int = 100,
+    refine_samples: int = 1000,
+    seed: int = 0,
+    config: TrialConfig | None = None,
+) -> dict:
     """One object's rows of the experiment (see the module docstring).
 
     Parameters
@@ -110,8 +126,9 @@ def object_study(spec: str, *, noise: float = 1.0, n_grasps: int = 1000, spread:
 
     cfg = config or TrialConfig()
     t0 = time.perf_counter()
-    problem = as_problem(spec, n_grasps=n_grasps, seed=seed,
-                         uncertainty=scaled_noise(Uncertainty(), noise))
+    problem = as_problem(
+        spec, n_grasps=n_grasps, seed=seed, uncertainty=scaled_noise(Uncertainty(), noise)
+    )
     sampler = problem.sampler(seed)
     screen = sampler.brute_force(screen_samples).p_f
     chosen = pick_spread(screen, spread)
@@ -137,19 +154,34 @@ def object_study(spec: str, *, noise: float = 1.0, n_grasps: int = 1000, spread:
         reasons: dict[str, int] = {}
         for o in outs:
             reasons[o.reason] = reasons.get(o.reason, 0) + 1
-        return {"arm": int(arm), "p_f": p_of[int(arm)], "screen_p_f": float(screen[arm]),
-                "epsilon": float(eps[arm]), "trials": n,
-                "successes": int(sum(o.success for o in outs)),
-                "outcomes": [int(o.success) for o in outs], "reasons": reasons}
+        return {
+            "arm": int(arm),
+            "p_f": p_of[int(arm)],
+            "screen_p_f": float(screen[arm]),
+            "epsilon": float(eps[arm]),
+            "trials": n,
+            "successes": int(sum(o.success for o in outs)),
+            "outcomes": [int(o.success) for o in outs],
+            "reasons": reasons,
+        }
 
     spread_rows = [row(int(a), trials) for a in chosen]
     pick_rows = {name: row(int(a), baseline_trials) for name, a in picks.items()}
     t4 = time.perf_counter()
-    return {"shape": str(spec), "noise": float(noise), "pieces": len(scene.obj.pieces),
-            "spread": spread_rows, "picks": pick_rows,
-            "seconds": {"screen": t1 - t0, "plan": t2 - t1, "refine": t3 - t2,
-                        "simulate": t4 - t3,
-                        "trials": len(chosen) * trials + len(picks) * baseline_trials}}
+    return {
+        "shape": str(spec),
+        "noise": float(noise),
+        "pieces": len(scene.obj.pieces),
+        "spread": spread_rows,
+        "picks": pick_rows,
+        "seconds": {
+            "screen": t1 - t0,
+            "plan": t2 - t1,
+            "refine": t3 - t2,
+            "simulate": t4 - t3,
+            "trials": len(chosen) * trials + len(picks) * baseline_trials,
+        },
+    }
 
 
 def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
@@ -190,24 +222,36 @@ def analyse(records: list[dict]) -> dict:
             labels.extend(r["outcomes"])
         if np.ptp(rs) > 0 and np.ptp(ps) > 0:
             per_obj.append(float(spearmanr(ps, rs).statistic))
-    out = {"objects": len(records), "candidates": len(p),
-           "spearman": float(spearmanr(p, rate).statistic) if len(p) > 2 else math.nan,
-           "auc": roc_auc(np.array(scores), np.array(labels)),
-           "trial_success": float(np.mean(labels)) if labels else math.nan}
+    out = {
+        "objects": len(records),
+        "candidates": len(p),
+        "spearman": float(spearmanr(p, rate).statistic) if len(p) > 2 else math.nan,
+        "auc": roc_auc(np.array(scores), np.array(labels)),
+        "trial_success": float(np.mean(labels)) if labels else math.nan,
+    }
     if per_obj:
         q = np.percentile(per_obj, [25, 50, 75])
-        out["spearman_objects"] = {"n": len(per_obj), "q25": float(q[0]), "median": float(q[1]),
-                                   "q75": float(q[2])}
+        out["spearman_objects"] = {
+            "n": len(per_obj),
+            "q25": float(q[0]),
+            "median": float(q[1]),
+            "q75": float(q[2]),
+        }
     picks = {}
     for name in PICKS:
         rows = [rec["picks"][name] for rec in records if name in rec["picks"]]
         if rows:
-            picks[name] = {"success": float(np.mean([r["successes"] / r["trials"] for r in rows])),
-                           "p_f": float(np.mean([r["p_f"] for r in rows])), "objects": len(rows)}
+            picks[name] = {
+                "success": float(np.mean([r["successes"] / r["trials"] for r in rows])),
+                "p_f": float(np.mean([r["p_f"] for r in rows])),
+                "objects": len(rows),
+            }
     out["picks"] = picks
-    diffs = [rec["picks"]["thompson"]["successes"] / rec["picks"]["thompson"]["trials"]
-             - rec["picks"]["nominal"]["successes"] / rec["picks"]["nominal"]["trials"]
-             for rec in records]
+    diffs = [
+        rec["picks"]["thompson"]["successes"] / rec["picks"]["thompson"]["trials"]
+        - rec["picks"]["nominal"]["successes"] / rec["picks"]["nominal"]["trials"]
+        for rec in records
+    ]
     if len(diffs) > 1:
         m, se = float(np.mean(diffs)), float(np.std(diffs, ddof=1) / math.sqrt(len(diffs)))
         out["robust_minus_nominal"] = {"mean": m, "ci95": [m - 1.96 * se, m + 1.96 * se]}

@@ -61,8 +61,11 @@ def outline(sdf: np.ndarray, tolerance: float = 0.3) -> np.ndarray:
         The SDF has no inside, or its outline degenerates to fewer than 3 vertices.
     """
     m = sdf.shape[0]
-    big = cv2.resize(np.asarray(sdf, dtype=np.float32), (m * _UPSAMPLE, m * _UPSAMPLE),
-                     interpolation=cv2.INTER_LINEAR)
+    big = cv2.resize(
+        np.asarray(sdf, dtype=np.float32),
+        (m * _UPSAMPLE, m * _UPSAMPLE),
+        interpolation=cv2.INTER_LINEAR,
+    )
     mask = (big < 0).astype(np.uint8)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
@@ -80,8 +83,9 @@ def outline(sdf: np.ndarray, tolerance: float = 0.3) -> np.ndarray:
 
 def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray):
     """z of (a - o) x (b - o), broadcast over rows."""
-    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (
-        a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+        b[..., 0] - o[..., 0]
+    )
 
 
 def triangulate(poly: np.ndarray) -> list[tuple[int, int, int]]:
@@ -114,9 +118,11 @@ def triangulate(poly: np.ndarray) -> list[tuple[int, int, int]]:
                 continue  # reflex or flat corner: not an ear
             others = pts[[j for j in range(n) if idx[j] not in (a, b, c)]]
             if others.size:
-                inside = ((_cross(poly[a], poly[b], others) >= -1e-12)
-                          & (_cross(poly[b], poly[c], others) >= -1e-12)
-                          & (_cross(poly[c], poly[a], others) >= -1e-12))
+                inside = (
+                    (_cross(poly[a], poly[b], others) >= -1e-12)
+                    & (_cross(poly[b], poly[c], others) >= -1e-12)
+                    & (_cross(poly[c], poly[a], others) >= -1e-12)
+                )
                 if inside.any():
                     continue
             tris.append((a, b, c))
@@ -125,8 +131,10 @@ def triangulate(poly: np.ndarray) -> list[tuple[int, int, int]]:
             break
         if not found:
             # Only collinear corners are left: drop the flattest one.
-            flat = [abs(_cross(poly[idx[i - 1]], poly[idx[i]], poly[idx[(i + 1) % n]]))
-                    for i in range(n)]
+            flat = [
+                abs(_cross(poly[idx[i - 1]], poly[idx[i]], poly[idx[(i + 1) % n]]))
+                for i in range(n)
+            ]
             del idx[int(np.argmin(flat))]
             guard += 1
             if guard > poly.shape[0]:
@@ -150,7 +158,7 @@ def _merge(a: list[int], b: list[int]) -> list[int] | None:
             j = b.index(u)
             if b[j - 1] == v:  # b has the edge v -> u
                 # a from v round to u, then b from u round to v, without repeats.
-                ra = a[(i + 1):] + a[: i + 1]  # starts at v, ends at u
+                ra = a[(i + 1) :] + a[: i + 1]  # starts at v, ends at u
                 jb = b.index(u)
                 rb = b[jb:] + b[:jb]  # starts at u, ends at v
                 return ra + rb[1:-1]

@@ -44,8 +44,15 @@ def _render_mujoco(scene: Scene, frames: list, size: tuple[int, int]) -> list[np
     return images
 
 
-def trial_strip(scene: Scene, pose: TrialPose, path: str, *, n_frames: int = 6,
-                size: tuple[int, int] = (320, 240), title: str = "") -> tuple[str, TrialOutcome]:
+def trial_strip(
+    scene: Scene,
+    pose: TrialPose,
+    path: str,
+    *,
+    n_frames: int = 6,
+    size: tuple[int, int] = (320, 240),
+    title: str = "",
+) -> tuple[str, TrialOutcome]:
     """Run one trial and save a strip of ``n_frames`` of it as a PNG.
 
     Parameters
@@ -96,15 +103,16 @@ def trial_strip(scene: Scene, pose: TrialPose, path: str, *, n_frames: int = 6,
 def _draw(ax, scene: Scene, qpos: np.ndarray, hand: np.ndarray, pose: TrialPose) -> None:
     """Side view along the pads' normal plane: object footprint height band and pads."""
     a = scene.object_qpos
-    x, y, z = qpos[a:a + 3]
-    w, _, _, qz = qpos[a + 3:a + 7]
+    x, y, z = qpos[a : a + 3]
+    w, _, _, qz = qpos[a + 3 : a + 7]
     yaw = 2.0 * math.atan2(qz, w)
     c, s = math.cos(yaw), math.sin(yaw)
     foot = scene.obj.footprint @ np.array([[c, s], [-s, c]]) + (x, y)
     g, sg = math.cos(pose.grasp_yaw), math.sin(pose.grasp_yaw)
     along = (foot - hand[:2]) @ np.array([g, sg])
-    ax.fill_between([along.min(), along.max()], z, z + scene.obj.height, color="tab:orange",
-                    alpha=0.6)
+    ax.fill_between(
+        [along.min(), along.max()], z, z + scene.obj.height, color="tab:orange", alpha=0.6
+    )
     q = qpos[scene.model.jnt_qposadr[scene.pad_joints[1]]]
     ph = scene.cfg.pad_height / 2
     for side in (-1, 1):

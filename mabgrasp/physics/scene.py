@@ -57,8 +57,9 @@ class ObjectGeometry:
                 raise ShapeError("every piece must be a finite (n >= 4, 3) vertex array")
 
 
-def prism_geometry(pieces_2d, thickness: float, origin=(0.0, 0.0),
-                   scale: float = 1.0) -> ObjectGeometry:
+def prism_geometry(
+    pieces_2d, thickness: float, origin=(0.0, 0.0), scale: float = 1.0
+) -> ObjectGeometry:
     """Convex planar pieces extruded into a prism.
 
     Parameters
@@ -85,8 +86,7 @@ def prism_geometry(pieces_2d, thickness: float, origin=(0.0, 0.0),
         lo = np.column_stack([q, np.zeros(len(q))])
         hi = np.column_stack([q, np.full(len(q), float(thickness))])
         out.append(np.vstack([lo, hi]))
-    foot = np.vstack([_densify((np.asarray(p, dtype=np.float64) - o) * scale)
-                      for p in pieces_2d])
+    foot = np.vstack([_densify((np.asarray(p, dtype=np.float64) - o) * scale) for p in pieces_2d])
     return ObjectGeometry(pieces=tuple(out), footprint=foot, height=float(thickness))
 
 
@@ -134,14 +134,19 @@ def scene_xml(obj: ObjectGeometry, cfg: TrialConfig) -> str:
     damping = cfg.grip_force / (2.0 * cfg.close_speed)
     # Stiff enough to saturate at grip_force 5 mm before its target.
     kp = cfg.grip_force / 0.005
-    assets = "\n".join(f'<mesh name="piece{i}" vertex="{_fmt(p)}"/>'
-                       for i, p in enumerate(obj.pieces))
-    geoms = "\n".join(f'<geom type="mesh" mesh="piece{i}" density="{cfg.density:.6g}" '
-                      f'contype="1" conaffinity="1" condim="3" rgba="0.8 0.5 0.2 1"/>'
-                      for i in range(len(obj.pieces)))
-    pad = (f'type="box" size="{pt:.6g} {pw:.6g} {ph:.6g}" contype="2" conaffinity="1" '
-           f'condim="3" priority="1" friction="0.5 0.005 0.0001" mass="0.05" '
-           f'rgba="0.3 0.3 0.8 1"')
+    assets = "\n".join(
+        f'<mesh name="piece{i}" vertex="{_fmt(p)}"/>' for i, p in enumerate(obj.pieces)
+    )
+    geoms = "\n".join(
+        f'<geom type="mesh" mesh="piece{i}" density="{cfg.density:.6g}" '
+        f'contype="1" conaffinity="1" condim="3" rgba="0.8 0.5 0.2 1"/>'
+        for i in range(len(obj.pieces))
+    )
+    pad = (
+        f'type="box" size="{pt:.6g} {pw:.6g} {ph:.6g}" contype="2" conaffinity="1" '
+        f'condim="3" priority="1" friction="0.5 0.005 0.0001" mass="0.05" '
+        f'rgba="0.3 0.3 0.8 1"'
+    )
     return f"""<mujoco model="mabgrasp_trial">
   <option timestep="{cfg.timestep:.6g}" integrator="implicitfast" cone="elliptic"
           impratio="{cfg.impratio:.6g}"/>
@@ -225,10 +230,20 @@ def build_scene(obj: ObjectGeometry, cfg: TrialConfig | None = None) -> Scene:
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     geoms = np.flatnonzero(model.geom_bodyid == body)
     pads = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("pad_l", "pad_r"))
-    joints = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
-                   for n in ("pad_l", "pad_r"))
+    joints = tuple(
+        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("pad_l", "pad_r")
+    )
     fj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "object")
     hj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "hand")
-    return Scene(model=model, data=data, obj=obj, cfg=cfg, object_body=body,
-                 object_geoms=geoms, pads=pads, pad_joints=joints,
-                 object_qpos=int(model.jnt_qposadr[fj]), hand_qpos=int(model.jnt_qposadr[hj]))
+    return Scene(
+        model=model,
+        data=data,
+        obj=obj,
+        cfg=cfg,
+        object_body=body,
+        object_geoms=geoms,
+        pads=pads,
+        pad_joints=joints,
+        object_qpos=int(model.jnt_qposadr[fj]),
+        hand_qpos=int(model.jnt_qposadr[hj]),
+    )

@@ -84,12 +84,14 @@ def object_geometry(problem, cfg: TrialConfig) -> ObjectGeometry:
     from mabgrasp.quality.reward import _pose_center
 
     poly = outline(problem.shape.sdf, cfg.outline_tolerance)
-    return prism_geometry(convex_pieces(poly), cfg.thickness, origin=_pose_center(problem),
-                          scale=cfg.cell_size)
+    return prism_geometry(
+        convex_pieces(poly), cfg.thickness, origin=_pose_center(problem), scale=cfg.cell_size
+    )
 
 
-def trial_poses(problem, arm: int, n: int, seed: int, cfg: TrialConfig,
-                start: int = TRIAL_START) -> list[TrialPose]:
+def trial_poses(
+    problem, arm: int, n: int, seed: int, cfg: TrialConfig, start: int = TRIAL_START
+) -> list[TrialPose]:
     """The trials' draws of ``arm``: pull indices ``start .. start + n - 1``.
 
     Parameters
@@ -115,27 +117,44 @@ def trial_poses(problem, arm: int, n: int, seed: int, cfg: TrialConfig,
     c = cfg.cell_size
     out = []
     for psi, yx, yy, tx, ty, phi, mu in p:
-        out.append(TrialPose(object_xy=(float((centre[0] + tx) * c), float((centre[1] + ty) * c)),
-                             object_yaw=float(phi), grasp_xy=(float(yx * c), float(yy * c)),
-                             grasp_yaw=float(psi), mu=float(mu)))
+        out.append(
+            TrialPose(
+                object_xy=(float((centre[0] + tx) * c), float((centre[1] + ty) * c)),
+                object_yaw=float(phi),
+                grasp_xy=(float(yx * c), float(yy * c)),
+                grasp_yaw=float(psi),
+                mu=float(mu),
+            )
+        )
     return out
 
 
 def run_trials(scene: Scene, poses: list[TrialPose]) -> list[TrialOutcome]:
     """Every pose's trial in ``scene``; a trial that raises counts as ``"unstable"``."""
+    from mabgrasp.physics.engine import require_mujoco
+
+    fatal = require_mujoco().FatalError
     out = []
     for pose in poses:
         try:
             o, _ = run_trial(scene, pose)
-        except (FloatingPointError, ValueError, ArithmeticError):
+        except (ArithmeticError, ValueError, fatal):
             # A numerical failure the engine reports by raising is a failed trial too.
             o = TrialOutcome(False, "unstable", math.nan, 0.0, math.nan)
         out.append(o)
     return out
 
 
-def summarise(arm: int, outcomes: list[TrialOutcome], *, seed: int, start: int,
-              cfg: TrialConfig, wall_s: float, level: float = 0.95) -> Simulation:
+def summarise(
+    arm: int,
+    outcomes: list[TrialOutcome],
+    *,
+    seed: int,
+    start: int,
+    cfg: TrialConfig,
+    wall_s: float,
+    level: float = 0.95,
+) -> Simulation:
     """The :class:`Simulation` of a list of outcomes."""
     from mabgrasp.verify import clopper_pearson
 
@@ -145,15 +164,33 @@ def summarise(arm: int, outcomes: list[TrialOutcome], *, seed: int, start: int,
     reasons = {r: 0 for r in REASONS}
     for o in outcomes:
         reasons[o.reason] += 1
-    return Simulation(arm=int(arm), trials=n, successes=s, rate=s / n, ci_low=lo, ci_high=hi,
-                      level=float(level), reasons={k: v for k, v in reasons.items() if v},
-                      engine=engine_version(), seed=int(seed), start=int(start),
-                      params=cfg.to_dict(), wall_s=float(wall_s))
+    return Simulation(
+        arm=int(arm),
+        trials=n,
+        successes=s,
+        rate=s / n,
+        ci_low=lo,
+        ci_high=hi,
+        level=float(level),
+        reasons={k: v for k, v in reasons.items() if v},
+        engine=engine_version(),
+        seed=int(seed),
+        start=int(start),
+        params=cfg.to_dict(),
+        wall_s=float(wall_s),
+    )
 
 
-def simulate_grasp(problem, arm: int, n_trials: int, *, seed: int = 0,
-                   config: TrialConfig | None = None, scene: Scene | None = None,
-                   start: int = TRIAL_START) -> Simulation:
+def simulate_grasp(
+    problem,
+    arm: int,
+    n_trials: int,
+    *,
+    seed: int = 0,
+    config: TrialConfig | None = None,
+    scene: Scene | None = None,
+    start: int = TRIAL_START,
+) -> Simulation:
     """Run ``n_trials`` physical trials of candidate ``arm`` of ``problem``.
 
     Parameters
@@ -193,5 +230,6 @@ def simulate_grasp(problem, arm: int, n_trials: int, *, seed: int = 0,
     if scene is None:
         scene = build_scene(object_geometry(problem, cfg), cfg)
     outcomes = run_trials(scene, trial_poses(problem, arm, n, seed, cfg, start))
-    return summarise(arm, outcomes, seed=seed, start=start, cfg=cfg,
-                     wall_s=time.perf_counter() - t0)
+    return summarise(
+        arm, outcomes, seed=seed, start=start, cfg=cfg, wall_s=time.perf_counter() - t0
+    )

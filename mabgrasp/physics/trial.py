@@ -154,13 +154,15 @@ class _Runner:
         obj = np.isin(g, self.s.object_geoms)
         found = []
         for pad in self.s.pads:
-            found.append(bool(np.any(((g[:, 0] == pad) & obj[:, 1])
-                                     | ((g[:, 1] == pad) & obj[:, 0]))))
+            found.append(
+                bool(np.any(((g[:, 0] == pad) & obj[:, 1]) | ((g[:, 1] == pad) & obj[:, 0])))
+            )
         return all(found)
 
 
-def run_trial(scene: Scene, pose: TrialPose, *,
-              record_every: int | None = None) -> tuple[TrialOutcome, list]:
+def run_trial(
+    scene: Scene, pose: TrialPose, *, record_every: int | None = None
+) -> tuple[TrialOutcome, list]:
     """Run one trial in ``scene`` (reset first, so trials do not depend on order).
 
     Parameters
@@ -182,8 +184,8 @@ def run_trial(scene: Scene, pose: TrialPose, *,
         return TrialOutcome(False, "too_wide", math.nan, 0.0, 0.0), []
     mj.mj_resetData(m, d)
     a = scene.object_qpos
-    d.qpos[a:a + 3] = (pose.object_xy[0], pose.object_xy[1], 0.0005)
-    d.qpos[a + 3:a + 7] = (math.cos(pose.object_yaw / 2), 0.0, 0.0, math.sin(pose.object_yaw / 2))
+    d.qpos[a : a + 3] = (pose.object_xy[0], pose.object_xy[1], 0.0005)
+    d.qpos[a + 3 : a + 7] = (math.cos(pose.object_yaw / 2), 0.0, 0.0, math.sin(pose.object_yaw / 2))
     for j in scene.pad_joints:
         d.qpos[m.jnt_qposadr[j]] = half
     hand = np.array([pose.grasp_xy[0], pose.grasp_xy[1], scene.obj.height / 2])
@@ -191,8 +193,8 @@ def run_trial(scene: Scene, pose: TrialPose, *,
     d.mocap_pos[0] = hand
     d.mocap_quat[0] = quat
     b = scene.hand_qpos
-    d.qpos[b:b + 3] = hand
-    d.qpos[b + 3:b + 7] = quat
+    d.qpos[b : b + 3] = hand
+    d.qpos[b + 3 : b + 7] = quat
     m.geom_friction[list(scene.pads), 0] = max(float(pose.mu), 0.0)
     d.ctrl[0] = half
     mj.mj_forward(m, d)
@@ -201,8 +203,9 @@ def run_trial(scene: Scene, pose: TrialPose, *,
 
     def outcome(ok: bool, reason: str) -> tuple[TrialOutcome, list]:
         z0 = 0.5 * scene.obj.height
-        lifted = float(d.xipos[scene.object_body][2] - z0) if np.all(np.isfinite(d.xipos)) \
-            else math.nan
+        lifted = (
+            float(d.xipos[scene.object_body][2] - z0) if np.all(np.isfinite(d.xipos)) else math.nan
+        )
         return TrialOutcome(ok, reason, opening, run.t, lifted), run.frames
 
     dt = m.opt.timestep

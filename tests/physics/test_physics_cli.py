@@ -46,7 +46,7 @@ def test_missing_engine_names_the_extra(monkeypatch, capsys):
 
 def test_plan_then_simulate_round_trip(tmp_path, capsys):
     pytest.importorskip("mujoco")
-    args = ["plan", "box", "--grasps", "20", "--max-pulls", "200", "--json"]
+    args = ["plan", "box", "--grasps", "20", "--max-pulls", "200", "--grid", "24", "--json"]
     assert main([*args, "--simulate", "3"]) == 0
     d = json.loads(capsys.readouterr().out)
     sim = d["simulated"]
@@ -56,5 +56,37 @@ def test_plan_then_simulate_round_trip(tmp_path, capsys):
     assert main(["simulate", str(f), "--trials", "3", "--json"]) == 0
     again = json.loads(capsys.readouterr().out)["simulated"]
     # Same plan, same seed: the same trials as the plan's own --simulate.
-    assert {k: again[k] for k in ("successes", "reasons", "seed")} == \
-        {k: sim[k] for k in ("successes", "reasons", "seed")}
+    assert {k: again[k] for k in ("successes", "reasons", "seed")} == {
+        k: sim[k] for k in ("successes", "reasons", "seed")
+    }
+
+
+def test_result_store_records_are_plans(tmp_path):
+    from mabgrasp.physics.cli import read_plans
+
+    ok = {
+        "format": 1,
+        "path": "box",
+        "sha256": "",
+        "status": "ok",
+        "config": {"settings": {"problem": {"n_grasps": 5}}},
+        "result": {"best_arm": 3, "seed": 0},
+    }
+    bad = {
+        "format": 1,
+        "path": "/x/y.png",
+        "sha256": "",
+        "status": "error",
+        "result": None,
+        "error": "unreadable image",
+    }
+    f = tmp_path / "results.jsonl"
+    f.write_text(json.dumps(ok) + "\n" + json.dumps(bad) + "\n")
+    plans = read_plans(str(f))
+    assert plans[0] == {
+        "shape": "box",
+        "sha256": "",
+        "result": ok["result"],
+        "settings": {"problem": {"n_grasps": 5}},
+    }
+    assert plans[1] == {"shape": "/x/y.png", "error": "unreadable image"}

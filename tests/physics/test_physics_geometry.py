@@ -14,9 +14,9 @@ def _convex(p: np.ndarray) -> bool:
     return bool(np.all(turn >= -1e-9))
 
 
-# A mug seen from the side: a body and a thin handle (1 unit thick) on its right.
-MUG = np.array([[0, 0], [6, 0], [6, 1], [9, 1], [9, 6], [6, 6], [6, 7], [0, 7], [0, 0.5],
-                [0, 0]], dtype=float)[:-1]
+# A body with a block on its right side (and a collinear vertex on its left edge).
+MUG = np.array([[0, 0], [6, 0], [6, 1], [9, 1], [9, 6], [6, 6], [6, 7], [0, 7], [0, 0.5]], float)
+# A C (a thin-walled handle, 1 unit thick), opening to the left.
 HANDLE = np.array([[0, 0], [8, 0], [8, 6], [0, 6], [0, 5], [7, 5], [7, 1], [0, 1]], float)
 
 

@@ -17,7 +17,7 @@ from mabgrasp.uncertainty import Uncertainty
 def box_problem():
     from mabgrasp.planner import as_problem
 
-    return as_problem("box", n_grasps=30, seed=3)
+    return as_problem("box", n_grasps=30, seed=3, grid_size=24)
 
 
 def test_noise_free_draws_are_the_candidate_and_the_resting_pose(box_problem):

@@ -1,0 +1,158 @@
+"""Benchmark of the physics check: one trial's time, and the collision geometry.
+
+    python experiments/bench_physics.py [--dataset DIR] [--objects 5] [--trials 20]
+
+Prints, with the machine's size:
+
+* seconds per trial on one core (wall and CPU time of this process, scene
+  build excluded, BLAS on one thread) over the top grasp of ``--objects``
+  Kimia-99 shapes, ``--trials`` trials each; target 0.3 s;
+* collision geometry, measured: the exact convex decomposition (the default)
+  against the outline's single convex hull (what MuJoCo would collide if the
+  prism were one mesh geom): pieces, scene build time, trial time, the area
+  the hull adds, and where the pads stop on a C-shaped prism whose mouth the
+  grasp axis crosses (a thin part and a concavity that must survive).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from paths import KIMIA99  # noqa: E402
+
+
+def _machine() -> str:
+    import psutil
+
+    return f"{os.cpu_count()} cores, {psutil.virtual_memory().total / 2**30:.0f} GiB"
+
+
+def _hull(pieces: list[np.ndarray]) -> list[np.ndarray]:
+    from scipy.spatial import ConvexHull
+
+    pts = np.vstack(pieces)
+    return [pts[ConvexHull(pts).vertices]]
+
+
+def _time_trials(scene, poses) -> tuple[float, float, list]:
+    from mabgrasp.physics.simulate import run_trials
+
+    w, c = time.perf_counter(), time.process_time()
+    outs = run_trials(scene, poses)
+    return ((time.perf_counter() - w) / len(poses), (time.process_time() - c) / len(poses), outs)
+
+
+def _c_shape_stop(pieces_2d: list[np.ndarray]) -> float:
+    """Half the pads' final gap (m) when the axis runs through a C's mouth."""
+    from mabgrasp.physics.scene import build_scene, prism_geometry
+    from mabgrasp.physics.trial import TrialPose, run_trial
+
+    scene = build_scene(prism_geometry(pieces_2d, 0.03))
+    pose = TrialPose((0.0, 0.0), 0.0, (0.0, 0.0), 0.0, 0.5)
+    steps = int(round(0.05 / scene.cfg.timestep))
+    _, frames = run_trial(scene, pose, record_every=steps)
+    last_close = [f for f in frames if f[0] == "close"][-1]
+    q = last_close[2][scene.model.jnt_qposadr[scene.pad_joints[1]]]
+    return float(q - scene.cfg.pad_thickness / 2)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", default=str(KIMIA99))
+    ap.add_argument("--objects", type=int, default=5)
+    ap.add_argument("--trials", type=int, default=20)
+    args = ap.parse_args(argv)
+
+    from threadpoolctl import threadpool_limits
+
+    from mabgrasp.physics.config import TrialConfig
+    from mabgrasp.physics.engine import engine_version
+    from mabgrasp.physics.geometry import convex_pieces, outline, signed_area
+    from mabgrasp.physics.scene import build_scene, prism_geometry
+    from mabgrasp.physics.simulate import trial_poses
+    from mabgrasp.planner import as_problem, plan
+    from mabgrasp.quality.reward import _pose_center
+    from mabgrasp.shapes import dataset_files
+
+    print(f"machine: {_machine()}; {engine_version()}; one process, BLAS on one thread")
+    cfg = TrialConfig()
+    files = dataset_files(args.dataset)
+    step = max(1, len(files) // args.objects)
+    rows = []
+    with threadpool_limits(1):
+        for f in files[::step][: args.objects]:
+            problem = as_problem(str(f), n_grasps=200, seed=0)
+            arm = plan(problem, "thompson", max_pulls=2000, seed=0).best_arm
+            poses = trial_poses(problem, arm, args.trials, 0, cfg)
+            poly = outline(problem.shape.sdf, cfg.outline_tolerance)
+            row = {"shape": f.stem, "area": signed_area(poly)}
+            for kind, pieces in (("pieces", convex_pieces(poly)), ("hull", None)):
+                if pieces is None:
+                    pieces = _hull(convex_pieces(poly))
+                    row["hull_area"] = signed_area(pieces[0])
+                t = time.perf_counter()
+                scene = build_scene(
+                    prism_geometry(pieces, cfg.thickness, _pose_center(problem), cfg.cell_size), cfg
+                )
+                build = time.perf_counter() - t
+                wall, cpu, outs = _time_trials(scene, poses)
+                row[kind] = {
+                    "n": len(pieces),
+                    "build": build,
+                    "wall": wall,
+                    "cpu": cpu,
+                    "held": sum(o.success for o in outs),
+                }
+            rows.append(row)
+    print(
+        f"\n{'shape':16s} {'pieces':>6s} {'build s':>8s} {'trial s':>8s} {'cpu s':>7s} "
+        f"{'held':>5s} | hull: {'trial s':>8s} {'held':>5s} {'area +%':>7s}"
+    )
+    for r in rows:
+        p, h = r["pieces"], r["hull"]
+        print(
+            f"{r['shape']:16s} {p['n']:6d} {p['build']:8.3f} {p['wall']:8.3f} {p['cpu']:7.3f} "
+            f"{p['held']:5d} | hull: {h['wall']:8.3f} {h['held']:5d} "
+            f"{100 * (r['hull_area'] / r['area'] - 1):7.1f}"
+        )
+    wall = np.mean([r["pieces"]["wall"] for r in rows])
+    cpu = np.mean([r["pieces"]["cpu"] for r in rows])
+    print(
+        f"\none trial: {wall:.3f} s wall, {cpu:.3f} s CPU on one core "
+        f"(mean of {len(rows)} objects x {args.trials} trials; target 0.3 s)"
+    )
+
+    # A C opening to +x (6 x 6 cm, 1 cm walls): the axis runs along x through the mouth.
+    c_shape = np.array(
+        [
+            [-0.03, -0.03],
+            [0.03, -0.03],
+            [0.03, -0.02],
+            [-0.02, -0.02],
+            [-0.02, 0.02],
+            [0.03, 0.02],
+            [0.03, 0.03],
+            [-0.03, 0.03],
+        ]
+    )
+    exact = _c_shape_stop(convex_pieces(c_shape))
+    hull = _c_shape_stop(_hull([c_shape]))
+    print(
+        f"C-shaped prism, axis through its mouth: the pads close to {2 * exact * 100:.1f} cm "
+        f"apart with the convex pieces (they pinch the 1 cm back wall, the C sliding over), "
+        f"to {2 * hull * 100:.1f} cm with the single hull (the mouth filled in: 6 cm)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
