@@ -92,10 +92,16 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="3 objects, 8 candidates, 5 trials")
     ap.add_argument("--out", default=str(HERE / "out" / "physics"))
+    ap.add_argument(
+        "--analyse-only",
+        action="store_true",
+        help="re-summarise --out's physics.json and redraw, without trials",
+    )
     args = ap.parse_args(argv)
+    if args.analyse_only:
+        return _report(Path(args.out))
 
     from mabgrasp.physics.engine import engine_version
-    from mabgrasp.physics.experiment import PICKS, analyse
     from mabgrasp.shapes import dataset_files
 
     files = dataset_files(args.dataset)
@@ -122,7 +128,6 @@ def main(argv=None) -> int:
                 flush=True,
             )
     wall = time.perf_counter() - t0
-    summary = {nz: analyse([r for r in records if r["noise"] == nz]) for nz in args.noise}
     n_trials = sum(r["seconds"]["trials"] for r in records)
     sim_s = sum(r["seconds"]["simulate"] for r in records)
     doc = {
@@ -132,15 +137,30 @@ def main(argv=None) -> int:
         "cpus": os.cpu_count(),
         "trials": n_trials,
         "simulate_s": sim_s,
-        "summary": {f"{k:g}": v for k, v in summary.items()},
+        "noise": args.noise,
         "records": records,
     }
     (out / "physics.json").write_text(json.dumps(doc, indent=1))
+    return _report(out)
+
+
+def _report(out: Path) -> int:
+    """Summarise ``out/physics.json`` (into it too), draw the plots, print the figures."""
+    from mabgrasp.physics.experiment import PICKS, analyse
+
+    doc = json.loads((out / "physics.json").read_text())
+    records = doc["records"]
+    noises = sorted({r["noise"] for r in records})
+    summary = {nz: analyse([r for r in records if r["noise"] == nz]) for nz in noises}
+    doc["summary"] = {f"{k:g}": v for k, v in summary.items()}
+    (out / "physics.json").write_text(json.dumps(doc, indent=1))
     _plots(records, out)
+    n_objects = len({r["shape"] for r in records})
+    n_trials, sim_s, wall = doc["trials"], doc["simulate_s"], doc["wall_s"]
     print(
-        f"\n{len(specs)} objects x {len(args.noise)} noise levels, {n_trials} trials, "
-        f"{wall / 60:.1f} min wall on {args.workers} workers ({os.cpu_count()} cores); "
-        f"{sim_s / n_trials:.3f} s per trial (scene build included)"
+        f"\n{n_objects} objects x {len(noises)} noise levels, {n_trials} trials, "
+        f"{wall / 60:.1f} min wall on {doc['workers']} workers ({doc['cpus']} cores); "
+        f"{sim_s / n_trials:.3f} s wall per trial (scene build included)"
     )
     for nz, a in summary.items():
         so = a.get("spearman_objects", {})
@@ -152,13 +172,14 @@ def main(argv=None) -> int:
         )
         for k in PICKS:
             p = a["picks"][k]
-            print(f"  {k:14s} success {p['success']:.3f}  mean P_F {p['p_f']:.3f}")
-        d = a.get("robust_minus_nominal")
-        if d:
-            print(
-                f"  thompson - nominal: {100 * d['mean']:+.1f} pp "
-                f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
-            )
+            line = f"  {k:14s} success {p['success']:.3f}  mean P_F {p['p_f']:.3f}"
+            d = a["thompson_minus"].get(k)
+            if d:
+                line += (
+                    f"  thompson - it: {100 * d['mean']:+.1f} pp "
+                    f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
+                )
+            print(line)
     print(f"wrote {out / 'physics.json'}")
     return 0
 

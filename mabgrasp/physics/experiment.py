@@ -206,8 +206,9 @@ def analyse(records: list[dict]) -> dict:
         ``spearman`` (pooled over spread candidates), ``spearman_objects``
         (median and quartiles of the per-object rho), ``auc`` (per trial),
         ``picks`` (per pick: mean success, its mean P_F, objects), and
-        ``robust_minus_nominal`` (paired mean difference of Thompson's and the
-        nominal pick's success, with a 95% normal interval over objects).
+        ``thompson_minus`` (per other pick, the paired mean difference of
+        success over objects and its 95% normal interval), and
+        ``robust_minus_nominal`` (its nominal entry).
     """
     from scipy.stats import spearmanr
 
@@ -247,12 +248,20 @@ def analyse(records: list[dict]) -> dict:
                 "objects": len(rows),
             }
     out["picks"] = picks
-    diffs = [
-        rec["picks"]["thompson"]["successes"] / rec["picks"]["thompson"]["trials"]
-        - rec["picks"]["nominal"]["successes"] / rec["picks"]["nominal"]["trials"]
-        for rec in records
-    ]
-    if len(diffs) > 1:
-        m, se = float(np.mean(diffs)), float(np.std(diffs, ddof=1) / math.sqrt(len(diffs)))
-        out["robust_minus_nominal"] = {"mean": m, "ci95": [m - 1.96 * se, m + 1.96 * se]}
+
+    # Paired over objects (trial i of every pick of an object shares its object
+    # pose): Thompson's success minus each other pick's, with a normal 95% interval.
+    def rate(rec: dict, name: str) -> float:
+        r = rec["picks"][name]
+        return r["successes"] / r["trials"]
+
+    out["thompson_minus"] = {}
+    for name in PICKS[1:]:
+        diffs = [rate(rec, "thompson") - rate(rec, name) for rec in records]
+        if len(diffs) > 1:
+            m = float(np.mean(diffs))
+            se = float(np.std(diffs, ddof=1) / math.sqrt(len(diffs)))
+            out["thompson_minus"][name] = {"mean": m, "ci95": [m - 1.96 * se, m + 1.96 * se]}
+    if "nominal" in out["thompson_minus"]:
+        out["robust_minus_nominal"] = out["thompson_minus"]["nominal"]
     return out

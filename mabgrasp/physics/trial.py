@@ -11,6 +11,12 @@ The phases (durations from :class:`~mabgrasp.physics.config.TrialConfig`):
 5. hold (0.1 s), then the check: both pads touch the object and its centre of
    mass has risen at least half the lift.
 
+Failure reasons: ``too_wide`` (the object is wider along the axis than the
+pads open about the gripper's centre), ``missed`` (after the close no pad
+touches the object: the axis passed beside it), ``squeezed_out`` (a pad met the
+object but the close ended without both on it: pushed out of a non-antipodal
+pinch), ``dropped`` (not held after the lift), ``shaken_out`` (lost in the shake).
+
 A trial that goes numerically wrong (NaN state, MuJoCo's bad-acceleration
 warning and reset, a penetration deeper than 5 mm, the object flung faster
 than 20 m/s) is a failure with reason ``"unstable"``, never an exception.
@@ -27,7 +33,9 @@ from mabgrasp.physics.engine import require_mujoco
 from mabgrasp.physics.scene import Scene
 
 #: Failure reasons, besides ``"held"`` for a success.
-REASONS = ("held", "too_wide", "missed", "dropped", "shaken_out", "unstable")
+REASONS = ("held", "too_wide", "missed", "squeezed_out", "dropped", "shaken_out", "unstable")
+#: Steps between the close phase's contact checks (what tells a miss from a squeeze-out).
+_CHECK_EVERY = 10
 
 #: Clearance (m) between the start opening and the object's extent along the axis.
 _CLEARANCE = 0.003
@@ -159,6 +167,16 @@ class _Runner:
             )
         return all(found)
 
+    def any_pad_touching(self) -> bool:
+        d = self.s.data
+        n = d.ncon
+        if not n:
+            return False
+        g = d.contact.geom[:n]
+        pad = np.isin(g, self.s.pads)
+        obj = np.isin(g, self.s.object_geoms)
+        return bool(np.any((pad[:, 0] & obj[:, 1]) | (pad[:, 1] & obj[:, 0])))
+
 
 def run_trial(
     scene: Scene, pose: TrialPose, *, record_every: int | None = None
@@ -216,12 +234,18 @@ def run_trial(
     z_rest = float(d.xipos[scene.object_body][2])
     run.phase = "close"
     d.ctrl[0] = -(cfg.max_opening / 2 + cfg.pad_thickness)
-    for _ in range(int(round(((half - cfg.pad_thickness / 2) / cfg.close_speed + 0.2) / dt))):
+    touched = False
+    for i in range(int(round(((half - cfg.pad_thickness / 2) / cfg.close_speed + 0.2) / dt))):
         run.step()
+        # Observing only: the checks read contacts and change no state.
+        if not touched and i % _CHECK_EVERY == 0:
+            touched = run.any_pad_touching()
     if run.unstable():
         return outcome(False, "unstable")
     if not run.pads_touching():
-        return outcome(False, "missed")
+        # A pad met the object and the grasp still ended without both: the pinch
+        # pushed it out in the plane (the planar model's failure of force closure).
+        return outcome(False, "squeezed_out" if touched or run.any_pad_touching() else "missed")
     run.phase = "lift"
     n = int(round(cfg.lift_time / dt))
     for i in range(1, n + 1):

@@ -68,3 +68,14 @@ def test_trials_do_not_depend_on_order(box_scene):
     again, frames_b = run_trial(box_scene, a, record_every=50)
     assert first == again
     assert all(np.array_equal(x[2], y[2]) for x, y in zip(frames_a, frames_b, strict=True))
+
+
+def test_wedge_squirts_out_exactly_when_the_friction_cone_is_too_narrow():
+    # Sides 18.4 deg off the pads' faces: force closure needs atan(mu) > 18.4 deg,
+    # i.e. mu > 0.33 (Nguyen 1988); the pinch pushes the wedge out below that.
+    wedge = [np.array([[-0.02, -0.03], [0.02, -0.03], [0.0, 0.03]])]
+    scene = build_scene(prism_geometry(wedge, 0.03))
+    slips, _ = run_trial(scene, TrialPose((0.0, 0.0), 0.0, (0.0, 0.0), 0.0, 0.2))
+    holds, _ = run_trial(scene, TrialPose((0.0, 0.0), 0.0, (0.0, 0.0), 0.0, 0.5))
+    assert slips.reason == "squeezed_out" and not slips.success
+    assert holds.success
