@@ -6,9 +6,9 @@
 For each of ``--objects`` Kimia-99 shapes (every ``99 / objects``-th file, so
 every class appears) and each noise factor (1: the stated protocol; 2: every
 standard deviation doubled), :func:`mabgrasp.physics.experiment.object_study`
-picks 20 candidates spread over P_F (10 trials each) and five single picks
-(Thompson after 10,000 pulls, Dex-Net's rule, random, nominal, best
-Ferrari-Canny; 20 trials each). Writes ``physics.json`` (every trial) and
+picks 20 candidates spread over P_F (10 trials each) and the picks
+(Thompson after 10,000 pulls, Dex-Net's rule, nominal, best Ferrari-Canny,
+and 5 random candidates pooled; 20 trials each). Writes ``physics.json`` (every trial) and
 ``physics_pf_vs_success.png`` / ``physics_picks.png`` under ``--out``
 (default ``experiments/out/physics``) and prints the figures of the README's
 "Physics check" section.

@@ -7,11 +7,13 @@ Per object and noise level (:func:`object_study`):
   ``spread`` candidates picked evenly over the range of P_F and their P_F
   re-estimated on ``refine_samples`` fresh pulls;
 * the top grasp of Thompson sampling and of Dex-Net 1.0's rule after ``pulls``
-  pulls, a random candidate, the nominal grasp (:func:`.baselines.nominal_choice`)
-  and the best by Ferrari-Canny on the nominal shape (:func:`.baselines.ferrari_canny`);
-* physical trials of each (:func:`.simulate.simulate_grasp`): ``trials`` for the
-  spread, ``baseline_trials`` for the five picks. Trial ``i`` of every arm of
-  an object shares its object pose (common random numbers), so the picks'
+  pulls, ``random_picks`` random candidates (pooled as one row), the nominal
+  grasp (:func:`.baselines.nominal_choice`) and the best by Ferrari-Canny on
+  the nominal shape (:func:`.baselines.ferrari_canny`);
+* physical trials of each (:func:`.simulate.simulate_grasp`): ``trials`` for
+  the spread, ``baseline_trials`` for each pick (and each random candidate).
+  Trial ``i`` of every arm of an object shares its object pose (common random
+  numbers), so the picks'
   differences are paired.
 
 :func:`analyse` pools the objects: Spearman's rho between P_F and success rate
@@ -96,6 +98,7 @@ def object_study(
     baseline_trials: int = 20,
     pulls: int = 10_000,
     screen_samples: int = 100,
+    random_picks: int = 5,
     refine_samples: int = 1000,
     seed: int = 0,
     config: TrialConfig | None = None,
@@ -109,6 +112,8 @@ def object_study(
     noise : float
         Factor on the stated protocol's standard deviations (:func:`scaled_noise`).
     n_grasps, spread, trials, baseline_trials, pulls, screen_samples, refine_samples : int
+    random_picks : int
+        Random candidates pooled into the ``random`` row (its ``arm`` is their list).
     seed : int
     config : TrialConfig, optional
 
@@ -136,13 +141,18 @@ def object_study(
     picks = {
         "thompson": plan(problem, "thompson", max_pulls=pulls, seed=seed).best_arm,
         "dexnet": plan(problem, "dexnet", max_pulls=pulls, seed=seed).best_arm,
-        "random": int(generator(seed, TAG_PHYSICS, 2).integers(problem.n_arms)),
     }
+    # Several random candidates: one is too noisy a baseline (one draw of P_F).
+    rand = generator(seed, TAG_PHYSICS, 2).choice(problem.n_arms, random_picks, replace=False)
     eps = ferrari_canny(problem)
     picks["nominal"] = nominal_choice(eps, seed)
     picks["ferrari_canny"] = int(np.argmax(eps))
     t2 = time.perf_counter()
-    arms = np.unique(np.concatenate([chosen, np.array(list(picks.values()), dtype=np.int64)]))
+    arms = np.unique(
+        np.concatenate(
+            [chosen, np.array(list(picks.values()), dtype=np.int64), rand.astype(np.int64)]
+        )
+    )
     # Refined P_F on pulls the screen never used (its indices start at 0).
     refined = sampler.brute_force(refine_samples, arms=arms, start=1 << 30).p_f
     p_of = {int(a): float(p) for a, p in zip(arms, refined, strict=True)}
@@ -167,6 +177,19 @@ def object_study(
 
     spread_rows = [row(int(a), trials) for a in chosen]
     pick_rows = {name: row(int(a), baseline_trials) for name, a in picks.items()}
+    rows = [row(int(a), baseline_trials) for a in rand]
+    pick_rows["random"] = {
+        "arm": [r["arm"] for r in rows],
+        "p_f": float(np.mean([r["p_f"] for r in rows])),
+        "epsilon": float(np.mean([r["epsilon"] for r in rows])),
+        "trials": sum(r["trials"] for r in rows),
+        "successes": sum(r["successes"] for r in rows),
+        "outcomes": [o for r in rows for o in r["outcomes"]],
+        "reasons": {
+            k: sum(r["reasons"].get(k, 0) for r in rows)
+            for k in {k for r in rows for k in r["reasons"]}
+        },
+    }
     t4 = time.perf_counter()
     return {
         "shape": str(spec),
