@@ -156,7 +156,10 @@ def _report(out: Path) -> int:
     (out / "physics.json").write_text(json.dumps(doc, indent=1))
     _plots(records, out)
     n_objects = len({r["shape"] for r in records})
-    n_trials, sim_s, wall = doc["trials"], doc["simulate_s"], doc["wall_s"]
+    # Counted from the trials themselves (a record's own count can be stale).
+    n_trials = sum(s["trials"] for r in records for s in [*r["spread"], *r["picks"].values()])
+    doc["trials"] = n_trials
+    sim_s, wall = doc["simulate_s"], doc["wall_s"]
     print(
         f"\n{n_objects} objects x {len(noises)} noise levels, {n_trials} trials, "
         f"{wall / 60:.1f} min wall on {doc['workers']} workers ({doc['cpus']} cores); "

@@ -22,7 +22,16 @@ def require_mujoco():
         raise MissingExtraError(
             f"physics simulation needs MuJoCo, the 'sim' extra: {EXTRA_HINT}"
         ) from None
+    if mujoco.get_mju_user_warning() is None:
+        # MuJoCo's default handler prints to stdout and appends to MUJOCO_LOG.TXT
+        # in the working directory; a trial that goes unstable is already
+        # reported as such (mabgrasp.physics.trial), so its warnings are dropped.
+        mujoco.set_mju_user_warning(_quiet)
     return mujoco
+
+
+def _quiet(message: str) -> None:
+    """A MuJoCo warning handler that drops the message (see :func:`require_mujoco`)."""
 
 
 def engine_version() -> str:

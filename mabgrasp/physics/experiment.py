@@ -202,7 +202,7 @@ def object_study(
             "plan": t2 - t1,
             "refine": t3 - t2,
             "simulate": t4 - t3,
-            "trials": len(chosen) * trials + len(picks) * baseline_trials,
+            "trials": len(chosen) * trials + (len(picks) + len(rand)) * baseline_trials,
         },
     }
 
