@@ -126,9 +126,11 @@ class PlanResult:
         d = dict(d)
         grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
         trace = d.pop("trace", None) or {}
-        # Schema 2's additions (mabgrasp.frames) ride along in extra.
+        # Schema 2's additions (mabgrasp.frames), and the provenance and physics
+        # check of plan --json (mabgrasp.physics.cli), ride along in extra.
         extra = dict(d.pop("extra", None) or {})
-        extra.update({k: d.pop(k) for k in ("schema", "pixel", "metric", "top") if k in d})
+        extra.update({k: d.pop(k) for k in ("schema", "pixel", "metric", "top", "sha256",
+                                            "settings", "simulated") if k in d})
         verified = d.pop("verified", None)
         if verified is not None:
             verified = Verification(**verified)

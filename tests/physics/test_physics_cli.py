@@ -90,3 +90,28 @@ def test_result_store_records_are_plans(tmp_path):
         "settings": {"problem": {"n_grasps": 5}},
     }
     assert plans[1] == {"shape": "/x/y.png", "error": "unreadable image"}
+
+
+def test_plan_json_with_provenance_and_simulation_reads_back():
+    # The jobs client reads plan --json through PlanResult.from_dict: the keys the
+    # physics check adds must not break it.
+    from mabgrasp.result import PlanResult
+
+    d = {
+        "best_arm": 1,
+        "p_f": 0.5,
+        "ci_low": 0.4,
+        "ci_high": 0.6,
+        "pulls": 10,
+        "wall_s": 0.1,
+        "decision_s": 0.0,
+        "sampling_s": 0.1,
+        "policy": "thompson",
+        "seed": 0,
+        "stop_reason": "budget",
+        "sha256": "ab",
+        "settings": {"problem": {}},
+        "simulated": {"trials": 3},
+    }
+    r = PlanResult.from_dict(d)
+    assert r.extra["sha256"] == "ab" and r.extra["simulated"] == {"trials": 3}
