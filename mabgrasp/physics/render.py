@@ -116,14 +116,14 @@ def _draw(ax, scene: Scene, qpos: np.ndarray, hand: np.ndarray, pose: TrialPose)
     q = qpos[scene.model.jnt_qposadr[scene.pad_joints[1]]]
     ph = scene.cfg.pad_height / 2
     for side in (-1, 1):
-        ax.add_patch(matplotlib_rect(side * q, hand[2], scene.cfg.pad_thickness, 2 * ph))
+        ax.add_patch(_rect(side * q, hand[2], scene.cfg.pad_thickness, 2 * ph))
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlim(-0.08, 0.08)
     ax.set_ylim(-0.01, 0.16)
     ax.set_aspect("equal")
 
 
-def matplotlib_rect(cx: float, cz: float, w: float, h: float):
+def _rect(cx: float, cz: float, w: float, h: float):
     from matplotlib.patches import Rectangle
 
     return Rectangle((cx - w / 2, cz - h / 2), w, h, color="tab:blue")

@@ -221,7 +221,9 @@ def simulate_grasp(
     ConfigError
         A bad arm or trial count.
     """
-    cfg = config or (scene.cfg if scene is not None else TrialConfig())
+    if scene is not None and config is not None and config != scene.cfg:
+        raise ConfigError("config differs from the scene's: pass one of them")
+    cfg = scene.cfg if scene is not None else (config or TrialConfig())
     n = check_int("trials", n_trials, 1)
     arm = check_int("arm", arm, 0)
     if arm >= problem.n_arms:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mabgrasp.errors import ConfigError, check_real
 from mabgrasp.physics.engine import require_mujoco
 from mabgrasp.physics.scene import Scene
 
@@ -68,6 +69,15 @@ class TrialPose:
     grasp_yaw: float
     mu: float
 
+    def __post_init__(self) -> None:
+        for name in ("object_xy", "grasp_xy"):
+            v = getattr(self, name)
+            if len(v) != 2 or not all(math.isfinite(float(x)) for x in v):
+                raise ConfigError(f"{name} must be two finite numbers (m), got {v!r}")
+        for name in ("object_yaw", "grasp_yaw"):
+            check_real(name, getattr(self, name))
+        check_real("mu", self.mu, 0.0)
+
 
 @dataclass(frozen=True)
 class TrialOutcome:
@@ -91,6 +101,13 @@ class TrialOutcome:
     opening: float
     sim_time: float
     lifted: float
+
+    def __post_init__(self) -> None:
+        if self.reason not in REASONS or self.success != (self.reason == "held"):
+            raise ConfigError(
+                f"a trial's reason must be one of {', '.join(REASONS)} and "
+                f"'held' exactly when it succeeded, got {self.reason!r}"
+            )
 
 
 def _rot(yaw: float) -> np.ndarray:

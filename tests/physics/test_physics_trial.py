@@ -79,3 +79,17 @@ def test_wedge_squirts_out_exactly_when_the_friction_cone_is_too_narrow():
     holds, _ = run_trial(scene, TrialPose((0.0, 0.0), 0.0, (0.0, 0.0), 0.0, 0.5))
     assert slips.reason == "squeezed_out" and not slips.success
     assert holds.success
+
+
+def test_trial_messages_are_checked():
+    from mabgrasp.errors import ConfigError
+    from mabgrasp.physics.trial import TrialOutcome
+
+    with pytest.raises(ConfigError, match="mu"):
+        TrialPose((0.0, 0.0), 0.0, (0.0, 0.0), 0.0, -0.1)
+    with pytest.raises(ConfigError, match="grasp_xy"):
+        TrialPose((0.0, 0.0), 0.0, (math.nan, 0.0), 0.0, 0.5)
+    with pytest.raises(ConfigError, match="reason"):
+        TrialOutcome(True, "dropped", 0.01, 1.0, 0.0)
+    with pytest.raises(ConfigError, match="pad_height"):
+        TrialConfig(thickness=0.01)
