@@ -160,6 +160,9 @@ def simulate_plan(
     sim = simulate_grasp(problem, int(result["best_arm"]), trials, seed=s, config=config)
     out = dict(result)
     out["shape"] = plan["shape"]
+    # Provenance rides along, so the answer can be rebuilt again (a picture, a rerun).
+    out.setdefault("sha256", plan.get("sha256"))
+    out.setdefault("settings", plan.get("settings"))
     out["simulated"] = {**sim.to_dict(), "shape_changed": changed}
     return out
 
@@ -195,15 +198,16 @@ def cmd_simulate(args) -> int:
         if "error" not in plan:
             check_unchanged(plan, args.allow_changed)
     require_mujoco()
-    for plan in plans:
-        if "error" in plan:
-            print(f"{plan['shape']}: not simulated ({plan['error']})", file=sys.stderr)
+    if args.ray and args.picture:
+        raise ConfigError("--picture draws one trial here: drop --ray to save it")
+    failed = 0
+    for d in _answers(args, plans, cfg):
+        if "error" in d:
+            failed += 1
+            print(f"{d['shape']}: not simulated ({d['error']})", file=sys.stderr)
             continue
-        d = simulate_plan(
-            plan, args.trials, seed=args.seed, config=cfg, allow_changed=args.allow_changed
-        )
         if args.picture:
-            d["simulated"]["picture"] = _picture(plan, d, cfg, args.picture)
+            d["simulated"]["picture"] = _picture(d, cfg, args.picture)
         if args.json:
             print(json.dumps(d))
         else:
@@ -213,14 +217,39 @@ def cmd_simulate(args) -> int:
                 print("  note: the shape file changed since the plan (--allow-changed)")
             if args.picture:
                 print(f"  picture: {args.picture} ({d['simulated']['picture']} renderer)")
-    return 0
+    return 1 if failed else 0
 
 
-def _picture(plan: dict, d: dict, cfg, path: str) -> str:
+def _answers(args, plans: list[dict], cfg):
+    """The checked plans, in order: here one after another, or as Ray tasks."""
+    if args.ray:
+        from mabgrasp.distributed.simulate import simulate_many
+
+        yield from simulate_many(
+            plans,
+            args.trials,
+            seed=args.seed,
+            config=cfg,
+            allow_changed=args.allow_changed,
+            address=args.address,
+            workers=args.workers,
+        )
+        return
+    for plan in plans:
+        if "error" in plan:
+            yield {"shape": plan["shape"], "error": plan["error"]}
+        else:
+            yield simulate_plan(
+                plan, args.trials, seed=args.seed, config=cfg, allow_changed=args.allow_changed
+            )
+
+
+def _picture(d: dict, cfg, path: str) -> str:
     from mabgrasp.physics.render import trial_strip
     from mabgrasp.physics.scene import build_scene
     from mabgrasp.physics.simulate import object_geometry, trial_poses
 
+    plan = {"shape": d["shape"], "settings": d.get("settings"), "result": d}
     problem, _, _ = rebuild_problem(plan, allow_changed=True)
     scene = build_scene(object_geometry(problem, cfg), cfg)
     pose = trial_poses(problem, int(d["best_arm"]), 1, d["simulated"]["seed"], cfg)[0]
@@ -281,4 +310,20 @@ def register(sub) -> None:
         "--cell-size", type=positive_float, default=None, help="metres per grid cell (0.0025)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object per plan")
+    p.add_argument(
+        "--ray",
+        action="store_true",
+        help="check the plans as Ray tasks (a result store of many objects)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="with --ray: Ray cluster to join (default: start a local one)",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        help="with --ray: plans checked at once (default: the cluster's CPUs)",
+    )
     p.set_defaults(func=cmd_simulate)

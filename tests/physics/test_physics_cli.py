@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import sys
 
@@ -115,3 +116,57 @@ def test_plan_json_with_provenance_and_simulation_reads_back():
     }
     r = PlanResult.from_dict(d)
     assert r.extra["sha256"] == "ab" and r.extra["simulated"] == {"trials": 3}
+
+
+@pytest.mark.ray
+def test_a_store_checked_as_ray_tasks_gives_the_serial_answers(tmp_path):
+    pytest.importorskip("mujoco")
+    import ray
+
+    from mabgrasp.physics.cli import read_plans, simulate_plan
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    settings = {"problem": {"n_grasps": 10, "grid_size": 24}, "stopping": {"max_pulls": 50}}
+    lines = []
+    for shape in ("box", "disc"):
+        from mabgrasp.config import resolve
+        from mabgrasp.configured import plan_configured
+        from mabgrasp.frames import plan_json
+
+        cfg = resolve("stated", overrides=settings)
+        problem, result, posterior = plan_configured(cfg, shape)
+        lines.append(
+            {
+                "format": 1,
+                "path": shape,
+                "sha256": "",
+                "status": "ok",
+                "config": {"settings": settings},
+                "result": plan_json(problem, result),
+            }
+        )
+    lines.append(
+        {
+            "format": 1,
+            "path": "gone.png",
+            "sha256": "",
+            "status": "error",
+            "result": None,
+            "error": "unreadable image",
+        }
+    )
+    f = tmp_path / "results.jsonl"
+    f.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    plans = read_plans(str(f))
+    serial = [simulate_plan(p, 2) for p in plans[:2]]
+    if not ray.is_initialized():
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    from mabgrasp.distributed.simulate import simulate_many
+
+    got = list(simulate_many(plans, 2))
+    assert [g["shape"] for g in got] == ["box", "disc", "gone.png"]
+    assert got[2] == {"shape": "gone.png", "error": "unreadable image"}
+    for a, b in zip(serial, got[:2], strict=True):
+        a["simulated"].pop("wall_s")
+        b["simulated"].pop("wall_s")
+        assert a["simulated"] == b["simulated"]
