@@ -83,6 +83,36 @@ def _plots(records: list[dict], out: Path) -> None:
     plt.close(fig)
 
 
+def _friction(out: Path) -> int:
+    """Success of Thompson's top grasps (noise x1) by the trials' drawn friction."""
+    import numpy as np
+
+    from mabgrasp.physics.config import TrialConfig
+    from mabgrasp.physics.simulate import TRIAL_START, trial_poses
+    from mabgrasp.planner import as_problem
+
+    doc = json.loads((out / "physics.json").read_text())
+    mus, held = [], []
+    for r in doc["records"]:
+        if r["noise"] != 1.0:
+            continue
+        t = r["picks"]["thompson"]
+        problem = as_problem(r["shape"], n_grasps=1000, seed=0)
+        poses = trial_poses(problem, t["arm"], t["trials"], 0, TrialConfig(), TRIAL_START)
+        mus += [p.mu for p in poses]
+        held += t["outcomes"]
+    mu, ok = np.array(mus), np.array(held, dtype=bool)
+    for lo, hi in ((0.0, 0.1), (0.1, 0.2), (0.2, 0.35), (0.35, 0.6), (0.6, np.inf)):
+        s = (mu >= lo) & (mu < hi)
+        print(f"mu in [{lo:g}, {hi:g}): {s.sum():3d} trials, held {ok[s].mean():.2f}")
+    low = mu < 0.2
+    print(
+        f"failures with mu < 0.2: {(~ok & low).sum()} of {(~ok).sum()}; "
+        f"{100 * low.mean():.0f}% of the draws have mu < 0.2"
+    )
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", default=str(KIMIA99))
@@ -97,7 +127,15 @@ def main(argv=None) -> int:
         action="store_true",
         help="re-summarise --out's physics.json and redraw, without trials",
     )
+    ap.add_argument(
+        "--friction",
+        action="store_true",
+        help="Thompson's trials at noise x1 by their drawn pad friction (from "
+        "--out's physics.json; rebuilds the problems, no trials)",
+    )
     args = ap.parse_args(argv)
+    if args.friction:
+        return _friction(Path(args.out))
     if args.analyse_only:
         return _report(Path(args.out))
 
