@@ -136,18 +136,15 @@ def bench_startup(ctx: dict) -> None:
     t0 = time.perf_counter()
     ray.get([w.ping.remote() for w in warm.workers_for(2)])
     t1 = time.perf_counter()
-    ray.get([s.ping.remote() for s in warm.subsets_for(2)]
-            + [warm.coordinator_for().start.remote()])
-    t2 = time.perf_counter()
-    print(f"actor start-up: 2 sample workers {t1 - t0:.2f} s, 2 subset actors + coordinator "
-          f"{t2 - t1:.2f} s (paid once; later plans reuse them)")
+    print(f"actor start-up: 2 workers (sample workers and subset hosts) {t1 - t0:.2f} s "
+          f"(paid once; later plans reuse them)")
     ctx["warm"] = warm
 
 
 def bench_brute(ctx: dict, quick: bool) -> None:
     from mabgrasp.distributed import brute_force_distributed
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     section("Brute force, 1000 arms x 1000 samples (fish)")
     n = 400 if quick else 1000
@@ -215,9 +212,9 @@ def _speedup_runs(ctx: dict, label: str, run_one, reps: int = 3) -> float:
 def bench_plan20k(ctx: dict, quick: bool) -> None:
     from mabgrasp.bandits.policies import IterativePruning, UniformAllocation
     from mabgrasp.distributed import plan_distributed
-    from mabgrasp.planner import Planner, build_stopping
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     k = 20_000
     warm = ctx["warm"]
@@ -275,8 +272,8 @@ def bench_split20k(ctx: dict, quick: bool) -> None:
     two make exactly the same samples."""
     from mabgrasp.bandits.policies import UniformAllocation
     from mabgrasp.distributed import plan_distributed
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     k = 20_000
     warm = ctx["warm"]
@@ -314,9 +311,9 @@ def bench_split20k(ctx: dict, quick: bool) -> None:
 
 def bench_overhead(ctx: dict, quick: bool) -> None:
     from mabgrasp.distributed import plan_distributed
-    from mabgrasp.planner import Planner, build_stopping
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     budget = 5000 if quick else 10_000
     section(f"Coordinator overhead (fish, K=1000, Thompson, {budget} pulls, 2 workers)")
@@ -349,7 +346,7 @@ def bench_overhead(ctx: dict, quick: bool) -> None:
         print(f"{scheme} M={m}: {r.wall_s:.2f} s{tries} ({budget / r.wall_s:,.0f} pulls/s), "
               f"{x['rounds']} rounds ({1e3 * r.wall_s / x['rounds']:.2f} ms each), "
               f"{x['syncs']} syncs; coordinator: {over:.3f} ms/round seen by the driver, "
-              f"{x['coordinator_busy_ms_per_sync']:.3f} ms/sync inside the actor; "
+              f"{x['coordinator_busy_ms_per_sync']:.3f} ms/sync inside it; "
               f"{r.wall_s / r0.wall_s:.2f}x the serial wall time  [{load()}]")
         if scheme == "split":
             ctx["summary"]["split M=2, K=1000, wall vs serial"] = f"{r.wall_s / r0.wall_s:.2f}x"
@@ -358,9 +355,9 @@ def bench_overhead(ctx: dict, quick: bool) -> None:
 
 def bench_efficiency(ctx: dict, quick: bool) -> None:
     from mabgrasp.distributed import brute_force_distributed, plan_distributed
-    from mabgrasp.planner import Planner, build_stopping, pulls_to_within
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
+    from mabgrasp.planning.planner import Planner, build_stopping, pulls_to_within
 
     shapes = ("fish", "box") if quick else ("fish", "box", "ell", "cross")
     seeds = range(3) if quick else range(5)
@@ -403,8 +400,8 @@ def bench_cluster(ctx: dict, quick: bool) -> None:
     from ray.cluster_utils import Cluster
 
     from mabgrasp.distributed import WarmActors, brute_force_distributed, plan_distributed
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     section("Simulated 4-node cluster (head + 3 nodes, 1 CPU each, on this 2-core machine)")
     if "warm" in ctx:

@@ -79,9 +79,9 @@ def main(argv=None) -> int:
     from mabgrasp.physics.geometry import convex_pieces, outline, signed_area
     from mabgrasp.physics.scene import build_scene, prism_geometry
     from mabgrasp.physics.simulate import trial_poses
-    from mabgrasp.planner import as_problem, plan
-    from mabgrasp.quality.reward import _pose_center
-    from mabgrasp.shapes import dataset_files
+    from mabgrasp.planar.quality.reward import _pose_center
+    from mabgrasp.planar.shapes import dataset_files
+    from mabgrasp.planning.planner import as_problem, plan
 
     print(f"machine: {_machine()}; {engine_version()}; one process, BLAS on one thread")
     cfg = TrialConfig()

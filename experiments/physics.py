@@ -89,7 +89,7 @@ def _friction(out: Path) -> int:
 
     from mabgrasp.physics.config import TrialConfig
     from mabgrasp.physics.simulate import TRIAL_START, trial_poses
-    from mabgrasp.planner import as_problem
+    from mabgrasp.planning.planner import as_problem
 
     doc = json.loads((out / "physics.json").read_text())
     mus, held = [], []
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
         return _report(Path(args.out))
 
     from mabgrasp.physics.engine import engine_version
-    from mabgrasp.shapes import dataset_files
+    from mabgrasp.planar.shapes import dataset_files
 
     files = dataset_files(args.dataset)
     n_obj = 3 if args.quick else args.objects

@@ -1,9 +1,10 @@
 """The split scheme's arm-subset actors and the messages they exchange.
 
 :class:`SubsetActor` runs one policy on one disjoint subset of the arms (the
-Glazebrook–Wilkinson split) and samples its own pulls on its own CPU, through
+Glazebrook–Wilkinson split) and samples its own pulls on the CPU of the worker
+actor that hosts it (:meth:`~mabgrasp.distributed.workers.SampleWorker.restore_subset`), through
 the same fused numba loop as the serial planner
-(:class:`~mabgrasp._fused.FusedLoop`) when the policy has one, with the
+(:class:`~mabgrasp.planning.fused.FusedLoop`) when the policy has one, with the
 subset's arms mapped to the sampler's (:class:`SubsetSource`). It works in
 numbered rounds. Everything a round draws comes from a generator seeded by
 ``(seed, subset, round)``, and the actor refuses a round unless it holds the
@@ -23,17 +24,16 @@ from dataclasses import dataclass
 import numpy as np
 import ray
 
-from mabgrasp._fused import FusedLoop, fused_mode
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.step import apply, batch_size, step, warm_up
-from mabgrasp.distributed.workers import compact_indices
+from mabgrasp.distributed.ray_helpers import compact_indices, node_id
 from mabgrasp.errors import MabgraspError, check_int
+from mabgrasp.planning.fused import FusedLoop, fused_mode
 from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator, generator_key
 
-__all__ = ["StaleStateError", "SubsetActor", "SubsetActorActor", "SubsetConfig",
-           "SubsetRound", "SubsetSource"]
+__all__ = ["StaleStateError", "SubsetActor", "SubsetConfig", "SubsetRound", "SubsetSource"]
 
 
 class StaleStateError(MabgraspError):
@@ -76,12 +76,11 @@ def _widen(v):
 def pack_state(state: dict) -> bytes:
     """A policy's ``state_dict()`` as compressed bytes, the subsets' checkpoint on
     the wire: Thompson's index state is ~240 KB at 500 arms, mostly constant,
-    which Ray would move through the object store every round (~3 ms a round
-    here); compressed it is ~6 KB and travels inline. Integer arrays are first
-    stored in the narrowest type that holds their values (Thompson's are small
-    indices in int64): lossless, and zlib then has a quarter of the bytes to
-    compress (0.5 ms -> ~0.1 ms a round at 500 arms). Only this package's own
-    actors produce it (no user input is unpickled)."""
+    which Ray would move through the object store every round; compressed it
+    is ~6 KB and travels inline. Integer arrays are first stored in the
+    narrowest type that holds their values (Thompson's are small indices in
+    int64): lossless, and zlib then has a quarter of the bytes to compress.
+    Only this package's own actors produce it (no user input is unpickled)."""
     return zlib.compress(pickle.dumps(_narrow(state), protocol=5), 1)
 
 
@@ -297,7 +296,7 @@ class SubsetActor:
         return {"samples": self.samples}
 
     def node_id(self) -> str:
-        return ray.get_runtime_context().get_node_id()
+        return node_id()
 
     def ping(self) -> int:
         return -1 if self.config is None else self.config.subset_id
@@ -378,9 +377,3 @@ class SubsetRound:
     sample_s: float
     steps: int
     leader_pulls: int
-
-
-#: The arm-subset actor class. It computes, but asks Ray for no CPU so that warm
-#: sample workers of earlier batch plans do not starve it; the split scheme
-#: spreads the subsets over the nodes (``SPREAD``) and starts no sample workers.
-SubsetActorActor = ray.remote(num_cpus=0)(SubsetActor)

@@ -1,15 +1,32 @@
-"""Sample-worker actors: each holds a reward source and evaluates batches of pulls.
+"""Worker actors, one CPU each: they evaluate batches of pulls (the batch
+scheme, brute force) or host arm subsets (the split scheme).
 
 A :class:`SampleWorker` holds one reward source (a
-:class:`~mabgrasp.sampler.RewardSampler` with its grasp problem, or synthetic
+:class:`~mabgrasp.planar.sampler.RewardSampler` with its grasp problem, or synthetic
 arms). The source is put in the object store once and loaded into each worker
 with one call (tagged with a version number), so every batch carries only
 ``(arms, pulls)``; workers can be reused by the next plan with a new version.
 Rewards are a pure function of ``(seed, arm, pull index)``, so any worker, or a
 retry on another node, returns exactly the rewards a serial run would see.
 
-The client side, :class:`~mabgrasp.distributed.pool.SamplePool`, is in
-:mod:`mabgrasp.distributed.pool`.
+The client side, :class:`~mabgrasp.distributed.sample_pool.SamplePool`, is in
+:mod:`mabgrasp.distributed.sample_pool`.
+
+Why a worker starts empty and is sent its source (:meth:`SampleWorker.load`)
+rather than constructed with it: measured on 2 workers (fish, K = 1000 grasp
+sampler; 2 cores shared, 4 runs, medians), creating them with the source took
+6.47 s, creating them empty and loading it 6.61 s, and loading a new source
+into warm workers 0.09 s. Construction is no faster for a fresh plan, and a
+plan that reuses warm workers would have to create new ones (70x slower), so
+the source versions and :class:`StaleSourceError` stay: they are what lets a
+restarted or reused worker be told it holds another plan's source.
+
+In the split scheme a worker hosts one or more
+:class:`~mabgrasp.distributed.subset.SubsetActor` objects (subset ``s`` on
+worker ``s mod W``), so every actor that computes reserves the CPU it uses
+(``num_cpus=1``) and one pool of warm workers serves both schemes. A subset's
+rounds depend only on ``(seed, subset, round)`` and its checkpoint, never on
+its host, so the answer does not depend on how many workers host the subsets.
 """
 
 from __future__ import annotations
@@ -20,57 +37,11 @@ import time
 import numpy as np
 import ray
 
+from mabgrasp.distributed.ray_helpers import node_id
+from mabgrasp.distributed.subset import StaleStateError, SubsetActor, SubsetRound
 from mabgrasp.errors import MabgraspError, check_int
 
-__all__ = ["SampleWorker", "SampleWorkerActor", "StaleSourceError", "start_workers",
-           "SYSTEM_FAILURES", "compact_indices"]
-
-#: Errors that mean "the worker or its node went away", as opposed to an error
-#: raised by the sampler itself (a ``RayTaskError``), which is re-raised.
-
-SYSTEM_FAILURES: tuple[type[BaseException], ...] = (
-    ray.exceptions.RayActorError,
-    ray.exceptions.ObjectLostError,
-    ray.exceptions.WorkerCrashedError,
-    ray.exceptions.NodeDiedError,
-    ray.exceptions.LocalRayletDiedError,
-)
-
-
-def get_each(refs: list, failures: tuple[type[BaseException], ...] = SYSTEM_FAILURES) -> list:
-    """``ray.get`` of each ref, a failure (one of ``failures``: a lost actor, a
-    stale subset) in place of its value: one call when none failed (~0.25 ms
-    of driver CPU a call), one per ref otherwise. Other errors propagate."""
-    try:
-        return ray.get(refs)
-    except failures:
-        pass
-    out = []
-    for ref in refs:
-        try:
-            out.append(ray.get(ref))
-        except failures as exc:
-            out.append(exc)
-    return out
-
-
-def compact_indices(a) -> np.ndarray:
-    """Indices in the narrowest of uint16, int32 and int64 that holds them, for the wire.
-
-    Arm indices of up to 65,536 grasps fit 2 bytes: a 20,000-pull batch is then
-    40 KB and travels inline (Ray sends arguments under 100 KB without the
-    object store). Receivers widen them again (see ``_writable``).
-    """
-    a = np.asarray(a)
-    if a.size == 0:
-        return np.ascontiguousarray(a, dtype=np.uint16)
-    lo, hi = int(a.min()), int(a.max())
-    if lo >= 0 and hi <= np.iinfo(np.uint16).max:
-        return np.ascontiguousarray(a, dtype=np.uint16)
-    if lo >= np.iinfo(np.int32).min and hi <= np.iinfo(np.int32).max:
-        return np.ascontiguousarray(a, dtype=np.int32)
-    return np.ascontiguousarray(a, dtype=np.int64)
-
+__all__ = ["SampleWorker", "SampleWorkerActor", "StaleSourceError", "start_workers"]
 
 def _writable(a) -> np.ndarray:
     # Read-only arrays (see SampleWorker) would make numba compile again; a
@@ -84,7 +55,9 @@ class StaleSourceError(MabgraspError):
 
 
 class SampleWorker:
-    """Evaluates batches of ``(arm, pull index)`` pairs on one reward source.
+    """Evaluates batches of ``(arm, pull index)`` pairs on one reward source,
+    or hosts arm subsets of the split scheme (:meth:`restore_subset`,
+    :meth:`run_subset_round`, :meth:`evaluate_subset`).
 
     Parameters
     ----------
@@ -107,6 +80,7 @@ class SampleWorker:
         self.worker_id = int(worker_id)
         self.source = None
         self.version: int | None = None
+        self._subsets: dict[int, SubsetActor] = {}
         self._reset_stats()
         if source is not None:
             self.load(source, version)
@@ -202,10 +176,43 @@ class SampleWorker:
                 "compute_s": self.compute_s, "version": self.version, "node": self.node_id()}
 
     def node_id(self) -> str:
-        return ray.get_runtime_context().get_node_id()
+        return node_id()
 
     def ping(self) -> int:
         return self.worker_id
+
+    # The split scheme: this worker hosts arm subsets (see the module docstring).
+    def restore_subset(self, subset: int, *args) -> int:
+        """:meth:`SubsetActor.restore` of subset ``subset`` (created on first use)."""
+        return self._subsets.setdefault(int(subset), SubsetActor()).restore(*args)
+
+    def _subset(self, subset: int) -> SubsetActor:
+        sub = self._subsets.get(int(subset))
+        if sub is None:
+            raise StaleStateError(f"worker {self.worker_id} holds no state of subset {subset} "
+                                  f"(it was restarted)")
+        return sub
+
+    def run_subset_round(self, subset: int, round_index: int, n_pulls: int) -> SubsetRound:
+        """:meth:`SubsetActor.run_round` of subset ``subset``.
+
+        Raises
+        ------
+        StaleStateError
+            This worker does not hold the state the round starts from.
+        """
+        return self._subset(subset).run_round(round_index, n_pulls)
+
+    def evaluate_subset(self, subset: int, round_index: int, arms: np.ndarray,
+                        pulls: np.ndarray) -> SubsetRound:
+        """:meth:`SubsetActor.evaluate` of subset ``subset`` (the split contest)."""
+        return self._subset(subset).evaluate(round_index, arms, pulls)
+
+    def subset_stats(self, subset: int) -> dict:
+        """Samples subset ``subset`` evaluated since its source was loaded (none
+        after a restart, as a restarted subset actor would report)."""
+        sub = self._subsets.get(int(subset))
+        return {"samples": 0} if sub is None else sub.stats()
 
 
 #: The actor class; created with :func:`start_workers`.
@@ -217,7 +224,7 @@ def start_workers(n: int, *, first_id: int = 0, max_restarts: int = -1,
     """Create ``n`` empty sample-worker actors (``num_cpus=1`` each).
 
     Load a source with ``ray.get([w.load.remote(ref, version) for w in workers])``
-    (or let a :class:`~mabgrasp.distributed.pool.SamplePool` do it).
+    (or let a :class:`~mabgrasp.distributed.sample_pool.SamplePool` do it).
 
     Parameters
     ----------

@@ -24,7 +24,7 @@ from pathlib import Path
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.experiments.figures import exp_fig1, exp_fig4, exp_fig5, exp_fig6
 from mabgrasp.experiments.output import _fmt_pulls, _write_csv, atomic_write_text, ensure_dir
-from mabgrasp.experiments.pool import StudyPool, _cached
+from mabgrasp.experiments.parallel import StudyPool, _cached
 from mabgrasp.experiments.schemes import exp_distributed
 from mabgrasp.experiments.setups import PROTOCOLS, check_protocol
 from mabgrasp.experiments.study import StudyConfig, original_policies, paper_policies
@@ -37,10 +37,10 @@ def settings(quick: bool, dataset: str | None, seed: int, protocol: str = "origi
     """Sizes of every experiment, full or ``--quick``, under ``protocol``.
 
     The sampling, truth, horizon, initial pulls and pruning period come from
-    :func:`mabgrasp.protocols.get_protocol`; ``--quick`` shrinks only the number
+    :func:`mabgrasp.config.presets.get_protocol`; ``--quick`` shrinks only the number
     of objects, K and the horizon.
     """
-    from mabgrasp.protocols import get_protocol
+    from mabgrasp.config.presets import get_protocol
 
     proto = get_protocol(protocol)
     ex, sm, tr = proto.experiment, proto.sampling, proto.truth
@@ -172,26 +172,27 @@ def main(argv=None) -> int:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("name", nargs="+", choices=EXPERIMENTS)
+    p.add_argument("name", nargs="+", choices=EXPERIMENTS, help="experiments to run")
     p.add_argument("--quick", action="store_true", help="few objects, fewer pulls (~2 min)")
     p.add_argument("--dataset", default=None,
                    help="folder of silhouettes, e.g. ../shared/data/kimia99 (default: built-ins)")
     p.add_argument("--out", default=None, help="output folder")
-    from mabgrasp.config_cli import protocol_name
+    from mabgrasp.cli.config_cmd import protocol_name
 
     # Experiments default to the code's protocol: the one the paper's figures came from.
     p.add_argument("--protocol", type=protocol_name, default="original",
                    help=f"{' or '.join(PROTOCOLS)}: what the paper's code did (default) or "
                         "its text taken literally")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the study (0)")
     p.add_argument("--runs", type=int, default=None,
                    help="objects of the main study (default 100 original, 50 stated)")
     p.add_argument("--table1-runs", type=int, default=None,
                    help="objects per Table I cell (default 10)")
     p.add_argument("--fig6-runs", type=int, default=None,
                    help="objects of Fig. 6 (default 20 original, 10 stated)")
-    p.add_argument("--processes", type=int, default=None)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--processes", type=int, default=None,
+                   help="worker processes (default: the CPU count)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
 def run_from_args(args) -> int:

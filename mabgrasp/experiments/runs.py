@@ -71,13 +71,11 @@ class HybridSource:
 
 def object_list(dataset: str | None) -> list:
     """Shape specs to draw objects from: image paths, or built-in names."""
+    from mabgrasp.models.registry import builtin_names, input_files
+
     if dataset is None:
-        from mabgrasp.shapes import builtin_names
-
         return builtin_names()
-    from mabgrasp.shapes import dataset_files
-
-    return [str(p) for p in dataset_files(dataset)]
+    return [str(p) for p in input_files(dataset)]
 
 
 def run_seed(cfg: StudyConfig, i: int) -> int:
@@ -159,7 +157,7 @@ def checkpoints(cfg: StudyConfig) -> np.ndarray:
 
 def _run_one(args) -> dict:
     cfg, i = args
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     t0 = time.perf_counter()
     run = prepare_run(cfg, i)

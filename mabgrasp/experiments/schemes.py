@@ -6,17 +6,18 @@ from __future__ import annotations
 import numpy as np
 
 from mabgrasp.experiments.curves import last_record, normalised_at, pulls_to_mean_within
-from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv
-from mabgrasp.experiments.pool import _cached
+from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv, curve_styles
+from mabgrasp.experiments.parallel import _cached
 from mabgrasp.experiments.runs import prepare_run, run_problem
 from mabgrasp.experiments.study import StudyConfig
-from mabgrasp.plotting import _pyplot, save_figure
+from mabgrasp.pictures import pyplot as _pyplot
+from mabgrasp.pictures import save_figure
 
 
 def exp_distributed(ctx) -> str:
     """Convergence of the distributed schemes, in pulls and in wall-clock seconds."""
     from mabgrasp.distributed import plan_distributed, ray_session
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     base, out = ctx["study"], ctx["out"]
     horizon = min(base.horizon, 20_000)
@@ -54,8 +55,9 @@ def exp_distributed(ctx) -> str:
                 out / "distributed_pulls.png", ref=0.97)
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for k, arr in curves.items():
-        ax.plot(walls[k], arr.mean(axis=0), label=k)
+    for (k, arr), (colour, style) in zip(curves.items(), curve_styles(len(curves)),
+                                         strict=True):
+        ax.plot(walls[k], arr.mean(axis=0), label=k, color=colour, ls=style)
     ax.set_xlabel("wall-clock seconds")
     ax.set_ylabel("P_F(chosen) / P_F(best)")
     ax.axhline(0.97, color="k", lw=0.8, ls=":")
@@ -80,7 +82,7 @@ def _distributed_run(cfg: StudyConfig, i: int) -> dict:
         return prepare_run(cfg, i)
     from mabgrasp.experiments.runs import HybridSource, run_seed
     from mabgrasp.experiments.shared_runs import shared_table
-    from mabgrasp.sampler import OutcomeTable
+    from mabgrasp.models.outcomes import OutcomeTable
 
     _, problem = run_problem(cfg, i)
     sampler, outcomes, truth = shared_table(problem, cfg, run_seed(cfg, i))

@@ -22,7 +22,7 @@ class PolicySpec:
         return make_policy(self.name, **dict(self.kwargs))
 
 
-#: The correlated-reward policies (issue 15) and Dex-Net 1.0's rule as their baseline.
+#: The correlated-reward policies and Dex-Net 1.0's rule as their baseline.
 CORRELATED = ("thompson-corr", "ttts-corr", "dexnet")
 
 
@@ -86,7 +86,7 @@ class StudyConfig:
         Folder of silhouettes; None uses the built-in shapes.
     seed : int
     uncertainty : tuple
-        Overrides of :class:`~mabgrasp.uncertainty.Uncertainty` fields.
+        Overrides of :class:`~mabgrasp.planar.uncertainty.Uncertainty` fields.
     policies : tuple of PolicySpec
     order : {"natural", "misleading"}
         Replay order of the table (``misleading`` is the paper's Fig. 6).

@@ -7,7 +7,7 @@ result per shape. A built-in shape name (``mabgrasp shapes``) needs no file, and
 anything that is neither is passed as is, so it must name a file on the cluster.
 
 The result is read back from the JSON line the job prints and turned into the
-same :class:`~mabgrasp.planner.PlanResult` a local :func:`mabgrasp.plan` returns.
+same :class:`~mabgrasp.planning.planner.PlanResult` a local :func:`mabgrasp.plan` returns.
 
 Authentication: the token is, in this order, the ``token`` argument, the token of
 the cluster recorded in the state file when ``address`` is that cluster (see
@@ -49,10 +49,11 @@ from mabgrasp.jobs.request import (
     _locate_shape,
     _staged,
     check_job_args,
+    check_shape_here,
     parse_plan_argv,
     staged_argv,
 )
-from mabgrasp.result import PlanResult
+from mabgrasp.planning.result import PlanResult
 
 __all__ = [
     "DEFAULT_ADDRESS", "TERMINAL_STATUSES", "Client", "Job", "JobRecord", "PlanRequest",
@@ -196,7 +197,7 @@ class Job:
         -------
         PlanResult, or list of PlanResult for a folder (in the job's file order,
         each with its file name in ``extra["shape"]``; an object that failed is
-        marked by :func:`mabgrasp.dataset.failed_result`: ``best_arm`` -1,
+        marked by :func:`mabgrasp.dataset.tasks.failed_result`: ``best_arm`` -1,
         ``stop_reason`` "failed", the error in ``extra``).
 
         Raises
@@ -322,8 +323,9 @@ class Client:
                 msg = f"the cluster at {self._address} rejected the authentication token"
             else:
                 msg = (f"the cluster at {self._address} needs an authentication token and none "
-                       "was found (pass token=, set RAY_AUTH_TOKEN_PATH, or use the cluster's "
-                       "state file); or it has token auth disabled and this client sent one")
+                       "was found: give --state-file the state file `mabgrasp cluster start` "
+                       "wrote, or set RAY_AUTH_TOKEN_PATH to the cluster's token file; or it "
+                       "has token auth disabled and this client sent one")
             raise AuthError(msg) from None
         except (ConnectionError, requests.RequestException) as exc:
             raise ClusterError(f"lost the connection to {self._address} "
@@ -390,6 +392,7 @@ class Client:
         """
         argv = [str(a) for a in argv]
         args, at = _locate_shape(argv)
+        check_shape_here(args)
         folder = Path(args.shape).expanduser().is_dir()
         if num_cpus is None:
             num_cpus = 0.0 if folder else 1.0

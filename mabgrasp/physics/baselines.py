@@ -98,8 +98,8 @@ def ferrari_canny(problem) -> np.ndarray:
     -------
     (K,) float64
     """
-    from mabgrasp.quality.closure import force_closure
-    from mabgrasp.quality.contacts import MARCH_STEP, contacts_batch
+    from mabgrasp.planar.quality.closure import force_closure
+    from mabgrasp.planar.quality.contacts import MARCH_STEP, contacts_batch
 
     mean = np.ascontiguousarray(problem.gpis.mean, dtype=np.float64)
     com = np.asarray(problem.com, dtype=np.float64)

@@ -25,8 +25,8 @@ def provenance(cfg, spec: str) -> dict:
     ``settings`` of a plan: what ``mabgrasp simulate`` needs to rebuild its problem."""
     import tomllib
 
-    from mabgrasp.config import to_toml
-    from mabgrasp.dataset import file_sha256
+    from mabgrasp.config.resolve import to_toml
+    from mabgrasp.dataset.tasks import file_sha256
 
     p = Path(spec)
     return {
@@ -99,7 +99,7 @@ def check_unchanged(plan: dict, allow_changed: bool = False) -> bool:
     SimulationError
         It changed and ``allow_changed`` is False.
     """
-    from mabgrasp.dataset import file_sha256
+    from mabgrasp.dataset.tasks import file_sha256
 
     spec = plan["shape"]
     recorded = plan.get("sha256")
@@ -126,9 +126,8 @@ def rebuild_problem(plan: dict, *, allow_changed: bool = False):
     """
     import numpy as np
 
-    from mabgrasp.config import resolve
-    from mabgrasp.configured import configured_problem
-    from mabgrasp.planner import grasp_geometry
+    from mabgrasp.config.build import configured_problem
+    from mabgrasp.config.resolve import resolve
 
     spec = plan["shape"]
     changed = check_unchanged(plan, allow_changed)
@@ -139,7 +138,7 @@ def rebuild_problem(plan: dict, *, allow_changed: bool = False):
     if not 0 <= arm < problem.n_arms:
         raise SimulationError(f"the plan's grasp {arm} is not a candidate of the rebuilt problem")
     if not changed and result.get("j1") is not None:
-        g = grasp_geometry(problem, arm)
+        g = problem.grasp(arm)
         if not np.allclose(g["j1"], result["j1"], atol=1e-6):
             raise SimulationError(
                 f"the rebuilt problem of {spec} does not match the plan (other "
@@ -285,7 +284,7 @@ def simulate_after_plan(args, problem, result, d: dict) -> None:
 
 def register(sub) -> None:
     """Add ``simulate`` to the ``mabgrasp`` subcommands."""
-    from mabgrasp.argtypes import positive_float, positive_int
+    from mabgrasp.cli.argtypes import positive_float, positive_int
 
     p = sub.add_parser(
         "simulate",

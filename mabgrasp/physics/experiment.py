@@ -126,8 +126,8 @@ def object_study(
     """
     from mabgrasp.physics.scene import build_scene
     from mabgrasp.physics.simulate import TRIAL_START, object_geometry, run_trials, trial_poses
-    from mabgrasp.planner import as_problem, plan
-    from mabgrasp.uncertainty import Uncertainty
+    from mabgrasp.planar.uncertainty import Uncertainty
+    from mabgrasp.planning.planner import as_problem, plan
 
     cfg = config or TrialConfig()
     t0 = time.perf_counter()

@@ -3,7 +3,7 @@
 A trial is a physical version of a pull: trial ``i`` of arm ``k`` takes the
 grasp-axis angle and centre, the object's rotation and translation and the
 friction coefficient of pull index ``TRIAL_START + i`` of arm ``k`` from the
-plan's own reward kernel (:func:`mabgrasp.quality.reward.perturbations`, the
+plan's own reward kernel (:func:`mabgrasp.planar.quality.reward.perturbations`, the
 counter streams of :mod:`mabgrasp.rng` under the plan's uncertainty model and
 ``seed``), so trials are deterministic from the seed, never reuse a pull the
 plan saw, and (common random numbers) trial ``i`` of every arm shares its
@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.errors import ConfigError, SimulationError, check_int
 from mabgrasp.physics.config import TrialConfig
 from mabgrasp.physics.engine import engine_version
 from mabgrasp.physics.geometry import convex_pieces, outline
@@ -28,7 +28,7 @@ from mabgrasp.physics.scene import ObjectGeometry, Scene, build_scene, prism_geo
 from mabgrasp.physics.trial import REASONS, TrialOutcome, TrialPose, run_trial
 
 #: First pull index of physical trials (far from the plan's pulls and from
-#: :data:`mabgrasp.verify.VERIFY_START`, so they are fresh draws).
+#: :data:`mabgrasp.planning.verify.VERIFY_START`, so they are fresh draws).
 TRIAL_START = 1 << 43
 
 
@@ -81,8 +81,14 @@ def object_geometry(problem, cfg: TrialConfig) -> ObjectGeometry:
     The object frame's origin is the centre the plan's pose perturbation
     rotates about (the estimated centre of mass, or the grid centre).
     """
-    from mabgrasp.quality.reward import _pose_center
+    from mabgrasp.planar.problem import GraspProblem
+    from mabgrasp.planar.quality.reward import _pose_center
 
+    if not isinstance(problem, GraspProblem):
+        raise SimulationError(
+            f"the physics check simulates planar objects (extruded "
+            f"silhouettes) for now, not a {type(problem).__name__}"
+        )
     poly = outline(problem.shape.sdf, cfg.outline_tolerance)
     return prism_geometry(
         convex_pieces(poly), cfg.thickness, origin=_pose_center(problem), scale=cfg.cell_size
@@ -106,7 +112,7 @@ def trial_poses(
     -------
     list of TrialPose
     """
-    from mabgrasp.quality.reward import _pose_center, pack_reward_kernel, perturbations
+    from mabgrasp.planar.quality.reward import _pose_center, pack_reward_kernel, perturbations
     from mabgrasp.rng import seed_key
 
     kern = pack_reward_kernel(problem, seed_key(int(seed)), True)
@@ -156,7 +162,7 @@ def summarise(
     level: float = 0.95,
 ) -> Simulation:
     """The :class:`Simulation` of a list of outcomes."""
-    from mabgrasp.verify import clopper_pearson
+    from mabgrasp.planning.verify import clopper_pearson
 
     n = len(outcomes)
     s = sum(1 for o in outcomes if o.success)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mabgrasp.errors import ClusterError, ConfigError
-from mabgrasp.planner import PlanResult
+from mabgrasp.planning.planner import PlanResult
 
 pytestmark = pytest.mark.ray
 
@@ -50,7 +50,7 @@ def batch_runs(ray_session, warm, clear_arms):
 
     def watch(plan, r):
         if r % 40 == 0:
-            seen.append(ray_session.get(plan.coordinator.progress.remote()))
+            seen.append(plan.coordinator.progress())
 
     two = _plan(clear_arms, scheme="batch", workers=2, arms_per_round=8, on_round=watch,
                 actors=warm)
@@ -61,7 +61,9 @@ def batch_runs(ray_session, warm, clear_arms):
 @pytest.fixture(scope="module")
 def split_runs(ray_session, warm, clear_arms):
     warm_run = _plan(clear_arms, scheme="split", arms_per_round=2, actors=warm)
-    fresh_run = _plan(clear_arms, scheme="split", arms_per_round=2)
+    # The warm workers hold the session's 2 CPUs: the fresh ones ask for none.
+    fresh_run = _plan(clear_arms, scheme="split", arms_per_round=2,
+                      actor_options={"subset": {"num_cpus": 0}})
     return warm_run, fresh_run
 
 
@@ -150,8 +152,8 @@ def test_batch_gittins_top_m_with_separation(warm, clear_arms):
 
 @pytest.fixture(scope="module")
 def small_problem():
-    from mabgrasp.problem import build_problem
-    from mabgrasp.shapes import builtin_shape
+    from mabgrasp.planar.problem import build_problem
+    from mabgrasp.planar.shapes import builtin_shape
 
     return build_problem(builtin_shape("box"), n_grasps=40, seed=2)
 
@@ -247,7 +249,7 @@ def test_cli_unreachable_address_exits_with_one_line():
     repo = Path(mabgrasp.__file__).resolve().parents[1]
     port = _free_port()
     proc = subprocess.run(
-        [sys.executable, "-m", "mabgrasp.cli", "plan", "disc", "--grasps", "20",
+        [sys.executable, "-m", "mabgrasp.cli.main", "plan", "disc", "--grasps", "20",
          "--max-pulls", "50", "--parallel", "batch", "--address", f"127.0.0.1:{port}",
          "--no-progress"],
         capture_output=True, text=True, timeout=120, cwd=repo,
@@ -274,17 +276,19 @@ def test_connect_rejects_malformed_addresses():
 def test_a_plan_kills_the_actors_it_started(ray_session, clear_arms, scheme):
     # Without warm actors a plan starts its own; after it returns every one of
     # them is dead. The module's warm actors keep the session's 2 CPUs, so this
-    # plan's worker asks for none.
+    # plan's worker asks for none (deliberately: test_reservations checks the
+    # CPUs a plan reserves).
     from ray.exceptions import RayActorError
 
     started = []
 
     def grab(plan, r):
         if not started:
-            started.extend([*plan.workers, *plan.subsets, plan.coordinator])
+            started.extend(plan.actors)
 
     r = _plan(clear_arms, scheme=scheme, workers=1, arms_per_round=2, max_pulls=400,
-              on_round=grab, actor_options={"worker": {"num_cpus": 0}})
+              on_round=grab, actor_options={"worker": {"num_cpus": 0},
+                                            "subset": {"num_cpus": 0}})
     assert r.pulls == 400 and started
     # ray.kill is asynchronous: an actor may answer a call or two before it goes.
     for actor in started:
@@ -303,7 +307,7 @@ def test_batch_of_one_arm_reproduces_the_serial_planner_pull_for_pull(warm, clea
     # decision stream, and end with its posterior arm by arm.
     import hashlib
 
-    from mabgrasp.planner import Planner, build_stopping
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     serial = Planner(clear_arms, policy, build_stopping(600), seed=5, fused=False)
     serial.run()
@@ -316,7 +320,7 @@ def test_batch_of_one_arm_reproduces_the_serial_planner_pull_for_pull(warm, clea
 
 
 def test_distributed_plan_verifies_its_grasp_with_fresh_samples(warm, clear_arms):
-    from mabgrasp.verify import verify
+    from mabgrasp.planning.verify import verify
 
     r = _plan(clear_arms, scheme="split", arms_per_round=2, max_pulls=1000, actors=warm,
               verify_pulls=300)
@@ -329,7 +333,7 @@ def test_distributed_plan_verifies_its_grasp_with_fresh_samples(warm, clear_arms
 
 
 def test_get_each_puts_a_lost_actors_failure_in_its_place(ray_session):
-    from mabgrasp.distributed.workers import get_each
+    from mabgrasp.distributed.ray_helpers import get_each
 
     @ray_session.remote(num_cpus=0)
     class Echo:

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from mabgrasp.cli import main
+from mabgrasp.cli.main import main
 
 
 def _err(capsys) -> str:
@@ -96,7 +96,7 @@ def test_result_store_records_are_plans(tmp_path):
 def test_plan_json_with_provenance_and_simulation_reads_back():
     # The jobs client reads plan --json through PlanResult.from_dict: the keys the
     # physics check adds must not break it.
-    from mabgrasp.result import PlanResult
+    from mabgrasp.planning.result import PlanResult
 
     d = {
         "best_arm": 1,
@@ -129,9 +129,9 @@ def test_a_store_checked_as_ray_tasks_gives_the_serial_answers(tmp_path):
     settings = {"problem": {"n_grasps": 10, "grid_size": 24}, "stopping": {"max_pulls": 50}}
     lines = []
     for shape in ("box", "disc"):
-        from mabgrasp.config import resolve
-        from mabgrasp.configured import plan_configured
-        from mabgrasp.frames import plan_json
+        from mabgrasp.config.build import plan_configured
+        from mabgrasp.config.resolve import resolve
+        from mabgrasp.planning.output import plan_json
 
         cfg = resolve("stated", overrides=settings)
         problem, result, posterior = plan_configured(cfg, shape)

@@ -9,8 +9,8 @@ import pytest
 
 from mabgrasp.physics.baselines import epsilon_quality, nominal_choice
 from mabgrasp.physics.experiment import pick_spread, roc_auc, scaled_noise
-from mabgrasp.quality.closure import force_closure
-from mabgrasp.uncertainty import Uncertainty
+from mabgrasp.planar.quality.closure import force_closure
+from mabgrasp.planar.uncertainty import Uncertainty
 
 
 def test_epsilon_is_positive_exactly_where_the_planner_says_force_closure():

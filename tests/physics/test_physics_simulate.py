@@ -10,12 +10,12 @@ import pytest
 
 from mabgrasp.physics.config import TrialConfig
 from mabgrasp.physics.simulate import trial_poses
-from mabgrasp.uncertainty import Uncertainty
+from mabgrasp.planar.uncertainty import Uncertainty
 
 
 @pytest.fixture(scope="module")
 def box_problem():
-    from mabgrasp.planner import as_problem
+    from mabgrasp.planning.planner import as_problem
 
     return as_problem("box", n_grasps=30, seed=3, grid_size=24)
 
