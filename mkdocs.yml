@@ -68,6 +68,7 @@ nav:
   - Clusters and jobs: clusters.md
   - Benchmarks: benchmarks.md
   - Correlated grasps: correlated.md
+  - Physics check: physics.md
   - Design: design.md
   - API reference:
       - Planning: api/planning.md
