@@ -56,7 +56,7 @@ def cmd_plan(args) -> int:
 
     cfg = resolve_args(args, default_protocol="stated")
     if args.simulate:
-        from mabgrasp.physics.cli import check_simulate_option
+        from mabgrasp.cli.simulate_cmd import check_simulate_option
 
         check_simulate_option(args)
     if args.top is not None and args.parallel != "none":
@@ -75,13 +75,13 @@ def cmd_plan(args) -> int:
     problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.simulate:
-        from mabgrasp.physics.cli import simulate_after_plan
+        from mabgrasp.cli.simulate_cmd import simulate_after_plan
 
         simulate_after_plan(args, problem, result, d)
     if args.plot:
         problem.plot(args.plot, result, d, args.shape)
     if args.json:
-        from mabgrasp.physics.cli import provenance
+        from mabgrasp.physics.plans import provenance
 
         d["shape"] = args.shape
         d.update(provenance(cfg, args.shape))  # what mabgrasp simulate rebuilds it from
@@ -104,7 +104,7 @@ def cmd_plan(args) -> int:
         if args.plot:
             print(f"  picture: {args.plot}")
         if args.simulate:
-            from mabgrasp.physics.cli import describe
+            from mabgrasp.cli.simulate_cmd import describe
 
             print(f"  {describe(d['simulated'])}")
     return 0
@@ -261,7 +261,7 @@ def _add_layer_commands(sub) -> None:
     register_jobs(sub)
     register_results(sub)
     register_experiments(sub)
-    from mabgrasp.physics.cli import register as register_physics
+    from mabgrasp.cli.simulate_cmd import register as register_physics
 
     register_physics(sub)
 

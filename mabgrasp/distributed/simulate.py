@@ -1,7 +1,7 @@
 """Physics checks of many plans as Ray tasks (``mabgrasp simulate STORE --ray``).
 
 One task rebuilds one plan's grasp problem and runs its trials
-(:func:`mabgrasp.physics.cli.simulate_plan`). A plan's trials are a pure
+(:func:`mabgrasp.physics.plans.simulate_plan`). A plan's trials are a pure
 function of the plan, its seed and the trial config, so the answer is the same
 on any node, for any worker count and after a retry; answers come back in the
 plans' order.
@@ -27,7 +27,7 @@ class SimulationTask:
     index : int
         Position in the input.
     plan : dict
-        :func:`mabgrasp.physics.cli.read_plans` entry.
+        :func:`mabgrasp.physics.plans.read_plans` entry.
     trials : int
     seed : int or None
         Seed of the draws (None: the plan's).
@@ -45,7 +45,7 @@ class SimulationTask:
 
 def simulate_task(task: SimulationTask) -> dict:
     """The body of a task: the plan with ``simulated``, or ``{shape, error}``."""
-    from mabgrasp.physics.cli import simulate_plan
+    from mabgrasp.physics.plans import simulate_plan
 
     if "error" in task.plan:
         return {"shape": task.plan["shape"], "error": task.plan["error"]}
@@ -77,7 +77,7 @@ def simulate_many(
     Parameters
     ----------
     plans : list of dict
-        :func:`mabgrasp.physics.cli.read_plans`.
+        :func:`mabgrasp.physics.plans.read_plans`.
     trials : int
     seed : int, optional
     config : TrialConfig, optional

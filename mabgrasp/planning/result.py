@@ -128,7 +128,7 @@ class PlanResult:
         grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
         trace = d.pop("trace", None) or {}
         # Schema 2's additions (mabgrasp.planar.frames), and the provenance and
-        # physics check of plan --json (mabgrasp.physics.cli), ride along in extra.
+        # physics check of plan --json (mabgrasp.cli.simulate_cmd), ride along in extra.
         extra = dict(d.pop("extra", None) or {})
         extra.update({k: d.pop(k) for k in ("schema", "pixel", "metric", "top", "sha256",
                                             "settings", "simulated") if k in d})

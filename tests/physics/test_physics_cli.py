@@ -63,7 +63,7 @@ def test_plan_then_simulate_round_trip(tmp_path, capsys):
 
 
 def test_result_store_records_are_plans(tmp_path):
-    from mabgrasp.physics.cli import read_plans
+    from mabgrasp.physics.plans import read_plans
 
     ok = {
         "format": 1,
@@ -123,7 +123,7 @@ def test_a_store_checked_as_ray_tasks_gives_the_serial_answers(tmp_path):
     pytest.importorskip("mujoco")
     import ray
 
-    from mabgrasp.physics.cli import read_plans, simulate_plan
+    from mabgrasp.physics.plans import read_plans, simulate_plan
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     settings = {"problem": {"n_grasps": 10, "grid_size": 24}, "stopping": {"max_pulls": 50}}
