@@ -60,7 +60,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Planning your own object: own-object.md
-  - Meshes (not yet available): meshes.md
+  - Meshes: meshes.md
   - Uncertainty and configuration: uncertainty.md
   - Configuration fields: config-fields.md
   - Protocols and the reproduction: reproduction.md
