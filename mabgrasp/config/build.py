@@ -8,7 +8,14 @@ the same on both.
 
 from __future__ import annotations
 
-__all__ = ["configured_policy", "configured_problem", "plan_configured"]
+__all__ = ["configured_policy", "configured_policy_params", "configured_problem",
+           "plan_configured"]
+
+
+def _policy_options(cfg) -> dict:
+    exp = cfg.protocol.experiment
+    return {"gamma": cfg.policy.gamma, "period": exp.prune_period,
+            "fraction": exp.prune_fraction}
 
 
 def configured_policy(cfg):
@@ -16,10 +23,17 @@ def configured_policy(cfg):
     ``gamma``, pruning's period and fraction from the protocol)."""
     from mabgrasp.bandits.registry import make_policy_with
 
-    exp = cfg.protocol.experiment
-    return make_policy_with(cfg.policy.name, {"gamma": cfg.policy.gamma,
-                                              "period": exp.prune_period,
-                                              "fraction": exp.prune_fraction})
+    return make_policy_with(cfg.policy.name, _policy_options(cfg))
+
+
+def configured_policy_params(cfg) -> tuple:
+    """:func:`~mabgrasp.bandits.registry.policy_params` of :func:`configured_policy`
+    (every default of the policy filled in), for the result store's key."""
+    from mabgrasp.bandits.registry import policy_class, policy_params
+
+    cls = policy_class(cfg.policy.name)
+    return policy_params(cfg.policy.name, {k: v for k, v in _policy_options(cfg).items()
+                                           if k in cls.options and v is not None})
 
 
 def configured_problem(cfg, shape_spec):

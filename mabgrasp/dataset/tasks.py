@@ -119,14 +119,47 @@ class PlanConfig:
             raise ConfigError(f"unknown plan config keys: {', '.join(sorted(unknown))}")
         return cls(**d)
 
-    def hash(self) -> str:
-        """SHA-256 (hex) of the canonical JSON of the config and mabgrasp's version:
-        a stored result is reused only for exactly this config and code version."""
-        from mabgrasp import __version__
+    def resolved(self):
+        """The :class:`~mabgrasp.config.resolve.ResolvedConfig` every object is planned
+        with: ``settings`` when given, else the stated protocol with the summary
+        fields applied."""
+        from mabgrasp.config.resolve import resolve
 
-        text = json.dumps({"config": self.to_dict(), "mabgrasp": __version__},
+        if self.settings is not None:
+            return resolve(file=self.settings)
+        return resolve("stated", overrides={
+            "problem": {"n_grasps": self.n_grasps, "seed": self.seed,
+                        "grid_size": self.grid_size},
+            "sampling": {"crn": self.crn},
+            "policy": {"name": self.policy, "gamma": self.gamma},
+            "stopping": {"max_pulls": self.max_pulls, "epsilon": self.epsilon or 0.0,
+                         "rule": self.rule}})
+
+    def hash(self) -> str:
+        """SHA-256 (hex) of what every object's answer depends on, besides its file.
+
+        The canonical JSON of the resolved configuration (every setting, the
+        defaults filled in), the policy's parameters with its constructor's
+        defaults (:func:`~mabgrasp.config.build.configured_policy_params`) and
+        :data:`mabgrasp.version.RESULTS_VERSION`: a stored result is reused only
+        for exactly this configuration under this results version. (The package
+        version is left out: it did not move with declared changes of results.)
+        """
+        cached = self.__dict__.get("_hash")
+        if cached is not None:
+            return cached
+        from mabgrasp.config.build import configured_policy_params
+        from mabgrasp.config.resolve import to_toml
+        from mabgrasp.version import RESULTS_VERSION
+
+        resolved = self.resolved()
+        text = json.dumps({"resolved": to_toml(resolved),
+                           "policy": repr(configured_policy_params(resolved)),
+                           "results_version": RESULTS_VERSION},
                           sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
+        h = hashlib.sha256(text.encode()).hexdigest()
+        object.__setattr__(self, "_hash", h)  # a cache, not a field: equality is unchanged
+        return h
 
 
 @dataclass(frozen=True)
@@ -269,20 +302,9 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
 
 def _plan(spec: str, cfg: PlanConfig) -> dict:
     from mabgrasp.config.build import plan_configured
-    from mabgrasp.config.resolve import resolve
     from mabgrasp.planar.frames import plan_json
 
-    if cfg.settings is not None:
-        resolved = resolve(file=cfg.settings)
-    else:
-        # The summary fields alone: the stated protocol with them applied, so a
-        # dataset plans every object through the one configured path.
-        resolved = resolve("stated", overrides={
-            "problem": {"n_grasps": cfg.n_grasps, "seed": cfg.seed, "grid_size": cfg.grid_size},
-            "sampling": {"crn": cfg.crn},
-            "policy": {"name": cfg.policy, "gamma": cfg.gamma},
-            "stopping": {"max_pulls": cfg.max_pulls, "epsilon": cfg.epsilon or 0.0,
-                         "rule": cfg.rule}})
+    resolved = cfg.resolved()
     problem, result, posterior = plan_configured(resolved, spec)
     return plan_json(problem, result, posterior)
 

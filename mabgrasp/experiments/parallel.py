@@ -86,7 +86,9 @@ def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | Non
     fn : callable
     jobs : list
     keys : list of str
-        One stable text per job (what its result depends on).
+        One stable text per job (what its result depends on); it is stored
+        tagged with :data:`mabgrasp.version.RESULTS_VERSION`, so a result of
+        another version is recomputed.
     run_dir : Path, optional
         Where per-run results are kept (off when None).
     """
@@ -94,6 +96,9 @@ def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | Non
 
     from tqdm.auto import tqdm
 
+    from mabgrasp.version import results_key
+
+    keys = [results_key(k) for k in keys]
     results: list = [None] * len(jobs)
     paths = [None] * len(jobs)
     if run_dir is not None:
@@ -168,8 +173,12 @@ def study_job(cfg: StudyConfig):
 
 
 def _cached(key: str, ctx: dict, name: str, compute):
-    """``compute()``'s results from ``out/.name.pkl`` if made under ``key``, else computed
-    and stored (the cache is the experiments' own output, never user input)."""
+    """``compute()``'s results from ``out/.name.pkl`` if made under ``key`` (and this
+    :data:`~mabgrasp.version.RESULTS_VERSION`), else computed and stored (the cache
+    is the experiments' own output, never user input)."""
+    from mabgrasp.version import results_key
+
+    key = results_key(key)
     path = ctx["out"] / f".{name}.pkl"
     if path.exists():
         try:

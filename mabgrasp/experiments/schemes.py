@@ -12,6 +12,9 @@ from mabgrasp.experiments.runs import prepare_run, run_problem
 from mabgrasp.experiments.study import StudyConfig
 from mabgrasp.planar.plotting import _pyplot, save_figure
 
+#: The schemes compared with serial Thompson sampling: (label, scheme, M).
+_SCHEMES = (("split M=2", "split", 2), ("batch M=8", "batch", 8))
+
 
 def exp_distributed(ctx) -> str:
     """Convergence of the distributed schemes, in pulls and in wall-clock seconds."""
@@ -33,14 +36,14 @@ def exp_distributed(ctx) -> str:
                 r = Planner(run["source"], "thompson", build_stopping(horizon), seed=i,
                             check_every=base.check_every).run()
                 results = {"serial thompson": r}
-                for label, scheme, m in (("split M=2", "split", 2), ("batch M=8", "batch", 8)):
+                for label, scheme, m in _SCHEMES:
                     results[label] = plan_distributed(run["source"], "thompson", scheme=scheme,
                                                       workers=2, arms_per_round=m,
                                                       max_pulls=horizon, seed=i)
                 out.append((run["truth"], results))
         return out
 
-    all_results = _cached(repr((base.key(), runs, horizon)), ctx, "distributed", compute)
+    all_results = _cached(distributed_key(base, runs, horizon), ctx, "distributed", compute)
     for truth, results in all_results:
         for k, res in results.items():
             tr = res.trace
@@ -72,6 +75,21 @@ def exp_distributed(ctx) -> str:
                       f"{runs} runs, horizon {horizon:,}, 2 workers.{note}",
                       "", "![pulls](distributed_pulls.png) ![wall](distributed_wall.png)", "",
                       "| scheme | pulls to 3% | wall s at horizon |", "|---|---|---|", *md, ""])
+
+
+def distributed_key(base: StudyConfig, runs: int, horizon: int) -> str:
+    """The cache key of :func:`exp_distributed`: the study's key, the run count and
+    horizon, the serial policy's parameters and each scheme's whole
+    :class:`~mabgrasp.distributed.settings.DistributedConfig` (its defaults, e.g.
+    the split scheme's ``min_round_pulls``, included; the seed is the run index)."""
+    from dataclasses import asdict
+
+    from mabgrasp.bandits.registry import policy_params
+    from mabgrasp.distributed.settings import DistributedConfig
+
+    schemes = [asdict(DistributedConfig(scheme=s, workers=2, arms_per_round=m, max_pulls=horizon))
+               for _, s, m in _SCHEMES]
+    return repr((base.key(), runs, horizon, policy_params("thompson"), schemes))
 
 
 def _distributed_run(cfg: StudyConfig, i: int) -> dict:

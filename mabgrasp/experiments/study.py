@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import functools
+from dataclasses import dataclass, field, fields
 
 from mabgrasp.errors import ConfigError, check_int
 
@@ -141,8 +142,27 @@ class StudyConfig:
             raise ConfigError(f"order must be 'natural' or 'misleading', got {self.order!r}")
 
     def key(self) -> str:
-        """Stable text of the configuration, used to reuse cached results."""
-        d = asdict(self)
-        d["policies"] = [(p.label, p.name, list(p.kwargs)) for p in self.policies]
-        return repr(sorted(d.items()))
+        """Stable text of the resolved configuration, used to reuse cached results.
 
+        Every field a run reads, with defaults filled in: each policy as its
+        label, name, :func:`~mabgrasp.bandits.registry.policy_params` (its
+        constructor's defaults and derived settings included) and horizon; the
+        protocol as its resolved settings (so a changed preset is a changed
+        key); and :data:`mabgrasp.version.RESULTS_VERSION`.
+        """
+        from mabgrasp.bandits.registry import policy_params
+        from mabgrasp.version import results_key
+
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["policies"] = [(p.label, p.name, policy_params(p.name, p.kwargs), p.horizon)
+                         for p in self.policies]
+        d["protocol"] = (self.protocol, _protocol_text(self.protocol))
+        return results_key(repr(sorted(d.items())))
+
+
+@functools.lru_cache(maxsize=8)
+def _protocol_text(protocol: str) -> str:
+    """The resolved settings of ``protocol`` as TOML (every default filled in)."""
+    from mabgrasp.config.resolve import resolve, to_toml
+
+    return to_toml(resolve(protocol))
