@@ -10,12 +10,22 @@ sixteen's digest stays comparable with earlier ones), four runs of the
 after a change: the same seed must give the same digests.
 
     python experiments/digest_runs.py
+    python experiments/digest_runs.py --pin [--ray]
+
+``--pin`` computes the pinned digests of :mod:`mabgrasp.experiments.digests`
+(built-in shape, no data needed; ``--ray`` adds the distributed ones, starting
+a local Ray) and records them in ``tests/results_pins.json`` under the current
+``RESULTS_VERSION``. Pins are a history, one entry per version: a version
+already pinned is never rewritten, so a moved digest needs a bump of
+``mabgrasp/version.py`` first.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import sys
+from pathlib import Path
 
 import numpy as np
 from paths import KIMIA99
@@ -84,5 +94,43 @@ def replay_runs():
         yield name, planner.run()
 
 
+PINS = Path(__file__).resolve().parents[1] / "tests" / "results_pins.json"
+
+
+def pin(with_ray: bool) -> int:
+    """Record the pinned digests under the current results version."""
+    from mabgrasp.experiments.digests import distributed_digests, serial_digests
+    from mabgrasp.version import RESULTS_VERSION
+
+    digests = {"serial": serial_digests()}
+    if with_ray:
+        import ray
+
+        from mabgrasp.bandits import BernoulliArms
+
+        means = np.linspace(0.1, 0.6, 200)
+        means[37] = 0.85
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+        try:
+            digests["distributed"] = distributed_digests(BernoulliArms(means, seed=11))
+        finally:
+            ray.shutdown()
+    pins = json.loads(PINS.read_text()) if PINS.exists() else {"versions": {}}
+    entry = pins["versions"].setdefault(str(RESULTS_VERSION), {})
+    for part, values in digests.items():
+        old = entry.get(part)
+        if old is not None and old != values:
+            moved = sorted(k for k in values if old.get(k) != values[k])
+            print(f"digests moved under RESULTS_VERSION {RESULTS_VERSION}: {', '.join(moved)}; "
+                  "bump mabgrasp/version.py and pin again", file=sys.stderr)
+            return 1
+        entry[part] = values
+    PINS.write_text(json.dumps(pins, indent=1, sort_keys=True) + "\n")
+    print(f"pinned {sum(map(len, entry.values()))} digests under {RESULTS_VERSION} in {PINS}")
+    return 0
+
+
 if __name__ == "__main__":
+    if "--pin" in sys.argv:
+        sys.exit(pin("--ray" in sys.argv))
     sys.exit(main())
