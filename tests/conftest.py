@@ -1,12 +1,16 @@
-"""Shared fixtures: the Kimia-99 data in ../shared and small grasp problems."""
+"""Shared fixtures: the Kimia-99 data in ../shared (or ``$MABGRASP_SHARED``) and small
+grasp problems."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+#: Beside the project, or where ``MABGRASP_SHARED`` says (a git worktree elsewhere).
+SHARED = Path(os.environ.get("MABGRASP_SHARED")
+              or Path(__file__).resolve().parents[1].parent / "shared")
 KIMIA = SHARED / "data" / "kimia99"
 
 

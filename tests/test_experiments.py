@@ -64,14 +64,36 @@ def test_quick_mode_writes_sane_outputs(tmp_path):
         timing = list(csv.DictReader(f))
     assert {r["policy"].split()[0] for r in timing} == {"uniform", "pruning", "thompson",
                                                          "gittins"}
-    assert all(float(r["total_ms"]) < 30 for r in timing)  # the paper's ~30 ms/iteration
+    for r in timing:
+        dec, smp, tot = float(r["decision_ms"]), float(r["sampling_ms"]), float(r["total_ms"])
+        assert 0 < dec < DECISION_BOUND_MS and smp > 0, r
+        assert tot == pytest.approx(dec + smp, rel=1e-9)
+
+
+#: Bound on the decision time per iteration (the policy's own cost, one pull per
+#: call, K = 200). Measured 0.0002-0.33 ms here under load (Thompson's first
+#: run, compilation included; experiments/out/*/timing.csv: 0.0003-0.015 ms),
+#: so 1 ms is 3x the worst; the former bound, the paper's 30 ms on the total,
+#: was ~200x. Sampling is the model's cost (0.05-8 ms a pull in quick mode,
+#: deep live pulls build new shape grids) and is checked to add up only.
+DECISION_BOUND_MS = 1.0
 
 
 def test_original_thompson_beats_uniform_at_2000_pulls(kimia_dir):
-    """The code's qualitative result on one small shape (K = 200, shared table):
-    at 2,000 pulls Thompson sampling's normalised P_F is at least uniform
-    allocation's. Five policy seeds on the same table; tolerance 0.02 on the
-    mean (a Thompson choice within 2% of uniform's counts as a tie)."""
+    """The code's qualitative result on one small shape (K = 200, shared table),
+    five policy seeds on the same table.
+
+    At K = 200 and 2,000 pulls uniform allocation already ends within 1-2% of
+    the best grasp, so the final value cannot tell Thompson sampling from a
+    policy that picks arms at random (issue 26, item 5). What can: where the
+    pulls go and how fast the curve rises. A random picker spends a share of
+    10 / K = 0.05 of its pulls on the table's ten best grasps (binomial, sd
+    0.005 at 2,000 pulls); Thompson sampling must spend at least half (0.5 is
+    90 sd above the random law; measured 0.756-0.764). And the mean of the
+    normalised P_F over the curve (its area, 20 checkpoints) must be strictly
+    higher than uniform allocation's, seed-averaged (measured 0.967 against
+    0.926). Checked against a wrong implementation by aliasing "thompson" to
+    uniform allocation in the policy registry: both assertions fail."""
     from mabgrasp.experiments.paper import settings
     from mabgrasp.experiments.runs import run_seed
     from mabgrasp.experiments.setups import build_run_problem
@@ -85,13 +107,18 @@ def test_original_thompson_beats_uniform_at_2000_pulls(kimia_dir):
                                 n_grasps=200, seed=run_seed(cfg, 0))
     _, outcomes, truth = shared_table(problem, cfg, 0)
     assert outcomes.shape == (200, 1000)
-    at = {"uniform": [], "thompson": []}
+    area = {"uniform": [], "thompson": []}
+    final = {"uniform": [], "thompson": []}
     for seed in range(5):
         curves = play_all(cfg, outcomes, truth, seed)
-        for label in at:
-            at[label].append(curves[label]["norm_pf"][-1])
-    ts, un = np.mean(at["thompson"]), np.mean(at["uniform"])
-    assert ts >= un - 0.02, (ts, un)
+        for label in area:
+            area[label].append(curves[label]["norm_pf"].mean())
+            final[label].append(curves[label]["norm_pf"][-1])
+        assert curves["thompson"]["top10_share"] >= 0.5, (seed, curves["thompson"]["top10_share"])
+        assert curves["uniform"]["top10_share"] < 0.1
+    assert np.mean(area["thompson"]) > np.mean(area["uniform"]), area
+    # A Thompson choice within 2% of uniform's at the end counts as a tie.
+    assert np.mean(final["thompson"]) >= np.mean(final["uniform"]) - 0.02, final
 
 
 def test_unknown_protocol_is_a_one_line_error(capsys):
