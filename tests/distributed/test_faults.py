@@ -236,41 +236,109 @@ def test_plan_survives_losing_an_arm_subset_actor_node(cluster, tmp_path):
     assert BEST_ARM in faulty.extra["leaders"]
 
 
+def _attempt_log(log_dir: str):
+    """The object task body wrapped to log each attempt: ``<index>.<pid>.start``
+    (holding the node id) before planning, ``.done`` after. All nodes run on this machine, so the
+    files are the attempt counter of every task. Built in a function so that
+    cloudpickle ships it by value (this module is not importable there)."""
+    from mabgrasp.distributed.objects import plan_object_task
+
+    def logged(task):
+        import ray
+
+        base = os.path.join(log_dir, f"{task.index}.{os.getpid()}")
+        with open(base + ".start", "w") as f:
+            f.write(ray.get_runtime_context().get_node_id())
+        out = plan_object_task(task)
+        open(base + ".done", "w").close()
+        return out
+
+    return logged
+
+
+def _attempts(log_dir) -> dict:
+    """``{index: {pid: finished}}`` from the attempt log."""
+    out: dict = {}
+    for name in os.listdir(log_dir):
+        index, pid, what = name.split(".")
+        out.setdefault(int(index), {}).setdefault(int(pid), False)
+        out[int(index)][int(pid)] |= what == "done"
+    return out
+
+
 def test_dataset_survives_losing_a_worker_node(cluster, kimia_dir, tmp_path):
-    """Object-parallel planning: a worker node is killed while objects are in
-    flight; every object still appears exactly once in the store, with the
-    answer of a fault-free run, object by object."""
+    """Object-parallel planning: a worker node is killed while an object is being
+    planned on it; every object still appears exactly once in the store, with
+    the answer of a fault-free run, object by object.
+
+    The task body logs its attempts (:func:`_attempt_log`), and a watcher kills
+    the node of an attempt that has started and not finished: the test then
+    checks that exactly that object was started again on another worker and
+    that its stored answer came from there, so a ``plan_many`` without
+    retries fails it (issue 26, item 7; checked by running it with
+    ``TaskRunner._apply`` building its remote with ``max_retries=0``)."""
     import ray
 
     from mabgrasp.dataset.store import read_records
     from mabgrasp.dataset.tasks import PlanConfig
     from mabgrasp.distributed.objects import plan_many
+    from mabgrasp.distributed.tasks import DEFAULT_RETRIES, TaskRunner
 
     files = sorted(os.listdir(kimia_dir))[:12]
     paths = [str(kimia_dir / f) for f in files]
     cfg = PlanConfig(n_grasps=60, max_pulls=3000, grid_size=24, seed=9)
     ref_store, faulty_store = tmp_path / "ref.jsonl", tmp_path / "faulty.jsonl"
     list(plan_many(paths, cfg, store=ref_store))
-    killed = []
-    for out in plan_many(paths, cfg, store=faulty_store):
-        if not killed and out.node != cluster.head_node.node_id:
-            # The node (and worker) that just finished an object was given the next
-            # one at once: kill both, so that object's task is lost mid-plan.
-            killed.append((out.node, out.pid))
-            os.kill(out.pid, signal.SIGKILL)
-            cluster.remove_node(_node(cluster, out.node), allow_graceful=False)
+    log_dir = tmp_path / "attempts"
+    log_dir.mkdir()
+
+    class LoggedRunner(TaskRunner):
+        def imap_unordered(self, fn, units):
+            return super().imap_unordered(_attempt_log(str(log_dir)), units)
+
+    killed: list = []
+
+    def kill_a_node_mid_plan():
+        deadline = time.monotonic() + 120
+        while not killed and time.monotonic() < deadline:
+            for index, pids in _attempts(log_dir).items():
+                running = [pid for pid, done in pids.items() if not done]
+                if index >= 2 and running:
+                    pid = running[0]
+                    with open(log_dir / f"{index}.{pid}.start") as f:
+                        node_id = f.read()
+                    if not node_id:
+                        continue  # written but not yet flushed: next poll
+                    killed.append((index, pid, node_id))
+                    os.kill(pid, signal.SIGKILL)
+                    cluster.remove_node(_node(cluster, node_id), allow_graceful=False)
+                    return
+            time.sleep(0.005)
+
+    watcher = threading.Thread(target=kill_a_node_mid_plan)
+    watcher.start()
+    with LoggedRunner(max_retries=DEFAULT_RETRIES) as runner:
+        list(plan_many(paths, cfg, store=faulty_store, runner=runner))
+    watcher.join()
     cluster.add_node(num_cpus=1, resources={"arms": 1})
     cluster.wait_for_nodes()
-    assert killed
+    assert killed, "no object was in flight on a worker node"
+    index, pid, node = killed[0]
+    attempts = _attempts(log_dir)
+    # The lost attempt never finished, and the object was started again elsewhere.
+    assert attempts[index][pid] is False
+    again = [p for p in attempts[index] if p != pid]
+    assert again and all(attempts[index][p] for p in again), attempts[index]
+    assert sum(len(v) for v in attempts.values()) == len(paths) + 1, "one re-run only"
     ref = {r["path"]: r for r in read_records(ref_store)}
-    faulty = [r for r in read_records(faulty_store)]
+    faulty = list(read_records(faulty_store))
     assert sorted(r["path"] for r in faulty) == sorted(paths), "each object exactly once"
     assert all(r["status"] == "ok" for r in faulty), [r["error"] for r in faulty]
+    [lost] = [r for r in faulty if r["path"] == paths[index]]
+    assert lost["pid"] in again
     for r in faulty:
         a, b = r["result"], ref[r["path"]]["result"]
         for key in ("best_arm", "p_f", "ci_low", "ci_high", "pulls", "j1", "j2", "contacts"):
             assert a[key] == b[key], (r["path"], key)
-    node, pid = killed[0]
-    after = faulty[[r["pid"] for r in faulty].index(pid) + 1:]
-    assert after and pid not in {r["pid"] for r in after}
+    assert pid not in {r["pid"] for r in faulty}
     assert node not in {n["NodeID"] for n in ray.nodes() if n["Alive"]}
