@@ -33,13 +33,31 @@ def _gap_arms():
     return BernoulliArms(means, seed=5)
 
 
+#: Allocation-blind policies: uniform allocation, and pruning, whose three
+#: prunings in 4,000 pulls (every 1,000, a tenth) leave arm 17's share at 0.035
+#: against uniform's 0.025 (its schedule: test_pruning_drops_a_tenth_each_period).
+_BLIND = ("uniform", "pruning")
+
+
 @pytest.mark.parametrize("name", [p for p in POLICY_NAMES if p != "gittins"])
 def test_every_policy_finds_a_clear_best_arm(name):
+    """Finding arm 17 is not enough: uniform allocation finds it too (issue 26,
+    item 8). An adaptive policy must also spend at least 0.1 of its pulls on
+    it: uniform's share is 1/40 = 0.025 with sd 0.0025 (binomial, 4,000
+    pulls), so 0.1 is 30 sd above it; measured 0.14 (ucb) to 0.90. Checked by
+    aliasing each adaptive name to UniformAllocation in the registry: all
+    fail."""
     arms = _gap_arms()
-    res = Planner(arms, make_policy(name), build_stopping(4000), seed=1).run()
+    planner = Planner(arms, make_policy(name), build_stopping(4000), seed=1)
+    res = planner.run()
     assert res.best_arm == 17, name
     assert res.pulls == 4000
     assert abs(res.p_f - 0.75) < 0.15
+    share = planner.posterior.pulls[17] / planner.posterior.total_pulls
+    if name == "uniform":
+        assert abs(share - 1 / 40) < 4 * np.sqrt(1 / 40 * 39 / 40 / 4000)
+    elif name not in _BLIND:
+        assert share >= 0.1, (name, share)
 
 
 def test_thompson_concentrates_pulls_on_the_best_arm():

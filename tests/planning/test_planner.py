@@ -32,9 +32,23 @@ def test_plan_result_round_trip(fish_problem):
 
 
 def test_plan_api_on_builtin_shape():
+    """The ordering invariants, and the answer against brute force (issue 26,
+    item 8): 1,000 fresh samples of every grasp, from a pull block the plan
+    never reaches. The chosen grasp's P_F must be within 10% of the best's
+    (measured 0.656 against 0.685, the 4th of 100; the median grasp: 0.326)
+    and inside the reported interval. Checked by a recommendation of the
+    lowest posterior mean instead of the highest: it fails."""
+    from mabgrasp.planning.planner import as_problem
+
     r = plan("box", policy="thompson", n_grasps=100, max_pulls=800, seed=1)
     assert r.pulls == 800 and 0 <= r.ci_low <= r.p_f <= r.ci_high <= 1
     assert r.trace["pulls"][-1] == 800
+    sampler = as_problem("box", n_grasps=100, seed=1).sampler(1)
+    n = 1000
+    arms = np.repeat(np.arange(100), n)
+    truth = sampler.pull(arms, np.tile(np.arange(n) + (1 << 30), 100)).reshape(100, n).mean(1)
+    assert truth[r.best_arm] >= 0.9 * truth.max(), (truth[r.best_arm], truth.max())
+    assert r.ci_low <= truth[r.best_arm] <= r.ci_high
 
 
 def test_cli_plan_json(capsys, tmp_path):

@@ -36,8 +36,19 @@ def test_uniform_friction_law(fish_problem):
 
 
 def test_truncated_normal_friction_is_nonnegative(fish_problem):
+    """The law is N(0.1, 0.4) given mu >= 0 (rejection), not a clip at 0: a clip
+    (``max(mu, 0)``) puts P(N < 0) = 0.40 of the draws at exactly 0 and fails
+    both the zero count and the KS test (issue 26, item 8; checked by a
+    temporary edit of ``_friction`` to clip)."""
+    from scipy import stats
+
     mu = _draws(fish_problem, Uncertainty(mu_mean=0.1, sigma_mu=0.4))[:, 6]
     assert mu.min() >= 0.0
+    assert np.count_nonzero(mu == 0.0) == 0
+    law = stats.truncnorm((0.0 - 0.1) / 0.4, np.inf, loc=0.1, scale=0.4)
+    # Fixed seed; p > 1e-3 means the law matches. Mean within 4 SE.
+    assert stats.kstest(mu, law.cdf).pvalue > 1e-3
+    assert abs(mu.mean() - law.mean()) < 4 * law.std() / np.sqrt(N)
 
 
 def test_zero_approach_noise_gives_the_candidate_axes(fish_problem):
