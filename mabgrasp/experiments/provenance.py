@@ -1,0 +1,64 @@
+"""Where each committed output came from: its results version and configuration hash.
+
+Every run of :func:`~mabgrasp.experiments.paper.run_experiments` records, in
+``<out>/provenance.json``, each output file it wrote (the figures, CSVs, the
+report) with :data:`mabgrasp.version.RESULTS_VERSION` and the hash of the
+study's configuration key (:meth:`~mabgrasp.experiments.study.StudyConfig.key`).
+Files it did not write keep their earlier entries, so a partial run never
+passes off old files as new. ``tests/test_committed_outputs.py`` fails when a
+committed output is of another results version.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mabgrasp.experiments.output import atomic_write_text
+from mabgrasp.version import RESULTS_VERSION, key_digest
+
+__all__ = ["PROVENANCE", "outputs", "read_provenance", "stale_outputs", "stamp_outputs"]
+
+#: The provenance file of an output folder.
+PROVENANCE = "provenance.json"
+
+
+def outputs(out_dir: str | Path) -> list[str]:
+    """The output files of a folder (its caches, hidden, and the provenance file left out)."""
+    return sorted(p.name for p in Path(out_dir).iterdir()
+                  if p.is_file() and not p.name.startswith(".") and p.name != PROVENANCE
+                  and not p.name.endswith(".tmp"))
+
+
+def read_provenance(out_dir: str | Path) -> dict:
+    """``{file: {"results_version", "config_hash", ...}}`` (empty when there is none)."""
+    path = Path(out_dir) / PROVENANCE
+    if not path.exists():
+        return {}
+    return json.loads(path.read_text())["files"]
+
+
+def stamp_outputs(out_dir: str | Path, study_key: str, since: float) -> Path:
+    """Record every output written at or after ``since`` (a ``time.time()``) as made
+    under this results version and ``study_key``'s hash.
+
+    Returns
+    -------
+    Path of ``provenance.json``.
+    """
+    out_dir = Path(out_dir)
+    files = read_provenance(out_dir)
+    entry = {"results_version": RESULTS_VERSION, "config_hash": key_digest(study_key, 16)}
+    for name in outputs(out_dir):
+        if (out_dir / name).stat().st_mtime >= since:
+            files[name] = dict(entry)
+    text = json.dumps({"results_version": RESULTS_VERSION, "files": files}, indent=1,
+                      sort_keys=True)
+    return atomic_write_text(out_dir / PROVENANCE, text + "\n")
+
+
+def stale_outputs(out_dir: str | Path) -> list[str]:
+    """Output files of ``out_dir`` not recorded under the current results version."""
+    files = read_provenance(out_dir)
+    return [n for n in outputs(out_dir)
+            if files.get(n, {}).get("results_version") != RESULTS_VERSION]

@@ -1,0 +1,58 @@
+"""The committed outputs (experiments/out/<protocol>/) record the results version
+and configuration hash they came from (issue 26, item 3).
+
+Cheap: reads ``provenance.json`` only. The outputs committed at this writing
+were made before results versioning and were not regenerated (the full
+reproduction, ``python experiments/reproduce.py``, takes ~10 minutes of two
+quiet cores); they are recorded as results version 0, and the version test is
+a strict xfail until they are regenerated: it then passes, the strict marker
+turns the pass into a failure, and the marker must go.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mabgrasp.experiments.provenance import outputs, read_provenance, stale_outputs
+from mabgrasp.experiments.setups import PROTOCOLS
+
+OUT = Path(__file__).resolve().parents[1] / "experiments" / "out"
+
+
+@pytest.mark.parametrize("protocol", PROTOCOLS)
+def test_every_committed_output_has_a_provenance_entry(protocol):
+    d = OUT / protocol
+    files = read_provenance(d)
+    assert files, f"{d} has no provenance.json"
+    assert set(files) == set(outputs(d)), "outputs without an entry, or entries without a file"
+    for name, entry in files.items():
+        assert isinstance(entry["results_version"], int), name
+        assert entry["config_hash"] is None or len(entry["config_hash"]) == 16, name
+
+
+@pytest.mark.xfail(strict=True, reason="experiments/out not regenerated since results "
+                                       "versioning began (issue 26): results version 0")
+@pytest.mark.parametrize("protocol", PROTOCOLS)
+def test_committed_outputs_are_of_the_current_results_version(protocol):
+    stale = stale_outputs(OUT / protocol)
+    assert not stale, f"{protocol}: outputs of another results version: {', '.join(stale)}"
+
+
+def test_a_run_stamps_what_it_wrote_and_only_that(tmp_path):
+    import time
+
+    from mabgrasp.experiments.provenance import stamp_outputs
+    from mabgrasp.version import RESULTS_VERSION
+
+    (tmp_path / "old.csv").write_text("a\n")
+    (tmp_path / ".study.pkl").write_bytes(b"")
+    time.sleep(0.01)
+    since = time.time()
+    (tmp_path / "new.csv").write_text("b\n")
+    stamp_outputs(tmp_path, "key", since)
+    files = read_provenance(tmp_path)
+    assert set(files) == {"new.csv"}
+    assert files["new.csv"]["results_version"] == RESULTS_VERSION
+    assert stale_outputs(tmp_path) == ["old.csv"]
