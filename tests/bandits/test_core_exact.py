@@ -45,9 +45,9 @@ def test_budget_stops_at_exactly_its_pulls():
     assert not b.should_stop(p, 0, 9)
     assert b.should_stop(p, 0, 10) and b.should_stop(p, 0, 11)
     assert b.reason() == "budget" and b.which(p, 0, 10) == "budget" and b.which(p, 0, 9) is None
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError, match=r"(?<![A-Za-z])max_pulls(?![A-Za-z])"):
         Budget(0)
-    assert Budget(1).max_pulls == 1
+    assert type(Budget(np.int64(7)).max_pulls) is int
 
 
 def test_interval_width_is_strict_and_uses_its_level():
@@ -60,6 +60,8 @@ def test_interval_width_is_strict_and_uses_its_level():
     assert IntervalWidth(w * (1 + 1e-9), 0.9).should_stop(p, 0, 0)
     assert not IntervalWidth(w * (1 - 1e-9), 0.9).should_stop(p, 0, 0)
     assert IntervalWidth(0.1).reason() == "interval"
+    assert IntervalWidth(0.99).which(p, 0, 0) == "interval"
+    assert IntervalWidth(1e-6).which(p, 0, 0) is None
     # The default level is 0.95: its interval, not the 0.9 one.
     w95 = hi95 - lo95
     assert IntervalWidth(w95 * (1 + 1e-7)).should_stop(p, 0, 0)
@@ -96,6 +98,8 @@ def test_separation_boundary_tail_and_single_arm():
     assert Separation(need * (1 + 1e-6), 0.9).should_stop(q, 0, 0)
     assert Separation(0.01).should_stop(BetaPosterior(1), 0, 0)
     assert Separation(0.01).reason() == "separation"
+    assert Separation(1e-6, 0.9).which(p, 0, 0) == "separation"
+    assert Separation(1e-6, 0.9).which(p, 1, 0) is None
     # The default level is 0.95 (tail 0.025), not 0.9.
     lo95, _ = q.interval(0, 0.95)
     need95 = stats.beta(50, 50).ppf(0.975) - lo95
