@@ -202,3 +202,39 @@ def test_argmax_random_tie_is_uniform_over_ties_and_exact_otherwise():
             argmax_random_tie(np.array([0.5, 0.1, 0.9, 0.7]), rng, k)
     best = [BetaPosterior(4).best(rng) for _ in range(400)]
     assert set(best) == {0, 1, 2, 3}, "a fixed tie order would favour arm 0"
+
+
+def test_argmax_random_tie_edge_cases():
+    """Survivors of mutmut on posterior.py: the default k, a maximum at index 0,
+    no draw spent on a unique maximum, and the top-k set for every k."""
+    rng = np.random.default_rng(1)
+    assert argmax_random_tie(np.array([0.9, 0.1, 0.2]), rng).shape == (1,)
+    # A unique maximum at index 0 is always chosen (not read as "all NaN").
+    assert {int(argmax_random_tie(np.array([0.9, 0.1, 0.2, 0.1]), rng)[0])
+            for _ in range(200)} == {0}
+    # A unique maximum spends no random draw: the stream (the pinned digests) depends on it.
+    a, b = np.random.default_rng(7), np.random.default_rng(7)
+    argmax_random_tie(np.array([0.1, 0.9, 0.3]), a)
+    assert a.integers(0, 1 << 30) == b.integers(0, 1 << 30)
+    for _ in range(50):
+        n = int(rng.integers(2, 40))
+        v = rng.permutation(n).astype(float)  # distinct values
+        for k in range(1, n + 1):
+            top = argmax_random_tie(v, rng, k)
+            assert top.tolist() == np.argsort(-v)[:k].tolist(), (n, k)
+
+
+def test_posterior_names_its_bad_parameter_and_keeps_defaults():
+    word = r"(?<![A-Za-z]){}(?![A-Za-z0-9])"
+    for args, name in (((0,), "n_arms"), ((3, 0.0), "alpha0"), ((3, 1.0, 0.0), "beta0")):
+        with pytest.raises(ConfigError, match=word.format(name)):
+            BetaPosterior(*args)
+    p = BetaPosterior.from_arrays(np.array([3.0, 1.0]), np.array([1.0, 4.0]))
+    assert (p.alpha0, p.beta0) == (1.0, 1.0)
+    np.testing.assert_array_equal(p.pulls, [2.0, 3.0])
+    with pytest.raises(ConfigError, match="same length"):
+        BetaPosterior(3).update(np.array([0]), np.array([1.0, 0.0]))
+    with pytest.raises(ConfigError, match=r"\[0, 3\)"):
+        BetaPosterior(3).update(np.array([3]), np.array([1.0]))
+    with pytest.raises(ConfigError, match="one shape"):
+        BetaPosterior.from_arrays(np.ones(3), np.ones(2))
