@@ -48,6 +48,7 @@ def test_budget_stops_at_exactly_its_pulls():
     with pytest.raises(ConfigError, match=r"(?<![A-Za-z])max_pulls(?![A-Za-z])"):
         Budget(0)
     assert type(Budget(np.int64(7)).max_pulls) is int
+    assert Budget(1).max_pulls == 1
 
 
 def test_interval_width_is_strict_and_uses_its_level():
@@ -238,3 +239,26 @@ def test_posterior_names_its_bad_parameter_and_keeps_defaults():
         BetaPosterior(3).update(np.array([3]), np.array([1.0]))
     with pytest.raises(ConfigError, match="one shape"):
         BetaPosterior.from_arrays(np.ones(3), np.ones(2))
+
+
+def test_max_upper_prunes_with_cantellis_bound(monkeypatch):
+    """Cantelli's bound is what keeps the separation rule cheap: over 1,000 arms
+    (50-400 pulls each, means ~ Beta(2, 5)) only the arms whose bound can
+    still beat the running maximum get an exact quantile (measured: 35 of 999
+    at tail 0.025). A looser bound or a loop that does not stop early gives
+    the same answer at many more quantiles; 70 (twice the measured) fails them."""
+    import mabgrasp.bandits.stopping as stopping
+
+    calls = []
+    exact = stopping.upper_quantile
+    monkeypatch.setattr(stopping, "upper_quantile", lambda *a: calls.append(1) or exact(*a))
+    rng = np.random.default_rng(0)
+    n = rng.integers(50, 400, 1000).astype(float)
+    s = np.round(n * rng.beta(2, 5, 1000))
+    a, b = 1 + s, 1 + n - s
+    skip = int(np.argmax(a / (a + b)))
+    got = stopping._max_upper(a, b, skip, 0.025)
+    q = stats.beta(a, b).ppf(0.975)
+    q[skip] = -np.inf
+    assert got == pytest.approx(q.max(), abs=1e-9)
+    assert 1 <= len(calls) <= 70, len(calls)
