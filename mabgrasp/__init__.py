@@ -46,6 +46,7 @@ _LAZY = {
     "Client": "mabgrasp.jobs.client",
     "PlanConfig": "mabgrasp.dataset.tasks",
     "plan_many": "mabgrasp.distributed.objects",
+    "RESULTS_VERSION": "mabgrasp.version",
 }
 
 __all__ = [
