@@ -57,3 +57,11 @@ def test_box_interval_along_the_axes_and_at_the_edges():
     # A direction of 1e-15 still counts as a direction.
     t0, t1 = _box_interval(2.0, -1.0, 1.0, 1e-15, hi)
     assert t0 == pytest.approx(1e15) and t1 == pytest.approx(hi - 2.0)
+
+
+def test_bilinear_reproduces_every_node_of_a_curved_grid():
+    """On the nodes the interpolant is the grid itself, the last row and column
+    included (a plane cannot tell: extrapolating it from the wrong cell is exact)."""
+    y, x = np.mgrid[0:M, 0:M].astype(float)
+    g = x**2 + 0.5 * y**3
+    np.testing.assert_allclose(_bilinear(g, x, y), g, atol=1e-12)
