@@ -1,12 +1,9 @@
 """The committed outputs (experiments/out/<protocol>/) record the results version
 and configuration hash they came from (issue 26, item 3).
 
-Cheap: reads ``provenance.json`` only. The outputs committed at this writing
-were made before results versioning and were not regenerated (the full
-reproduction, ``python experiments/reproduce.py``, takes ~10 minutes of two
-quiet cores); they are recorded as results version 0, and the version test is
-a strict xfail until they are regenerated: it then passes, the strict marker
-turns the pass into a failure, and the marker must go.
+Cheap: reads ``provenance.json`` only. When ``RESULTS_VERSION`` moves, the
+version test fails until the outputs are regenerated from empty caches
+(``python experiments/reproduce.py``).
 """
 
 from __future__ import annotations
@@ -32,8 +29,6 @@ def test_every_committed_output_has_a_provenance_entry(protocol):
         assert entry["config_hash"] is None or len(entry["config_hash"]) == 16, name
 
 
-@pytest.mark.xfail(strict=True, reason="experiments/out not regenerated since results "
-                                       "versioning began (issue 26): results version 0")
 @pytest.mark.parametrize("protocol", PROTOCOLS)
 def test_committed_outputs_are_of_the_current_results_version(protocol):
     stale = stale_outputs(OUT / protocol)
