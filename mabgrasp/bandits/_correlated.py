@@ -28,6 +28,7 @@ import numba
 import numpy as np
 
 from mabgrasp.bandits._beta import _quantile
+from mabgrasp.bandits.thompson_index import index_decide, index_start, resync_arms
 
 #: Rows of the packed state ``fs``: neighbours' successes and failures, then
 #: the smoothed alpha and beta.
@@ -68,16 +69,23 @@ def corr_update(indptr, indices, weights, own_a, own_b, fs, arms, rewards, cap):
         Cap on the neighbours' pseudo-counts (``inf``: Dex-Net's model).
     """
     for p in range(arms.shape[0]):
-        i = arms[p]
-        r = float(rewards[p])
-        for t in range(indptr[i], indptr[i + 1]):
-            j = indices[t]
-            # The arm's own reward is in own_a, own_b already (k(i, i) = 1).
-            if j != i:
-                w = float(weights[t])
-                fs[NS, j] += r * w
-                fs[NF, j] += (1.0 - r) * w
-            _refresh(j, own_a, own_b, fs, cap)
+        corr_pull(indptr, indices, weights, own_a, own_b, fs, arms[p], rewards[p], cap)
+
+
+@numba.njit(cache=True)
+def corr_pull(indptr, indices, weights, own_a, own_b, fs, i, r, cap):
+    """Apply reward ``r`` of arm ``i`` through its neighbour row (in place): the
+    one correlated update, of :func:`corr_update` and of the fused loops alike.
+    Arguments as in :func:`corr_update`, for one pull."""
+    rf = float(r)
+    for t in range(indptr[i], indptr[i + 1]):
+        j = indices[t]
+        # The arm's own reward is in own_a, own_b already (k(i, i) = 1).
+        if j != i:
+            w = float(weights[t])
+            fs[NS, j] += rf * w
+            fs[NF, j] += (1.0 - rf) * w
+        _refresh(j, own_a, own_b, fs, cap)
 
 
 @numba.njit(cache=True)
@@ -109,3 +117,29 @@ def lower_bound_best(ea, eb, tail, order):
         if lo > best:
             best, arg = lo, i
     return arg, best
+
+
+# -- the fused form (:mod:`mabgrasp.bandits.fused_form`) on a
+# :class:`~mabgrasp.bandits.correlated.CorrelatedIndex`: Thompson's index over
+# the smoothed states ``(ea, eb)``, the state first.
+@numba.njit(cache=True)
+def corr_start(state, key, alpha, beta):
+    """Bring the index in line with the smoothed states; the stream seed of ``key``."""
+    return index_start(state.index, key, state.cfs[EA], state.cfs[EB])
+
+
+@numba.njit(cache=True)
+def corr_decide(state, seed, n, alpha, beta):
+    """One Thompson (or top-two) decision on the smoothed states: ``(arm, next n)``."""
+    return index_decide(state.index, seed, n, state.cfs[EA], state.cfs[EB])
+
+
+@numba.njit(cache=True)
+def corr_fused_update(state, arm, r, alpha, beta):
+    """:func:`corr_pull` (the Python path's update), then re-file the arms of
+    the row whose smoothed state moved (the Python path re-files them at its
+    next decision, in the same order)."""
+    corr_pull(state.indptr, state.indices, state.weights, alpha, beta, state.cfs, arm, r,
+              state.cap)
+    resync_arms(state.index, state.cfs[EA], state.cfs[EB], state.indices, state.indptr[arm],
+                state.indptr[arm + 1])

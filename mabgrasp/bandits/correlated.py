@@ -29,13 +29,24 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mabgrasp.bandits._correlated import EA, EB, corr_rebuild, corr_update, lower_bound_best
+from mabgrasp.bandits._correlated import (
+    EA,
+    EB,
+    corr_decide,
+    corr_fused_update,
+    corr_rebuild,
+    corr_start,
+    corr_update,
+    lower_bound_best,
+)
 from mabgrasp.bandits._correlated import new_state as new_corr_state
-from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.fused_form import FusedForm, FusedPolicy
+from mabgrasp.bandits.policies import SplitsArms
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.similarity import GraspFeatures, KernelConfig, NeighbourLists, neighbour_lists
-from mabgrasp.bandits.thompson_index import ThompsonIndex, ts_choose
+from mabgrasp.bandits.thompson import ThompsonIndex
 from mabgrasp.bandits.thompson_index import new_state as new_index_state
+from mabgrasp.bandits.thompson_index import ts_choose
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.rng import generator_key
 
@@ -56,9 +67,9 @@ DEFAULT_KERNEL = KernelConfig(center_scale=0.75, angle_scale=0.15, position="lin
 
 
 class CorrelatedIndex(NamedTuple):
-    """What the fused loops of :mod:`mabgrasp.planning.fused_corr` take: the Thompson
-    index over the smoothed states, the neighbour rows, the packed counts
-    ``(4, K)`` (``ns, nf, ea, eb``) and the cap."""
+    """The fused state of the correlated policies: the Thompson index over the
+    smoothed states, the neighbour rows, the packed counts ``(4, K)`` (``ns,
+    nf, ea, eb``) and the cap (its numba form is in :mod:`mabgrasp.bandits._correlated`)."""
 
     index: ThompsonIndex
     indptr: np.ndarray
@@ -73,7 +84,7 @@ def _identity_lists(n: int) -> NeighbourLists:
                           indices=np.arange(n, dtype=np.int32), weights=np.ones(n, np.float32))
 
 
-class CorrelatedThompson(Policy):
+class CorrelatedThompson(FusedPolicy, SplitsArms):
     """Thompson sampling on a kernel-smoothed Beta posterior.
 
     Parameters
@@ -109,6 +120,7 @@ class CorrelatedThompson(Policy):
     """
 
     name = "thompson-corr"
+    fused_form = FusedForm(CorrelatedIndex, corr_start, corr_decide, corr_fused_update)
     leader_prob = 1.0
     max_tries = 1
 
@@ -220,20 +232,13 @@ class CorrelatedThompson(Policy):
                     np.ascontiguousarray(rewards), self.cap)
 
     def fused_state(self, posterior) -> CorrelatedIndex:
-        """What the planner's fused loops need (:mod:`mabgrasp.planning.fused_corr`)."""
+        """The state the fused planning loops decide with and update."""
         self._sync(posterior)
         lists = self.lists
         index = ThompsonIndex(self.index_f, self.index_i, self.index_g, self._ladder,
                               float(self.delta), float(self.leader_prob), int(self.max_tries))
         return CorrelatedIndex(index, lists.indptr, lists.indices, lists.weights, self.fs,
                                float(self.cap))
-
-    @staticmethod
-    def fused_runners() -> tuple:
-        """The fused loops for this policy's ``fused_state`` (cached, live)."""
-        from mabgrasp.planning.fused_corr import run_cached, run_live
-
-        return run_cached, run_live
 
     def smoothed(self, posterior: BetaPosterior, capped: bool = True):
         """The smoothed ``(alpha, beta)``: this policy's (``capped``) or Dex-Net's

@@ -30,6 +30,7 @@ is the one tie-break rule for all of them.
 
 from __future__ import annotations
 
+import abc
 import math
 
 import numpy as np
@@ -100,6 +101,21 @@ class Policy:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
+
+
+class SplitsArms(abc.ABC):
+    """A policy that draws the split scheme's arm subsets itself (the correlated
+    policies keep kernel neighbours together); other policies' subsets are
+    uniformly random (:func:`mabgrasp.distributed.split.draw_subsets`)."""
+
+    @abc.abstractmethod
+    def split_arms(self, m: int, rng: np.random.Generator) -> list:
+        """``m`` disjoint subsets of the prepared problem's arms, drawn from ``rng``.
+
+        Returns
+        -------
+        list of (n_s,) int arrays
+        """
 
 
 def _check_k(k: int, n: int) -> int:

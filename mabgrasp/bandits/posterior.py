@@ -43,12 +43,25 @@ def _nth_top(values, r):
     return -1
 
 
+@numba.njit(inline="always", cache=True)
+def add_reward(alpha, beta, arm, r):
+    """Count reward ``r`` (0 or 1) of ``arm`` in the posterior ``alpha, beta``
+    ((K,) float64, updated): the one posterior update, of
+    :meth:`BetaPosterior.update` and of the fused planning loops alike."""
+    alpha[arm] += r
+    beta[arm] += 1.0 - r
+
+
+@numba.njit(cache=True)
+def _add_one(alpha, beta, arm, r):
+    add_reward(alpha, beta, arm, r)
+
+
 @numba.njit(cache=True)
 def _add_counts(alpha, beta, arms, rewards):
     # One pass, any batch size (np.add.at costs milliseconds for 20,000 pulls).
     for i in range(arms.shape[0]):
-        alpha[arms[i]] += rewards[i]
-        beta[arms[i]] += 1.0 - rewards[i]
+        add_reward(alpha, beta, arms[i], rewards[i])
 
 
 def argmax_random_tie(values: np.ndarray, rng: np.random.Generator, k: int = 1) -> np.ndarray:
@@ -151,8 +164,7 @@ class BetaPosterior:
             k, r = int(arms[0]), float(rewards[0])
             if not 0 <= k < self.alpha.shape[0]:
                 raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
-            self.alpha[k] += r
-            self.beta[k] += 1.0 - r
+            _add_one(self.alpha, self.beta, k, r)
             return
         arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
         r = np.ascontiguousarray(rewards, dtype=np.float64).ravel()

@@ -1,17 +1,60 @@
 """Thompson sampling and top-two Thompson sampling on the grouped exact index
-(:mod:`mabgrasp.bandits.thompson_index`)."""
+(:mod:`mabgrasp.bandits.thompson_index`), both fused policies
+(:mod:`mabgrasp.bandits.fused_form`)."""
 
 from __future__ import annotations
 
-from mabgrasp.bandits.policies import Policy, _check_k
-from mabgrasp.bandits.thompson_index import ThompsonIndex, new_state, ts_choose
+from typing import NamedTuple
+
+import numpy as np
+
+from mabgrasp.bandits.fused_form import FusedForm, FusedPolicy
+from mabgrasp.bandits.policies import _check_k
+from mabgrasp.bandits.thompson_index import (
+    index_decide,
+    index_start,
+    index_update,
+    new_state,
+    ts_choose,
+)
 from mabgrasp.errors import check_int, check_real
 from mabgrasp.rng import generator_key
 
 
-class _IndexedThompson(Policy):
+class ThompsonIndex(NamedTuple):
+    """The grouped index and its parameters, as one structure for numba loops.
+
+    Attributes
+    ----------
+    fs, ist, gs, ladder : arrays
+        As returned by :func:`~mabgrasp.bandits.thompson_index.new_state` (updated in place).
+    delta : float
+        Tail mass behind each single arm's bound.
+    leader_prob : float
+        1 for Thompson sampling; below 1, top-two Thompson's leader probability.
+    max_tries : int
+        Cap on re-draws for a top-two challenger.
+    """
+
+    fs: np.ndarray
+    ist: np.ndarray
+    gs: np.ndarray
+    ladder: np.ndarray
+    delta: float
+    leader_prob: float
+    max_tries: int
+
+
+class _IndexedThompson(FusedPolicy):
     """Shared machinery: exact Thompson argmaxes from the grouped index of
-    :mod:`mabgrasp.bandits.thompson_index` (no Beta draw per arm per decision)."""
+    :mod:`mabgrasp.bandits.thompson_index` (no Beta draw per arm per decision).
+
+    Fused: the state is the :class:`ThompsonIndex`; a pull's update re-files
+    the pulled arm (the Python path's :meth:`select` re-files it by comparing
+    the index with the posterior: the same index, arm for arm).
+    """
+
+    fused_form = FusedForm(ThompsonIndex, index_start, index_decide, index_update)
 
     #: Tail mass behind each single arm's skip bound (see the module).
     delta = 1e-3
@@ -40,7 +83,7 @@ class _IndexedThompson(Policy):
                          ix.ist, ix.gs, ix.ladder, ix.delta, ix.leader_prob, ix.max_tries)
 
     def fused_state(self, posterior) -> ThompsonIndex:
-        """The index a fused planning loop decides with (:mod:`mabgrasp.planning.fused`)."""
+        """The index the fused planning loops decide with."""
         return self._state(posterior)
 
 

@@ -33,7 +33,6 @@ Tails and quantiles come from :mod:`mabgrasp.bandits._beta`.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -403,40 +402,18 @@ def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, le
     return out
 
 
-class ThompsonIndex(NamedTuple):
-    """The grouped index and its parameters, as one structure for numba loops.
-
-    Attributes
-    ----------
-    fs, ist, gs, ladder : arrays
-        As returned by :func:`new_state` (updated in place).
-    delta : float
-        Tail mass behind each single arm's bound.
-    leader_prob : float
-        1 for Thompson sampling; below 1, top-two Thompson's leader probability.
-    max_tries : int
-        Cap on re-draws for a top-two challenger.
-    """
-
-    fs: np.ndarray
-    ist: np.ndarray
-    gs: np.ndarray
-    ladder: np.ndarray
-    delta: float
-    leader_prob: float
-    max_tries: int
-
-
+# -- the fused form (:mod:`mabgrasp.bandits.fused_form`) on a
+# :class:`~mabgrasp.bandits.thompson.ThompsonIndex`, the state first.
 @numba.njit(cache=True)
-def start(key, alpha, beta, index):
+def index_start(index, key, alpha, beta):
     """Bring ``index`` in line with the posterior and return the draw stream's
-    seed for ``key`` (the start of a run of :func:`decide` calls)."""
+    seed for ``key`` (the start of a run of :func:`index_decide` calls)."""
     _sync(alpha, beta, index.fs, index.ist, index.gs)
     return _seed(key)
 
 
 @numba.njit(cache=True)
-def decide(seed, n, alpha, beta, index):
+def index_decide(index, seed, n, alpha, beta):
     """One Thompson (or top-two) decision; returns ``(arm, next n)``, ``n``
     being the position in the draw stream ``seed``."""
     return _decide(seed, n, alpha, beta, index.fs, index.ist, index.gs, index.ladder,
@@ -444,6 +421,29 @@ def decide(seed, n, alpha, beta, index):
 
 
 @numba.njit(cache=True)
-def reindex(arm, alpha, beta, index):
-    """Re-index ``arm`` after its posterior ``(alpha[arm], beta[arm])`` changed."""
+def index_update(index, arm, r, alpha, beta):
+    """Re-index ``arm`` after its posterior ``(alpha[arm], beta[arm])`` counted ``r``."""
     _index_arm(arm, alpha[arm], beta[arm], index.fs, index.ist, index.gs)
+
+
+@numba.njit(cache=True)
+def resync_arms(index, alpha, beta, arms, lo, hi):
+    """Re-index those of ``arms[lo:hi]`` (distinct) whose ``(alpha, beta)``
+    changed, in arm order, as the full compare of :func:`ts_choose` would
+    when only they changed: the index, and with it the draws, are the same."""
+    ca, cb = index.fs[_CA], index.fs[_CB]
+    moved = index.ist[_SCRATCH]
+    n_moved = 0
+    for t in range(lo, hi):
+        j = arms[t]
+        if alpha[j] != ca[j] or beta[j] != cb[j]:
+            # Insertion in arm order (rows are short; usually 0-3 move).
+            q = n_moved
+            while q > 0 and moved[q - 1] > j:
+                moved[q] = moved[q - 1]
+                q -= 1
+            moved[q] = j
+            n_moved += 1
+    for q in range(n_moved):
+        j = moved[q]
+        _index_arm(j, alpha[j], beta[j], index.fs, index.ist, index.gs)

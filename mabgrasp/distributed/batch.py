@@ -11,11 +11,11 @@ import numpy as np
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.bandits.step import apply, batch_size, step
 from mabgrasp.distributed.settings import SYNC_PULLS
 from mabgrasp.distributed.workers import (
     compact_indices,
 )
+from mabgrasp.planning.stepper import Stepper
 from mabgrasp.rng import TAG_PLANNER, TAG_RECOMMEND, generator
 
 
@@ -33,7 +33,8 @@ class BatchScheme:
         policy.prepare(PolicyContext.for_source(self.source, budget, seed=cfg.seed))
         post = BetaPosterior(k_arms)
         counts = np.zeros(k_arms, dtype=np.int64)
-        rng = generator(cfg.seed, TAG_PLANNER)
+        # Decisions and updates through the planner's stepper; the pulls go to the pool.
+        stepper = Stepper(policy, post, counts, generator(cfg.seed, TAG_PLANNER), width=m)
         sync_every = cfg.sync_every or max(1, -(-SYNC_PULLS // m))
         plain = _plain_recommend(policy)
         n_w = len(self.workers)
@@ -46,8 +47,7 @@ class BatchScheme:
         while True:
             while not stopping and len(inflight) < cfg.rounds_in_flight and assigned < budget:
                 t0 = pc()
-                k = batch_size(policy, post, budget - assigned, m)
-                arms, j = step(policy, post, counts, rng, k)
+                arms, j = stepper.choose(budget - assigned)
                 inflight.append((r, arms, self.pool.submit_split((r,), arms, j, n_w,
                                                                  cfg.min_batch_s)))
                 assigned += int(arms.size)
@@ -59,7 +59,7 @@ class BatchScheme:
             rr, arms, pieces = inflight.popleft()
             rewards = self.pool.gather_split(pieces)
             t0 = pc()
-            apply(policy, post, arms, rewards)
+            stepper.learn(arms, rewards)
             # One update per round: the coordinator applies each key once.
             unsynced.append(((rr,), compact_indices(arms), rewards))
             done_rounds += 1

@@ -11,6 +11,7 @@ import numpy as np
 import ray
 
 from mabgrasp.bandits.context import PolicyContext
+from mabgrasp.bandits.policies import SplitsArms
 from mabgrasp.distributed.actors import new_subsets
 from mabgrasp.distributed.subset import (
     StaleStateError,
@@ -24,13 +25,16 @@ from mabgrasp.rng import TAG_SPLIT, generator
 def draw_subsets(policy, n_arms: int, m: int, seed: int) -> list[np.ndarray]:
     """The split scheme's ``m`` disjoint arm subsets, each sorted ``(n_s,) int64``.
 
-    A prepared policy may draw its own (``split_arms``: the correlated ones keep
-    kernel neighbours together); otherwise they are uniformly random. Both draw
-    from the ``(seed, TAG_SPLIT)`` stream.
+    A prepared policy may draw its own (a
+    :class:`~mabgrasp.bandits.policies.SplitsArms`: the correlated ones keep
+    kernel neighbours together); otherwise they are uniformly random. Both
+    draw from the ``(seed, TAG_SPLIT)`` stream.
     """
     rng = generator(seed, TAG_SPLIT)
-    split = getattr(policy, "split_arms", None)
-    parts = split(m, rng) if split is not None else np.array_split(rng.permutation(n_arms), m)
+    if isinstance(policy, SplitsArms):
+        parts = policy.split_arms(m, rng)
+    else:
+        parts = np.array_split(rng.permutation(n_arms), m)
     return [np.sort(a).astype(np.int64) for a in parts]
 
 

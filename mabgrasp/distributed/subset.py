@@ -2,8 +2,8 @@
 
 :class:`SubsetActor` runs one policy on one disjoint subset of the arms (the
 Glazebrook–Wilkinson split) and samples its own pulls on its own CPU, through
-the same fused numba loop as the serial planner
-(:class:`~mabgrasp.planning.fused.FusedLoop`) when the policy has one, with the
+the serial planner's stepper (:class:`~mabgrasp.planning.stepper.Stepper`:
+the fused numba loop when the policy has one), with the
 subset's arms mapped to the sampler's (:class:`SubsetSource`). It works in
 numbered rounds. Everything a round draws comes from a generator seeded by
 ``(seed, subset, round)``, and the actor refuses a round unless it holds the
@@ -26,11 +26,11 @@ import ray
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.bandits.step import apply, batch_size, step, warm_up
+from mabgrasp.bandits.step import warm_up
 from mabgrasp.distributed.workers import compact_indices
 from mabgrasp.errors import MabgraspError, check_int
-from mabgrasp.planning.fused import FusedLoop, fused_mode
-from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator, generator_key
+from mabgrasp.planning.stepper import Stepper
+from mabgrasp.rng import TAG_LEADER, TAG_SUBSET, generator
 
 __all__ = ["StaleStateError", "SubsetActor", "SubsetActorActor", "SubsetConfig",
            "SubsetRound", "SubsetSource"]
@@ -101,8 +101,7 @@ class SubsetSource:
     Parameters
     ----------
     source : reward source
-        The whole problem's (``pull``, and ``rewards_ahead`` or
-        ``live_grids``/``kernel``).
+        The whole problem's (``pull``, and ``rewards_ahead`` or ``live_rewards``).
     arm_ids : (n_s,) int64
         The subset's global arm ids.
     """
@@ -124,15 +123,11 @@ class SubsetSource:
         return self.source.rewards_ahead(self.arm_ids[np.asarray(arms, dtype=np.int64)],
                                          pulls, width)
 
-    def live_grids(self):
-        """The source's live shape grids (:meth:`RewardSampler.live_grids`), or None."""
-        live = getattr(self.source, "live_grids", None)
+    def live_rewards(self):
+        """The source's live rewards (:class:`~mabgrasp.models.contract.LiveRewards`,
+        indexed by global arm), or None."""
+        live = getattr(self.source, "live_rewards", None)
         return None if live is None else live()
-
-    @property
-    def kernel(self):
-        """The source's reward kernel (indexed by global arm)."""
-        return self.source.kernel
 
 
 class SubsetActor:
@@ -155,7 +150,7 @@ class SubsetActor:
         self.policy: Policy | None = None
         self.source = None
         self._source_version: int | None = None
-        self._loop: FusedLoop | None = None
+        self._stepper: Stepper | None = None
         self.samples = 0
 
     def restore(self, version: int, config: SubsetConfig, policy: Policy,
@@ -197,8 +192,11 @@ class SubsetActor:
             pol.load_state_dict(unpack_state(policy_state))
         self.policy = pol
         view = SubsetSource(self.source, cfg.arms)
-        mode = fused_mode(view, pol)
-        self._loop = None if mode is None else FusedLoop(view, pol, mode)
+        # One stepper from round to round: its fused loop's reward cache is
+        # part of what a seed produces (where stretches stop).
+        self._stepper = Stepper(pol, self.posterior, self.counts, None,
+                                width=min(cfg.sub_batch, int(cfg.arms.size)), source=view,
+                                fused=True)
         self.version = int(version)
         return self.version
 
@@ -224,38 +222,18 @@ class SubsetActor:
         self._check_round(round_index)
         cfg = self.config
         sid, seed, arms_s = cfg.subset_id, cfg.seed, cfg.arms
-        sub_batch = cfg.sub_batch
-        rng = generator(seed, TAG_SUBSET, sid, int(round_index))
-        post, policy, n_s = self.posterior, self.policy, arms_s.size
+        post, policy, st = self.posterior, self.policy, self._stepper
+        st.rng = generator(seed, TAG_SUBSET, sid, int(round_index))
+        decide0, sample0, steps0 = st.decide_s, st.sample_s, st.decisions
         arms_out, rewards_out = [], []
-        done = steps = 0
-        decide = sample = 0.0
-        pc = time.perf_counter
-        if self._loop is not None:
-            while done < n_pulls:
-                local, rewards, t_dec, t_smp = self._loop.run(
-                    generator_key(rng), post, self.counts, int(n_pulls) - done)
-                arms_out.append(arms_s[local])
-                rewards_out.append(rewards.copy())
-                done += int(local.size)
-                steps += int(local.size)
-                decide += t_dec
-                sample += t_smp
+        done = 0
         while done < n_pulls:
-            t0 = pc()
-            k = batch_size(policy, post, int(n_pulls) - done, min(sub_batch, n_s))
-            local, j = step(policy, post, self.counts, rng, k)
-            glob = arms_s[local]
-            t1 = pc()
-            rewards = self.source.pull(glob, j)
-            t2 = pc()
-            apply(policy, post, local, rewards)
-            arms_out.append(glob)
-            rewards_out.append(rewards)
+            local, rewards = st.advance(int(n_pulls) - done)
+            arms_out.append(arms_s[local])
+            rewards_out.append(rewards.copy())
             done += int(local.size)
-            steps += 1
-            decide += (t1 - t0) + (pc() - t2)
-            sample += t2 - t1
+        decide, sample = st.decide_s - decide0, st.sample_s - sample0
+        steps = st.decisions - steps0
         self.samples += done
         lrng = generator(seed, TAG_LEADER, sid, int(round_index))
         leader = int(policy.recommend(post, lrng))

@@ -19,9 +19,11 @@ datasets, the store, jobs and experiments) needs exactly this of a model:
 - ``draw(ax, arms)``: a picture of the object with some arms drawn on it.
 
 A model is declared by subclassing :class:`GraspModel`; a reward source by
-satisfying :class:`RewardSource`. Nothing above the model imports a model's own
-modules: :func:`mabgrasp.models.registry.build_model` picks the model from the
-input.
+satisfying :class:`RewardSource`, and for the planner's fused loops also
+:class:`CachedRewards` (cheap lookups) or :class:`LiveRewards` (rewards
+evaluated inside numba, :mod:`mabgrasp.models.live`). Nothing above the
+model imports a model's own modules:
+:func:`mabgrasp.models.registry.build_model` picks the model from the input.
 """
 
 from __future__ import annotations
@@ -29,13 +31,14 @@ from __future__ import annotations
 import abc
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
 from mabgrasp.errors import ConfigError
 
-__all__ = ["ArmFeatures", "GraspModel", "RewardSource", "model_of"]
+__all__ = ["ArmFeatures", "CachedRewards", "GraspModel", "LiveRewards", "RewardSource",
+           "model_of"]
 
 
 class RewardSource(Protocol):
@@ -66,6 +69,37 @@ class RewardSource(Protocol):
         (n,) float64
             0.0 or 1.0 (force closure failed or held).
         """
+        ...
+
+
+@runtime_checkable
+class CachedRewards(Protocol):
+    """A reward source whose rewards are cheap lookups (outcome tables,
+    synthetic arms): the fused loop caches them ahead, a row per arm."""
+
+    def rewards_ahead(self, arms: np.ndarray, starts: np.ndarray,
+                      width: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rewards of pulls ``starts[i] ... starts[i] + width - 1`` of ``arms[i]``.
+
+        Returns
+        -------
+        rewards : (n, width) uint8
+        lengths : (n,) int64
+            How many of each row are valid.
+        """
+        ...
+
+
+@runtime_checkable
+class LiveRewards(Protocol):
+    """A reward source that evaluates single rewards inside numba (the planar
+    sampler on its cached shape grids), for the live fused loop."""
+
+    def live_rewards(self) -> tuple | None:
+        """Its evaluator's inputs, a ``NamedTuple`` registered with
+        :data:`mabgrasp.models.live.live_reward`, current as of this call (ask
+        again after a Python pull, which may have grown them); None when it has
+        none (then the fused loop is not used)."""
         ...
 
 

@@ -17,7 +17,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int
-from mabgrasp.planar.quality.reward import RewardKernel, evaluate_batch, pack_reward_kernel
+from mabgrasp.planar.quality.reward import (
+    LiveInputs,
+    RewardKernel,
+    evaluate_batch,
+    pack_reward_kernel,
+)
 from mabgrasp.rng import STREAM_SHAPE, STREAM_SHAPE_INDEPENDENT, normals_block, seed_key
 
 #: Shape samples generated together when the cache misses.
@@ -213,15 +218,20 @@ class RewardSampler:
         return _BLOCK if self.crn else 1
 
     def live_grids(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The cached shape grids, for :func:`mabgrasp.planning.fused.run_live` to
-        evaluate rewards inside numba with :attr:`kernel`: ``(grids, have)``,
-        ``(S, M, M) float32`` and ``(S,) bool`` (which are sampled); None
-        without common random numbers (every pull then has a shape sample of
-        its own). They are the live cache: call again after a pull that may
-        have grown it."""
+        """The cached shape grids, to evaluate rewards inside numba with
+        :attr:`kernel`: ``(grids, have)``, ``(S, M, M) float32`` and ``(S,)
+        bool`` (which are sampled); None without common random numbers (every
+        pull then has a shape sample of its own). They are the live cache:
+        call again after a pull that may have grown it."""
         if not self.crn:
             return None
         return self._cache, self._have
+
+    def live_rewards(self) -> LiveInputs | None:
+        """The live fused loop's inputs (:class:`~mabgrasp.models.contract.LiveRewards`):
+        :meth:`live_grids` and :attr:`kernel`, or None without common random numbers."""
+        live = self.live_grids()
+        return None if live is None else LiveInputs(live[0], live[1], self.kernel)
 
     def brute_force(self, n_samples: int, *, arms=None, start: int = 0, chunk: int = 64):
         """Monte-Carlo P_F of every arm from ``n_samples`` pulls each.

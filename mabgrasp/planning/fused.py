@@ -1,23 +1,33 @@
-"""Fused planning loops: Thompson decisions and their rewards in one numba loop.
+"""Fused planning loops: a policy's decisions and their rewards in one numba loop.
 
 The planner's Python loop costs tens of microseconds a pull, more than a
 Thompson decision (a few microseconds, :mod:`mabgrasp.bandits.thompson_index`)
-or one force-closure sample (about two). When the reward of the decided (arm,
-pull) can be had inside numba, these loops run whole stretches of decisions
-between the planner's check points and return to Python only when it cannot:
+or one force-closure sample (about two). When the policy is a
+:class:`~mabgrasp.bandits.fused_form.FusedPolicy` and the reward of the decided
+(arm, pull) can be had inside numba, these loops run whole stretches of
+decisions between the planner's check points and return to Python only when it
+cannot:
 
 * :func:`run_cached` looks rewards up in a per-arm cache filled ahead of time
-  from a source whose rewards are cheap lookups (outcome tables, synthetic arms);
-* :func:`run_live` evaluates the live grasp sampler's reward of exactly the
-  decided (arm, pull), on a shape grid already in the sampler's cache, so no
-  sample is ever evaluated that the plan does not use.
+  from a source whose rewards are cheap lookups
+  (:class:`~mabgrasp.models.contract.CachedRewards`: outcome tables, synthetic arms);
+* :func:`run_live` evaluates the source's reward of exactly the decided (arm,
+  pull) with the model's own numba evaluator
+  (:class:`~mabgrasp.models.contract.LiveRewards`, :mod:`mabgrasp.models.live`;
+  the planar sampler's on its cached shape grids), so no sample is ever
+  evaluated that the plan does not use.
+
+The two loops serve every fused policy: the policy's state is one
+``NamedTuple`` and the loops call its declared numba functions
+(:mod:`mabgrasp.bandits.fused_form`), chosen by that ``NamedTuple``'s class when
+numba compiles the loop (:mod:`mabgrasp.typed_dispatch`). After each reward
+they make the one posterior update (:func:`~mabgrasp.bandits.posterior.add_reward`)
+and the policy's update, the same functions the Python path calls.
 
 Both stop with ``pending`` = the decided arm when they cannot produce its reward
-(not cached, or its shape grid not sampled yet); the planner then pulls it in
+(not cached, or not available in numba yet); the planner then pulls it in
 Python and resumes. Rewards are pure functions of (arm, pull index), so the
-result is the Python loop's. Their inputs are two named structures: the policy's
-:class:`~mabgrasp.bandits.thompson_index.ThompsonIndex` and the sampler's
-:class:`~mabgrasp.planar.quality.reward.RewardKernel`.
+result is the Python loop's.
 """
 
 from __future__ import annotations
@@ -27,30 +37,31 @@ import time
 import numba
 import numpy as np
 
+from mabgrasp.bandits.fused_form import FusedPolicy, fused_decide, fused_start, fused_update
+from mabgrasp.bandits.posterior import add_reward
 from mabgrasp.bandits.step import apply, assign_pull_indices
-from mabgrasp.bandits.thompson_index import decide, reindex, start
-from mabgrasp.planar.quality.reward import evaluate_one
+from mabgrasp.models.contract import CachedRewards, LiveRewards
+from mabgrasp.models.live import live_reward
+
+_start = fused_start.fn
+_decide = fused_decide.fn
+_update = fused_update.fn
+_live_reward = live_reward.fn
 
 
 @numba.njit(inline="always", cache=True)
-def count_pull(arm, r, step, alpha, beta, counts, out_arms, out_rewards):
-    """Count pull ``step`` (arm ``arm``, reward ``r``) in the posterior and the outputs."""
-    alpha[arm] += r
-    beta[arm] += 1 - r
+def _learn(arm, r, step, alpha, beta, counts, out_arms, out_rewards, state):
+    """Count pull ``step`` (arm ``arm``, reward ``r``): the posterior, the
+    counts and outputs, then the policy's update."""
+    add_reward(alpha, beta, arm, r)
     counts[arm] += 1
     out_arms[step] = arm
     out_rewards[step] = r
+    _update(state, arm, r, alpha, beta)
 
 
 @numba.njit(cache=True)
-def _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index):
-    """Count pull ``step`` and re-index the arm."""
-    count_pull(arm, r, step, alpha, beta, counts, out_arms, out_rewards)
-    reindex(arm, alpha, beta, index)
-
-
-@numba.njit(cache=True)
-def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, index):
+def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewards, state):
     """Decisions with rewards from ``cache``, updating the posterior after each.
 
     Parameters
@@ -67,8 +78,9 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
         Where each row starts, and how many entries are valid.
     out_arms, out_rewards : (n,) int64, (n,) uint8
         Filled with the pulls made (at most ``n``).
-    index : ThompsonIndex
-        The policy's index (updated).
+    state : NamedTuple
+        The policy's ``fused_state`` (updated), its class registered by a
+        :class:`~mabgrasp.bandits.fused_form.FusedForm`.
 
     Returns
     -------
@@ -77,34 +89,30 @@ def run_cached(key, alpha, beta, counts, cache, base, avail, out_arms, out_rewar
     pending : int
         The arm decided next whose reward is not cached, or -1.
     """
-    seed = start(key, alpha, beta, index)
+    seed = _start(state, key, alpha, beta)
     # An int64, not the literal 0: numba would compile the whole decision chain
     # (decide, its argmax draws, beta_draw) once more for Literal[int](0) (~4 s).
     n = np.int64(0)
     for step in range(out_arms.shape[0]):
-        arm, n = decide(seed, n, alpha, beta, index)
+        arm, n = _decide(state, seed, n, alpha, beta)
         j = counts[arm] - base[arm]
         if j >= avail[arm]:
             return step, arm
-        r = cache[arm, j]
-        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index)
+        _learn(arm, cache[arm, j], step, alpha, beta, counts, out_arms, out_rewards, state)
     return out_arms.shape[0], -1
 
 
 @numba.njit(cache=True)
-def run_live(key, alpha, beta, counts, grids, have, kern, ids, out_arms, out_rewards, index):
-    """Decisions with rewards from the live sampler (common random numbers).
+def run_live(key, alpha, beta, counts, inputs, ids, out_arms, out_rewards, state):
+    """Decisions with rewards from the model's numba evaluator.
 
     Parameters
     ----------
-    grids : (S, M, M) float32
-        The sampler's cached SDF grids; pull index ``j`` uses ``grids[j]``.
-    have : (S,) bool
-        Which of them are sampled.
-    kern : RewardKernel
-        The sampler's kernel inputs.
+    inputs : NamedTuple
+        The source's ``live_rewards()``, its class registered with
+        :data:`mabgrasp.models.live.live_reward`.
     ids : (K,) int64
-        The sampler's arm id of each decided arm (``arange(K)`` for a whole
+        The source's arm id of each decided arm (``arange(K)`` for a whole
         problem; a subset's global ids in the split scheme), so a reward is
         that of (global arm, pull) wherever it is decided.
     The rest as in :func:`run_cached`.
@@ -112,32 +120,31 @@ def run_live(key, alpha, beta, counts, grids, have, kern, ids, out_arms, out_rew
     Returns
     -------
     done, pending : int
-        As in :func:`run_cached`; ``pending`` is an arm whose next shape grid is
-        not sampled yet.
+        As in :func:`run_cached`; ``pending`` is an arm whose next reward the
+        evaluator cannot give yet (under the planar model: its shape grid is
+        not sampled).
     """
-    seed = start(key, alpha, beta, index)
-    # An int64, not the literal 0: numba would compile the whole decision chain
-    # (decide, its argmax draws, beta_draw) once more for Literal[int](0) (~4 s).
+    seed = _start(state, key, alpha, beta)
+    # An int64, not the literal 0 (see run_cached).
     n = np.int64(0)
     for step in range(out_arms.shape[0]):
-        arm, n = decide(seed, n, alpha, beta, index)
-        j = counts[arm]
-        if j >= have.shape[0] or not have[j]:
+        arm, n = _decide(state, seed, n, alpha, beta)
+        r = _live_reward(inputs, ids[arm], counts[arm])
+        if r < 0:
             return step, arm
-        r = evaluate_one(grids[j], ids[arm], j, kern)
-        _apply(arm, r, step, alpha, beta, counts, out_arms, out_rewards, index)
+        _learn(arm, r, step, alpha, beta, counts, out_arms, out_rewards, state)
     return out_arms.shape[0], -1
 
 
 def fused_mode(source, policy) -> str | None:
     """Which fused loop can serve ``policy`` on ``source``: ``"cached"`` (the
-    source looks rewards up ahead), ``"live"`` (a common-random-numbers
-    sampler), or None (the policy decides in Python, or the source has neither)."""
-    if not hasattr(policy, "fused_state"):
+    source looks rewards up ahead), ``"live"`` (it evaluates them in numba now),
+    or None (the policy decides in Python, or the source can do neither)."""
+    if not isinstance(policy, FusedPolicy):
         return None
-    if hasattr(source, "rewards_ahead"):
+    if isinstance(source, CachedRewards):
         return "cached"
-    if getattr(source, "live_grids", lambda: None)() is not None:
+    if isinstance(source, LiveRewards) and source.live_rewards() is not None:
         return "live"
     return None
 
@@ -145,33 +152,31 @@ def fused_mode(source, policy) -> str | None:
 class FusedLoop:
     """Stretches of fused decisions of one policy on one reward source.
 
-    The one driver of :func:`run_cached` / :func:`run_live` (or a policy's own
-    pair, ``policy.fused_runners()``): the serial planner and the split
-    scheme's arm subsets both pull through it. It keeps the per-arm reward
+    The one driver of :func:`run_cached` / :func:`run_live`: the serial
+    planner and the split scheme's arm subsets both pull through it
+    (:class:`~mabgrasp.planning.stepper.Stepper`). It keeps the per-arm reward
     cache of the cached path and the output buffers, and pulls in Python the
     one arm a loop stops at.
 
     Parameters
     ----------
     source : reward source
-        ``n_arms``, ``pull(arms, j)`` and ``rewards_ahead`` or
-        ``live_grids()``/``kernel``; an optional ``arm_ids`` ((K,) int64) maps
+        ``n_arms``, ``pull(arms, j)`` and ``rewards_ahead`` (cached) or
+        ``live_rewards()`` (live); an optional ``arm_ids`` ((K,) int64) maps
         its arms to the sampler's (an arm subset's view).
-    policy : Policy
-        A prepared policy with ``fused_state``.
+    policy : FusedPolicy
+        Prepared.
     mode : {"cached", "live"}
         From :func:`fused_mode`.
     cache_width : int
         Rewards cached ahead per arm on the cached path.
     """
 
-    def __init__(self, source, policy, mode: str, cache_width: int = 64) -> None:
+    def __init__(self, source, policy: FusedPolicy, mode: str, cache_width: int = 64) -> None:
         self.source = source
         self.policy = policy
         self.mode = mode
         self.cache_width = int(cache_width)
-        runners = policy.fused_runners() if hasattr(policy, "fused_runners") else None
-        self._run_cached, self._run_live = runners or (run_cached, run_live)
         ids = getattr(source, "arm_ids", None)
         n = int(source.n_arms)
         self._ids = (np.arange(n, dtype=np.int64) if ids is None
@@ -219,13 +224,12 @@ class FusedLoop:
         state = self.policy.fused_state(posterior)
         t_b = pc()
         if self.mode == "cached":
-            done, pending = self._run_cached(key, posterior.alpha, posterior.beta, counts,
-                                             *self._cache, out_arms, out_rewards, state)
+            done, pending = run_cached(key, posterior.alpha, posterior.beta, counts,
+                                       *self._cache, out_arms, out_rewards, state)
         else:
-            grids, have = self.source.live_grids()
-            done, pending = self._run_live(key, posterior.alpha, posterior.beta, counts,
-                                           grids, have, self.source.kernel, self._ids,
-                                           out_arms, out_rewards, state)
+            done, pending = run_live(key, posterior.alpha, posterior.beta, counts,
+                                     self.source.live_rewards(), self._ids, out_arms,
+                                     out_rewards, state)
         t_c = pc()
         sample = t_b - t_a
         if pending >= 0:

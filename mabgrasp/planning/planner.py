@@ -14,16 +14,21 @@ Batches are also cut at every trace/check point, so stopping rules are checked
 every ``check_every`` pulls, and the planner can be stopped between any two
 decisions (it is anytime) and returns its current best.
 
-Fused paths (:mod:`mabgrasp.planning.fused`): when the policy can decide inside numba
-(Thompson and top-two Thompson expose ``fused_state``), the planner runs whole
-stretches between check points in one numba loop, with rewards either looked up
-in a per-arm cache filled ahead of time (sources with ``rewards_ahead``: outcome
-tables, the experiments' replay, synthetic arms) or evaluated for exactly the
-decided (arm, pull) on the live sampler's cached shape grids (``live_grids``,
-common random numbers). Rewards are pure functions of (arm, pull index), so the
-result is the Python loop's; the live sampler is never asked ahead. On these
-paths ``decision_s`` covers the whole fused loop, rewards evaluated inside it
-included, and ``sampling_s`` what ran in Python (new shape grids, refills).
+Every pull goes through one :class:`~mabgrasp.planning.stepper.Stepper`, the
+Python loop the distributed schemes use too.
+
+Fused paths (:mod:`mabgrasp.planning.fused`): when the policy decides inside
+numba (a :class:`~mabgrasp.bandits.fused_form.FusedPolicy`: the Thompson and
+the correlated policies), the planner runs whole stretches between check points
+in one numba loop, with rewards either looked up in a per-arm cache filled ahead
+of time (sources with ``rewards_ahead``: outcome tables, the experiments'
+replay, synthetic arms) or evaluated for exactly the decided (arm, pull) by the
+model's numba evaluator (``live_rewards``: the planar sampler's on its cached
+shape grids, common random numbers). Rewards are pure functions of (arm, pull
+index), so the result is the Python loop's; the live sampler is never asked
+ahead. On these paths ``decision_s`` covers the whole fused loop, rewards
+evaluated inside it included, and ``sampling_s`` what ran in Python (new shape
+grids, refills).
 """
 
 from __future__ import annotations
@@ -37,19 +42,18 @@ from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.registry import make_policy
-from mabgrasp.bandits.step import apply, assign_pull_indices, batch_size, step
+from mabgrasp.bandits.step import assign_pull_indices
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.models.contract import model_of
-from mabgrasp.planning.fused import FusedLoop, fused_mode
 from mabgrasp.planning.result import PlanResult, Trace
+from mabgrasp.planning.stepper import Stepper
 from mabgrasp.rng import (
     TAG_PLANNER,
     TAG_RECOMMEND,
     DeferredGenerator,
     check_seed,
     generator,
-    generator_key,
 )
 
 __all__ = ["Planner", "PlanResult", "Trace", "assign_pull_indices", "build_stopping", "plan",
@@ -141,47 +145,30 @@ class Planner:
         self.trace = Trace()
         self.pulls = 0
         self.stop_reason = "running"
-        self._t_decide = 0.0
-        self._t_sample = 0.0
+        #: Seconds of the planner's own checks (recommendations, stopping rules).
+        self._t_check = 0.0
         self._t0 = None
         self._elapsed = 0.0
-        self._fused = fused_mode(source, self.policy) if fused else None
-        self._loop = None
+        self._stepper = Stepper(self.policy, self.posterior, self.counts, self.rng,
+                                source=source, fused=fused)
+        self._fused = self._stepper.mode
 
-    #: Rewards cached ahead per arm on the fused path.
-    cache_width = 64
+    @property
+    def cache_width(self) -> int:
+        """Rewards cached ahead per arm on the fused cached path (default 64;
+        set it before the first pull)."""
+        return self._stepper.cache_width
 
-    def _python_step(self, room: int, t_a: float) -> None:
-        """One decision (a batch of up to ``room`` pulls where the policy allows)."""
-        k = batch_size(self.policy, self.posterior, room)
-        arms, j = step(self.policy, self.posterior, self.counts, self.rng, k)
-        self._pull(arms, j, t_a)
+    @cache_width.setter
+    def cache_width(self, width: int) -> None:
+        self._stepper.cache_width = int(width)
 
-    def _init_step(self, room: int, t_a: float) -> None:
+    def _init_step(self, room: int) -> int:
         """Pulls of the initial sweep (``init_pulls`` per arm, in arm order)."""
         k = min(room, self._init_total - self.pulls)
         arms = np.arange(self.pulls, self.pulls + k, dtype=np.int64) % self.posterior.n_arms
-        self._pull(arms, assign_pull_indices(self.counts, arms), t_a)
-
-    def _pull(self, arms: np.ndarray, j: np.ndarray, t_a: float) -> None:
-        """Pull decided ``arms`` at pull indices ``j`` and learn; time since ``t_a``
-        outside the sampler counts as deciding."""
-        pc = time.perf_counter
-        t_b = pc()
-        rewards = self.source.pull(arms, j)
-        t_c = pc()
-        apply(self.policy, self.posterior, arms, rewards)
-        self.pulls += int(arms.size)
-        self._t_decide += (t_b - t_a) + (pc() - t_c)
-        self._t_sample += t_c - t_b
-
-    def _fused_step(self, room: int) -> tuple[int, float, float]:
-        """Up to ``room`` pulls on a fused path; returns (pulls, decide s, sample s)."""
-        if self._loop is None:
-            self._loop = FusedLoop(self.source, self.policy, self._fused, self.cache_width)
-        arms, _, t_dec, t_smp = self._loop.run(generator_key(self.rng), self.posterior,
-                                               self.counts, room)
-        return int(arms.size), t_dec, t_smp
+        self._stepper.pull(arms, assign_pull_indices(self.counts, arms))
+        return k
 
     def _recommend_rng(self) -> DeferredGenerator:
         # Tie-breaks of recommendations have a stream of their own, a function of
@@ -221,7 +208,6 @@ class Planner:
         pc = time.perf_counter
         next_check = (self.pulls // self.check_every + 1) * self.check_every
         while not done:
-            t_a = pc()
             room = min(next_check, self.budget) - self.pulls
             if limit is not None:
                 room = min(room, limit - self.pulls)
@@ -229,18 +215,13 @@ class Planner:
                 self.stop_reason = "paused"
                 break
             if self.pulls < self._init_total:
-                self._init_step(room, t_a)
-            elif self._fused:
-                done_n, t_dec, t_smp = self._fused_step(room)
-                self.pulls += done_n
-                self._t_decide += t_dec
-                self._t_sample += t_smp
+                self.pulls += self._init_step(room)
             else:
-                self._python_step(room, t_a)
+                self.pulls += int(self._stepper.advance(room)[0].size)
             if self.pulls >= next_check or self.pulls >= self.budget:
                 t_d = pc()
                 done = self._record()
-                self._t_decide += pc() - t_d
+                self._t_check += pc() - t_d
                 next_check = (self.pulls // self.check_every + 1) * self.check_every
                 if bar is not None:
                     bar.update(self.pulls - bar.n)
@@ -265,7 +246,8 @@ class Planner:
         return PlanResult(
             best_arm=int(best), p_f=float(self.posterior.mean(best)), ci_low=float(lo),
             ci_high=float(hi), pulls=int(self.pulls), wall_s=float(self._elapsed),
-            decision_s=float(self._t_decide), sampling_s=float(self._t_sample),
+            decision_s=float(self._stepper.decide_s + self._t_check),
+            sampling_s=float(self._stepper.sample_s),
             policy=self.policy.name, seed=self.seed, stop_reason=self.stop_reason,
             trace=self.trace.arrays(), grasp=grasp, verified=verified,
         )

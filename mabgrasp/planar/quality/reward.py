@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from mabgrasp.models.live import live_reward
 from mabgrasp.planar.quality.closure import fc_wrench_scalar
 from mabgrasp.planar.quality.contacts import MARCH_STEP, grasp_contacts
 from mabgrasp.rng import (
@@ -235,3 +236,33 @@ def evaluate_batch(grids, slots, arms, pulls, kern, out):
     """
     for e in range(arms.shape[0]):
         out[e] = evaluate_one(grids[slots[e]], arms[e], pulls[e], kern)
+
+
+class LiveInputs(NamedTuple):
+    """The planar sampler's live rewards (:meth:`RewardSampler.live_rewards`),
+    registered with :data:`mabgrasp.models.live.live_reward`.
+
+    Attributes
+    ----------
+    grids : (S, M, M) float32
+        The sampler's cached SDF grids; pull index ``j`` uses ``grids[j]``.
+    have : (S,) bool
+        Which of them are sampled.
+    kern : RewardKernel
+    """
+
+    grids: np.ndarray
+    have: np.ndarray
+    kern: RewardKernel
+
+
+@numba.njit(cache=True)
+def live_reward_of(inputs, k, j):
+    """The reward of (arm ``k``, pull ``j``) on its cached shape grid, or -1 if
+    that grid is not sampled yet."""
+    if j >= inputs.have.shape[0] or not inputs.have[j]:
+        return -1
+    return evaluate_one(inputs.grids[j], k, j, inputs.kern)
+
+
+live_reward.register(LiveInputs, live_reward_of)

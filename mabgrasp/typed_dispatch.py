@@ -1,0 +1,90 @@
+"""Numba functions whose implementation the class of their first argument picks.
+
+The planning loops of :mod:`mabgrasp.planning.fused` are written once and
+serve every fused policy and every grasp model. They call, for example,
+``fused_decide(state, seed, n, alpha, beta)``, where ``state`` is a
+``NamedTuple`` whose class was registered with an implementation
+(:meth:`TypedDispatch.register`). Numba picks the implementation when it
+compiles the caller, so the call is direct (it may be inlined, nothing is
+looked up at run time), and the caller's signature names only the
+``NamedTuple`` class, so its compiled code is cached on disk as any other.
+
+Why not pass the numba functions as arguments: numba types a dispatcher
+argument by the dispatcher object's identity, so a loop taking one never finds
+its on-disk cache in a new process (measured with numba 0.68: a cache miss at
+every start, seconds of compilation in each ``mabgrasp plan``); passed as
+first-class function pointers (``types.FunctionType``) they are cached, but a
+call from Python then costs ~27 us more (typing and unboxing the pointers), at
+the planner's 20 pulls a stretch ~1.3 us a pull, a third of a Thompson pull.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from numba.core import errors, types
+from numba.extending import overload
+
+__all__ = ["TypedDispatch"]
+
+
+class TypedDispatch:
+    """One numba-callable function, implemented per ``NamedTuple`` class.
+
+    Parameters
+    ----------
+    name : str
+        The function's name (in error messages).
+    signature : str
+        What every implementation takes and returns, for the docs and errors:
+        ``"(state, seed, n, alpha, beta) -> (arm, n)"``.
+
+    Attributes
+    ----------
+    fn : function
+        The function to call from numba code: ``fn(state, *args)`` runs the
+        implementation registered for ``type(state)``. Not callable from Python.
+    """
+
+    def __init__(self, name: str, signature: str) -> None:
+        self.name = name
+        self.signature = signature
+        self._impls: dict[type, Callable] = {}
+
+        def fn(state, *args):
+            raise NotImplementedError(f"{name} is callable from numba code only")
+
+        fn.__name__ = fn.__qualname__ = name
+        self.fn = fn
+        overload(fn)(self._typer)
+
+    def register(self, state_class: type, impl: Callable) -> None:
+        """Implement the function for ``state_class`` with ``impl``, a numba
+        function taking ``(state, *args)``; registering the same pair again is a no-op.
+
+        Raises
+        ------
+        ValueError
+            ``state_class`` already has another implementation.
+        """
+        known = self._impls.get(state_class)
+        if known is not None and known is not impl:
+            raise ValueError(f"{self.name} already has an implementation for "
+                             f"{state_class.__qualname__}")
+        self._impls[state_class] = impl
+
+    def implementation(self, state_class: type) -> Callable | None:
+        """The implementation registered for ``state_class``, or None."""
+        return self._impls.get(state_class)
+
+    def _typer(self, state, *args):
+        cls = getattr(state, "instance_class", None)
+        impl = self._impls.get(cls) if isinstance(state, types.BaseNamedTuple) else None
+        if impl is None:
+            raise errors.TypingError(f"{self.name}{self.signature}: no implementation is "
+                                     f"registered for {state}")
+
+        def call(state, *args):
+            return impl(state, *args)
+
+        return call
