@@ -24,6 +24,11 @@ so the fused and the Python paths agree by construction; with one decision a
 stretch they then give the same run pull for pull (tested for every fused
 policy). A new fused policy is its module and one line in
 :mod:`mabgrasp.bandits.registry`.
+
+The loops' compiled code is cached on disk per state class, and the cache's
+index names each class by module: a state class must be importable under its
+module's name in every process that plans (define it in a module, not in a
+script or a test; ``tests/planning/test_fused_form.py`` compiles in memory).
 """
 
 from __future__ import annotations

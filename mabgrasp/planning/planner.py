@@ -122,7 +122,7 @@ class Planner:
                  alpha0: float = 1.0, beta0: float = 1.0, fused: bool = True,
                  init_pulls: int = 0, verify_pulls: int = 0) -> None:
         self.source = source
-        self.policy = make_policy(policy) if isinstance(policy, str) else policy
+        policy = make_policy(policy) if isinstance(policy, str) else policy
         self.stopping = stopping
         budget = _budget_of(stopping)
         if budget is None:
@@ -141,7 +141,7 @@ class Planner:
         self.verify_pulls = check_int("verify_pulls", verify_pulls, 0)
         self._verified: dict = {}
         self._init_total = min(self.init_pulls * n, budget)
-        self.policy.prepare(PolicyContext.for_source(source, budget, self.seed))
+        policy.prepare(PolicyContext.for_source(source, budget, self.seed))
         self.trace = Trace()
         self.pulls = 0
         self.stop_reason = "running"
@@ -149,9 +149,22 @@ class Planner:
         self._t_check = 0.0
         self._t0 = None
         self._elapsed = 0.0
-        self._stepper = Stepper(self.policy, self.posterior, self.counts, self.rng,
+        self._stepper = Stepper(policy, self.posterior, self.counts, self.rng,
                                 source=source, fused=fused)
-        self._fused = self._stepper.mode
+
+    @property
+    def policy(self) -> Policy:
+        """The policy (assignable, as when resuming from a saved state)."""
+        return self._stepper.policy
+
+    @policy.setter
+    def policy(self, policy: Policy) -> None:
+        self._stepper.policy = policy
+
+    @property
+    def _fused(self) -> str | None:
+        """The fused loop's mode, or None."""
+        return self._stepper.mode
 
     @property
     def cache_width(self) -> int:

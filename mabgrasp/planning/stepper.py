@@ -62,18 +62,29 @@ class Stepper:
     def __init__(self, policy: Policy, posterior: BetaPosterior, counts: np.ndarray,
                  rng: np.random.Generator | None, *, width: int | None = None, source=None,
                  fused: bool = False, cache_width: int = 64) -> None:
-        self.policy = policy
         self.posterior = posterior
         self.counts = counts
         self.rng = rng
         self.width = width
         self.source = source
         self.cache_width = int(cache_width)
-        self.mode = fused_mode(source, policy) if fused and source is not None else None
-        self._loop: FusedLoop | None = None
+        self._allow_fused = bool(fused)
+        self.policy = policy
         self.decide_s = 0.0
         self.sample_s = 0.0
         self.decisions = 0
+
+    @property
+    def policy(self) -> Policy:
+        """The policy deciding (assignable: the fused loop then starts afresh)."""
+        return self._policy
+
+    @policy.setter
+    def policy(self, policy: Policy) -> None:
+        self._policy = policy
+        fused = self._allow_fused and self.source is not None
+        self.mode = fused_mode(self.source, policy) if fused else None
+        self._loop: FusedLoop | None = None
 
     def choose(self, room: int) -> tuple[np.ndarray, np.ndarray]:
         """One decision of up to ``room`` pulls, numbered (timed as deciding).
