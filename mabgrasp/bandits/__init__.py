@@ -13,6 +13,7 @@ import importlib
 _LAZY = {
     "KLLUCB": "best_arm", "BayesUCB": "best_arm",
     "PolicyContext": "context",
+    "FusedForm": "fused_form", "FusedPolicy": "fused_form",
     "GittinsIndexPolicy": "policies", "IterativePruning": "policies", "Policy": "policies",
     "SequentialHalving": "policies", "UniformAllocation": "policies",
     "BetaPosterior": "posterior", "argmax_random_tie": "posterior",

@@ -428,9 +428,9 @@ def index_update(index, arm, r, alpha, beta):
 
 @numba.njit(cache=True)
 def resync_arms(index, alpha, beta, arms, lo, hi):
-    """Re-index those of ``arms[lo:hi]`` (distinct) whose ``(alpha, beta)``
-    changed, in arm order, as the full compare of :func:`ts_choose` would
-    when only they changed: the index, and with it the draws, are the same."""
+    """Re-index those of ``arms[lo:hi]`` ((n,) int, distinct) whose states in
+    ``alpha, beta`` ((K,) float64) differ from the index's, in arm order, as
+    :func:`ts_choose`'s full compare would when only they changed."""
     ca, cb = index.fs[_CA], index.fs[_CB]
     moved = index.ist[_SCRATCH]
     n_moved = 0
