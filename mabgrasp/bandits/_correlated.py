@@ -72,7 +72,7 @@ def corr_update(indptr, indices, weights, own_a, own_b, fs, arms, rewards, cap):
         corr_pull(indptr, indices, weights, own_a, own_b, fs, arms[p], rewards[p], cap)
 
 
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def corr_pull(indptr, indices, weights, own_a, own_b, fs, i, r, cap):
     """Apply reward ``r`` of arm ``i`` through its neighbour row (in place): the
     one correlated update, of :func:`corr_update` and of the fused loops alike.
@@ -122,24 +122,24 @@ def lower_bound_best(ea, eb, tail, order):
 # -- the fused form (:mod:`mabgrasp.bandits.fused_form`) on a
 # :class:`~mabgrasp.bandits.correlated.CorrelatedIndex`: Thompson's index over
 # the smoothed states ``(ea, eb)``, the state first.
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def corr_start(state, key, alpha, beta):
     """Bring the index in line with the smoothed states; the stream seed of ``key``."""
-    return index_start(state.index, key, state.cfs[EA], state.cfs[EB])
+    return index_start(state.index, key, state.ea, state.eb)
 
 
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def corr_decide(state, seed, n, alpha, beta):
     """One Thompson (or top-two) decision on the smoothed states: ``(arm, next n)``."""
-    return index_decide(state.index, seed, n, state.cfs[EA], state.cfs[EB])
+    return index_decide(state.index, seed, n, state.ea, state.eb)
 
 
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def corr_fused_update(state, arm, r, alpha, beta):
     """:func:`corr_pull` (the Python path's update), then re-file the arms of
     the row whose smoothed state moved (the Python path re-files them at its
     next decision, in the same order)."""
     corr_pull(state.indptr, state.indices, state.weights, alpha, beta, state.cfs, arm, r,
               state.cap)
-    resync_arms(state.index, state.cfs[EA], state.cfs[EB], state.indices, state.indptr[arm],
+    resync_arms(state.index, state.ea, state.eb, state.indices, state.indptr[arm],
                 state.indptr[arm + 1])

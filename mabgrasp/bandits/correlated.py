@@ -77,6 +77,9 @@ class CorrelatedIndex(NamedTuple):
     weights: np.ndarray
     cfs: np.ndarray
     cap: float
+    #: Views of ``cfs``'s rows ``ea`` and ``eb``, the states decided on.
+    ea: np.ndarray
+    eb: np.ndarray
 
 
 def _identity_lists(n: int) -> NeighbourLists:
@@ -238,7 +241,7 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
         index = ThompsonIndex(self.index_f, self.index_i, self.index_g, self._ladder,
                               float(self.delta), float(self.leader_prob), int(self.max_tries))
         return CorrelatedIndex(index, lists.indptr, lists.indices, lists.weights, self.fs,
-                               float(self.cap))
+                               float(self.cap), self.fs[EA], self.fs[EB])
 
     def smoothed(self, posterior: BetaPosterior, capped: bool = True):
         """The smoothed ``(alpha, beta)``: this policy's (``capped``) or Dex-Net's

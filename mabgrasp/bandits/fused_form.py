@@ -44,11 +44,11 @@ from mabgrasp.typed_dispatch import TypedDispatch
 __all__ = ["FusedForm", "FusedPolicy", "fused_decide", "fused_start", "fused_update"]
 
 #: ``fused_start.fn(state, key, alpha, beta) -> seed`` in numba code.
-fused_start = TypedDispatch("fused_start", "(state, key, alpha, beta) -> seed")
+fused_start = TypedDispatch("fused_start", ("key", "alpha", "beta"), "seed")
 #: ``fused_decide.fn(state, seed, n, alpha, beta) -> (arm, n)`` in numba code.
-fused_decide = TypedDispatch("fused_decide", "(state, seed, n, alpha, beta) -> (arm, n)")
+fused_decide = TypedDispatch("fused_decide", ("seed", "n", "alpha", "beta"), "(arm, n)")
 #: ``fused_update.fn(state, arm, r, alpha, beta)`` in numba code.
-fused_update = TypedDispatch("fused_update", "(state, arm, r, alpha, beta) -> None")
+fused_update = TypedDispatch("fused_update", ("arm", "r", "alpha", "beta"))
 
 
 class FusedForm(NamedTuple):

@@ -404,7 +404,7 @@ def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, le
 
 # -- the fused form (:mod:`mabgrasp.bandits.fused_form`) on a
 # :class:`~mabgrasp.bandits.thompson.ThompsonIndex`, the state first.
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def index_start(index, key, alpha, beta):
     """Bring ``index`` in line with the posterior and return the draw stream's
     seed for ``key`` (the start of a run of :func:`index_decide` calls)."""
@@ -412,7 +412,7 @@ def index_start(index, key, alpha, beta):
     return _seed(key)
 
 
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def index_decide(index, seed, n, alpha, beta):
     """One Thompson (or top-two) decision; returns ``(arm, next n)``, ``n``
     being the position in the draw stream ``seed``."""
@@ -420,13 +420,13 @@ def index_decide(index, seed, n, alpha, beta):
                    index.delta, index.leader_prob, index.max_tries)
 
 
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def index_update(index, arm, r, alpha, beta):
     """Re-index ``arm`` after its posterior ``(alpha[arm], beta[arm])`` counted ``r``."""
     _index_arm(arm, alpha[arm], beta[arm], index.fs, index.ist, index.gs)
 
 
-@numba.njit(cache=True)
+@numba.njit(inline="always", cache=True)
 def resync_arms(index, alpha, beta, arms, lo, hi):
     """Re-index those of ``arms[lo:hi]`` ((n,) int, distinct) whose states in
     ``alpha, beta`` ((K,) float64) differ from the index's, in arm order, as

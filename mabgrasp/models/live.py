@@ -22,4 +22,4 @@ from mabgrasp.typed_dispatch import TypedDispatch
 __all__ = ["live_reward"]
 
 #: ``live_reward.fn(inputs, arm, j) -> int`` (0, 1, or -1: not available) in numba code.
-live_reward = TypedDispatch("live_reward", "(inputs, arm, j) -> int")
+live_reward = TypedDispatch("live_reward", ("arm", "j"), "int")
