@@ -90,8 +90,9 @@ class TypedDispatch:
         return self._impls.get(state_class)
 
     def _resolve(self, state) -> Callable:
-        cls = getattr(state, "instance_class", None)
-        impl = self._impls.get(cls) if isinstance(state, types.BaseNamedTuple) else None
+        impl = None
+        if isinstance(state, types.BaseNamedTuple):
+            impl = self._impls.get(state.instance_class)  # type: ignore[attr-defined]
         if impl is None:
             raise errors.TypingError(f"{self.name}{self.signature}: no implementation is "
                                      f"registered for {state}")

@@ -136,7 +136,7 @@ def run_live(key, alpha, beta, counts, inputs, ids, out_arms, out_rewards, state
     return out_arms.shape[0], -1
 
 
-def fused_mode(source, policy) -> str | None:
+def fused_mode(source: object, policy: object) -> str | None:
     """Which fused loop can serve ``policy`` on ``source``: ``"cached"`` (the
     source looks rewards up ahead), ``"live"`` (it evaluates them in numba now),
     or None (the policy decides in Python, or the source can do neither)."""
@@ -181,7 +181,7 @@ class FusedLoop:
         n = int(source.n_arms)
         self._ids = (np.arange(n, dtype=np.int64) if ids is None
                      else np.ascontiguousarray(ids, dtype=np.int64))
-        self._cache = None
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._buf = (np.empty(0, np.int64), np.empty(0, np.uint8))
 
     def run(self, key, posterior, counts: np.ndarray, room: int):

@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from mabgrasp.bandits.fused_form import FusedPolicy
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.step import apply, batch_size, step
@@ -86,6 +87,11 @@ class Stepper:
         self.mode = fused_mode(self.source, policy) if fused else None
         self._loop: FusedLoop | None = None
 
+    def _stream(self) -> np.random.Generator:
+        if self.rng is None:
+            raise RuntimeError("the stepper has no decision stream: set its rng first")
+        return self.rng
+
     def choose(self, room: int) -> tuple[np.ndarray, np.ndarray]:
         """One decision of up to ``room`` pulls, numbered (timed as deciding).
 
@@ -95,7 +101,7 @@ class Stepper:
         """
         t0 = time.perf_counter()
         k = batch_size(self.policy, self.posterior, room, self.width)
-        arms, j = step(self.policy, self.posterior, self.counts, self.rng, k)
+        arms, j = step(self.policy, self.posterior, self.counts, self._stream(), k)
         self.decisions += 1
         self.decide_s += time.perf_counter() - t0
         return arms, j
@@ -134,9 +140,11 @@ class Stepper:
             arms, j = self.choose(room)
             return arms, self.pull(arms, j)
         if self._loop is None:
-            self._loop = FusedLoop(self.source, self.policy, self.mode, self.cache_width)
-        arms, rewards, t_dec, t_smp = self._loop.run(generator_key(self.rng), self.posterior,
-                                                     self.counts, room)
+            policy = self.policy
+            assert isinstance(policy, FusedPolicy)  # fused_mode said so
+            self._loop = FusedLoop(self.source, policy, self.mode, self.cache_width)
+        arms, rewards, t_dec, t_smp = self._loop.run(generator_key(self._stream()),
+                                                     self.posterior, self.counts, room)
         self.decide_s += t_dec
         self.sample_s += t_smp
         self.decisions += int(arms.size)
