@@ -23,12 +23,16 @@ changes only when a rounded count does.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
 
 from mabgrasp.bandits._beta import _quantile
 from mabgrasp.bandits.thompson_index import index_decide, index_start, resync_arms
+
+if TYPE_CHECKING:
+    from mabgrasp.bandits.thompson import ThompsonIndex
 
 #: Rows of the packed state ``fs``: neighbours' successes and failures, then
 #: the smoothed alpha and beta.
@@ -119,8 +123,26 @@ def lower_bound_best(ea, eb, tail, order):
     return arg, best
 
 
+class CorrelatedIndex(NamedTuple):
+    """The fused state of the correlated policies
+    (:class:`~mabgrasp.bandits.correlated.CorrelatedThompson`): the Thompson
+    index over the smoothed states, the neighbour rows, the packed counts
+    ``(4, K)`` (``ns, nf, ea, eb``) and the cap. Here, beside its numba form,
+    so that the fused loops' disk cache, which names it, loads light."""
+
+    index: ThompsonIndex
+    indptr: np.ndarray
+    indices: np.ndarray
+    weights: np.ndarray
+    cfs: np.ndarray
+    cap: float
+    #: Views of ``cfs``'s rows ``ea`` and ``eb``, the states decided on.
+    ea: np.ndarray
+    eb: np.ndarray
+
+
 # -- the fused form (:mod:`mabgrasp.bandits.fused_form`) on a
-# :class:`~mabgrasp.bandits.correlated.CorrelatedIndex`: Thompson's index over
+# :class:`~mabgrasp.bandits._correlated.CorrelatedIndex`: Thompson's index over
 # the smoothed states ``(ea, eb)``, the state first.
 @numba.njit(inline="always", cache=True)
 def corr_start(state, key, alpha, beta):

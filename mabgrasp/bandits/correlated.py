@@ -25,13 +25,13 @@ each sample up to ``1 + sum_j k(i, j)`` times (the coverage study is
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
 from mabgrasp.bandits._correlated import (
     EA,
     EB,
+    CorrelatedIndex,
     corr_decide,
     corr_fused_update,
     corr_rebuild,
@@ -64,22 +64,6 @@ from mabgrasp.rng import generator_key
 #: at 1.5 cells and 0.15 rad: 1,700) and P_F 0.9567 +- 0.0039 under ``stated``
 #: (former 0.9452 +- 0.0048).
 DEFAULT_KERNEL = KernelConfig(center_scale=0.75, angle_scale=0.15, position="line")
-
-
-class CorrelatedIndex(NamedTuple):
-    """The fused state of the correlated policies: the Thompson index over the
-    smoothed states, the neighbour rows, the packed counts ``(4, K)`` (``ns,
-    nf, ea, eb``) and the cap (its numba form is in :mod:`mabgrasp.bandits._correlated`)."""
-
-    index: ThompsonIndex
-    indptr: np.ndarray
-    indices: np.ndarray
-    weights: np.ndarray
-    cfs: np.ndarray
-    cap: float
-    #: Views of ``cfs``'s rows ``ea`` and ``eb``, the states decided on.
-    ea: np.ndarray
-    eb: np.ndarray
 
 
 def _identity_lists(n: int) -> NeighbourLists:
