@@ -25,10 +25,12 @@ stretch they then give the same run pull for pull (tested for every fused
 policy). A new fused policy is its module and one line in
 :mod:`mabgrasp.bandits.registry`.
 
-The loops' compiled code is cached on disk per state class, and the cache's
-index names each class by module: a state class must be importable under its
-module's name in every process that plans (define it in a module, not in a
-script or a test; ``tests/planning/test_fused_form.py`` compiles in memory).
+The loops' compiled code is cached on disk per state class, and loading the
+cache's index imports every class it names: a state class must be importable
+under its module's name in every process that plans (define it in a module,
+not in a script or a test; ``tests/planning/test_fused_form.py`` compiles in
+memory), and is best kept in a light module beside its numba functions (as
+:class:`~mabgrasp.bandits._correlated.CorrelatedIndex`).
 """
 
 from __future__ import annotations
