@@ -45,7 +45,8 @@ _LAZY = {
     "Uncertainty": "mabgrasp.planar.uncertainty",
     "Client": "mabgrasp.jobs.client",
     "PlanConfig": "mabgrasp.dataset.tasks",
-    "plan_many": "mabgrasp.distributed.objects",
+    "plan_many": "mabgrasp.dataset.run",
+    "RESULTS_VERSION": "mabgrasp.version",
 }
 
 __all__ = [

@@ -23,6 +23,12 @@ class ShapeError(MabgraspError):
     """A silhouette could not be read or is unusable (empty, fills the frame, ...)."""
 
 
+class MeshError(ShapeError, ValueError):
+    """A mesh could not be read or is unusable (not a mesh, empty, non-finite,
+    in millimetres, too large, no grasp fits the gripper), or a gripper file is
+    invalid. The message is one line and names the file or setting."""
+
+
 class DatasetError(ShapeError):
     """A dataset folder is missing, empty or its file names do not parse."""
 
@@ -156,3 +162,11 @@ def one_line(text: object, limit: int = 300) -> str:
     (default 300; error messages from Ray and the Jobs API can span pages)."""
     flat = " ".join(str(text).split())
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+class MissingExtraError(MabgraspError):
+    """An optional dependency is not installed; the message names the extra to install."""
+
+
+class SimulationError(MabgraspError):
+    """A physics check cannot run: its input is not a plan, or its object has changed."""

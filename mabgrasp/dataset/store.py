@@ -16,7 +16,9 @@ Resume: an object is done when a line with its path, the same file sha256 and
 the same config hash exists (an error line counts: a corrupt file stays corrupt
 until its bytes change). A rerun skips those and never writes a second line for
 them, so after a crash or Ctrl-C only the objects that were in flight are
-planned again.
+planned again. A rerun asked to retry the stored failures
+(``mabgrasp plan --retry-failed``) plans those again and appends their new line;
+the last line of an object is its current one.
 """
 
 from __future__ import annotations
@@ -59,23 +61,26 @@ def record_of(outcome: ObjectOutcome) -> dict:
         "format": FORMAT, "path": t.path, "sha256": t.sha256, "config": t.config.to_dict(),
         "config_hash": t.config.hash(), "status": "ok" if outcome.ok else "error",
         "result": outcome.result, "error_type": outcome.error_type, "error": outcome.error,
-        "wall_s": outcome.wall_s, "node": outcome.node, "pid": outcome.pid,
+        "wall_s": outcome.wall_s, "node": outcome.node, "host": outcome.host,
+        "pid": outcome.pid,
         "finished_at": time.time(),
     }
 
 
-def _parse_lines(data: bytes) -> tuple[list[dict], int, int]:
+def _parse_lines(data: bytes) -> tuple[list[dict], int, list[int]]:
     """Records of the complete lines of ``data``, bytes that end the last good line,
-    and the number of unreadable complete lines."""
+    and the (1-based) numbers of the unreadable complete lines."""
     records = []
-    bad = 0
+    bad: list[int] = []
     good_end = 0
     pos = 0
+    number = 0
     while True:
         nl = data.find(b"\n", pos)
         if nl < 0:
             break
         line = data[pos:nl].strip()
+        number += 1
         if line:
             try:
                 rec = json.loads(line)
@@ -83,8 +88,8 @@ def _parse_lines(data: bytes) -> tuple[list[dict], int, int]:
                     raise ValueError("not a record")
                 records.append(rec)
                 good_end = nl + 1
-            except ValueError:
-                bad += 1
+            except ValueError:  # UnicodeDecodeError included
+                bad.append(number)
         else:
             good_end = nl + 1
         pos = nl + 1
@@ -144,6 +149,7 @@ class ResultStore:
             os.close(self._fd)
             raise StoreError(f"{self.path} is in use by another run") from None
         self._done: set[bytes] = set()
+        self._failed: set[bytes] = set()
         self.repaired_bytes = 0
         self.unreadable_lines = 0
         self._load()
@@ -158,10 +164,12 @@ class ResultStore:
             os.ftruncate(self._fd, good_end)
             os.fsync(self._fd)
             self.repaired_bytes = len(tail)
-        self.unreadable_lines = bad
+        self.unreadable_lines = len(bad)
         for rec in records:
-            self._done.add(_key(rec.get("path", ""), rec.get("sha256", ""),
-                                rec.get("config_hash", "")))
+            key = _key(rec.get("path", ""), rec.get("sha256", ""), rec.get("config_hash", ""))
+            self._done.add(key)
+            # The last line of a key decides: a retried failure that worked is done.
+            (self._failed.add if rec.get("result") is None else self._failed.discard)(key)
 
     def __len__(self) -> int:
         return len(self._done)
@@ -170,8 +178,18 @@ class ResultStore:
         """A line for this object, file content and config exists."""
         return _key(path, sha256, config_hash) in self._done
 
+    def is_failed(self, path: str, sha256: str, config_hash: str) -> bool:
+        """The current line for this object, file content and config is a failure."""
+        return _key(path, sha256, config_hash) in self._failed
+
+    @property
+    def failures(self) -> int:
+        """Objects (path, file content, config) whose current line is a failure."""
+        return len(self._failed)
+
     def append(self, outcome: ObjectOutcome) -> bool:
-        """Write the outcome's line (durably) unless the object is already done.
+        """Write the outcome's line (durably) unless the object is already done (a
+        stored failure is not: its retry's line is appended).
 
         Returns
         -------
@@ -180,7 +198,7 @@ class ResultStore:
         """
         t = outcome.task
         key = _key(t.path, t.sha256, t.config.hash())
-        if key in self._done:
+        if key in self._done and key not in self._failed:
             return False
         line = (json.dumps(record_of(outcome), separators=(",", ":")) + "\n").encode()
         view = memoryview(line)
@@ -192,6 +210,7 @@ class ResultStore:
             view = view[n:]
         os.fsync(self._fd)
         self._done.add(key)
+        (self._failed.discard if outcome.ok else self._failed.add)(key)
         return True
 
     def close(self) -> None:
@@ -225,22 +244,35 @@ def record_result(rec: dict):
 class StoreSummary:
     """Counts, the P_F distribution and the failures of a result file.
 
+    Every count is over the objects' current lines: the last line of each path
+    (a re-planned object, after its file changed or a retried failure, has
+    older lines, counted in ``superseded`` only).
+
     Attributes
     ----------
     planned, failed : int
+        Objects whose current line is a plan / a failure.
     configs : int
-        Distinct config hashes among the lines.
+        Distinct config hashes among the current lines.
     p_f : tuple of float
         (min, 10%, 25%, 50%, 75%, 90%, max) of the chosen grasps' P_F (empty
         when nothing was planned).
     p_f_mean : float
     failures : tuple of (path, error_type, error)
     wall_s : float
-        Sum of the objects' wall times.
+        Sum of the objects' wall times (current lines).
     nodes : int
-        Distinct worker nodes.
+        Distinct machines that planned (the host name a line records; a line
+        of an older mabgrasp without one counts its Ray node).
     histogram : tuple of (float, int)
         Chosen grasps per P_F bin of width 0.1: (bin start, count).
+    superseded : int
+        Older lines of re-planned objects.
+    unreadable : tuple of int
+        Numbers (1-based) of complete lines that are not records, skipped.
+    torn_tail : bool
+        The file ends in an incomplete line (a write a crash cut short; the
+        next run cuts it off and plans that object again).
     """
 
     planned: int
@@ -252,12 +284,27 @@ class StoreSummary:
     wall_s: float
     nodes: int
     histogram: tuple = ()
+    superseded: int = 0
+    unreadable: tuple = ()
+    torn_tail: bool = False
 
     def lines(self) -> list[str]:
         out = [f"{self.planned} planned, {self.failed} failed"
                f" ({self.configs} config{'s' if self.configs != 1 else ''},"
                f" {self.nodes} node{'s' if self.nodes != 1 else ''},"
                f" {self.wall_s:.1f} s of object time)"]
+        if self.superseded:
+            out.append(f"{self.superseded} older line{'s' if self.superseded != 1 else ''} of "
+                       "re-planned objects not counted")
+        if self.unreadable:
+            shown = ", ".join(str(n) for n in self.unreadable[:10])
+            more = ", ..." if len(self.unreadable) > 10 else ""
+            out.append(f"unreadable: {len(self.unreadable)} line"
+                       f"{'s' if len(self.unreadable) != 1 else ''} not records, skipped "
+                       f"(line {shown}{more})")
+        if self.torn_tail:
+            out.append("torn last line (an interrupted write): the next run plans that "
+                       "object again")
         if self.p_f:
             q = self.p_f
             out.append(f"P_F of the chosen grasps: mean {self.p_f_mean:.3f}  min {q[0]:.3f}  "
@@ -271,14 +318,35 @@ class StoreSummary:
 
 
 def summarize(path: str | os.PathLike[str]) -> StoreSummary:
-    """:class:`StoreSummary` of a result file."""
+    """:class:`StoreSummary` of a result file.
+
+    Raises
+    ------
+    StoreError
+        The file cannot be read, or is not a result store (it is not empty and
+        none of its lines is a record).
+    """
     import numpy as np
 
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise StoreError(f"cannot read {path}: {exc.strerror or exc}") from None
+    records, good_end, bad = _parse_lines(data)
+    if not records and data.strip():
+        raise StoreError(f"{path} is not a result store: no line of it is a record of "
+                         "`mabgrasp plan --out`")
+    tail = data[good_end:]
+    torn = bool(tail.strip()) and b"\n" not in tail
+    current: dict[str, dict] = {}
+    for rec in records:
+        current.pop(str(rec["path"]), None)  # re-inserted: input order of the last lines
+        current[str(rec["path"])] = rec
     pf, failures, configs, nodes = [], [], set(), set()
     wall = 0.0
-    for rec in read_records(path):
+    for rec in current.values():
         configs.add(rec.get("config_hash", ""))
-        nodes.add(rec.get("node", ""))
+        nodes.add(rec.get("host") or rec.get("node", ""))
         wall += float(rec.get("wall_s") or 0.0)
         res = rec.get("result")
         if res is None:
@@ -290,7 +358,8 @@ def summarize(path: str | os.PathLike[str]) -> StoreSummary:
         else ()
     counts = np.histogram(a, bins=10, range=(0.0, 1.0))[0] if a.size else np.zeros(0, int)
     bins = tuple((i / 10, int(n)) for i, n in enumerate(counts))
-    s = StoreSummary(planned=int(a.size), failed=len(failures), configs=len(configs),
-                     p_f=q, p_f_mean=float(a.mean()) if a.size else math.nan,
-                     failures=tuple(failures), wall_s=wall, nodes=len(nodes), histogram=bins)
-    return s
+    return StoreSummary(planned=int(a.size), failed=len(failures), configs=len(configs),
+                        p_f=q, p_f_mean=float(a.mean()) if a.size else math.nan,
+                        failures=tuple(failures), wall_s=wall, nodes=len(nodes),
+                        histogram=bins, superseded=len(records) - len(current),
+                        unreadable=tuple(bad), torn_tail=torn)

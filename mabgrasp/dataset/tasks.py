@@ -119,14 +119,47 @@ class PlanConfig:
             raise ConfigError(f"unknown plan config keys: {', '.join(sorted(unknown))}")
         return cls(**d)
 
-    def hash(self) -> str:
-        """SHA-256 (hex) of the canonical JSON of the config and mabgrasp's version:
-        a stored result is reused only for exactly this config and code version."""
-        from mabgrasp import __version__
+    def resolved(self):
+        """The :class:`~mabgrasp.config.resolve.ResolvedConfig` every object is planned
+        with: ``settings`` when given, else the stated protocol with the summary
+        fields applied."""
+        from mabgrasp.config.resolve import resolve
 
-        text = json.dumps({"config": self.to_dict(), "mabgrasp": __version__},
+        if self.settings is not None:
+            return resolve(file=self.settings)
+        return resolve("stated", overrides={
+            "problem": {"n_grasps": self.n_grasps, "seed": self.seed,
+                        "grid_size": self.grid_size},
+            "sampling": {"crn": self.crn},
+            "policy": {"name": self.policy, "gamma": self.gamma},
+            "stopping": {"max_pulls": self.max_pulls, "epsilon": self.epsilon or 0.0,
+                         "rule": self.rule}})
+
+    def hash(self) -> str:
+        """SHA-256 (hex) of what every object's answer depends on, besides its file.
+
+        The canonical JSON of the resolved configuration (every setting, the
+        defaults filled in), the policy's parameters with its constructor's
+        defaults (:func:`~mabgrasp.config.build.configured_policy_params`) and
+        :data:`mabgrasp.version.RESULTS_VERSION`: a stored result is reused only
+        for exactly this configuration under this results version. (The package
+        version is left out: it did not move with declared changes of results.)
+        """
+        cached = self.__dict__.get("_hash")
+        if cached is not None:
+            return cached
+        from mabgrasp.config.build import configured_policy_params
+        from mabgrasp.config.resolve import to_toml
+        from mabgrasp.version import RESULTS_VERSION
+
+        resolved = self.resolved()
+        text = json.dumps({"resolved": to_toml(resolved),
+                           "policy": repr(configured_policy_params(resolved)),
+                           "results_version": RESULTS_VERSION},
                           sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
+        h = hashlib.sha256(text.encode()).hexdigest()
+        object.__setattr__(self, "_hash", h)  # a cache, not a field: equality is unchanged
+        return h
 
 
 @dataclass(frozen=True)
@@ -167,6 +200,9 @@ class ObjectOutcome:
         Ray node id of the worker (or this host's name outside Ray).
     pid : int
         Worker process id.
+    host : str
+        Host name of the worker's machine ("" when unknown): two runs on one
+        machine are one node to a summary, whatever their Ray node ids.
     """
 
     task: ObjectTask
@@ -176,6 +212,7 @@ class ObjectOutcome:
     wall_s: float
     node: str
     pid: int
+    host: str = ""
 
     @property
     def ok(self) -> bool:
@@ -195,34 +232,11 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
 
 
 def expand_paths(specs) -> list[str]:
-    """Object keys of ``specs``: each folder becomes its image files (dataset order),
-    files become absolute paths, built-in names stay; duplicates are dropped.
+    """Object keys of ``specs``, folders with their subfolders:
+    :func:`mabgrasp.models.registry.expand_inputs` with ``recursive=True``."""
+    from mabgrasp.models.registry import expand_inputs
 
-    Raises
-    ------
-    DatasetError
-        A folder without images.
-    ShapeError
-        A spec that is neither a file, a folder nor a built-in shape.
-    """
-    from mabgrasp.errors import ShapeError
-    from mabgrasp.planar.shapes import builtin_names, dataset_files
-
-    builtin = set(builtin_names())
-    out: dict[str, None] = {}
-    for spec in ([specs] if isinstance(specs, str | os.PathLike) else specs):
-        s = os.fspath(spec)
-        p = Path(s)
-        if p.is_dir():
-            for f in dataset_files(p):
-                out.setdefault(str(f.resolve()), None)
-        elif p.is_file():
-            out.setdefault(str(p.resolve()), None)
-        elif s in builtin:
-            out.setdefault(s, None)
-        else:
-            raise ShapeError(f"{s!r} is neither a folder, a file nor a built-in shape")
-    return list(out)
+    return expand_inputs(specs, recursive=True)
 
 
 def make_task(index: int, path: str, config: PlanConfig) -> ObjectTask:
@@ -264,25 +278,14 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
         err = one_line(str(exc) or err_type, _MAX_ERROR)
     return ObjectOutcome(task=task, result=result, error_type=err_type, error=err,
                          wall_s=time.perf_counter() - t0, node=node or socket.gethostname(),
-                         pid=os.getpid())
+                         pid=os.getpid(), host=socket.gethostname())
 
 
 def _plan(spec: str, cfg: PlanConfig) -> dict:
     from mabgrasp.config.build import plan_configured
-    from mabgrasp.config.resolve import resolve
-    from mabgrasp.planar.frames import plan_json
+    from mabgrasp.planning.output import plan_json
 
-    if cfg.settings is not None:
-        resolved = resolve(file=cfg.settings)
-    else:
-        # The summary fields alone: the stated protocol with them applied, so a
-        # dataset plans every object through the one configured path.
-        resolved = resolve("stated", overrides={
-            "problem": {"n_grasps": cfg.n_grasps, "seed": cfg.seed, "grid_size": cfg.grid_size},
-            "sampling": {"crn": cfg.crn},
-            "policy": {"name": cfg.policy, "gamma": cfg.gamma},
-            "stopping": {"max_pulls": cfg.max_pulls, "epsilon": cfg.epsilon or 0.0,
-                         "rule": cfg.rule}})
+    resolved = cfg.resolved()
     problem, result, posterior = plan_configured(resolved, spec)
     return plan_json(problem, result, posterior)
 

@@ -22,9 +22,10 @@ class DistributedConfig:
     ----------
     scheme : {"batch", "split"}
     workers : int
-        Sample-worker actors (``num_cpus=1`` each), ``>= 1``, for the batch
-        scheme and brute force; the split scheme's subsets sample their own
-        arms and start none.
+        Worker actors (``num_cpus=1`` each), ``>= 1``: sample workers of the
+        batch scheme and brute force; the split scheme's subsets sample their
+        own arms on ``min(M, workers)`` of them (subset ``s`` on worker
+        ``s mod W``; the answer does not depend on ``W``).
     arms_per_round : int
         ``M``: arms drawn per round (batch) or number of subsets (split);
         ``1 <= M <= K`` (checked against ``K`` by :func:`plan_distributed`).
@@ -50,13 +51,12 @@ class DistributedConfig:
         ``max(2 M sub_batch, M min_round_pulls, budget / 25)``.
     min_round_pulls : int
         Split scheme, default rounds: at least this many pulls per subset a
-        round (default 500). The driver spends ~5 ms a round here (two
+        round (default 500). The driver spends milliseconds a round (two
         submissions, a wait, a get, a sync); a subset's round must carry more
-        work than that or the subsets wait for the driver: at K = 1000 (~7 us a
-        pull) 190-pull rounds left them idle ~40% of a plan, 500-pull rounds
-        keep them busy (``experiments/bench_distributed.py --only overhead``).
-        Fewer rounds mean coarser stopping checks: a rule fires at most two
-        rounds late (one round in flight, one for the verdict).
+        work than that or the subsets wait for the driver (the measurement is
+        in ``docs/benchmarks.md``, ``experiments/bench_distributed.py --only
+        overhead``). Fewer rounds mean coarser stopping checks: a rule fires at
+        most two rounds late (one round in flight, one for the verdict).
     sub_batch : int, optional
         Split scheme: arms a subset draws per decision;
         default ``max(32, n_s // 32)`` for subsets of ``n_s`` arms (see
@@ -145,19 +145,22 @@ def resolve_source(problem, *, seed: int = 0, crn: bool = True, source=None):
 
     Parameters
     ----------
-    problem : GraspProblem or reward source
-        A grasp problem gives ``problem.sampler(seed, crn=crn)``; anything else
-        with ``n_arms`` and ``pull(arms, pulls)`` (e.g. BernoulliArms or an
-        OutcomeTable) is used as it is.
+    problem : GraspModel or reward source
+        A grasp model (:class:`~mabgrasp.models.contract.GraspModel`) gives
+        ``problem.sampler(seed, crn=crn)``; anything else with ``n_arms`` and
+        ``pull(arms, pulls)`` (a :class:`~mabgrasp.models.contract.RewardSource`,
+        e.g. BernoulliArms or an OutcomeTable) is used as it is.
     source : reward source, optional
         Overrides ``problem``.
     """
+    from mabgrasp.models.contract import GraspModel
+
     src = source if source is not None else problem
-    if source is None and callable(getattr(problem, "sampler", None)) \
-            and hasattr(problem, "candidates"):
+    if source is None and isinstance(problem, GraspModel):
         src = problem.sampler(seed, crn=crn)
+    # A message naming the mistake beats an AttributeError deep in a round.
     if not (hasattr(src, "n_arms") and callable(getattr(src, "pull", None))):
-        raise ConfigError(f"expected a GraspProblem or a reward source with n_arms and pull(), "
+        raise ConfigError(f"expected a GraspModel or a reward source with n_arms and pull(), "
                           f"got {type(src).__name__}")
     n = int(src.n_arms)
     if n < 1:

@@ -6,11 +6,15 @@ from __future__ import annotations
 import numpy as np
 
 from mabgrasp.experiments.curves import last_record, normalised_at, pulls_to_mean_within
-from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv
+from mabgrasp.experiments.output import _curve_plot, _fmt_pulls, _write_csv, curve_styles
 from mabgrasp.experiments.parallel import _cached
 from mabgrasp.experiments.runs import prepare_run, run_problem
 from mabgrasp.experiments.study import StudyConfig
-from mabgrasp.planar.plotting import _pyplot, save_figure
+from mabgrasp.pictures import pyplot as _pyplot
+from mabgrasp.pictures import save_figure
+
+#: The schemes compared with serial Thompson sampling: (label, scheme, M).
+_SCHEMES = (("split M=2", "split", 2), ("batch M=8", "batch", 8))
 
 
 def exp_distributed(ctx) -> str:
@@ -33,14 +37,14 @@ def exp_distributed(ctx) -> str:
                 r = Planner(run["source"], "thompson", build_stopping(horizon), seed=i,
                             check_every=base.check_every).run()
                 results = {"serial thompson": r}
-                for label, scheme, m in (("split M=2", "split", 2), ("batch M=8", "batch", 8)):
+                for label, scheme, m in _SCHEMES:
                     results[label] = plan_distributed(run["source"], "thompson", scheme=scheme,
                                                       workers=2, arms_per_round=m,
                                                       max_pulls=horizon, seed=i)
                 out.append((run["truth"], results))
         return out
 
-    all_results = _cached(repr((base.key(), runs, horizon)), ctx, "distributed", compute)
+    all_results = _cached(distributed_key(base, runs, horizon), ctx, "distributed", compute)
     for truth, results in all_results:
         for k, res in results.items():
             tr = res.trace
@@ -54,8 +58,9 @@ def exp_distributed(ctx) -> str:
                 out / "distributed_pulls.png", ref=0.97)
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for k, arr in curves.items():
-        ax.plot(walls[k], arr.mean(axis=0), label=k)
+    for (k, arr), (colour, style) in zip(curves.items(), curve_styles(len(curves)),
+                                         strict=True):
+        ax.plot(walls[k], arr.mean(axis=0), label=k, color=colour, ls=style)
     ax.set_xlabel("wall-clock seconds")
     ax.set_ylabel("P_F(chosen) / P_F(best)")
     ax.axhline(0.97, color="k", lw=0.8, ls=":")
@@ -74,13 +79,28 @@ def exp_distributed(ctx) -> str:
                       "| scheme | pulls to 3% | wall s at horizon |", "|---|---|---|", *md, ""])
 
 
+def distributed_key(base: StudyConfig, runs: int, horizon: int) -> str:
+    """The cache key of :func:`exp_distributed`: the study's key, the run count and
+    horizon, the serial policy's parameters and each scheme's whole
+    :class:`~mabgrasp.distributed.settings.DistributedConfig` (its defaults, e.g.
+    the split scheme's ``min_round_pulls``, included; the seed is the run index)."""
+    from dataclasses import asdict
+
+    from mabgrasp.bandits.registry import policy_params
+    from mabgrasp.distributed.settings import DistributedConfig
+
+    schemes = [asdict(DistributedConfig(scheme=s, workers=2, arms_per_round=m, max_pulls=horizon))
+               for _, s, m in _SCHEMES]
+    return repr((base.key(), runs, horizon, policy_params("thompson"), schemes))
+
+
 def _distributed_run(cfg: StudyConfig, i: int) -> dict:
     """Source and truth of run ``i`` for the distributed schemes."""
     if not cfg.shared_table:
         return prepare_run(cfg, i)
     from mabgrasp.experiments.runs import HybridSource, run_seed
     from mabgrasp.experiments.shared_runs import shared_table
-    from mabgrasp.planar.sampler import OutcomeTable
+    from mabgrasp.models.outcomes import OutcomeTable
 
     _, problem = run_problem(cfg, i)
     sampler, outcomes, truth = shared_table(problem, cfg, run_seed(cfg, i))

@@ -49,6 +49,7 @@ from mabgrasp.jobs.request import (
     _locate_shape,
     _staged,
     check_job_args,
+    check_shape_here,
     parse_plan_argv,
     staged_argv,
 )
@@ -322,8 +323,9 @@ class Client:
                 msg = f"the cluster at {self._address} rejected the authentication token"
             else:
                 msg = (f"the cluster at {self._address} needs an authentication token and none "
-                       "was found (pass token=, set RAY_AUTH_TOKEN_PATH, or use the cluster's "
-                       "state file); or it has token auth disabled and this client sent one")
+                       "was found: give --state-file the state file `mabgrasp cluster start` "
+                       "wrote, or set RAY_AUTH_TOKEN_PATH to the cluster's token file; or it "
+                       "has token auth disabled and this client sent one")
             raise AuthError(msg) from None
         except (ConnectionError, requests.RequestException) as exc:
             raise ClusterError(f"lost the connection to {self._address} "
@@ -390,6 +392,7 @@ class Client:
         """
         argv = [str(a) for a in argv]
         args, at = _locate_shape(argv)
+        check_shape_here(args)
         folder = Path(args.shape).expanduser().is_dir()
         if num_cpus is None:
             num_cpus = 0.0 if folder else 1.0

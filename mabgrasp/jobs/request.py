@@ -14,7 +14,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from mabgrasp.errors import ConfigError, check_int, check_real
+from mabgrasp.cli.plan_args import ArgumentParser as _CliParser
+from mabgrasp.errors import ConfigError, ShapeError, check_int, check_real
 
 # Stands in for the shape while locating it among the plan arguments.
 _PROBE = "\0mabgrasp-shape\0"
@@ -76,7 +77,7 @@ class PlanRequest:
         return out + list(self.extra_args)
 
 
-class _ArgvParser(argparse.ArgumentParser):
+class _ArgvParser(_CliParser):
     # Library code: report bad plan arguments as ConfigError instead of exiting.
     def error(self, message):
         raise ConfigError(f"plan arguments: {message}")
@@ -108,9 +109,12 @@ def parse_plan_argv(argv: Sequence[str]) -> argparse.Namespace:
     ConfigError
         Arguments ``plan`` would reject, or ``--plot`` (its picture would stay in
         the job's discarded working dir).
+    ShapeError
+        SHAPE is neither a built-in shape nor a file or folder on this machine.
     """
     args = _plan_parser().parse_args([str(a) for a in argv])
     _one_shape(args)
+    check_shape_here(args)
     check_job_args(args)
     return args
 
@@ -123,6 +127,9 @@ def check_job_args(args: argparse.Namespace) -> None:
         from mabgrasp.cli.config_cmd import resolve_args
 
         resolve_args(args)
+    if args.retry_failed:
+        raise ConfigError("--retry-failed is not supported for submitted jobs: it retries "
+                          "the failures of an --out file, which stays local")
     if args.out is not None:
         raise ConfigError("--out is not supported for submitted jobs: the file would stay "
                           "in the job's working dir; read the results with `mabgrasp result`")
@@ -149,6 +156,18 @@ def _one_shape(args: argparse.Namespace) -> None:
     if args.more_shapes:
         raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
                           f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
+
+
+def check_shape_here(args: argparse.Namespace) -> None:
+    """ShapeError unless the parsed SHAPE is a built-in name or a local file or folder."""
+    from mabgrasp.models.registry import builtin_names
+
+    spec = args.shape
+    if spec not in builtin_names() and not Path(spec).expanduser().exists():
+        # A job plans a built-in shape or a file it ships from here: anything else
+        # would only fail later, on the cluster.
+        raise ShapeError(f"{spec!r} is neither a file or folder here nor a built-in shape "
+                         f"({', '.join(builtin_names())})")
 
 
 def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:
@@ -198,7 +217,7 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
     the duration of the submission (Ray uploads the working dir while
     submitting); so is the ``config`` file, as :data:`STAGED_CONFIG`.
     """
-    from mabgrasp.planar.shapes import builtin_names, check_image, dataset_files
+    from mabgrasp.models.registry import builtin_names, check_input, input_files
 
     path = Path(spec).expanduser()
     local = spec not in builtin_names() and (path.is_file() or path.is_dir())
@@ -212,18 +231,21 @@ def _staged(spec: str, config: str | None = None) -> Iterator[tuple[str, str | N
             yield spec, tmp, spec
             return
         if path.is_dir():
-            files = dataset_files(path)  # raises DatasetError for an empty folder
+            # As `mabgrasp plan DIR` reads it: subfolders too (DatasetError when empty).
+            files = input_files(path, recursive=True)
             for f in files:
-                check_image(f)  # nothing that is not an image leaves this machine
+                check_input(f)  # nothing that is not model input leaves this machine
             name = path.resolve().name or "shapes"
             if not re.fullmatch(r"[\w.-]+", name) or name.startswith("-"):
                 name = "shapes"
             dest = Path(tmp) / name
             dest.mkdir()
             for f in files:
-                shutil.copy2(f, dest / f.name)
+                rel = f.relative_to(path)
+                (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(f, dest / rel)
         else:
-            check_image(path)
+            check_input(path)
             name = path.name
             if name.startswith("-") or name in builtin_names():
                 # Neither an option nor a built-in shape to the job's argparse.

@@ -31,6 +31,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -118,12 +119,15 @@ class ArmFeatures:
     planar_angles : (K,) float64, optional
         Planar models only: the axis angles (rad) the model itself holds, so a
         kernel reads them exactly rather than through ``arctan2`` of ``axes``.
+    approaches : (K, 3) float64, optional
+        3D models: unit approach directions of the gripper.
     """
 
     centers: np.ndarray = field(repr=False)
     axes: np.ndarray = field(repr=False)
     unit: str = "cell"
     planar_angles: np.ndarray | None = field(default=None, repr=False)
+    approaches: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         c = np.ascontiguousarray(self.centers, dtype=np.float64)
@@ -144,6 +148,11 @@ class ArmFeatures:
             if c.shape[1] != 2 or ang.shape != (c.shape[0],):
                 raise ConfigError(f"planar_angles must be (K,) for planar grasps, got {ang.shape}")
             object.__setattr__(self, "planar_angles", ang)
+        if self.approaches is not None:
+            p = np.ascontiguousarray(self.approaches, dtype=np.float64)
+            if c.shape[1] != 3 or p.shape != c.shape:
+                raise ConfigError(f"approaches must be (K, 3) for 3D grasps, got {p.shape}")
+            object.__setattr__(self, "approaches", p)
         object.__setattr__(self, "centers", c)
         object.__setattr__(self, "axes", a)
 
@@ -211,8 +220,45 @@ class GraspModel(abc.ABC):
         """A hex digest of everything that determines the rewards (the store's key)."""
 
     @abc.abstractmethod
-    def draw(self, ax: Any, arms: Sequence[int]) -> None:
-        """Draw the object with ``arms`` on a matplotlib axes (best first)."""
+    def draw(self, ax: Any, arms: Sequence[int], labels: Sequence[str] | None = None) -> None:
+        """Draw the object with ``arms`` on a matplotlib axes, each in its own
+        colour (best first), with a legend of ``labels`` when given."""
+
+    def plot(self, path: str | Path, result: Any, output: dict[str, Any], spec: Any) -> Path:
+        """Save the plan's picture as PNG: :meth:`draw` of the chosen arm (models
+        may add panels, e.g. the input image).
+
+        Parameters
+        ----------
+        path : str or Path
+        result : PlanResult
+        output : dict
+            The plan's ``--json`` object (:func:`mabgrasp.planning.output.plan_json`).
+        spec : str, Path or object
+            The input as given.
+        """
+        from mabgrasp.pictures import pyplot, save_figure
+
+        fig, ax = pyplot().subplots(figsize=(4.5, 4.5))
+        self.draw(ax, [result.best_arm], [f"{result.policy}: P_F {result.p_f:.2f}"])
+        ax.set_title(f"{self.name} ({result.pulls} pulls)", fontsize=9)
+        return save_figure(fig, path)
+
+    @property
+    def name(self) -> str:
+        """The object's name in messages (default: the model kind)."""
+        return self.kind
+
+    def frames(
+        self, arm: int, grasp: dict[str, Any] | None, *, pixel_size: float | None = None
+    ) -> dict[str, Any]:
+        """Further frames of ``arm``'s grasp for output (default: none).
+
+        A model read from an image returns its ``pixel`` frame and, given
+        ``pixel_size`` (metres per pixel), its ``metric`` frame; a model in
+        metres needs none.
+        """
+        return {}
 
 
 def model_of(source: object) -> GraspModel | None:
