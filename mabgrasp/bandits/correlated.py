@@ -25,17 +25,28 @@ each sample up to ``1 + sum_j k(i, j)`` times (the coverage study is
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
-from mabgrasp.bandits._correlated import EA, EB, corr_rebuild, corr_update, lower_bound_best
+from mabgrasp.bandits._correlated import (
+    EA,
+    EB,
+    CorrelatedIndex,
+    corr_decide,
+    corr_fused_update,
+    corr_rebuild,
+    corr_start,
+    corr_update,
+    lower_bound_best,
+)
 from mabgrasp.bandits._correlated import new_state as new_corr_state
-from mabgrasp.bandits.policies import Policy
+from mabgrasp.bandits.fused_form import FusedForm, FusedPolicy
+from mabgrasp.bandits.policies import SplitsArms
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.similarity import GraspFeatures, KernelConfig, NeighbourLists, neighbour_lists
-from mabgrasp.bandits.thompson_index import ThompsonIndex, ts_choose
+from mabgrasp.bandits.thompson import ThompsonIndex
 from mabgrasp.bandits.thompson_index import new_state as new_index_state
+from mabgrasp.bandits.thompson_index import ts_choose
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.rng import generator_key
 
@@ -46,25 +57,12 @@ from mabgrasp.rng import generator_key
 DEFAULT_KERNEL = KernelConfig(center_scale=0.75, angle_scale=0.15, position="line")
 
 
-class CorrelatedIndex(NamedTuple):
-    """What the fused loops of :mod:`mabgrasp.planning.fused_corr` take: the Thompson
-    index over the smoothed states, the neighbour rows, the packed counts
-    ``(4, K)`` (``ns, nf, ea, eb``) and the cap."""
-
-    index: ThompsonIndex
-    indptr: np.ndarray
-    indices: np.ndarray
-    weights: np.ndarray
-    cfs: np.ndarray
-    cap: float
-
-
 def _identity_lists(n: int) -> NeighbourLists:
     return NeighbourLists(indptr=np.arange(n + 1, dtype=np.int64),
                           indices=np.arange(n, dtype=np.int32), weights=np.ones(n, np.float32))
 
 
-class CorrelatedThompson(Policy):
+class CorrelatedThompson(FusedPolicy, SplitsArms):
     """Thompson sampling on a kernel-smoothed Beta posterior.
 
     Parameters
@@ -96,6 +94,7 @@ class CorrelatedThompson(Policy):
     """
 
     name = "thompson-corr"
+    fused_form = FusedForm(CorrelatedIndex, corr_start, corr_decide, corr_fused_update)
     leader_prob = 1.0
     max_tries = 1
 
@@ -219,20 +218,13 @@ class CorrelatedThompson(Policy):
                     np.ascontiguousarray(rewards), self.cap)
 
     def fused_state(self, posterior) -> CorrelatedIndex:
-        """What the planner's fused loops need (:mod:`mabgrasp.planning.fused_corr`)."""
+        """The state the fused planning loops decide with and update."""
         self._sync(posterior)
         lists = self.lists
         index = ThompsonIndex(self.index_f, self.index_i, self.index_g, self._ladder,
                               float(self.delta), float(self.leader_prob), int(self.max_tries))
         return CorrelatedIndex(index, lists.indptr, lists.indices, lists.weights, self.fs,
-                               float(self.cap))
-
-    @staticmethod
-    def fused_runners() -> tuple:
-        """The fused loops for this policy's ``fused_state`` (cached, live)."""
-        from mabgrasp.planning.fused_corr import run_cached, run_live
-
-        return run_cached, run_live
+                               float(self.cap), self.fs[EA], self.fs[EB])
 
     def smoothed(self, posterior: BetaPosterior, capped: bool = True):
         """The smoothed ``(alpha, beta)``: this policy's (``capped``) or Dex-Net's

@@ -16,12 +16,13 @@ import ray
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
-from mabgrasp.bandits.step import apply, batch_size, step, warm_up
+from mabgrasp.bandits.step import warm_up
 from mabgrasp.distributed.actors import acquire_workers
 from mabgrasp.distributed.ray_helpers import collect_stats
 from mabgrasp.distributed.sample_pool import SamplePool
 from mabgrasp.distributed.scheme import PlanContext, SchemeReport
 from mabgrasp.distributed.settings import SYNC_PULLS, DistributedConfig
+from mabgrasp.planning.stepper import Stepper
 from mabgrasp.rng import TAG_PLANNER, TAG_RECOMMEND, generator
 
 __all__ = ["BatchScheme"]
@@ -98,7 +99,8 @@ class BatchScheme:
         policy.prepare(PolicyContext.for_source(self.source, budget, seed=cfg.seed))
         post = self.ctx.coordinator.posterior  # the one posterior: decided on, updated here
         counts = np.zeros(k_arms, dtype=np.int64)
-        rng = generator(cfg.seed, TAG_PLANNER)
+        # Decisions and updates through the planner's stepper; the pulls go to the pool.
+        stepper = Stepper(policy, post, counts, generator(cfg.seed, TAG_PLANNER), width=m)
         sync_every = cfg.sync_every or max(1, -(-SYNC_PULLS // m))
         plain = _plain_recommend(policy)
         n_w = len(self.workers)
@@ -111,8 +113,7 @@ class BatchScheme:
         while True:
             while not stopping and len(inflight) < cfg.rounds_in_flight and assigned < budget:
                 t0 = pc()
-                k = batch_size(policy, post, budget - assigned, m)
-                arms, j = step(policy, post, counts, rng, k)
+                arms, j = stepper.choose(budget - assigned)
                 inflight.append((r, arms, self.pool.submit_split((r,), arms, j, n_w,
                                                                  cfg.min_batch_s)))
                 assigned += int(arms.size)
@@ -124,7 +125,7 @@ class BatchScheme:
             rr, arms, pieces = inflight.popleft()
             rewards = self.pool.gather_split(pieces)
             t0 = pc()
-            apply(policy, post, arms, rewards)
+            stepper.learn(arms, rewards)
             # One key per round, recorded by the coordinator at the next sync.
             unsynced.append(((rr,), int(arms.size)))
             done_rounds += 1

@@ -15,6 +15,7 @@ from collections import deque
 import numpy as np
 import ray
 
+from mabgrasp.bandits.policies import SplitsArms
 from mabgrasp.distributed.actors import acquire_workers
 from mabgrasp.distributed.ray_helpers import SYSTEM_FAILURES, collect_stats, get_each
 from mabgrasp.distributed.scheme import PlanContext, SchemeReport
@@ -29,13 +30,16 @@ __all__ = ["SplitScheme", "contest_shares", "draw_subsets"]
 def draw_subsets(policy, n_arms: int, m: int, seed: int) -> list[np.ndarray]:
     """The split scheme's ``m`` disjoint arm subsets, each sorted ``(n_s,) int64``.
 
-    A prepared policy may draw its own (``split_arms``: the correlated ones keep
-    kernel neighbours together); otherwise they are uniformly random. Both draw
-    from the ``(seed, TAG_SPLIT)`` stream.
+    A prepared policy may draw its own (a
+    :class:`~mabgrasp.bandits.policies.SplitsArms`: the correlated ones keep
+    kernel neighbours together); otherwise they are uniformly random. Both
+    draw from the ``(seed, TAG_SPLIT)`` stream.
     """
     rng = generator(seed, TAG_SPLIT)
-    split = getattr(policy, "split_arms", None)
-    parts = split(m, rng) if split is not None else np.array_split(rng.permutation(n_arms), m)
+    if isinstance(policy, SplitsArms):
+        parts = policy.split_arms(m, rng)
+    else:
+        parts = np.array_split(rng.permutation(n_arms), m)
     return [np.sort(a).astype(np.int64) for a in parts]
 
 

@@ -18,10 +18,7 @@ ABOVE = ("bandits", "planning", "distributed", "dataset", "jobs", "experiments",
 MODELS = ("mabgrasp.planar", "mabgrasp.mesh")
 
 #: Imports still waiting for their move behind the contract: module -> reason.
-PENDING = {
-    "planning/fused.py": "the live fused loop calls the planar reward kernel",
-    "planning/fused_corr.py": "the live fused loop calls the planar reward kernel",
-}
+PENDING: dict[str, str] = {}
 
 
 def model_imports(path: Path) -> list[str]:
