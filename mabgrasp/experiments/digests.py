@@ -66,10 +66,9 @@ def value_digest(value, skip: tuple = ("seconds", "wall_s", "decision_s", "sampl
 
 
 def _problem(n_grasps: int, seed: int):
-    from mabgrasp.planar.problem import build_problem
-    from mabgrasp.planar.shapes import builtin_shape
+    from mabgrasp.models.registry import build_model
 
-    return build_problem(builtin_shape(SHAPE), n_grasps=n_grasps, seed=seed)
+    return build_model(SHAPE, None, n_grasps=n_grasps, seed=seed)
 
 
 def policy_runs(problem=None):

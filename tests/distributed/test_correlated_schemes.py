@@ -96,7 +96,7 @@ def test_split_runs_are_reproducible_and_keep_neighbours_in_a_subset(warm, fish_
 
     def record(plan, r):
         if not seen:
-            seen.append([np.sort(a) for a in plan.subset_arms])
+            seen.append([np.sort(a) for a in plan.scheme.subset_arms])
 
     runs = [plan_distributed(fish_problem, "thompson-corr", scheme="split", workers=w,
                              arms_per_round=2, max_pulls=1200, seed=3, actors=warm,
