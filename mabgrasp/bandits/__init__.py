@@ -11,17 +11,29 @@ import importlib
 
 #: Public name -> the module that defines it.
 _LAZY = {
-    "KLLUCB": "best_arm", "BayesUCB": "best_arm",
+    "KLLUCB": "best_arm",
+    "BayesUCB": "best_arm",
     "PolicyContext": "context",
-    "FusedForm": "fused_form", "FusedPolicy": "fused_form",
-    "GittinsIndexPolicy": "policies", "IterativePruning": "policies", "Policy": "policies",
-    "SequentialHalving": "policies", "UniformAllocation": "policies",
-    "BetaPosterior": "posterior", "argmax_random_tie": "posterior",
-    "POLICY_NAMES": "registry", "make_policy": "registry", "make_policy_with": "registry",
-    "AnyOf": "stopping", "Budget": "stopping", "IntervalWidth": "stopping",
-    "Separation": "stopping", "StoppingRule": "stopping",
+    "FusedForm": "fused_form",
+    "FusedPolicy": "fused_form",
+    "GittinsIndexPolicy": "policies",
+    "IterativePruning": "policies",
+    "Policy": "policies",
+    "SequentialHalving": "policies",
+    "UniformAllocation": "policies",
+    "BetaPosterior": "posterior",
+    "argmax_random_tie": "posterior",
+    "POLICY_NAMES": "registry",
+    "make_policy": "registry",
+    "make_policy_with": "registry",
+    "AnyOf": "stopping",
+    "Budget": "stopping",
+    "IntervalWidth": "stopping",
+    "Separation": "stopping",
+    "StoppingRule": "stopping",
     "BernoulliArms": "synthetic",
-    "ThompsonSampling": "thompson", "TopTwoThompson": "thompson",
+    "ThompsonSampling": "thompson",
+    "TopTwoThompson": "thompson",
 }
 
 

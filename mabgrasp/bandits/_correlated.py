@@ -130,7 +130,7 @@ class CorrelatedIndex(NamedTuple):
     ``(4, K)`` (``ns, nf, ea, eb``) and the cap. Here, beside its numba form,
     so that the fused loops' disk cache, which names it, loads light."""
 
-    index: ThompsonIndex
+    index: ThompsonIndex  # type: ignore[assignment]  # a field, shadowing tuple.index
     indptr: np.ndarray
     indices: np.ndarray
     weights: np.ndarray
@@ -161,7 +161,7 @@ def corr_fused_update(state, arm, r, alpha, beta):
     """:func:`corr_pull` (the Python path's update), then re-file the arms of
     the row whose smoothed state moved (the Python path re-files them at its
     next decision, in the same order)."""
-    corr_pull(state.indptr, state.indices, state.weights, alpha, beta, state.cfs, arm, r,
-              state.cap)
-    resync_arms(state.index, state.ea, state.eb, state.indices, state.indptr[arm],
-                state.indptr[arm + 1])
+    corr_pull(state.indptr, state.indices, state.weights, alpha, beta, state.cfs, arm, r, state.cap)
+    resync_arms(
+        state.index, state.ea, state.eb, state.indices, state.indptr[arm], state.indptr[arm + 1]
+    )

@@ -99,8 +99,17 @@ def beta_draw(seed, n, a, b):
             t4, x = min(t4, x), max(t4, x)
             t5 = min(t5, x)
         n += m
-        v = t0 if r == 1 else t1 if r == 2 else t2 if r == 3 else t3 if r == 4 else (
-            t4 if r == 5 else t5)
+        v = (
+            t0
+            if r == 1
+            else t1
+            if r == 2
+            else t2
+            if r == 3
+            else t3
+            if r == 4
+            else (t4 if r == 5 else t5)
+        )
         return (v if low else 1.0 - v), n
     if a == 1.0:
         return -math.expm1(math.log(_u(seed, n)) / b), n + 1

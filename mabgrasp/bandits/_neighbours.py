@@ -254,8 +254,24 @@ def count_rows(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, rows):
     out = np.empty(rows.shape[0], np.int64)
     no_i, no_d, no_o = np.empty(0, np.int32), np.empty(0), np.empty(0, np.int64)
     for q in range(rows.shape[0]):
-        out[q] = 1 + _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, rows[q], _COUNT,
-                           no_i, no_d, no_o, no_o)
+        out[q] = 1 + _walk(
+            es,
+            r2,
+            key,
+            start,
+            boxes,
+            nx,
+            ny,
+            nb,
+            sub,
+            wrap,
+            rows[q],
+            _COUNT,
+            no_i,
+            no_d,
+            no_o,
+            no_o,
+        )
     return out
 
 
@@ -269,8 +285,9 @@ def count_all(es, r2, key, start, boxes, nx, ny, nb, sub, wrap):
     both = np.ones(k, np.int64)
     no_i, no_d, no_o = np.empty(0, np.int32), np.empty(0), np.empty(0, np.int64)
     for p in range(k):
-        both[p] += _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, _BOTH, no_i,
-                         no_d, no_o, both)
+        both[p] += _walk(
+            es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, _BOTH, no_i, no_d, no_o, both
+        )
     return both
 
 
@@ -283,8 +300,9 @@ def _alloc(nnz):
 
 
 @numba.njit(cache=True, nogil=True)
-def _fill_block(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, order, indptr, idx, weights,
-                p0, p1):
+def _fill_block(
+    es, r2, key, start, boxes, nx, ny, nb, sub, wrap, order, indptr, idx, weights, p0, p1
+):
     """Fill the rows of sorted positions ``p0 <= p < p1`` (GIL released)."""
     for p in range(p0, p1):
         i = order[p]
@@ -292,8 +310,24 @@ def _fill_block(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, order, indptr,
         idx[lo] = i
         weights[lo] = 1.0
         d2s = np.empty(hi - lo - 1)
-        _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, _FILL, idx[lo + 1 : hi],
-              d2s, order, order)
+        _walk(
+            es,
+            r2,
+            key,
+            start,
+            boxes,
+            nx,
+            ny,
+            nb,
+            sub,
+            wrap,
+            p,
+            _FILL,
+            idx[lo + 1 : hi],
+            d2s,
+            order,
+            order,
+        )
         # The weights of the entries kept only: exp is the costliest step.
         for q in range(hi - lo - 1):
             weights[lo + 1 + q] = math.exp(-0.5 * d2s[q])
@@ -333,13 +367,35 @@ def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = 
     blocks = [(p0, min(p0 + step, k)) for p0 in range(0, k, step)]
     if workers is None:
         # Small builds stay on this thread: a pool costs ~1 ms to start.
-        workers = 1 if idx.shape[0] < 1_000_000 else (
-            len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-            else os.cpu_count() or 1)
+        workers = (
+            1
+            if idx.shape[0] < 1_000_000
+            else (
+                len(os.sched_getaffinity(0))
+                if hasattr(os, "sched_getaffinity")
+                else os.cpu_count() or 1
+            )
+        )
 
     def run(block):
-        _fill_block(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, order, indptr, idx,
-                    weights, block[0], block[1])
+        _fill_block(
+            es,
+            r2,
+            key,
+            start,
+            boxes,
+            nx,
+            ny,
+            nb,
+            sub,
+            wrap,
+            order,
+            indptr,
+            idx,
+            weights,
+            block[0],
+            block[1],
+        )
 
     if workers <= 1 or len(blocks) == 1:
         for block in blocks:

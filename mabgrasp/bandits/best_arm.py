@@ -110,8 +110,12 @@ def kl_bounds(mean: np.ndarray, n: np.ndarray, level: float, iters: int = 40):
     -------
     low, high : (K,) float
     """
-    return _kl_bounds(np.ascontiguousarray(mean, dtype=np.float64),
-                      np.ascontiguousarray(n, dtype=np.float64), float(level), int(iters))
+    return _kl_bounds(
+        np.ascontiguousarray(mean, dtype=np.float64),
+        np.ascontiguousarray(n, dtype=np.float64),
+        float(level),
+        int(iters),
+    )
 
 
 class KLLUCB(Policy):
@@ -134,8 +138,9 @@ class KLLUCB(Policy):
 
     state_keys = ("_ub", "_rate", "_all_pulled", "_t")
 
-    def __init__(self, delta: float = 0.05, alpha: float = 1.1, k1: float = 405.5,
-                 refresh: float = 0.01) -> None:
+    def __init__(
+        self, delta: float = 0.05, alpha: float = 1.1, k1: float = 405.5, refresh: float = 0.01
+    ) -> None:
         self.delta = check_real("delta", delta, 0.0, 1.0, low_open=True, high_open=True)
         self.alpha = check_real("alpha", alpha, 1.0, low_open=True)
         self.k1 = check_real("k1", k1, 0.0, low_open=True)

@@ -58,10 +58,10 @@ class PolicyContext:
             raise ConfigError(f"angles must have shape ({k},), got {np.shape(self.angles)}")
         if self.origin is not None and np.shape(self.origin) != (2,):
             raise ConfigError(f"origin must have shape (2,), got {np.shape(self.origin)}")
-        if self.embedding is not None and (np.ndim(self.embedding) != 2
-                                           or np.shape(self.embedding)[0] != k):
-            raise ConfigError(f"embedding must have shape ({k}, D), got "
-                              f"{np.shape(self.embedding)}")
+        if self.embedding is not None and (
+            np.ndim(self.embedding) != 2 or np.shape(self.embedding)[0] != k
+        ):
+            raise ConfigError(f"embedding must have shape ({k}, D), got {np.shape(self.embedding)}")
 
     def subset(self, arms, budget: int | None = None) -> PolicyContext:
         """The context of ``arms`` alone (a split-scheme subset), ``budget`` its own.
@@ -72,13 +72,18 @@ class PolicyContext:
         """
         arms = np.asarray(arms, dtype=np.int64)
         if self.embedding is not None:
-            return PolicyContext(arms.size, budget, seed=self.seed,
-                                 embedding=self.embedding[arms])
+            return PolicyContext(arms.size, budget, seed=self.seed, embedding=self.embedding[arms])
         if self.centers is None or self.angles is None:
             return PolicyContext(arms.size, budget, seed=self.seed)
         origin = self.centers.mean(axis=0) if self.origin is None else self.origin
-        return PolicyContext(arms.size, budget, centers=self.centers[arms],
-                             angles=self.angles[arms], seed=self.seed, origin=origin)
+        return PolicyContext(
+            arms.size,
+            budget,
+            centers=self.centers[arms],
+            angles=self.angles[arms],
+            seed=self.seed,
+            origin=origin,
+        )
 
     @classmethod
     def for_source(cls, source, budget: int | None = None, seed: int = 0) -> PolicyContext:
@@ -96,6 +101,7 @@ class PolicyContext:
                 from mabgrasp.bandits.embedding import grasp_embedding
 
                 approaches = f.approaches if f.approaches is not None else np.zeros_like(f.axes)
-                return cls(n, budget, seed=seed,
-                           embedding=grasp_embedding(f.centers, f.axes, approaches))
+                return cls(
+                    n, budget, seed=seed, embedding=grasp_embedding(f.centers, f.axes, approaches)
+                )
         return cls(n, budget, seed=seed)

@@ -58,8 +58,11 @@ DEFAULT_KERNEL = KernelConfig(center_scale=0.75, angle_scale=0.15, position="lin
 
 
 def _identity_lists(n: int) -> NeighbourLists:
-    return NeighbourLists(indptr=np.arange(n + 1, dtype=np.int64),
-                          indices=np.arange(n, dtype=np.int32), weights=np.ones(n, np.float32))
+    return NeighbourLists(
+        indptr=np.arange(n + 1, dtype=np.int64),
+        indices=np.arange(n, dtype=np.int32),
+        weights=np.ones(n, np.float32),
+    )
 
 
 class CorrelatedThompson(FusedPolicy, SplitsArms):
@@ -98,17 +101,25 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
     leader_prob = 1.0
     max_tries = 1
 
-    def __init__(self, kernel: KernelConfig | None = None, cap: float | None = 1000.0,
-                 recommend: str = "mean", level: float = 0.95, delta: float = 1e-3,
-                 features: GraspFeatures | None = None, split: str = "angle") -> None:
+    def __init__(
+        self,
+        kernel: KernelConfig | None = None,
+        cap: float | None = 1000.0,
+        recommend: str = "mean",
+        level: float = 0.95,
+        delta: float = 1e-3,
+        features: GraspFeatures | None = None,
+        split: str = "angle",
+    ) -> None:
         if split not in ("angle", "random"):
             raise ConfigError(f"split must be 'angle' or 'random', got {split!r}")
         self.split = split
         self.kernel = kernel if kernel is not None else DEFAULT_KERNEL
         if not isinstance(self.kernel, KernelConfig):
             raise ConfigError(f"kernel must be a KernelConfig, got {type(kernel).__name__}")
-        if cap is not None and not (isinstance(cap, int | float) and cap > 0
-                                    and not math.isnan(cap)):
+        if cap is not None and not (
+            isinstance(cap, int | float) and cap > 0 and not math.isnan(cap)
+        ):
             raise ConfigError(f"cap must be a positive number or None, got {cap!r}")
         if recommend not in ("mean", "lcb"):
             raise ConfigError(f"recommend must be 'mean' or 'lcb', got {recommend!r}")
@@ -120,8 +131,9 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
         self.rule = recommend
         self.level = float(level)
         self.delta = float(delta)
-        self.lists = None
-        self._features = None
+        self.lists: NeighbourLists | None = None
+        self._features: GraspFeatures | None = None
+        self._synced: BetaPosterior | None = None
         self._embedded = False
         if features is not None:
             self.set_features(features)
@@ -148,8 +160,7 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
         n = self.n_arms
         if self._features is None or self.split == "random":
             return np.array_split(rng.permutation(n), m)
-        phase = np.mod(2.0 * self._features.angles + rng.uniform(0.0, 2.0 * math.pi),
-                       2.0 * math.pi)
+        phase = np.mod(2.0 * self._features.angles + rng.uniform(0.0, 2.0 * math.pi), 2.0 * math.pi)
         return np.array_split(np.argsort(phase, kind="stable"), m)
 
     def prepare(self, context) -> None:
@@ -171,9 +182,14 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
             self._embedded = True
         elif getattr(context, "centers", None) is not None:
             new, f = GraspFeatures.of(context), self._features
-            same = (f is not None and f.n_arms == n
-                    and all(np.array_equal(getattr(f, a), getattr(new, a))
-                            for a in ("centers", "angles", "origin")))
+            same = (
+                f is not None
+                and f.n_arms == n
+                and all(
+                    np.array_equal(getattr(f, a), getattr(new, a))
+                    for a in ("centers", "angles", "origin")
+                )
+            )
             if not same:
                 self.set_features(new)
         if self.lists is None or self.lists.n_arms != n:
@@ -206,25 +222,65 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
     def select(self, posterior, rng, k=1):
         k = check_int("k", k, 1)
         self._sync(posterior)
-        return ts_choose(generator_key(rng), self.fs[EA], self.fs[EB], k, -1, self.index_f,
-                         self.index_i, self.index_g, self._ladder, self.delta, self.leader_prob,
-                         self.max_tries)
+        return ts_choose(
+            generator_key(rng),
+            self.fs[EA],
+            self.fs[EB],
+            k,
+            -1,
+            self.index_f,
+            self.index_i,
+            self.index_g,
+            self._ladder,
+            self.delta,
+            self.leader_prob,
+            self.max_tries,
+        )
 
     def observe(self, arms, rewards, posterior):
         self._sync(posterior)
-        lists = self.lists
-        corr_update(lists.indptr, lists.indices, lists.weights, posterior.alpha, posterior.beta,
-                    self.fs, np.ascontiguousarray(arms, dtype=np.int64),
-                    np.ascontiguousarray(rewards), self.cap)
+        lists = self._lists()
+        corr_update(
+            lists.indptr,
+            lists.indices,
+            lists.weights,
+            posterior.alpha,
+            posterior.beta,
+            self.fs,
+            np.ascontiguousarray(arms, dtype=np.int64),
+            np.ascontiguousarray(rewards),
+            self.cap,
+        )
+
+    def _lists(self) -> NeighbourLists:
+        """The neighbour lists of this run (:meth:`prepare` makes them)."""
+        if self.lists is None:
+            raise ConfigError(f"{self.name}: prepare() the policy before it decides")
+        return self.lists
 
     def fused_state(self, posterior) -> CorrelatedIndex:
         """The state the fused planning loops decide with and update."""
         self._sync(posterior)
-        lists = self.lists
-        index = ThompsonIndex(self.index_f, self.index_i, self.index_g, self._ladder,
-                              float(self.delta), float(self.leader_prob), int(self.max_tries))
-        return CorrelatedIndex(index, lists.indptr, lists.indices, lists.weights, self.fs,
-                               float(self.cap), self.fs[EA], self.fs[EB])
+        lists = self._lists()
+        index = ThompsonIndex(
+            self.index_f,
+            self.index_i,
+            self.index_g,
+            self._ladder,
+            float(self.delta),
+            float(self.leader_prob),
+            int(self.max_tries),
+        )
+        return CorrelatedIndex(
+            index,
+            lists.indptr,
+            lists.indices,
+            lists.weights,
+            self.fs,
+            float(self.cap),
+            self.fs[EA],
+            self.fs[EB],
+        )
 
     def smoothed(self, posterior: BetaPosterior, capped: bool = True):
         """The smoothed ``(alpha, beta)``: this policy's (``capped``) or Dex-Net's
@@ -246,8 +302,10 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
         return int(arm)
 
     def __repr__(self) -> str:
-        return (f"{type(self).__name__}(kernel={self.kernel!r}, cap={self.cap}, "
-                f"recommend={self.rule!r})")
+        return (
+            f"{type(self).__name__}(kernel={self.kernel!r}, cap={self.cap}, "
+            f"recommend={self.rule!r})"
+        )
 
 
 class CorrelatedTopTwo(CorrelatedThompson):
@@ -317,14 +375,23 @@ class DexNetCorrelated(CorrelatedThompson):
 
     name = "dexnet"
 
-    def __init__(self, center_scale: float | None = None, angle_scale: float | None = None,
-                 level: float = 0.5, features: GraspFeatures | None = None,
-                 kernel: KernelConfig | None = None, split: str = "angle") -> None:
+    def __init__(
+        self,
+        center_scale: float | None = None,
+        angle_scale: float | None = None,
+        level: float = 0.5,
+        features: GraspFeatures | None = None,
+        kernel: KernelConfig | None = None,
+        split: str = "angle",
+    ) -> None:
         base = KernelConfig()
         if kernel is None:
             kernel = KernelConfig(
                 center_scale=base.center_scale if center_scale is None else center_scale,
                 angle_scale=base.angle_scale if angle_scale is None else angle_scale,
-                tol=0.01, periodic=False)
-        super().__init__(kernel=kernel, cap=None, recommend="lcb", level=level,
-                         features=features, split=split)
+                tol=0.01,
+                periodic=False,
+            )
+        super().__init__(
+            kernel=kernel, cap=None, recommend="lcb", level=level, features=features, split=split
+        )

@@ -117,5 +117,9 @@ def embedding_lists(e: np.ndarray, tol: float = 0.01) -> NeighbourLists:
     order = np.lexsort((cols, own, rows))
     indptr = np.zeros(k + 1, np.int64)
     np.cumsum(np.bincount(rows, minlength=k), out=indptr[1:])
-    return NeighbourLists(indptr=indptr, indices=cols[order].astype(np.int32),
-                          weights=wts[order].astype(np.float32), tol=float(tol))
+    return NeighbourLists(
+        indptr=indptr,
+        indices=cols[order].astype(np.int32),
+        weights=wts[order].astype(np.float32),
+        tol=float(tol),
+    )

@@ -76,8 +76,9 @@ class Policy:
         missing = set(self.state_keys) - set(state)
         extra = set(state) - set(self.state_keys)
         if missing or extra:
-            raise ConfigError(f"{self.name} state: missing {sorted(missing)}, "
-                              f"unexpected {sorted(extra)}")
+            raise ConfigError(
+                f"{self.name} state: missing {sorted(missing)}, unexpected {sorted(extra)}"
+            )
         for k in self.state_keys:
             v = state[k]
             setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
@@ -248,8 +249,14 @@ class SequentialHalving(Policy):
         k = _check_k(k, posterior.n_arms)
         take = self._queue[self._pos : self._pos + k]
         if take.size < k:
-            take = np.concatenate([take, np.repeat(take[-1:] if take.size else
-                                                   np.flatnonzero(self.alive)[:1], k - take.size)])
+            take = np.concatenate(
+                [
+                    take,
+                    np.repeat(
+                        take[-1:] if take.size else np.flatnonzero(self.alive)[:1], k - take.size
+                    ),
+                ]
+            )
         self._pos += k
         return take.astype(np.int64)
 
@@ -318,8 +325,9 @@ class GittinsIndexPolicy(Policy):
         if len(arms) == 1:
             # The sequential case: one unchecked read, not a vectorised lookup.
             k = int(arms[0])
-            self._index[k] = self.table.index_one(float(posterior.alpha[k]),
-                                                  float(posterior.beta[k]))
+            self._index[k] = self.table.index_one(
+                float(posterior.alpha[k]), float(posterior.beta[k])
+            )
             return
         u = np.unique(arms)
         self._index[u] = self.table.index(posterior.alpha[u], posterior.beta[u])

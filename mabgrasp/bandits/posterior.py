@@ -161,10 +161,10 @@ class BetaPosterior:
             Observed rewards.
         """
         if len(arms) == 1 and len(rewards) == 1:
-            k, r = int(arms[0]), float(rewards[0])
+            k, r1 = int(arms[0]), float(rewards[0])
             if not 0 <= k < self.alpha.shape[0]:
                 raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
-            _add_one(self.alpha, self.beta, k, r)
+            _add_one(self.alpha, self.beta, k, r1)
             return
         arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
         r = np.ascontiguousarray(rewards, dtype=np.float64).ravel()
@@ -240,11 +240,15 @@ class BetaPosterior:
         a, b = self._params(arms)
         tail = 0.5 * (1.0 - level)
         if np.ndim(a) == 0:
-            lo, hi = beta_interval(np.array([a], dtype=np.float64),
-                                   np.array([b], dtype=np.float64), tail)
+            lo, hi = beta_interval(
+                np.array([a], dtype=np.float64), np.array([b], dtype=np.float64), tail
+            )
             return float(lo[0]), float(hi[0])
-        return beta_interval(np.ascontiguousarray(a, dtype=np.float64),
-                             np.ascontiguousarray(b, dtype=np.float64), tail)
+        return beta_interval(
+            np.ascontiguousarray(a, dtype=np.float64),
+            np.ascontiguousarray(b, dtype=np.float64),
+            tail,
+        )
 
     def best(self, rng: np.random.Generator) -> int:
         """The best-arm estimate: highest posterior mean, ties broken at random."""

@@ -8,8 +8,12 @@ is one line in :data:`_POLICIES`: its name, module and class.
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
 from mabgrasp.errors import ConfigError
+
+if TYPE_CHECKING:
+    from mabgrasp.bandits.policies import Policy
 
 #: name -> (module, class); the order is the order the CLI lists them in.
 _POLICIES = {
@@ -31,7 +35,7 @@ _POLICIES = {
 POLICY_NAMES = tuple(_POLICIES)
 
 
-def policy_class(name: str) -> type:
+def policy_class(name: str) -> type[Policy]:
     """The class registered under ``name``; :class:`ConfigError` if there is none."""
     if name not in _POLICIES:
         raise ConfigError(f"unknown policy {name!r}; choose from {', '.join(POLICY_NAMES)}")
@@ -65,9 +69,10 @@ def _canonical(value):
         items = [_canonical(v) for v in value]
         return None if any(i is _OPAQUE for i in items) else tuple(items)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return (type(value).__name__,
-                tuple((f.name, _canonical(getattr(value, f.name)))
-                      for f in dataclasses.fields(value)))
+        return (
+            type(value).__name__,
+            tuple((f.name, _canonical(getattr(value, f.name))) for f in dataclasses.fields(value)),
+        )
     return _OPAQUE
 
 
@@ -106,7 +111,7 @@ def policy_params(name: str, kwargs=()) -> tuple:
         if c is object or "__init__" not in vars(c):
             continue
         more = False
-        for p in list(inspect.signature(c.__init__).parameters.values())[1:]:
+        for p in list(inspect.signature(vars(c)["__init__"]).parameters.values())[1:]:
             if p.kind is p.VAR_KEYWORD:
                 more = True
             elif p.kind is not p.VAR_POSITIONAL and p.default is not p.empty:
@@ -117,9 +122,15 @@ def policy_params(name: str, kwargs=()) -> tuple:
     policy = cls(**given)
     attrs: dict = {}
     for c in reversed(cls.__mro__[:-1]):
-        attrs.update({k: v for k, v in vars(c).items()
-                      if not k.startswith("__") and not callable(v)
-                      and not isinstance(v, property | classmethod | staticmethod)})
+        attrs.update(
+            {
+                k: v
+                for k, v in vars(c).items()
+                if not k.startswith("__")
+                and not callable(v)
+                and not isinstance(v, property | classmethod | staticmethod)
+            }
+        )
     attrs.update(vars(policy))
 
     def plain(d: dict) -> tuple:

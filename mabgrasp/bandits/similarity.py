@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 
@@ -43,7 +44,7 @@ from mabgrasp.bandits._neighbours import buckets, count_all, count_rows, fill_ro
 from mabgrasp.errors import ConfigError, check_int
 
 
-def _check_scale(name: str, value: object) -> float:
+def _check_scale(name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -107,8 +108,9 @@ class KernelConfig:
             raise ConfigError(f"tol must be in (0, 1), got {self.tol!r}")
         object.__setattr__(self, "tol", tol)
         if self.max_neighbors is not None:
-            object.__setattr__(self, "max_neighbors",
-                               check_int("max_neighbors", self.max_neighbors, 1))
+            object.__setattr__(
+                self, "max_neighbors", check_int("max_neighbors", self.max_neighbors, 1)
+            )
         if not isinstance(self.periodic, bool):
             raise ConfigError(f"periodic must be a bool, got {self.periodic!r}")
         if self.position not in ("center", "line"):
@@ -146,8 +148,9 @@ class GraspFeatures:
         c = np.ascontiguousarray(self.centers, dtype=np.float64)
         a = np.ascontiguousarray(self.angles, dtype=np.float64).ravel()
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] != a.shape[0] or a.shape[0] < 1:
-            raise ConfigError(f"centers must be (K, 2) and angles (K,), got {c.shape} and "
-                              f"{a.shape}")
+            raise ConfigError(
+                f"centers must be (K, 2) and angles (K,), got {c.shape} and {a.shape}"
+            )
         if not (np.isfinite(c).all() and np.isfinite(a).all()):
             raise ConfigError("grasp centres and angles must be finite")
         o = c.mean(axis=0) if self.origin is None else np.asarray(self.origin, np.float64)
@@ -181,11 +184,13 @@ def _positions(cfg: KernelConfig, x: GraspFeatures, origin: np.ndarray) -> np.nd
     return origin + rho[:, None] * n
 
 
-def _embed(cfg: KernelConfig, x: GraspFeatures, origin: np.ndarray | None = None
-           ) -> np.ndarray:
+def _embed(cfg: KernelConfig, x: GraspFeatures, origin: np.ndarray | None = None) -> np.ndarray:
     """(K, 4) points whose squared distance is the kernel's exponent times 2
     (``origin``, the lines' reference point, defaults to ``x.origin``)."""
-    u = _positions(cfg, x, x.origin if origin is None else origin) / cfg.center_scale
+    u = (
+        _positions(cfg, x, cast(np.ndarray, x.origin if origin is None else origin))
+        / cfg.center_scale
+    )
     if cfg.periodic:
         w = np.stack([np.cos(2.0 * x.angles), np.sin(2.0 * x.angles)], axis=1)
         w /= 2.0 * cfg.angle_scale
@@ -194,8 +199,7 @@ def _embed(cfg: KernelConfig, x: GraspFeatures, origin: np.ndarray | None = None
     return np.ascontiguousarray(np.concatenate([u, w], axis=1))
 
 
-def grasp_kernel(cfg: KernelConfig, x: GraspFeatures, y: GraspFeatures | None = None
-                 ) -> np.ndarray:
+def grasp_kernel(cfg: KernelConfig, x: GraspFeatures, y: GraspFeatures | None = None) -> np.ndarray:
     """Dense kernel matrix ``k(x_i, y_j)`` (for tests and small problems).
 
     Parameters
@@ -299,8 +303,9 @@ def neighbour_lists(cfg: KernelConfig, x: GraspFeatures) -> NeighbourLists:
         rows = np.random.default_rng(0).permutation(k)[: min(k, 2000)]
         for _ in range(8):
             es, key_s, order, start, boxes, nx, ny, nb, sub, wrap = grid
-            mean = float(count_rows(es, r * r, key_s, start, boxes, nx, ny, nb, sub, wrap,
-                                    rows).mean())
+            mean = float(
+                count_rows(es, r * r, key_s, start, boxes, nx, ny, nb, sub, wrap, rows).mean()
+            )
             if mean <= m:
                 break
             # Row lengths grow about as the cube of the reach (centres on an
@@ -316,5 +321,6 @@ def neighbour_lists(cfg: KernelConfig, x: GraspFeatures) -> NeighbourLists:
     indices, weights = fill_rows(grid, r2, indptr)
     if m is not None and np.diff(indptr).max() > m:
         indptr, indices, weights = truncate(indptr, indices, weights, int(m))
-    return NeighbourLists(indptr=indptr, indices=indices, weights=weights,
-                          tol=float(math.exp(-0.5 * r * r)))
+    return NeighbourLists(
+        indptr=indptr, indices=indices, weights=weights, tol=float(math.exp(-0.5 * r * r))
+    )

@@ -14,8 +14,9 @@ from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
 
 
-def batch_size(policy: Policy, posterior: BetaPosterior, room: int,
-               width: int | None = None) -> int:
+def batch_size(
+    policy: Policy, posterior: BetaPosterior, room: int, width: int | None = None
+) -> int:
     """Pulls of the next decision.
 
     A policy's ``max_batch`` is how many pulls it may take before it must see
@@ -47,8 +48,9 @@ def batch_size(policy: Policy, posterior: BetaPosterior, room: int,
     return max(1, min(int(room), int(k)))
 
 
-def step(policy: Policy, posterior: BetaPosterior, counts: np.ndarray,
-         rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
+def step(
+    policy: Policy, posterior: BetaPosterior, counts: np.ndarray, rng: np.random.Generator, k: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Choose ``k`` pulls and number them.
 
     Parameters
@@ -71,8 +73,7 @@ def step(policy: Policy, posterior: BetaPosterior, counts: np.ndarray,
     return arms, assign_pull_indices(counts, arms)
 
 
-def apply(policy: Policy, posterior: BetaPosterior, arms: np.ndarray,
-          rewards: np.ndarray) -> None:
+def apply(policy: Policy, posterior: BetaPosterior, arms: np.ndarray, rewards: np.ndarray) -> None:
     """Learn the rewards of a step: the posterior first, then the policy's hook."""
     posterior.update(arms, rewards)
     policy.observe(arms, rewards, posterior)

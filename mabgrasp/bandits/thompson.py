@@ -73,14 +73,33 @@ class _IndexedThompson(FusedPolicy):
     def _state(self, posterior) -> ThompsonIndex:
         if getattr(self, "_fs", None) is None or self._fs.shape[1] != posterior.n_arms:
             self.reset(posterior.n_arms, getattr(self, "budget", None))
-        return ThompsonIndex(self._fs, self._ist, self._gs, self._ladder, float(self.delta),
-                             float(self.leader_prob), int(self.max_tries))
+        return ThompsonIndex(
+            self._fs,
+            self._ist,
+            self._gs,
+            self._ladder,
+            float(self.delta),
+            float(self.leader_prob),
+            int(self.max_tries),
+        )
 
     def select(self, posterior, rng, k=1):
         k = _check_k(k, posterior.n_arms)
         ix = self._state(posterior)
-        return ts_choose(generator_key(rng), posterior.alpha, posterior.beta, k, -1, ix.fs,
-                         ix.ist, ix.gs, ix.ladder, ix.delta, ix.leader_prob, ix.max_tries)
+        return ts_choose(
+            generator_key(rng),
+            posterior.alpha,
+            posterior.beta,
+            k,
+            -1,
+            ix.fs,
+            ix.ist,
+            ix.gs,
+            ix.ladder,
+            ix.delta,
+            ix.leader_prob,
+            ix.max_tries,
+        )
 
     def fused_state(self, posterior) -> ThompsonIndex:
         """The index the fused planning loops decide with."""

@@ -230,7 +230,7 @@ def _rung(ladder, s, a, b, j):
     """
     x = ladder[s, j]
     if x != x:
-        g = 0.5 ** j
+        g = 0.5**j
         x = _solo_bound(a, b, g, _normal_start(a, b, g))
         ladder[s, j] = x
     return x
@@ -361,8 +361,9 @@ def _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob, max_t
 
 
 @numba.njit(cache=True)
-def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, leader_prob=1.0,
-              max_tries=100):
+def ts_choose(
+    key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, leader_prob=1.0, max_tries=100
+):
     """Arms chosen by ``n_draws`` independent Thompson (or top-two) decisions.
 
     Parameters
@@ -396,8 +397,9 @@ def ts_choose(key, alpha, beta, n_draws, exclude, fs, ist, gs, ladder, delta, le
             arg, n = _one_argmax(seed, n, alpha, beta, fs, ist, gs, ladder, delta, exclude)
             gs[_META, _LAST] = arg
         else:
-            arg, n = _decide(seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob,
-                             max_tries)
+            arg, n = _decide(
+                seed, n, alpha, beta, fs, ist, gs, ladder, delta, leader_prob, max_tries
+            )
         out[d] = arg
     return out
 
@@ -416,8 +418,19 @@ def index_start(index, key, alpha, beta):
 def index_decide(index, seed, n, alpha, beta):
     """One Thompson (or top-two) decision; returns ``(arm, next n)``, ``n``
     being the position in the draw stream ``seed``."""
-    return _decide(seed, n, alpha, beta, index.fs, index.ist, index.gs, index.ladder,
-                   index.delta, index.leader_prob, index.max_tries)
+    return _decide(
+        seed,
+        n,
+        alpha,
+        beta,
+        index.fs,
+        index.ist,
+        index.gs,
+        index.ladder,
+        index.delta,
+        index.leader_prob,
+        index.max_tries,
+    )
 
 
 @numba.njit(inline="always", cache=True)

@@ -57,15 +57,20 @@ class UCB(Policy):
     name = "ucb"
 
     def __init__(self, c: float = 6.0) -> None:
-        if isinstance(c, bool) or not isinstance(c, int | float) or not c > 0 \
-                or not math.isfinite(c):
+        if (
+            isinstance(c, bool)
+            or not isinstance(c, int | float)
+            or not c > 0
+            or not math.isfinite(c)
+        ):
             raise ConfigError(f"c must be a finite number > 0, got {c!r}")
         self.c = float(c)
 
     def select(self, posterior: BetaPosterior, rng: np.random.Generator, k: int = 1):
         _check_k(k, posterior.n_arms)
-        score = ucb_scores(posterior.alpha, posterior.beta, posterior.alpha0, posterior.beta0,
-                           self.c)
+        score = ucb_scores(
+            posterior.alpha, posterior.beta, posterior.alpha0, posterior.beta0, self.c
+        )
         return argmax_random_tie(score, rng, 1)
 
     def __repr__(self) -> str:

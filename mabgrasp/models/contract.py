@@ -38,8 +38,7 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError
 
-__all__ = ["ArmFeatures", "CachedRewards", "GraspModel", "LiveRewards", "RewardSource",
-           "model_of"]
+__all__ = ["ArmFeatures", "CachedRewards", "GraspModel", "LiveRewards", "RewardSource", "model_of"]
 
 
 class RewardSource(Protocol):
@@ -78,8 +77,9 @@ class CachedRewards(Protocol):
     """A reward source whose rewards are cheap lookups (outcome tables,
     synthetic arms): the fused loop caches them ahead, a row per arm."""
 
-    def rewards_ahead(self, arms: np.ndarray, starts: np.ndarray,
-                      width: int) -> tuple[np.ndarray, np.ndarray]:
+    def rewards_ahead(
+        self, arms: np.ndarray, starts: np.ndarray, width: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Rewards of pulls ``starts[i] ... starts[i] + width - 1`` of ``arms[i]``.
 
         Returns

@@ -74,8 +74,10 @@ class OutcomeTable:
         arms = np.asarray(arms, dtype=np.int64).ravel()
         starts = np.asarray(starts, dtype=np.int64).ravel()
         j = (starts[:, None] + np.arange(width)[None, :]) % self.outcomes.shape[1]
-        return (self.outcomes[arms[:, None], j].astype(np.uint8),
-                np.full(arms.size, width, np.int64))
+        return (
+            self.outcomes[arms[:, None], j].astype(np.uint8),
+            np.full(arms.size, width, np.int64),
+        )
 
     def p_f(self) -> np.ndarray:
         return self.outcomes.mean(axis=1)

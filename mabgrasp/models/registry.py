@@ -20,8 +20,16 @@ from mabgrasp.errors import ConfigError, DatasetError, ShapeError
 from mabgrasp.models.contract import GraspModel
 
 __all__ = [
-    "ENTRY_POINT_GROUP", "MESH_SUFFIXES", "ModelModule", "build_model", "builtin_names",
-    "check_input", "expand_inputs", "input_files", "model_kind", "model_modules",
+    "ENTRY_POINT_GROUP",
+    "MESH_SUFFIXES",
+    "ModelModule",
+    "build_model",
+    "builtin_names",
+    "check_input",
+    "expand_inputs",
+    "input_files",
+    "model_kind",
+    "model_modules",
 ]
 
 
@@ -52,6 +60,7 @@ class ModelModule(Protocol):
         """The model of ``spec`` under the resolved configuration ``cfg``, or
         without one from the model's own keyword ``options``."""
         ...
+
 
 #: Entry-point group through which other distributions add grasp models.
 ENTRY_POINT_GROUP = "mabgrasp.models"
@@ -111,8 +120,9 @@ def model_kind(spec: Any) -> str:
     return "planar"
 
 
-def build_model(spec: Any, cfg: Any = None, *, kind: str | None = None,
-                **options: Any) -> GraspModel:
+def build_model(
+    spec: Any, cfg: Any = None, *, kind: str | None = None, **options: Any
+) -> GraspModel:
     """The grasp model of ``spec`` under the resolved configuration ``cfg``.
 
     Parameters
@@ -175,8 +185,11 @@ def input_files(folder: str | Path, *, recursive: bool = False) -> list[Path]:
     dirs = [d]
     if recursive:
         # Not hidden folders (.git, .cache) nor anything below them.
-        dirs += sorted(p for p in d.rglob("*") if p.is_dir()
-                       and not any(part.startswith(".") for part in p.relative_to(d).parts))
+        dirs += sorted(
+            p
+            for p in d.rglob("*")
+            if p.is_dir() and not any(part.startswith(".") for part in p.relative_to(d).parts)
+        )
     out: list[Path] = []
     for sub in dirs:
         files = [p for p in sub.iterdir() if p.is_file()]
@@ -188,8 +201,9 @@ def input_files(folder: str | Path, *, recursive: bool = False) -> list[Path]:
     return out
 
 
-def expand_inputs(specs: str | os.PathLike[str] | Iterable[Any], *,
-                  recursive: bool = False) -> list[str]:
+def expand_inputs(
+    specs: str | os.PathLike[str] | Iterable[Any], *, recursive: bool = False
+) -> list[str]:
     """Object keys of ``specs``: each folder becomes its input files
     (:func:`input_files`), files become absolute paths, built-in names stay;
     duplicates are dropped.

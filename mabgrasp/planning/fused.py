@@ -179,10 +179,19 @@ class FusedLoop:
         self.cache_width = int(cache_width)
         ids = getattr(source, "arm_ids", None)
         n = int(source.n_arms)
-        self._ids = (np.arange(n, dtype=np.int64) if ids is None
-                     else np.ascontiguousarray(ids, dtype=np.int64))
+        self._ids = (
+            np.arange(n, dtype=np.int64)
+            if ids is None
+            else np.ascontiguousarray(ids, dtype=np.int64)
+        )
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._buf = (np.empty(0, np.int64), np.empty(0, np.uint8))
+
+    def _cached_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cached path's reward rows, their bases and valid lengths."""
+        if self._cache is None:
+            raise RuntimeError("the cached rows are made on the first cached run")
+        return self._cache
 
     def run(self, key, posterior, counts: np.ndarray, room: int):
         """Up to ``room`` pulls (at least one), updating ``posterior``, ``counts``
@@ -217,19 +226,42 @@ class FusedLoop:
             # this geometry is part of what a seed produces: keep it.
             n = posterior.n_arms
             rewards, lengths = self.source.rewards_ahead(
-                np.arange(n), np.zeros(n, np.int64), self.cache_width)
-            self._cache = (np.ascontiguousarray(rewards, dtype=np.uint8), np.zeros(n, np.int64),
-                           np.asarray(lengths, dtype=np.int64).copy())
+                np.arange(n), np.zeros(n, np.int64), self.cache_width
+            )
+            self._cache = (
+                np.ascontiguousarray(rewards, dtype=np.uint8),
+                np.zeros(n, np.int64),
+                np.asarray(lengths, dtype=np.int64).copy(),
+            )
         out_arms, out_rewards = self._buf[0][:room], self._buf[1][:room]
         state = self.policy.fused_state(posterior)
         t_b = pc()
         if self.mode == "cached":
-            done, pending = run_cached(key, posterior.alpha, posterior.beta, counts,
-                                       *self._cache, out_arms, out_rewards, state)
+            cache, base, avail = self._cached_rows()
+            done, pending = run_cached(
+                key,
+                posterior.alpha,
+                posterior.beta,
+                counts,
+                cache,
+                base,
+                avail,
+                out_arms,
+                out_rewards,
+                state,
+            )
         else:
-            done, pending = run_live(key, posterior.alpha, posterior.beta, counts,
-                                     self.source.live_rewards(), self._ids, out_arms,
-                                     out_rewards, state)
+            done, pending = run_live(
+                key,
+                posterior.alpha,
+                posterior.beta,
+                counts,
+                self.source.live_rewards(),
+                self._ids,
+                out_arms,
+                out_rewards,
+                state,
+            )
         t_c = pc()
         sample = t_b - t_a
         if pending >= 0:
@@ -247,7 +279,7 @@ class FusedLoop:
         if self.mode == "cached":
             rewards, lengths = self.source.rewards_ahead(arms, j, self.cache_width)
             if lengths[0] > 0:
-                cache, base, avail = self._cache
+                cache, base, avail = self._cached_rows()
                 cache[arm, : lengths[0]] = rewards[0, : lengths[0]]
                 base[arm] = j[0]
                 avail[arm] = lengths[0]

@@ -28,8 +28,9 @@ def check_pixel_size(value: float | None) -> float | None:
     return check_real("pixel_size (metres)", value, 0.0, low_open=True)
 
 
-def top_grasps(model, posterior, n: int, pixel_size: float | None = None,
-               level: float = 0.95) -> list[dict]:
+def top_grasps(
+    model, posterior, n: int, pixel_size: float | None = None, level: float = 0.95
+) -> list[dict]:
     """The ``n`` arms of highest posterior mean, best first, with their geometry.
 
     Parameters
@@ -61,15 +62,22 @@ def top_grasps(model, posterior, n: int, pixel_size: float | None = None,
     rows = []
     for i, k in enumerate(order.tolist()):
         g = model.grasp(k)
-        row = {"arm": int(k), "p_f": float(mean[k]), "ci_low": float(lo[i]),
-               "ci_high": float(hi[i]), "pulls": int(round(float(pulls[i]))), **g}
+        row = {
+            "arm": int(k),
+            "p_f": float(mean[k]),
+            "ci_low": float(lo[i]),
+            "ci_high": float(hi[i]),
+            "pulls": int(round(float(pulls[i]))),
+            **g,
+        }
         row.update(model.frames(k, g, pixel_size=pixel_size))
         rows.append(row)
     return rows
 
 
-def plan_json(model, result, posterior=None, *, top: int | None = None,
-              pixel_size: float | None = None) -> dict:
+def plan_json(
+    model, result, posterior=None, *, top: int | None = None, pixel_size: float | None = None
+) -> dict:
     """The ``mabgrasp plan --json`` object (schema 2) of one plan.
 
     Parameters
@@ -107,20 +115,26 @@ def describe_frames(d: dict) -> list[str]:
         if not g:
             continue
         c = g["center"]
-        text = f"in the image ({unit}): centre ({c[0] * scale:.1f}, {c[1] * scale:.1f})" \
+        text = (
+            f"in the image ({unit}): centre ({c[0] * scale:.1f}, {c[1] * scale:.1f})"
             f"  angle {math.degrees(g['angle_rad']):.1f} deg"
+        )
         if g["width"] is not None:
             text += f"  width {g['width'] * scale:.1f}"
         if g["contacts"] is not None:
             a, b = g["contacts"]
-            text += f"  contacts ({a[0] * scale:.1f}, {a[1] * scale:.1f}) " \
+            text += (
+                f"  contacts ({a[0] * scale:.1f}, {a[1] * scale:.1f}) "
                 f"({b[0] * scale:.1f}, {b[1] * scale:.1f})"
+            )
         lines.append(text)
     for i, row in enumerate(d.get("top") or []):
         pix = row.get("pixel") or {}
         where = ""
         if pix:
             where = f"  centre ({pix['center'][0]:.1f}, {pix['center'][1]:.1f}) px"
-        lines.append(f"#{i + 1} arm {row['arm']}: P_F {row['p_f']:.3f} "
-                     f"[{row['ci_low']:.3f}, {row['ci_high']:.3f}]  {row['pulls']} pulls{where}")
+        lines.append(
+            f"#{i + 1} arm {row['arm']}: P_F {row['p_f']:.3f} "
+            f"[{row['ci_low']:.3f}, {row['ci_high']:.3f}]  {row['pulls']} pulls{where}"
+        )
     return lines

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import cast
 
 import numpy as np
 
@@ -56,12 +57,21 @@ from mabgrasp.rng import (
     generator,
 )
 
-__all__ = ["Planner", "PlanResult", "Trace", "assign_pull_indices", "build_stopping", "plan",
-           "as_problem", "pulls_to_within"]
+__all__ = [
+    "Planner",
+    "PlanResult",
+    "Trace",
+    "assign_pull_indices",
+    "build_stopping",
+    "plan",
+    "as_problem",
+    "pulls_to_within",
+]
 
 
-def build_stopping(max_pulls: int, epsilon: float | None = None, rule: str = "interval",
-                   level: float = 0.95) -> StoppingRule:
+def build_stopping(
+    max_pulls: int, epsilon: float | None = None, rule: str = "interval", level: float = 0.95
+) -> StoppingRule:
     """The budget, optionally combined with Eq. 5 (``rule="interval"``) or the
     separation rule (``rule="separation"``) at width ``epsilon``."""
     stop: StoppingRule = AnyOf((Budget(check_int("max_pulls", max_pulls, 1)),))
@@ -117,10 +127,21 @@ class Planner:
         Not counted in ``pulls``. 0 (default): off.
     """
 
-    def __init__(self, source, policy: Policy | str, stopping: StoppingRule, *, seed: int = 0,
-                 check_every: int | None = None, progress: bool = False,
-                 alpha0: float = 1.0, beta0: float = 1.0, fused: bool = True,
-                 init_pulls: int = 0, verify_pulls: int = 0) -> None:
+    def __init__(
+        self,
+        source,
+        policy: Policy | str,
+        stopping: StoppingRule,
+        *,
+        seed: int = 0,
+        check_every: int | None = None,
+        progress: bool = False,
+        alpha0: float = 1.0,
+        beta0: float = 1.0,
+        fused: bool = True,
+        init_pulls: int = 0,
+        verify_pulls: int = 0,
+    ) -> None:
         self.source = source
         policy = make_policy(policy) if isinstance(policy, str) else policy
         self.stopping = stopping
@@ -147,10 +168,11 @@ class Planner:
         self.stop_reason = "running"
         #: Seconds of the planner's own checks (recommendations, stopping rules).
         self._t_check = 0.0
-        self._t0 = None
+        self._t0 = 0.0
         self._elapsed = 0.0
-        self._stepper = Stepper(policy, self.posterior, self.counts, self.rng,
-                                source=source, fused=fused)
+        self._stepper = Stepper(
+            policy, self.posterior, self.counts, self.rng, source=source, fused=fused
+        )
 
     @property
     def policy(self) -> Policy:
@@ -183,17 +205,24 @@ class Planner:
         self._stepper.pull(arms, assign_pull_indices(self.counts, arms))
         return k
 
-    def _recommend_rng(self) -> DeferredGenerator:
+    def _recommend_rng(self) -> np.random.Generator:
         # Tie-breaks of recommendations have a stream of their own, a function of
         # (seed, pulls): how often the planner checks changes no decision. Made
         # only if a recommendation draws (most find no tie).
-        return DeferredGenerator(self.seed, TAG_RECOMMEND, self.pulls)
+        # A DeferredGenerator stands in for the Generator it makes on first use.
+        return cast(np.random.Generator, DeferredGenerator(self.seed, TAG_RECOMMEND, self.pulls))
 
     def _record(self) -> bool:
         best = self.policy.recommend(self.posterior, self._recommend_rng())
         lo, hi = self.posterior.interval(best)
-        self.trace.append(self.pulls, best, self.posterior.mean(best), lo, hi,
-                          self._elapsed + (time.perf_counter() - self._t0))
+        self.trace.append(
+            self.pulls,
+            best,
+            self.posterior.mean(best),
+            lo,
+            hi,
+            self._elapsed + (time.perf_counter() - self._t0),
+        )
         fired = self.stopping.which(self.posterior, best, self.pulls)
         if fired:
             self.stop_reason = fired
@@ -257,20 +286,39 @@ class Planner:
                 self._verified[best] = verify(self.source, int(best), self.verify_pulls)
             verified = self._verified[best]
         return PlanResult(
-            best_arm=int(best), p_f=float(self.posterior.mean(best)), ci_low=float(lo),
-            ci_high=float(hi), pulls=int(self.pulls), wall_s=float(self._elapsed),
+            best_arm=int(best),
+            p_f=float(self.posterior.mean(best)),
+            ci_low=float(lo),
+            ci_high=float(hi),
+            pulls=int(self.pulls),
+            wall_s=float(self._elapsed),
             decision_s=float(self._stepper.decide_s + self._t_check),
             sampling_s=float(self._stepper.sample_s),
-            policy=self.policy.name, seed=self.seed, stop_reason=self.stop_reason,
-            trace=self.trace.arrays(), grasp=grasp, verified=verified,
+            policy=self.policy.name,
+            seed=self.seed,
+            stop_reason=self.stop_reason,
+            trace=self.trace.arrays(),
+            grasp=grasp,
+            verified=verified,
         )
 
 
-def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int = 1000,
-         max_pulls: int = 10_000, epsilon: float | None = None, rule: str = "interval",
-         seed: int = 0, crn: bool = True, check_every: int | None = None,
-         progress: bool = False, init_pulls: int = 0, verify_pulls: int = 0,
-         **problem_kwargs) -> PlanResult:
+def plan(
+    shape_or_problem,
+    policy: str | Policy = "thompson",
+    *,
+    n_grasps: int = 1000,
+    max_pulls: int = 10_000,
+    epsilon: float | None = None,
+    rule: str = "interval",
+    seed: int = 0,
+    crn: bool = True,
+    check_every: int | None = None,
+    progress: bool = False,
+    init_pulls: int = 0,
+    verify_pulls: int = 0,
+    **problem_kwargs,
+) -> PlanResult:
     """Plan a grasp in this process.
 
     Parameters
@@ -308,9 +356,16 @@ def plan(shape_or_problem, policy: str | Policy = "thompson", *, n_grasps: int =
     """
     stop = build_stopping(max_pulls, epsilon, rule)
     problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
-    planner = Planner(problem.sampler(seed, crn=crn), policy, stop, seed=seed,
-                      check_every=check_every, progress=progress, init_pulls=init_pulls,
-                      verify_pulls=verify_pulls)
+    planner = Planner(
+        problem.sampler(seed, crn=crn),
+        policy,
+        stop,
+        seed=seed,
+        check_every=check_every,
+        progress=progress,
+        init_pulls=init_pulls,
+        verify_pulls=verify_pulls,
+    )
     return planner.run()
 
 
@@ -325,8 +380,9 @@ def as_problem(obj, *, n_grasps: int = 1000, seed: int = 0, **options) -> GraspM
     return build_model(obj, None, n_grasps=n_grasps, seed=seed, **options)
 
 
-def pulls_to_within(trace_pulls: np.ndarray, trace_best: np.ndarray, true_pf: np.ndarray,
-                    tol: float = 0.03) -> float:
+def pulls_to_within(
+    trace_pulls: np.ndarray, trace_best: np.ndarray, true_pf: np.ndarray, tol: float = 0.03
+) -> float:
     """First trace pull count after which the chosen grasp stays within ``tol``
     (relative) of the best true P_F; ``inf`` if it never settles.
 

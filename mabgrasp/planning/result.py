@@ -36,8 +36,9 @@ class Trace:
     ci_high: list = field(default_factory=list)
     wall_s: list = field(default_factory=list)
 
-    def append(self, pulls: int, best: int, mean: float, ci_low: float, ci_high: float,
-               wall_s: float) -> None:
+    def append(
+        self, pulls: int, best: int, mean: float, ci_low: float, ci_high: float, wall_s: float
+    ) -> None:
         """Add the row of one check point."""
         self.pulls.append(int(pulls))
         self.best.append(int(best))
@@ -130,11 +131,20 @@ class PlanResult:
         # Schema 2's additions (mabgrasp.planar.frames), and the provenance and
         # physics check of plan --json (mabgrasp.cli.simulate_cmd), ride along in extra.
         extra = dict(d.pop("extra", None) or {})
-        extra.update({k: d.pop(k) for k in ("schema", "pixel", "metric", "top", "sha256",
-                                            "settings", "simulated") if k in d})
+        extra.update(
+            {
+                k: d.pop(k)
+                for k in ("schema", "pixel", "metric", "top", "sha256", "settings", "simulated")
+                if k in d
+            }
+        )
         verified = d.pop("verified", None)
         if verified is not None:
             verified = Verification(**verified)
-        return cls(**d, trace={k: np.asarray(v) for k, v in trace.items()}, extra=extra,
-                   verified=verified,
-                   grasp=grasp if any(v is not None for v in grasp.values()) else None)
+        return cls(
+            **d,
+            trace={k: np.asarray(v) for k, v in trace.items()},
+            extra=extra,
+            verified=verified,
+            grasp=grasp if any(v is not None for v in grasp.values()) else None,
+        )

@@ -60,9 +60,18 @@ class Stepper:
         The fused loop's mode, or None (every pull in Python).
     """
 
-    def __init__(self, policy: Policy, posterior: BetaPosterior, counts: np.ndarray,
-                 rng: np.random.Generator | None, *, width: int | None = None, source=None,
-                 fused: bool = False, cache_width: int = 64) -> None:
+    def __init__(
+        self,
+        policy: Policy,
+        posterior: BetaPosterior,
+        counts: np.ndarray,
+        rng: np.random.Generator | None,
+        *,
+        width: int | None = None,
+        source=None,
+        fused: bool = False,
+        cache_width: int = 64,
+    ) -> None:
         self.posterior = posterior
         self.counts = counts
         self.rng = rng
@@ -143,8 +152,9 @@ class Stepper:
             policy = self.policy
             assert isinstance(policy, FusedPolicy)  # fused_mode said so
             self._loop = FusedLoop(self.source, policy, self.mode, self.cache_width)
-        arms, rewards, t_dec, t_smp = self._loop.run(generator_key(self._stream()),
-                                                     self.posterior, self.counts, room)
+        arms, rewards, t_dec, t_smp = self._loop.run(
+            generator_key(self._stream()), self.posterior, self.counts, room
+        )
         self.decide_s += t_dec
         self.sample_s += t_smp
         self.decisions += int(arms.size)

@@ -96,12 +96,15 @@ def check_fresh(source) -> None:
     (``fresh_pulls = True``), as :func:`verify` needs; a plan checks it before
     it starts, so a source that cannot be verified fails before any work."""
     if not getattr(source, "fresh_pulls", False):
-        raise ConfigError(f"{type(source).__name__} cannot draw fresh samples (an outcome "
-                          "table replays its columns); verification needs the live sampler")
+        raise ConfigError(
+            f"{type(source).__name__} cannot draw fresh samples (an outcome "
+            "table replays its columns); verification needs the live sampler"
+        )
 
 
-def verify(source, arm: int, n: int, *, level: float = 0.95,
-           start: int = VERIFY_START) -> Verification:
+def verify(
+    source, arm: int, n: int, *, level: float = 0.95, start: int = VERIFY_START
+) -> Verification:
     """Pull ``arm`` ``n`` times at fresh pull indices and return their interval.
 
     Parameters
@@ -134,9 +137,18 @@ def verify(source, arm: int, n: int, *, level: float = 0.95,
     if arm >= int(source.n_arms):
         raise ConfigError(f"arm must be < {int(source.n_arms)}, got {arm}")
     start = check_int("start", start, 0)
-    rewards = source.pull(np.full(n, arm, dtype=np.int64),
-                          np.arange(start, start + n, dtype=np.int64))
+    rewards = source.pull(
+        np.full(n, arm, dtype=np.int64), np.arange(start, start + n, dtype=np.int64)
+    )
     s = int(np.count_nonzero(rewards))
     low, high = clopper_pearson(s, n, level)
-    return Verification(arm=arm, pulls=n, successes=s, p_f=s / n, ci_low=low, ci_high=high,
-                        level=float(level), start=start)
+    return Verification(
+        arm=arm,
+        pulls=n,
+        successes=s,
+        p_f=s / n,
+        ci_low=low,
+        ci_high=high,
+        level=float(level),
+        start=start,
+    )

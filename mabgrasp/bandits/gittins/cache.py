@@ -103,8 +103,9 @@ def _load(path: Path, gamma: float, max_n: int) -> GittinsTable:
 SLOW_BUILD_S = 3.0
 
 
-def is_cached(gamma: float, max_n: int | None = None,
-              cache_dir: str | os.PathLike[str] | None = None) -> bool:
+def is_cached(
+    gamma: float, max_n: int | None = None, cache_dir: str | os.PathLike[str] | None = None
+) -> bool:
     """Whether :func:`load_table` finds a cached file (it does not check its contents)."""
     g = _check_gamma(gamma)
     n = default_max_n(g) if max_n is None else _check_max_n(max_n)
@@ -112,8 +113,9 @@ def is_cached(gamma: float, max_n: int | None = None,
     return _cache_path(cdir, g, n).exists()
 
 
-def build_notice(gamma: float, max_n: int | None = None,
-                 cache_dir: str | os.PathLike[str] | None = None) -> str | None:
+def build_notice(
+    gamma: float, max_n: int | None = None, cache_dir: str | os.PathLike[str] | None = None
+) -> str | None:
     """A one-line warning when the table for ``gamma`` is not cached and its
     build will take longer than :data:`SLOW_BUILD_S`; None otherwise."""
     g = _check_gamma(gamma)
@@ -123,10 +125,11 @@ def build_notice(gamma: float, max_n: int | None = None,
     t = build_seconds(g, n)
     if t <= SLOW_BUILD_S:
         return None
-    when = f"~{t:.0f} s" if t < 120 else f"~{t / 60:.0f} min" if t < 7200 \
-        else f"~{t / 3600:.0f} h"
-    return (f"building the Gittins table for gamma {g:g} (alpha + beta <= {n}) takes {when} "
-            "on two cores, once (then cached); a smaller gamma is much faster")
+    when = f"~{t:.0f} s" if t < 120 else f"~{t / 60:.0f} min" if t < 7200 else f"~{t / 3600:.0f} h"
+    return (
+        f"building the Gittins table for gamma {g:g} (alpha + beta <= {n}) takes {when} "
+        "on two cores, once (then cached); a smaller gamma is much faster"
+    )
 
 
 def load_table(
