@@ -32,6 +32,7 @@ from paths import KIMIA99
 
 from mabgrasp.bandits import BernoulliArms
 from mabgrasp.bandits.registry import make_policy
+from mabgrasp.experiments.digests import result_digest
 from mabgrasp.planning.planner import Planner, build_stopping
 
 #: The eight policies of the digest, in its fixed order.
@@ -39,13 +40,7 @@ RUNS = ("uniform", "pruning", "thompson", "gittins", "ttts", "bayes-ucb", "kl-lu
 SHAPE = KIMIA99 / "trainimage9_3.png"
 
 
-def _digest(result) -> str:
-    h = hashlib.md5()
-    for key in ("pulls", "best", "mean", "ci_low", "ci_high"):
-        h.update(np.ascontiguousarray(result.trace[key]).tobytes())
-    h.update(repr((result.best_arm, result.p_f, result.ci_low, result.ci_high, result.pulls,
-                   result.stop_reason)).encode())
-    return h.hexdigest()
+_digest = result_digest
 
 
 def sources():
