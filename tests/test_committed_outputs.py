@@ -36,17 +36,15 @@ def test_committed_outputs_are_of_the_current_results_version(protocol):
 
 
 def test_a_run_stamps_what_it_wrote_and_only_that(tmp_path):
-    import time
 
-    from mabgrasp.experiments.provenance import stamp_outputs
+    from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs
     from mabgrasp.version import RESULTS_VERSION
 
     (tmp_path / "old.csv").write_text("a\n")
     (tmp_path / ".study.pkl").write_bytes(b"")
-    time.sleep(0.01)
-    since = time.time()
+    before = output_snapshot(tmp_path)
     (tmp_path / "new.csv").write_text("b\n")
-    stamp_outputs(tmp_path, "key", since)
+    stamp_outputs(tmp_path, "key", before)
     files = read_provenance(tmp_path)
     assert set(files) == {"new.csv"}
     assert files["new.csv"]["results_version"] == RESULTS_VERSION

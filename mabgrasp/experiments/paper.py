@@ -25,7 +25,7 @@ from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.experiments.figures import exp_fig1, exp_fig4, exp_fig5, exp_fig6
 from mabgrasp.experiments.output import _fmt_pulls, _write_csv, atomic_write_text, ensure_dir
 from mabgrasp.experiments.parallel import StudyPool, _cached
-from mabgrasp.experiments.provenance import stamp_outputs
+from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs
 from mabgrasp.experiments.schemes import exp_distributed
 from mabgrasp.experiments.setups import PROTOCOLS, check_protocol
 from mabgrasp.experiments.study import StudyConfig, original_policies, paper_policies
@@ -131,7 +131,7 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
                          / protocol)
     names = list(_RUNNERS) if "all" in names else list(names)
     sections, timings = [], {}
-    started = time.time()
+    before = output_snapshot(out_dir)
     with StudyPool(processes) as pool:
         ctx = {"out": out_dir, "progress": progress, "pool": pool,
                **settings(quick, dataset, seed, protocol)}
@@ -161,7 +161,7 @@ def run_experiments(names, *, quick: bool = False, dataset: str | None = None,
     atomic_write_text(out_dir / f"config_{'_'.join(names)}.json",
                       json.dumps({"study": cfg.key(), "results_version": RESULTS_VERSION,
                                   "timings_s": timings}, indent=1))
-    stamp_outputs(out_dir, cfg.key(), started)
+    stamp_outputs(out_dir, cfg.key(), before)
     return report
 
 

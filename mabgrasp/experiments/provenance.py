@@ -17,7 +17,8 @@ from pathlib import Path
 from mabgrasp.experiments.output import atomic_write_text
 from mabgrasp.version import RESULTS_VERSION, key_digest
 
-__all__ = ["PROVENANCE", "outputs", "read_provenance", "stale_outputs", "stamp_outputs"]
+__all__ = ["PROVENANCE", "output_snapshot", "outputs", "read_provenance", "stale_outputs",
+           "stamp_outputs"]
 
 #: The provenance file of an output folder.
 PROVENANCE = "provenance.json"
@@ -38,9 +39,26 @@ def read_provenance(out_dir: str | Path) -> dict:
     return json.loads(path.read_text())["files"]
 
 
-def stamp_outputs(out_dir: str | Path, study_key: str, since: float) -> Path:
-    """Record every output written at or after ``since`` (a ``time.time()``) as made
-    under this results version and ``study_key``'s hash.
+def output_snapshot(out_dir: str | Path) -> dict[str, tuple[int, int]]:
+    """``{name: (mtime_ns, size)}`` of the outputs in ``out_dir`` now, so a run can
+    tell afterwards which files it wrote (file times come from a coarse kernel
+    clock, which may lag ``time.time()``: comparing with a start time misses
+    files written within its first tick)."""
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        return {}
+    snap = {}
+    for name in outputs(out_dir):
+        st = (out_dir / name).stat()
+        snap[name] = (st.st_mtime_ns, st.st_size)
+    return snap
+
+
+def stamp_outputs(out_dir: str | Path, study_key: str,
+                  before: dict[str, tuple[int, int]]) -> Path:
+    """Record every output that is new or changed since the snapshot ``before``
+    (:func:`output_snapshot`) as made under this results version and
+    ``study_key``'s hash.
 
     Returns
     -------
@@ -49,8 +67,8 @@ def stamp_outputs(out_dir: str | Path, study_key: str, since: float) -> Path:
     out_dir = Path(out_dir)
     files = read_provenance(out_dir)
     entry = {"results_version": RESULTS_VERSION, "config_hash": key_digest(study_key, 16)}
-    for name in outputs(out_dir):
-        if (out_dir / name).stat().st_mtime >= since:
+    for name, now in output_snapshot(out_dir).items():
+        if before.get(name) != now:
             files[name] = dict(entry)
     text = json.dumps({"results_version": RESULTS_VERSION, "files": files}, indent=1,
                       sort_keys=True)

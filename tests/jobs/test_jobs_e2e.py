@@ -234,23 +234,19 @@ def test_folder_job_runs_objects_as_cluster_tasks_like_local_plan_many(client, k
     assert len(items) == 5 and items[0]["error_type"] == "ShapeError"
 
 
-def test_bad_shape_fails_the_job_not_the_cluster(client, cluster, cli_state, tmp_path, run_cli,
-                                                 error_lines):
-    # A path that exists nowhere goes to the job as is, and fails there.
+def test_bad_shape_is_refused_before_it_reaches_the_cluster(client, cluster, cli_state,
+                                                            tmp_path, run_cli, error_lines):
+    # A path that exists nowhere, here or built in, is refused before submitting:
+    # no job is made, and the cluster answers as before.
+    jobs_before = len(client.jobs())
     r = run_cli("submit", *cli_state, "--wait", "--timeout", JOB_TIMEOUT, "--",
                 "plan", "/no/such/shape.png", "--grasps", GRASPS, "--max-pulls", PULLS)
     assert r.returncode == 2
-    assert "neither a built-in shape" in r.stderr and "Traceback" not in r.stderr
+    assert "nor a built-in shape" in r.stderr and "Traceback" not in r.stderr
     assert len(error_lines(r.stderr)) == 1
-    job_id = _submitted_id(r.stderr)
-    job = client.job(job_id)
-    assert job.status() == "FAILED"
-    assert "neither a built-in shape" in job.logs()
-    with pytest.raises(JobError, match="neither a built-in shape"):
-        job.result(timeout=5)
-    r = run_cli("status", job_id, *cli_state)
-    assert r.returncode == 0 and r.stdout.startswith("FAILED")
-    assert "neither a built-in shape" in r.stdout
+    assert len(client.jobs()) == jobs_before
+    r = run_cli("jobs", *cli_state)
+    assert r.returncode == 0
 
     # A local file that is not an image is refused before anything is uploaded.
     bad = tmp_path / "broken.png"
@@ -262,7 +258,7 @@ def test_bad_shape_fails_the_job_not_the_cluster(client, cluster, cli_state, tmp
 
     # The cluster is still there and still plans.
     st = cluster_status(cluster)
-    assert st.reachable and st.nodes == 1 and st.jobs >= 1
+    assert st.reachable and st.nodes == 1
     remote = client.submit("disc", grasps=GRASPS, max_pulls=PULLS, seed=5).result(
         timeout=JOB_TIMEOUT)
     _same_choice(remote, _local("disc", seed=5))

@@ -122,12 +122,17 @@ def test_config_round_trips_through_toml_and_validates():
 
 
 def test_build_reads_cfg_mesh_or_defaults():
-    from types import SimpleNamespace
+    from mabgrasp.config.resolve import resolve
 
     from .solids import box
 
-    m = build(box(), SimpleNamespace(mesh=MeshConfig(grid=32, n_grasps=10, shape_noise=0.0)))
-    assert m.config.grid == 32 and m.n_arms <= 10
+    cfg = resolve(overrides={"mesh": {"grid": 32, "shape_noise": 0.0},
+                             "problem": {"n_grasps": 10, "seed": 4}})
+    m = build(box(), cfg)
+    # [mesh] from the configuration, n_grasps and seed from [problem].
+    assert m.config.grid == 32 and m.config.seed == 4 and m.n_arms <= 10
+    with pytest.raises(ConfigError, match="MeshConfig or a resolved configuration"):
+        build(box(), object())
 
 
 def test_huge_grid_refused_by_its_memory_estimate():
