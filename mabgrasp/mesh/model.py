@@ -34,9 +34,8 @@ from mabgrasp.mesh.loading import Mesh, load_mesh
 from mabgrasp.mesh.sampler import MeshRewardSampler
 from mabgrasp.mesh.sdf import SdfGrid, build_sdf
 from mabgrasp.models.contract import ArmFeatures, GraspModel
-from mabgrasp.models.registry import MESH_SUFFIXES
 
-__all__ = ["SUFFIXES", "MeshGraspModel", "build", "check", "names", "order", "quaternion_wxyz"]
+__all__ = ["MeshGraspModel", "build", "quaternion_wxyz"]
 
 #: Bumped when the reward model changes meaning (part of the fingerprint).
 MODEL_VERSION = "mesh-1"
@@ -293,25 +292,6 @@ def _config_of(cfg: Any, options: dict[str, Any]) -> MeshConfig:
         return cfg.mesh_model()
     raise ConfigError(f"a mesh model is built from a MeshConfig or a resolved configuration, "
                       f"got {type(cfg).__name__}")
-
-
-#: Mesh file endings (trimesh's loaders), for the model registry.
-SUFFIXES = MESH_SUFFIXES
-
-
-def names() -> list[str]:
-    """No mesh is planned without a file."""
-    return []
-
-
-def check(path: str | Path) -> None:
-    """Raise :class:`~mabgrasp.errors.MeshError` unless ``path`` loads as a mesh."""
-    load_mesh(path)
-
-
-def order(files: Sequence[Path]) -> list[Path]:
-    """Mesh files of a dataset folder, by name."""
-    return sorted(files, key=lambda p: p.name)
 
 
 def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGraspModel:

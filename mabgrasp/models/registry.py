@@ -69,7 +69,7 @@ ENTRY_POINT_GROUP = "mabgrasp.models"
 MESH_SUFFIXES = frozenset({".obj", ".stl", ".ply", ".off", ".glb", ".gltf"})
 
 #: The models mabgrasp ships: kind -> module with ``build(spec, cfg)``.
-BUILTIN_MODELS = {"planar": "mabgrasp.planar.model", "mesh": "mabgrasp.mesh.model"}
+BUILTIN_MODELS = {"planar": "mabgrasp.planar.model", "mesh": "mabgrasp.mesh.inputs"}
 
 
 def model_modules() -> dict[str, str]:
