@@ -45,8 +45,8 @@ from mabgrasp.bandits.policies import SplitsArms
 from mabgrasp.bandits.posterior import BetaPosterior, argmax_random_tie
 from mabgrasp.bandits.similarity import GraspFeatures, KernelConfig, NeighbourLists, neighbour_lists
 from mabgrasp.bandits.thompson import ThompsonIndex
-from mabgrasp.bandits.thompson_index import new_state as new_index_state
 from mabgrasp.bandits.thompson_index import ts_choose
+from mabgrasp.bandits.thompson_state import new_state as new_index_state
 from mabgrasp.errors import ConfigError, check_int
 from mabgrasp.rng import generator_key
 

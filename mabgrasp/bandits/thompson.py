@@ -14,9 +14,9 @@ from mabgrasp.bandits.thompson_index import (
     index_decide,
     index_start,
     index_update,
-    new_state,
     ts_choose,
 )
+from mabgrasp.bandits.thompson_state import new_state
 from mabgrasp.errors import check_int, check_real
 from mabgrasp.rng import generator_key
 
@@ -27,7 +27,7 @@ class ThompsonIndex(NamedTuple):
     Attributes
     ----------
     fs, ist, gs, ladder : arrays
-        As returned by :func:`~mabgrasp.bandits.thompson_index.new_state` (updated in place).
+        As returned by :func:`~mabgrasp.bandits.thompson_state.new_state` (updated in place).
     delta : float
         Tail mass behind each single arm's bound.
     leader_prob : float

@@ -6,7 +6,8 @@ from scipy import special, stats
 
 from mabgrasp.bandits import BernoulliArms, make_policy
 from mabgrasp.bandits._beta import upper_quantile, upper_tail
-from mabgrasp.bandits.thompson_index import _LADDER, _S, _rung, _skip_rung, new_state, ts_choose
+from mabgrasp.bandits.thompson_index import _rung, _skip_rung, ts_choose
+from mabgrasp.bandits.thompson_state import _LADDER, _S, new_state
 from mabgrasp.models.outcomes import OutcomeTable
 from mabgrasp.planning.planner import Planner, build_stopping
 
