@@ -69,6 +69,14 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
+def _shown(value, table: bool = False) -> str:
+    """A value as the page shows it: a table's pairs (``[policy.params]``) as a
+    TOML inline table, anything else as :func:`to_toml` writes it."""
+    if table and isinstance(value, tuple):
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value) + "}"
+    return _toml_value(value)
+
+
 def main(path: str = str(ROOT / "docs" / "config-fields.md")) -> None:
     flags = _plan_flags()
     stated = resolve("stated")
@@ -97,8 +105,8 @@ def main(path: str = str(ROOT / "docs" / "config-fields.md")) -> None:
                   f"`{cls.__module__}.{cls.__qualname__}`, defined in `{src.as_posix()}`.", "",
                   "| key | `stated` | `original` | flag | meaning |", "|---|---|---|---|---|"]
         for f in dataclasses.fields(obj):
-            a = _toml_value(getattr(obj, f.name))
-            b = _toml_value(getattr(original.section(section), f.name))
+            a, b = (_shown(getattr(o, f.name), section == "policy")
+                    for o in (obj, original.section(section)))
             mark = "" if a == b else " **≠**"
             flag = flags.get((section, f.name), "")
             lines.append(f"| `{f.name}` | `{_cell(a)}` | `{_cell(b)}`{mark} | {flag} | "

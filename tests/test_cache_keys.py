@@ -136,3 +136,23 @@ def test_cosmetic_changes_keep_the_keys():
 def test_every_field_a_run_reads_is_in_the_key(field, value):
     base = StudyConfig()
     assert replace(base, **{field: value}).key() != base.key()
+
+
+def test_a_changed_policy_param_replans_and_a_progress_bar_does_not(tmp_path, toy_model_file):
+    """A policy's own parameter (``policy_params``) is in the store's key; the
+    progress bar is not. One object and no cluster: planned in this process."""
+    from mabgrasp.dataset.run import RunCounts, plan_many
+
+    path = str(toy_model_file("ring", 40, 7))
+    store = tmp_path / "r.jsonl"
+
+    def run(**kwargs):
+        counts = RunCounts()
+        outs = list(plan_many([path], store=store, counts=counts, policy="ttts",
+                              max_pulls=300, **kwargs))
+        return counts.skipped, len(outs)
+
+    assert run(policy_params={"beta": 0.3}) == (0, 1)
+    assert run(policy_params={"beta": 0.3}, progress=True) == (1, 0), "a cosmetic change"
+    assert run(policy_params={"beta": 0.4}) == (0, 1), "another beta reused the stored plan"
+    assert run(policy_params={"beta": 0.4}) == (1, 0)

@@ -49,9 +49,22 @@ class Policy:
     name = "policy"
     #: Run-state attribute names that :meth:`state_dict` carries.
     state_keys: tuple[str, ...] = ()
-    #: Shared options (``gamma``, ...) this policy takes from a front end; see
-    #: :func:`mabgrasp.bandits.registry.make_policy_with`.
-    options: tuple[str, ...] = ()
+    #: Constructor parameters whose default a plan's configuration gives, as
+    #: ``(parameter, "section.key")`` pairs (pruning's period and fraction come
+    #: from the protocol's ``[experiment]``); a ``[policy.params]`` value wins.
+    #: Read by :func:`mabgrasp.config.build.policy_kwargs`. Every other
+    #: parameter is the constructor's own, bound by name
+    #: (:func:`mabgrasp.bandits.registry.check_policy_params`).
+    config_defaults: tuple[tuple[str, str], ...] = ()
+
+    def notice(self) -> str | None:
+        """A one-line warning to show before a run when preparing it will take
+        long (a table to build); None (the default) when it will not."""
+        return None
+
+    def warm(self) -> None:
+        """Build or load what :meth:`prepare` needs from disk caches, so processes
+        started later find it ready (default: nothing to do)."""
 
     def prepare(self, context: PolicyContext) -> None:
         """Start a run on the problem ``context`` describes (all run state fresh)."""
@@ -156,7 +169,10 @@ class IterativePruning(Policy):
     """
 
     name = "pruning"
-    options = ("period", "fraction")
+    config_defaults = (
+        ("period", "experiment.prune_period"),
+        ("fraction", "experiment.prune_fraction"),
+    )
 
     def __init__(self, period: int = 1000, fraction: float = 0.1) -> None:
         period = check_int("period", period, 1)
@@ -295,7 +311,6 @@ class GittinsIndexPolicy(Policy):
     """
 
     name = "gittins"
-    options = ("gamma",)
     # The index array is a pure function of the posterior (table lookups): left
     # out of the state and rebuilt on the next decision.
     state_keys = ()
@@ -305,12 +320,24 @@ class GittinsIndexPolicy(Policy):
         self.table = table
         self.cache_dir = cache_dir
 
-    def prepare(self, context):
-        super().prepare(context)
+    def notice(self) -> str | None:
+        """Says when the table for ``gamma`` is not cached and takes long to build."""
+        if self.table is not None:
+            return None
+        from mabgrasp.bandits.gittins.cache import build_notice
+
+        return build_notice(self.gamma, None, self.cache_dir)
+
+    def warm(self) -> None:
+        """Load (or build and cache) the table for ``gamma``."""
         if self.table is None:
             from mabgrasp.bandits.gittins.cache import load_table
 
             self.table = load_table(self.gamma, cache_dir=self.cache_dir)
+
+    def prepare(self, context):
+        super().prepare(context)
+        self.warm()
         self._index = None
 
     def select(self, posterior, rng, k=1):

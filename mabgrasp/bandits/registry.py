@@ -8,6 +8,7 @@ is one line in :data:`_POLICIES`: its name, module and class.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 from mabgrasp.errors import ConfigError
@@ -48,12 +49,118 @@ def make_policy(name: str, **kwargs):
     return policy_class(name)(**kwargs)
 
 
-def make_policy_with(name: str, options: dict):
-    """A policy by name, given the shared options of a front end (the CLI's
-    ``--gamma``, ...): each policy takes those it lists in ``options``, so no
-    caller special-cases a name."""
-    cls = policy_class(name)
-    return cls(**{k: v for k, v in options.items() if k in cls.options and v is not None})
+def policy_signature(name: str) -> dict:
+    """Every keyword parameter the policy ``name`` takes, with its default.
+
+    Read off the constructor's own signature, and its parents' where it
+    passes ``**kwargs`` on (the correlated top-two policy takes its parent's
+    kernel parameters so).
+
+    Returns
+    -------
+    dict
+        ``{parameter: inspect.Parameter}`` in signature order; a parameter
+        without a default has ``inspect.Parameter.empty`` as its default.
+    """
+    import inspect
+
+    out: dict = {}
+    for c in policy_class(name).__mro__:
+        if c is object or "__init__" not in vars(c):
+            continue
+        more = False
+        for p in list(inspect.signature(vars(c)["__init__"]).parameters.values())[1:]:
+            if p.kind is p.VAR_KEYWORD:
+                more = True
+            elif p.kind is not p.VAR_POSITIONAL:
+                out.setdefault(p.name, p)
+        if not more:
+            break
+    return out
+
+
+def _accepted(name: str) -> str:
+    sig = policy_signature(name)
+    if not sig:
+        return f"policy {name!r} takes no parameters"
+    shown = (k if p.default is p.empty else f"{k}={p.default!r}" for k, p in sig.items())
+    return f"policy {name!r} takes {', '.join(shown)}"
+
+
+def _pairs(params) -> dict:
+    """A mapping or an iterable of ``(key, value)`` pairs as a dict."""
+    return dict(params.items() if isinstance(params, Mapping) else params)
+
+
+def check_policy_params(name: str, params=()) -> tuple:
+    """``params`` bound to the policy's own constructor, checked by building it.
+
+    Parameters
+    ----------
+    name : str
+        A registered policy name.
+    params : mapping or iterable of (key, value) pairs
+        Keyword parameters of the policy's ``__init__`` (``{"gamma": 0.99}``).
+
+    Returns
+    -------
+    tuple of (str, value)
+        ``params`` sorted by key (the canonical form a frozen spec holds).
+
+    Raises
+    ------
+    ConfigError
+        A key the constructor does not take, or a value it refuses; the
+        message names the policy and the parameters it accepts.
+    """
+    given = _pairs(params)
+    sig = policy_signature(name)
+    unknown = sorted(set(given) - set(sig))
+    if unknown:
+        raise ConfigError(f"unknown parameter {', '.join(unknown)}: {_accepted(name)}")
+    try:
+        policy_class(name)(**given)
+    except ConfigError as exc:
+        raise ConfigError(f"policy {name!r}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"policy {name!r}: {exc} ({_accepted(name)})") from None
+    return tuple(sorted(given.items()))
+
+
+def build_policy(policy, params=()):
+    """The policy of ``policy`` (a registered name or a built policy) with ``params``.
+
+    The one way every front end builds a policy: :func:`mabgrasp.plan`,
+    :func:`~mabgrasp.distributed.plan_distributed` and the configured plans
+    (:mod:`mabgrasp.config.build`) all call it, so a parameter means the same
+    on each.
+
+    Parameters
+    ----------
+    policy : str or Policy
+    params : mapping or iterable of (key, value) pairs
+        Keyword parameters of a named policy (:func:`check_policy_params`);
+        must be empty for a built policy.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name or parameter, a bad value, or parameters beside a
+        built policy.
+    """
+    from mabgrasp.bandits.policies import Policy
+
+    given = _pairs(params)
+    if isinstance(policy, Policy):
+        if given:
+            raise ConfigError(
+                f"policy parameters {sorted(given)} need a policy name, "
+                f"not a built {type(policy).__name__}"
+            )
+        return policy
+    if not isinstance(policy, str):
+        raise ConfigError(f"policy must be a name or a Policy, got {type(policy).__name__}")
+    return make_policy(policy, **dict(check_policy_params(policy, given)))
 
 
 def _canonical(value):
@@ -102,22 +209,9 @@ def policy_params(name: str, kwargs=()) -> tuple:
     tuple
         ``(name, parameters, attributes)``, each a sorted tuple of pairs.
     """
-    import inspect
-
     cls = policy_class(name)
     given = dict(kwargs)
-    params: dict = {}
-    for c in cls.__mro__:
-        if c is object or "__init__" not in vars(c):
-            continue
-        more = False
-        for p in list(inspect.signature(vars(c)["__init__"]).parameters.values())[1:]:
-            if p.kind is p.VAR_KEYWORD:
-                more = True
-            elif p.kind is not p.VAR_POSITIONAL and p.default is not p.empty:
-                params.setdefault(p.name, p.default)
-        if not more:
-            break
+    params = {k: p.default for k, p in policy_signature(name).items() if p.default is not p.empty}
     params.update(given)
     policy = cls(**given)
     attrs: dict = {}

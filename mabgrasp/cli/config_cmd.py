@@ -53,7 +53,7 @@ MESH_ALIASES = {("uncertainty", "sigma_t"): ("mesh", "sigma_t"),
 PLAN_FLAGS = {
     **MODEL_FLAGS,
     "policy": ("policy", "name"),
-    "gamma": ("policy", "gamma"),
+    "policy_params": ("policy", "params"),
     "max_pulls": ("stopping", "max_pulls"),
     "epsilon": ("stopping", "epsilon"),
     "rule": ("stopping", "rule"),
@@ -70,6 +70,21 @@ def protocol_name(text: str) -> str:
         return get_protocol(text).name
     except ConfigError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def policy_param(text: str) -> tuple:
+    """argparse type: ``KEY=VALUE``, VALUE read as a TOML value (``0.99``, ``true``,
+    ``"line"``, ``[1, 2]``); a VALUE that is no TOML value is the string itself."""
+    import tomllib
+
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key, value.strip()
 
 
 def _number(text: str) -> float:
@@ -156,7 +171,11 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--verify", metavar="N", type=_int, default=None,
                    help="N fresh samples of the returned grasp give its calibrated (Clopper-"
                         "Pearson) 95%% interval; not counted in --max-pulls (default 0: off)")
-    g.add_argument("--gamma", type=open_unit, default=None, help="Gittins discount (0.98)")
+    g.add_argument("--policy-param", dest="policy_params", metavar="KEY=VALUE",
+                   type=policy_param, action="append", default=None,
+                   help="a parameter of the policy's constructor, VALUE read as TOML; "
+                        "repeatable; `mabgrasp config show --policy NAME` lists a "
+                        "policy's parameters")
     g.add_argument("--init-pulls", type=_int, default=None,
                    help="pull every arm this many times first (stated 0, original 1)")
 

@@ -43,7 +43,7 @@ def _plan_one(args, cfg, shape_spec, progress: bool):
         arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
         max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
         seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
-        gamma=cfg.policy.gamma, progress=progress, verify_pulls=stop_cfg.verify_pulls,
+        progress=progress, verify_pulls=stop_cfg.verify_pulls,
     )
     return problem, result, None
 
@@ -61,8 +61,7 @@ def cmd_plan(args) -> int:
         check_simulate_option(args)
     if args.top is not None and args.parallel != "none":
         raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
-    if cfg.policy.name == "gittins":
-        _gittins_notice(cfg.policy.gamma)
+    _policy_notice(cfg)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     if args.retry_failed and args.out is None:
         raise ConfigError("--retry-failed retries the failures stored in an --out file: "
@@ -108,6 +107,15 @@ def cmd_plan(args) -> int:
 
             print(f"  {describe(d['simulated'])}")
     return 0
+
+
+def _policy_notice(cfg) -> None:
+    """Say up front when preparing the policy will take long (its own notice)."""
+    from mabgrasp.config.build import configured_policy
+
+    msg = configured_policy(cfg).notice()
+    if msg:
+        print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
 
 
 def _gittins_notice(gamma: float, max_n: int | None = None,

@@ -9,31 +9,39 @@ the same on both.
 from __future__ import annotations
 
 __all__ = ["configured_policy", "configured_policy_params", "configured_problem",
-           "plan_configured"]
+           "plan_configured", "policy_kwargs"]
 
 
-def _policy_options(cfg) -> dict:
-    exp = cfg.protocol.experiment
-    return {"gamma": cfg.policy.gamma, "period": exp.prune_period,
-            "fraction": exp.prune_fraction}
+def policy_kwargs(cfg) -> dict:
+    """The constructor keywords of the policy ``cfg`` names.
+
+    ``cfg.policy.params`` over the settings the policy class declares in its
+    ``config_defaults`` (pruning's period and fraction from ``[experiment]``):
+    no policy's parameter is named here, so adding one touches its own file.
+    """
+    from mabgrasp.bandits.registry import policy_class
+
+    out = {}
+    for param, where in policy_class(cfg.policy.name).config_defaults:
+        section, key = where.split(".")
+        out[param] = getattr(cfg.section(section), key)
+    out.update(cfg.policy.params)
+    return out
 
 
 def configured_policy(cfg):
-    """The policy ``cfg`` names, with the shared options it takes (Gittins'
-    ``gamma``, pruning's period and fraction from the protocol)."""
-    from mabgrasp.bandits.registry import make_policy_with
+    """The policy ``cfg`` names, with its :func:`policy_kwargs`."""
+    from mabgrasp.bandits.registry import build_policy
 
-    return make_policy_with(cfg.policy.name, _policy_options(cfg))
+    return build_policy(cfg.policy.name, policy_kwargs(cfg))
 
 
 def configured_policy_params(cfg) -> tuple:
     """:func:`~mabgrasp.bandits.registry.policy_params` of :func:`configured_policy`
     (every default of the policy filled in), for the result store's key."""
-    from mabgrasp.bandits.registry import policy_class, policy_params
+    from mabgrasp.bandits.registry import policy_params
 
-    cls = policy_class(cfg.policy.name)
-    return policy_params(cfg.policy.name, {k: v for k, v in _policy_options(cfg).items()
-                                           if k in cls.options and v is not None})
+    return policy_params(cfg.policy.name, policy_kwargs(cfg))
 
 
 def configured_problem(cfg, shape_spec):

@@ -16,7 +16,8 @@ an optional top-level ``protocol = "original"`` and one table per section:
 ``[experiment]``   :class:`~mabgrasp.config.presets.ExperimentSettings`
 ``[mesh]``         :class:`~mabgrasp.mesh.config.MeshConfig` (3D inputs; its
                    ``n_grasps`` and ``seed`` are ``[problem]``'s)
-``[policy]``       :class:`PolicySettings`
+``[policy]``       :class:`PolicySettings`: ``name``, and the policy's own
+                   parameters in ``[policy.params]``
 ``[stopping]``     :class:`StoppingSettings`
 
 Keys are the dataclass field names. Arrays are tuples; an empty array is
@@ -33,6 +34,7 @@ import dataclasses
 import json
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,27 +50,56 @@ POLICIES = POLICY_NAMES
 RULES = ("interval", "separation")
 
 
+def _plain(key: str, value):
+    """A policy parameter as TOML holds it: a bool, number or string, or an array
+    of them (a tuple)."""
+    if isinstance(value, list | tuple):
+        return tuple(_plain(key, v) for v in value)
+    if isinstance(value, bool | int | float | str):
+        return value
+    raise ConfigError(f"params.{key} must be a TOML value (a number, string, boolean or "
+                      f"array), got {type(value).__name__}; pass a built policy instead")
+
+
 @dataclass(frozen=True)
 class PolicySettings:
-    """The bandit policy of a plan.
+    """The bandit policy of a plan: its name and its own parameters.
 
     Parameters
     ----------
     name : str
         One of :data:`POLICIES` (default Thompson sampling).
-    gamma : float
-        Gittins discount in (0, 1) (default 0.98). Pruning takes its period and
-        fraction from ``[experiment]``.
+    params : mapping or tuple of (key, value) pairs
+        Keyword parameters of the policy's constructor (``[policy.params]``,
+        ``--policy-param KEY=VALUE``), checked against its own signature
+        (:func:`~mabgrasp.bandits.registry.check_policy_params`); stored as
+        pairs sorted by key. Parameters left out take the policy's default,
+        or, for those the policy declares in ``config_defaults``, the
+        protocol's setting (pruning's period and fraction: ``[experiment]``).
     """
 
     name: str = "thompson"
-    gamma: float = 0.98
+    params: tuple = ()
 
     def __post_init__(self) -> None:
+        from mabgrasp.bandits.registry import check_policy_params
+
         if self.name not in POLICIES:
             raise ConfigError(f"name must be one of {', '.join(POLICIES)}, got {self.name!r}")
-        object.__setattr__(self, "gamma", check_real("gamma", self.gamma, 0.0, 1.0,
-                                                     low_open=True, high_open=True))
+        params = self.params
+        if not isinstance(params, Mapping):
+            try:
+                params = dict(params)
+            except (TypeError, ValueError):
+                raise ConfigError(f"params must be a table of keys, got {self.params!r}") \
+                    from None
+        plain = {k: _plain(k, v) for k, v in params.items()}
+        if plain:
+            try:
+                plain = dict(check_policy_params(self.name, plain))
+            except ConfigError as exc:
+                raise ConfigError(f"params: {exc}") from None
+        object.__setattr__(self, "params", tuple(sorted(plain.items())))
 
 
 @dataclass(frozen=True)
@@ -148,9 +179,32 @@ def _from_toml(value, default):
     return value
 
 
+def _apply_policy(obj: PolicySettings, values: dict, where: str) -> PolicySettings:
+    """``[policy]`` over ``obj``: a new ``name`` starts from no parameters (they
+    belong to the policy named below them); ``params`` are merged by key."""
+    values = dict(values)
+    name = values.pop("name", obj.name)
+    given = values.pop("params", None)
+    if values:
+        raise ConfigError(f"{where}unknown key policy.{next(iter(values))}; valid keys: "
+                          "name, params")
+    if given is not None and not isinstance(given, Mapping | list | tuple):
+        raise ConfigError(f"{where}policy.params must be a table of keys, got {given!r}")
+    params = dict(obj.params) if name == obj.name else {}
+    params.update(dict(given or {}))
+    try:
+        return PolicySettings(name=name, params=params)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}policy.{exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}policy: {exc}") from None
+
+
 def _apply(obj, section: str, values: dict, where: str):
     if not isinstance(values, dict):
         raise ConfigError(f"{where}{section} must be a table of keys, got {values!r}")
+    if section == "policy":
+        return _apply_policy(obj, values, where)
     fields = {f.name: f for f in dataclasses.fields(obj)}
     elsewhere = _SET_ELSEWHERE.get(section, {})
     changes = {}
@@ -281,10 +335,33 @@ def to_toml(cfg: ResolvedConfig) -> str:
     for section in SECTIONS:
         obj = cfg.section(section)
         lines += ["", f"[{section}]"]
+        if section == "policy":
+            lines += _policy_toml(cfg.policy)
+            continue
         for f in dataclasses.fields(obj):
             if f.name not in _SET_ELSEWHERE.get(section, {}):
                 lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
     return "\n".join(lines) + "\n"
+
+
+def _shown_default(value) -> str:
+    """A parameter's default in a comment: TOML where it has a TOML form."""
+    return _toml_value(value) if isinstance(value, bool | int | float | str) else repr(value)
+
+
+def _policy_toml(policy: PolicySettings) -> list[str]:
+    """``[policy]`` and its ``[policy.params]`` (the parameters given), with a
+    comment naming every parameter the policy takes."""
+    from mabgrasp.bandits.registry import policy_class, policy_signature
+
+    sig = policy_signature(policy.name)
+    given = dict(policy_class(policy.name).config_defaults)
+    shown = ", ".join(f"{k} = {given[k]}" if k in given else
+                      k if p.default is p.empty else f"{k} = {_shown_default(p.default)}"
+                      for k, p in sig.items())
+    lines = [f"name = {_toml_value(policy.name)}", "",
+             f"# {policy.name} takes: {shown or 'no parameters'}", "[policy.params]"]
+    return lines + [f"{k} = {_toml_value(v)}" for k, v in policy.params]
 
 
 def flag_overrides(args, table: dict) -> dict:

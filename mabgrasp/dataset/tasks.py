@@ -51,8 +51,9 @@ class PlanConfig:
     epsilon : float or None
         Also stop by ``rule`` at this width, in (0, 1).
     rule : {"interval", "separation"}
-    gamma : float
-        Gittins discount (used by ``policy="gittins"`` only), in (0, 1).
+    policy_params : mapping or tuple of (key, value) pairs
+        The policy's own constructor parameters (``{name: value}``), checked
+        against its signature; stored sorted as pairs.
     seed : int
         Seeds the problem, the sampler and the policy of every object.
     grid_size : int
@@ -71,7 +72,7 @@ class PlanConfig:
     max_pulls: int = 10_000
     epsilon: float | None = None
     rule: str = "interval"
-    gamma: float = 0.98
+    policy_params: tuple = ()
     seed: int = 0
     grid_size: int = 40
     crn: bool = True
@@ -87,29 +88,34 @@ class PlanConfig:
         p, stop = cfg.protocol, cfg.stopping
         return cls(policy=cfg.policy.name, n_grasps=p.problem.n_grasps,
                    max_pulls=stop.max_pulls, epsilon=stop.epsilon or None, rule=stop.rule,
-                   gamma=cfg.policy.gamma, seed=p.problem.seed,
+                   policy_params=cfg.policy.params, seed=p.problem.seed,
                    grid_size=p.problem.grid_size, crn=p.sampling.crn,
                    settings=tomllib.loads(to_toml(cfg)))
 
     def __post_init__(self) -> None:
         from mabgrasp.bandits.registry import POLICY_NAMES
+        from mabgrasp.config.resolve import PolicySettings
 
         if self.policy not in POLICY_NAMES:
             raise ConfigError(f"policy must be one of {', '.join(POLICY_NAMES)}, "
                               f"got {self.policy!r}")
+        # The policy's own signature checks its parameters (one rule for every front end).
+        params = PolicySettings(self.policy, self.policy_params).params
+        object.__setattr__(self, "policy_params", params)
         for name, low in (("n_grasps", 1), ("max_pulls", 1), ("seed", None), ("grid_size", 8)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
-        for name in ("epsilon", "gamma"):
-            v = getattr(self, name)
-            if v is not None or name == "gamma":
-                object.__setattr__(self, name, check_real(name, v, 0.0, 1.0, low_open=True,
-                                                          high_open=True))
+        if self.epsilon is not None:
+            object.__setattr__(self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0,
+                                                           low_open=True, high_open=True))
         if self.rule not in _RULES:
             raise ConfigError(f"rule must be 'interval' or 'separation', got {self.rule!r}")
         check_bool("crn", self.crn)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields as plain JSON values (``policy_params`` as a table)."""
+        d = asdict(self)
+        d["policy_params"] = dict(self.policy_params)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> PlanConfig:
@@ -131,7 +137,7 @@ class PlanConfig:
             "problem": {"n_grasps": self.n_grasps, "seed": self.seed,
                         "grid_size": self.grid_size},
             "sampling": {"crn": self.crn},
-            "policy": {"name": self.policy, "gamma": self.gamma},
+            "policy": {"name": self.policy, "params": dict(self.policy_params)},
             "stopping": {"max_pulls": self.max_pulls, "epsilon": self.epsilon or 0.0,
                          "rule": self.rule}})
 
@@ -140,7 +146,8 @@ class PlanConfig:
 
         The canonical JSON of the resolved configuration (every setting, the
         defaults filled in), the policy's parameters with its constructor's
-        defaults (:func:`~mabgrasp.config.build.configured_policy_params`) and
+        defaults and the protocol's settings it takes
+        (:func:`~mabgrasp.config.build.configured_policy_params`) and
         :data:`mabgrasp.version.RESULTS_VERSION`: a stored result is reused only
         for exactly this configuration under this results version. (The package
         version is left out: it did not move with declared changes of results.)
@@ -148,12 +155,17 @@ class PlanConfig:
         cached = self.__dict__.get("_hash")
         if cached is not None:
             return cached
+        import dataclasses
+
         from mabgrasp.config.build import configured_policy_params
-        from mabgrasp.config.resolve import to_toml
+        from mabgrasp.config.resolve import PolicySettings, to_toml
         from mabgrasp.version import RESULTS_VERSION
 
         resolved = self.resolved()
-        text = json.dumps({"resolved": to_toml(resolved),
+        # The policy enters through its parameters with every default filled in,
+        # so an explicit default is the default.
+        bare = dataclasses.replace(resolved, policy=PolicySettings(resolved.policy.name))
+        text = json.dumps({"resolved": to_toml(bare),
                            "policy": repr(configured_policy_params(resolved)),
                            "results_version": RESULTS_VERSION},
                           sort_keys=True, separators=(",", ":"))

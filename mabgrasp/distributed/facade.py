@@ -57,13 +57,13 @@ Its round trip earned nothing.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import ray
 
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
-from mabgrasp.bandits.registry import make_policy_with
+from mabgrasp.bandits.registry import build_policy
 from mabgrasp.distributed.actors import WarmActors, check_warm
 from mabgrasp.distributed.batch import BatchScheme
 from mabgrasp.distributed.brute_force import DistributedBruteForce, brute_force_distributed
@@ -73,7 +73,7 @@ from mabgrasp.distributed.scheme import PlanContext, Scheme, Timing
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.settings import DistributedConfig, resolve_source
 from mabgrasp.distributed.split import SplitScheme
-from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.errors import check_int
 from mabgrasp.models.contract import model_of
 from mabgrasp.planning.planner import build_stopping
 from mabgrasp.planning.result import PlanResult
@@ -85,14 +85,6 @@ __all__ = ["DistributedConfig", "DistributedPlan", "DistributedBruteForce", "War
 #: The schemes by name (``DistributedConfig.scheme``).
 SCHEMES: dict[str, Callable[[DistributedConfig], Scheme]] = {
     "batch": BatchScheme, "split": SplitScheme}
-
-
-def _make_policy(policy: str | Policy, gamma: float) -> Policy:
-    if isinstance(policy, Policy):
-        return policy
-    if not isinstance(policy, str):
-        raise ConfigError(f"policy must be a name or a Policy, got {type(policy).__name__}")
-    return make_policy_with(policy, {"gamma": gamma})
 
 
 class DistributedPlan:
@@ -224,8 +216,8 @@ class DistributedPlan:
 def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str = "batch",
                      workers: int = 2, arms_per_round: int = 8, max_pulls: int = 10_000,
                      epsilon: float | None = None, rule: str = "interval", seed: int = 0,
-                     address: str | None = None, crn: bool = True, gamma: float = 0.98,
-                     progress: bool = False, source=None,
+                     address: str | None = None, crn: bool = True,
+                     policy_params: Mapping | None = None, progress: bool = False, source=None,
                      on_round: Callable[[DistributedPlan, int], None] | None = None,
                      actor_options: dict | None = None, actors: WarmActors | None = None,
                      verify_pulls: int = 0, **options) -> PlanResult:
@@ -257,8 +249,11 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
         start a local instance (shut down again afterwards).
     crn : bool
         Common random numbers in the grasp sampler.
-    gamma : float
-        Gittins discount (``policy="gittins"``).
+    policy_params : mapping, optional
+        The named policy's own constructor parameters (``{name: value}``),
+        checked against its signature
+        (:func:`~mabgrasp.bandits.registry.build_policy`, as :func:`mabgrasp.plan`
+        and a configured plan build theirs); not with a built policy.
     progress : bool
         tqdm progress bar.
     source : reward source, optional
@@ -300,7 +295,7 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     verify_pulls = check_int("verify_pulls", verify_pulls, 0)
     if verify_pulls:
         check_fresh(src)  # before Ray: a source that cannot be verified fails first
-    pol = _make_policy(policy, gamma)
+    pol = build_policy(policy, policy_params or {})
     # Prepared here once, so tables (Gittins') load in the driver and travel with
     # the policy, instead of each actor looking for a disk cache other nodes lack.
     pol.prepare(PolicyContext.for_source(src, cfg.max_pulls, seed=seed))

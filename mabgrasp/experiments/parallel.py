@@ -14,13 +14,11 @@ from mabgrasp.experiments.runs import _run_one
 from mabgrasp.experiments.study import StudyConfig
 
 
-def _warm_gittins(cfg: StudyConfig) -> None:
-    """Build (or load) the Gittins tables once, before worker processes need them."""
-    from mabgrasp.bandits.gittins.cache import load_table
-
+def _warm_policies(cfg: StudyConfig) -> None:
+    """Let every policy build (or load) its disk caches once (Gittins' tables),
+    before worker processes need them (:meth:`~mabgrasp.bandits.policies.Policy.warm`)."""
     for spec in cfg.policies:
-        if spec.name == "gittins":
-            load_table(dict(spec.kwargs).get("gamma", 0.98))
+        spec.make().warm()
 
 
 class StudyPool:
@@ -148,7 +146,7 @@ def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool 
         Keep each run's result there and reuse it (see :func:`map_runs`); a run
         does not depend on ``cfg.runs``, so a longer study reuses a shorter one's.
     """
-    _warm_gittins(cfg)
+    _warm_policies(cfg)
     jobs = [(cfg, i) for i in range(cfg.runs)]
     base = replace(cfg, runs=1).key()
     keys = [f"{base}|{i}" for i in range(cfg.runs)]

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from typing import cast
 
 import numpy as np
@@ -42,7 +43,7 @@ import numpy as np
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.bandits.registry import make_policy
+from mabgrasp.bandits.registry import build_policy, make_policy
 from mabgrasp.bandits.step import assign_pull_indices
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError, check_int
@@ -317,6 +318,7 @@ def plan(
     progress: bool = False,
     init_pulls: int = 0,
     verify_pulls: int = 0,
+    policy_params: Mapping | None = None,
     **problem_kwargs,
 ) -> PlanResult:
     """Plan a grasp in this process.
@@ -346,6 +348,11 @@ def plan(
     verify_pulls : int
         Fresh samples of the returned grasp for ``PlanResult.verified`` (see
         :class:`Planner`; 0: off).
+    policy_params : mapping, optional
+        The named policy's own constructor parameters (``{name: value}``),
+        checked against its signature
+        (:func:`~mabgrasp.bandits.registry.build_policy`, the builder of every
+        front end); not with a built policy.
     **problem_kwargs
         The model's own options (planar: ``grid_size`` and those of
         :func:`~mabgrasp.planar.problem.build_problem`).
@@ -355,6 +362,7 @@ def plan(
     PlanResult
     """
     stop = build_stopping(max_pulls, epsilon, rule)
+    policy = build_policy(policy, policy_params or {})
     problem = as_problem(shape_or_problem, n_grasps=n_grasps, seed=seed, **problem_kwargs)
     planner = Planner(
         problem.sampler(seed, crn=crn),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mabgrasp.bandits import BernoulliArms, BetaPosterior, PolicyContext
-from mabgrasp.bandits.registry import POLICY_NAMES, make_policy, make_policy_with
+from mabgrasp.bandits.registry import POLICY_NAMES, build_policy, make_policy
 from mabgrasp.bandits.step import apply, batch_size, step
 from mabgrasp.errors import ConfigError
 from mabgrasp.planning.planner import Planner, build_stopping
@@ -124,11 +124,21 @@ def test_batch_size_rule():
     assert batch_size(th, post, 0, width=8) == 1
 
 
-def test_shared_options_reach_only_the_policies_that_take_them():
-    g = make_policy_with("gittins", {"gamma": 0.9, "beta": 0.3})
+def test_policy_params_bind_to_the_policys_own_signature():
+    g = build_policy("gittins", {"gamma": 0.9})
     assert g.gamma == 0.9
-    t = make_policy_with("ttts", {"gamma": 0.9})
-    assert t.beta == 0.5
+    # Another policy's parameter is refused, naming this policy's own.
+    with pytest.raises(ConfigError, match=r"unknown parameter beta: policy 'gittins' takes gamma"):
+        build_policy("gittins", {"gamma": 0.9, "beta": 0.3})
+    with pytest.raises(ConfigError, match=r"policy 'ttts': beta must be"):
+        build_policy("ttts", {"beta": 1.5})
+    # A parameter the constructor passes on to its parent (**kwargs) is its own too.
+    t = build_policy("ttts-corr", {"beta": 0.3, "cap": 10.0})
+    assert (t.leader_prob, t.cap) == (0.3, 10.0)
+    built = build_policy("uniform")
+    assert build_policy(built) is built
+    with pytest.raises(ConfigError, match="need a policy name"):
+        build_policy(built, {"x": 1})
 
 
 def test_cli_lists_the_registry():

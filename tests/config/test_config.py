@@ -13,7 +13,7 @@ from mabgrasp.errors import ConfigError
 def test_round_trip(tmp_path, protocol):
     cfg = resolve(protocol, overrides={"uncertainty": {"sigma_t": 2.5},
                                        "observation": {"block": (10.0, 30.0)},
-                                       "policy": {"name": "gittins", "gamma": 0.99}})
+                                       "policy": {"name": "gittins", "params": {"gamma": 0.99}}})
     f = tmp_path / "c.toml"
     f.write_text(to_toml(cfg))
     back = resolve(file=f)

@@ -25,7 +25,7 @@ def _cli(argv) -> tuple[int, dict | None]:
 
 
 def test_parallel_plan_uses_the_configured_pruning_period(ray_session, tmp_path):
-    from mabgrasp.bandits.registry import make_policy_with
+    from mabgrasp.bandits.registry import build_policy
     from mabgrasp.cli.config_cmd import resolve_args
     from mabgrasp.config.build import configured_problem
     from mabgrasp.distributed import plan_distributed
@@ -40,7 +40,7 @@ def test_parallel_plan_uses_the_configured_pruning_period(ray_session, tmp_path)
     problem = configured_problem(cfg, "box")
 
     def direct(period, fraction):
-        pol = make_policy_with("pruning", {"period": period, "fraction": fraction})
+        pol = build_policy("pruning", {"period": period, "fraction": fraction})
         return plan_distributed(problem, pol, scheme="batch", workers=1, arms_per_round=8,
                                 max_pulls=600, seed=cfg.protocol.problem.seed)
 
