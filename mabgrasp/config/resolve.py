@@ -304,6 +304,11 @@ def _merge(cfg: ResolvedConfig, layer: dict, where: str) -> ResolvedConfig:
     return cfg
 
 
+def toml_value(v) -> str:
+    """``v`` as a TOML value (a tuple as an array; None as ``[]``)."""
+    return _toml_value(v)
+
+
 def _toml_value(v) -> str:
     if v is None:
         return "[]"

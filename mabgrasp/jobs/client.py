@@ -22,7 +22,7 @@ import contextlib
 import os
 import shlex
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
 from mabgrasp.errors import (
@@ -342,7 +342,8 @@ class Client:
 
     def submit(self, shape: str | os.PathLike[str], policy: str = "thompson", *,
                grasps: int = 1000, max_pulls: int = 10_000, epsilon: float | None = None,
-               seed: int = 0, extra_args: Sequence[str] = (), wait: bool = False,
+               seed: int = 0, policy_params: Mapping | None = None,
+               extra_args: Sequence[str] = (), wait: bool = False,
                timeout: float | None = None, num_cpus: float | None = None) -> Job:
         """Submit one plan as a Ray job.
 
@@ -354,6 +355,9 @@ class Client:
         policy, grasps, max_pulls, epsilon, seed
             As ``mabgrasp plan`` (``--policy``, ``--grasps``, ``--max-pulls``,
             ``--epsilon``, ``--seed``).
+        policy_params : mapping, optional
+            The policy's own parameters (``--policy-param KEY=VALUE``), checked
+            against its constructor before anything is submitted.
         extra_args : sequence of str
             More ``mabgrasp plan`` options, e.g. ``["--grid", "50"]``.
         wait : bool
@@ -372,7 +376,7 @@ class Client:
         """
         req = PlanRequest(shape=os.fspath(shape), policy=policy, grasps=grasps,
                           max_pulls=max_pulls, epsilon=epsilon, seed=seed,
-                          extra_args=tuple(extra_args))
+                          policy_params=policy_params or {}, extra_args=tuple(extra_args))
         return self.submit_argv(req.argv(), wait=wait, timeout=timeout, num_cpus=num_cpus)
 
     def submit_argv(self, argv: Sequence[str], *, wait: bool = False,

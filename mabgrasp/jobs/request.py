@@ -41,6 +41,10 @@ class PlanRequest:
     epsilon : float, optional
         Also stop by the stopping rule at this width, in (0, 1).
     seed : int
+    policy_params : mapping or tuple of (key, value) pairs
+        The policy's own constructor parameters, checked here against its
+        signature (:func:`~mabgrasp.bandits.registry.check_policy_params`) and
+        passed as ``--policy-param KEY=VALUE``; stored sorted as pairs.
     extra_args : tuple of str
         More ``mabgrasp plan`` options, e.g. ``("--grid", "50")``.
     """
@@ -51,6 +55,7 @@ class PlanRequest:
     max_pulls: int = 10_000
     epsilon: float | None = None
     seed: int = 0
+    policy_params: tuple = ()
     extra_args: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -60,6 +65,10 @@ class PlanRequest:
             raise ConfigError(f"shape must be a non-empty string, got {self.shape!r}")
         if self.policy not in POLICIES:
             raise ConfigError(f"policy must be one of {', '.join(POLICIES)}, got {self.policy!r}")
+        from mabgrasp.config.resolve import PolicySettings
+
+        params = PolicySettings(self.policy, self.policy_params).params
+        object.__setattr__(self, "policy_params", params)
         # Stored as ints: they become command-line arguments of the job.
         for name, low in (("grasps", 1), ("max_pulls", 1), ("seed", None)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
@@ -74,6 +83,10 @@ class PlanRequest:
                "--max-pulls", str(self.max_pulls), "--seed", str(self.seed)]
         if self.epsilon is not None:
             out += ["--epsilon", repr(float(self.epsilon))]
+        from mabgrasp.config.resolve import toml_value
+
+        for key, value in self.policy_params:
+            out += ["--policy-param", f"{key}={toml_value(value)}"]
         return out + list(self.extra_args)
 
 

@@ -68,6 +68,8 @@ def test_cluster_config_rejects(kwargs, match):
     ({"seed": "1"}, "seed"),
     ({"extra_args": ("--grid", 50)}, "extra_args"),
     ({"shape": ""}, "shape"),
+    ({"policy": "gittins", "policy_params": {"gama": 0.9}}, "unknown parameter gama"),
+    ({"policy": "gittins", "policy_params": {"gamma": 2.0}}, "gamma must be"),
 ])
 def test_plan_request_rejects(kwargs, match):
     args = {"shape": "fish", **kwargs}
@@ -80,6 +82,20 @@ def test_plan_request_argv():
                       extra_args=("--grid", "30"))
     assert req.argv() == ["fish", "--policy", "gittins", "--grasps", "50", "--max-pulls", "70",
                           "--seed", "9", "--epsilon", "0.05", "--grid", "30"]
+
+
+def test_plan_request_policy_params_reach_the_jobs_plan():
+    """A job's ``mabgrasp plan`` resolves the request's policy parameters back
+    unchanged, TOML strings and arrays included."""
+    from mabgrasp.cli.config_cmd import resolve_args
+    from mabgrasp.jobs.request import parse_plan_argv
+
+    params = {"beta": 0.25, "recommend": "lcb", "max_tries": 3}
+    req = PlanRequest("fish", "ttts-corr", policy_params=params)
+    assert req.argv()[-6:] == ["--policy-param", "beta=0.25", "--policy-param", "max_tries=3",
+                               "--policy-param", 'recommend="lcb"']
+    cfg = resolve_args(parse_plan_argv(req.argv()))
+    assert cfg.policy.name == "ttts-corr" and dict(cfg.policy.params) == params
 
 
 # --------------------------------------------------------------------------- plan arguments
