@@ -130,12 +130,15 @@ def _gittins_notice(gamma: float, max_n: int | None = None,
 
 def _grasp_lines(g: dict) -> list[str]:
     """The chosen grasp's geometry as text: planar jaws and contacts (grid
-    cells), or a 3D gripper pose (metres)."""
+    cells), a 3D gripper pose (metres), or another model's keys as it gives them."""
     if "center" in g and "quaternion" in g:
         q = ", ".join(f"{v:.3f}" for v in g["quaternion"])
         c = ", ".join(f"{1e3 * v:.1f}" for v in g["center"])
         return [f"gripper centre ({c}) mm  quaternion [w, x, y, z] [{q}]  "
                 f"width {1e3 * g['width']:.1f} mm"]
+    if g and not {"j1", "j2", "contacts"} & set(g):
+        # Another model's own geometry (the contract's grasp()), as it gives it.
+        return ["grasp " + "  ".join(f"{k} {json.dumps(v)}" for k, v in g.items())]
     contacts = [_fmt(c) for c in g["contacts"]] if g.get("contacts") else "none on mean shape"
     return [f"jaws {_fmt(g.get('j1'))} -> {_fmt(g.get('j2'))}  contacts {contacts}"]
 

@@ -7,7 +7,7 @@ and the CLI read results without importing the planner stack.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -58,6 +58,10 @@ class Trace:
         }
 
 
+#: Keys of a printed result that :meth:`PlanResult.from_dict` keeps in ``extra``.
+EXTRA_KEYS = ("schema", "pixel", "metric", "top", "sha256", "settings", "simulated")
+
+
 @dataclass
 class PlanResult:
     """What a plan returns.
@@ -82,8 +86,10 @@ class PlanResult:
     trace : dict of arrays
         See :class:`Trace`.
     grasp : dict or None
-        ``j1, j2`` (jaw start points) and ``contacts`` on the GPIS mean shape,
-        in grid units, when the source is a grasp problem.
+        The chosen grasp's geometry as its model gives it
+        (:meth:`~mabgrasp.models.contract.GraspModel.grasp`; planar: ``j1, j2``
+        jaw start points and ``contacts`` on the GPIS mean shape, in grid
+        units), when the source is a grasp model.
     extra : dict
         Scheme-specific details (the distributed planner puts its own here).
     verified : Verification or None
@@ -125,19 +131,21 @@ class PlanResult:
 
     @classmethod
     def from_dict(cls, d: dict) -> PlanResult:
+        """The result :meth:`to_dict` (or ``mabgrasp plan --json``) wrote.
+
+        The grasp's geometry is whatever keys the model's
+        :meth:`~mabgrasp.models.contract.GraspModel.grasp` gave (planar jaws,
+        a 3D pose, another model's own): every key that is neither a field
+        nor one of :data:`EXTRA_KEYS`.
+        """
         d = dict(d)
-        grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
         trace = d.pop("trace", None) or {}
-        # Schema 2's additions (mabgrasp.planar.frames), and the provenance and
+        # Schema 2's additions (the model's frames), and the provenance and
         # physics check of plan --json (mabgrasp.cli.simulate_cmd), ride along in extra.
         extra = dict(d.pop("extra", None) or {})
-        extra.update(
-            {
-                k: d.pop(k)
-                for k in ("schema", "pixel", "metric", "top", "sha256", "settings", "simulated")
-                if k in d
-            }
-        )
+        extra.update({k: d.pop(k) for k in EXTRA_KEYS if k in d})
+        names = {f.name for f in fields(cls)}
+        grasp = {k: d.pop(k) for k in list(d) if k not in names}
         verified = d.pop("verified", None)
         if verified is not None:
             verified = Verification(**verified)

@@ -153,6 +153,28 @@ def test_a_config_file_travels_with_the_job(client, tmp_path):
         client.submit_argv(["box", "--config", str(bad)])
 
 
+def test_outside_model_plans_as_a_job(client, toy_model_file):
+    """The outside test model (``tests/plugins/mabgrasp_toy.py``, on the cluster's
+    path through ``tests/conftest.py``) as a job: its file is shipped, the job plans
+    it through the grasp-model contract alone, and the client reads the result back
+    with the model's own grasp keys, with the policy's own parameter applied."""
+    from mabgrasp.models.registry import build_model
+
+    path = toy_model_file("ring", 60, 23, seed=4)
+    job = client.submit(path, policy="ttts", max_pulls=PULLS, seed=5,
+                        policy_params={"beta": 0.3})
+    remote = job.result(timeout=JOB_TIMEOUT)
+    model = build_model(path)
+    local = mabgrasp.plan(model, "ttts", max_pulls=PULLS, seed=5, policy_params={"beta": 0.3})
+    _same_choice(remote, local)
+    assert remote.grasp == model.grasp(remote.best_arm) == local.grasp
+    assert min(abs(remote.best_arm - 23), 60 - abs(remote.best_arm - 23)) <= 2
+    # The parameter reached the job's policy: the default beta plans otherwise.
+    default = mabgrasp.plan(model, "ttts", max_pulls=PULLS, seed=5)
+    assert (default.p_f, default.ci_low) != (remote.p_f, remote.ci_low)
+    assert any(r.id == job.id and r.shape == "ring.toy" for r in client.jobs())
+
+
 def test_eight_jobs_at_once(client, kimia):
     specs = [("fish", 0, "thompson"), ("star", 1, "thompson"), ("cross", 2, "uniform"),
              ("box", 3, "bayes-ucb"), ("ell", 4, "thompson"), ("triangle", 5, "gittins"),

@@ -85,3 +85,32 @@ def test_outside_model_correlated_policy_reads_its_features(toy_file):
                                        "policy": {"name": "thompson-corr"}})
     _, result, _ = plan_configured(cfg, str(toy_file))
     assert _near_best(result.best_arm), result.best_arm
+
+
+def test_outside_models_result_reads_back_with_its_own_grasp(toy_file):
+    """What ``plan --json`` prints (the jobs client's and the store's input) reads
+    back as the same result, the model's own grasp keys included: reading only
+    the planar ``j1, j2, contacts`` refused a toy (or mesh) grasp."""
+    import json
+
+    from mabgrasp.config.build import plan_configured
+    from mabgrasp.jobs.logs import _plan_result
+    from mabgrasp.planning.output import plan_json
+    from mabgrasp.planning.result import PlanResult
+
+    cfg = resolve("stated", overrides={"stopping": {"max_pulls": 500}})
+    model, result, posterior = plan_configured(cfg, str(toy_file))
+    printed = json.loads(json.dumps({**plan_json(model, result, posterior), "shape": "ring"}))
+    back = _plan_result(printed)
+    assert back.grasp == model.grasp(result.best_arm) == result.grasp
+    assert back.to_dict() == {**PlanResult.from_dict(result.to_dict()).to_dict(),
+                              "extra": {"schema": printed["schema"], "shape": "ring"}}
+
+
+def test_outside_models_grasp_is_printed_as_it_gives_it(toy_file, capsys):
+    from mabgrasp.cli.main import main
+
+    assert main(["plan", str(toy_file), "--max-pulls", "300", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "grasp center [" in out and "axis [" in out, out
+    assert "jaws" not in out, "the planar form of a model without jaws"
