@@ -211,12 +211,29 @@ class CorrelatedThompson(FusedPolicy, SplitsArms):
         self._ladder = new_index_state(1)[3]
         self._synced = None
 
+    def bind(self, posterior: BetaPosterior) -> None:
+        """Make ``posterior`` the one this run decides on and updates: the smoothed
+        arrays are rebuilt from its own counts.
+
+        :meth:`prepare` and :meth:`load_state_dict` leave the policy unbound, and
+        its first call with a posterior binds that one. Deciding on another
+        posterior object later is an error, not a silent rebuild: call
+        ``bind`` to move the run to it (a posterior restored elsewhere).
+        """
+        corr_rebuild(posterior.alpha, posterior.beta, self.fs, self.cap)
+        self._synced = posterior
+
     def _sync(self, posterior: BetaPosterior) -> None:
-        """Bring the smoothed arrays up to date with the own counts (after a
-        reset or restore, or where a scheme updated the posterior directly)."""
-        if self._synced is not posterior:
-            corr_rebuild(posterior.alpha, posterior.beta, self.fs, self.cap)
-            self._synced = posterior
+        """The bound posterior (binding the first one of a run, see :meth:`bind`)."""
+        if self._synced is posterior:
+            return
+        if self._synced is None:
+            self.bind(posterior)
+            return
+        raise ConfigError(
+            f"{self.name}: the run is bound to another posterior; call bind(posterior) "
+            "to move it to this one"
+        )
 
     # -- the protocol --------------------------------------------------------
     def select(self, posterior, rng, k=1):

@@ -17,7 +17,7 @@ from mabgrasp.bandits.thompson_index import (
     new_state,
     ts_choose,
 )
-from mabgrasp.errors import check_int, check_real
+from mabgrasp.errors import ConfigError, check_int, check_real
 from mabgrasp.rng import generator_key
 
 
@@ -65,14 +65,23 @@ class _IndexedThompson(FusedPolicy):
     # The index steers which draws are made, so a bit-identical resume needs it;
     # the ladder is a pure function of each state, filled lazily, and is left out.
     state_keys = ("_fs", "_ist", "_gs")
+    #: The grouped index's counts; None until :meth:`prepare`.
+    _fs: np.ndarray | None = None
 
     def prepare(self, context):
         super().prepare(context)
         self._fs, self._ist, self._gs, self._ladder = new_state(self.n_arms)
 
     def _state(self, posterior) -> ThompsonIndex:
-        if getattr(self, "_fs", None) is None or self._fs.shape[1] != posterior.n_arms:
-            self.reset(posterior.n_arms, getattr(self, "budget", None))
+        """The index of the prepared run; a clear error for an unprepared policy or
+        a posterior of another size (never a silent fresh index)."""
+        if self._fs is None:
+            raise ConfigError(f"{self.name}: prepare() the policy before it decides")
+        if self._fs.shape[1] != posterior.n_arms:
+            raise ConfigError(
+                f"{self.name}: prepared for {self._fs.shape[1]} arms, asked to decide on "
+                f"a posterior of {posterior.n_arms}: prepare() it for this problem"
+            )
         return ThompsonIndex(
             self._fs,
             self._ist,

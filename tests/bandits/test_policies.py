@@ -89,7 +89,9 @@ def test_sequential_halving_halves_survivors():
 
 def test_batch_thompson_returns_k_arms():
     post = BetaPosterior(100)
-    arms = make_policy("thompson").select(post, np.random.default_rng(0), 8)
+    pol = make_policy("thompson")
+    pol.reset(100)
+    arms = pol.select(post, np.random.default_rng(0), 8)
     assert arms.shape == (8,) and arms.dtype == np.int64
     assert len(set(arms.tolist())) > 4
 

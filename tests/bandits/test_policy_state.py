@@ -164,3 +164,51 @@ def test_init_pulls_sweeps_every_arm_first_and_counts_it():
     np.testing.assert_array_equal(early.counts, (np.arange(25) < 10).astype(np.int64))
     with pytest.raises(ConfigError):
         Planner(source, "thompson", build_stopping(200), init_pulls=-1)
+
+
+def test_thompson_refuses_an_unprepared_or_resized_run():
+    """No silent fresh index: an unprepared policy, or a posterior of another
+    size, is an error (it used to reset the index and carry on)."""
+    rng = np.random.default_rng(0)
+    for name in ("thompson", "ttts"):
+        pol = make_policy(name)
+        with pytest.raises(ConfigError, match=rf"{name}: prepare\(\) the policy"):
+            pol.select(BetaPosterior(10), rng, 1)
+        pol.reset(10)
+        assert pol.select(BetaPosterior(10), rng, 1).shape == (1,)
+        with pytest.raises(ConfigError, match="prepared for 10 arms.*posterior of 12"):
+            pol.select(BetaPosterior(12), rng, 1)
+        with pytest.raises(ConfigError, match="prepared for 10 arms"):
+            pol.fused_state(BetaPosterior(12))
+
+
+@pytest.mark.parametrize("name", ["thompson-corr", "ttts-corr", "dexnet"])
+def test_correlated_policy_is_bound_to_one_posterior(name):
+    """The smoothed state belongs to one posterior: another one is an error until
+    ``bind`` moves the run to it (it used to be rebuilt silently)."""
+    rng = np.random.default_rng(1)
+    pol = make_policy(name)
+    pol.reset(K)
+    a = BetaPosterior(K)
+    arms = rng.integers(0, K, 200)
+    rewards = (rng.random(200) < 0.4).astype(float)
+    a.update(arms, rewards)
+    pol.observe(arms, rewards, a)  # the first posterior of the run: bound
+    pol.select(a, rng, 1)
+    b = BetaPosterior.from_arrays(a.alpha.copy(), a.beta.copy(), 1.0, 1.0)
+    b.update(np.array([3, 3, 3]), np.array([1.0, 1.0, 1.0]))
+    for call in (lambda: pol.select(b, rng, 1), lambda: pol.recommend(b, rng),
+                 lambda: pol.observe(np.array([0]), np.array([1.0]), b),
+                 lambda: pol.fused_state(b)):
+        with pytest.raises(ConfigError, match="bound to another posterior"):
+            call()
+    pol.bind(b)
+    fresh = make_policy(name)
+    fresh.reset(K)
+    # Bound anew, its smoothed state is b's own, as a fresh run's on b.
+    for got, want in zip(pol.smoothed(b), fresh.smoothed(b), strict=True):
+        np.testing.assert_array_equal(got, want)
+    pol.select(b, rng, 1)
+    # prepare() starts an unbound run again.
+    pol.reset(K)
+    pol.select(a, rng, 1)
