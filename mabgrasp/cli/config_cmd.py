@@ -59,6 +59,9 @@ PLAN_FLAGS = {
     "rule": ("stopping", "rule"),
     "verify": ("stopping", "verify_pulls"),
     "init_pulls": ("experiment", "init_pulls"),
+    "parallel": ("execution", "scheme"),
+    "workers": ("execution", "workers"),
+    "arms_per_round": ("execution", "arms_per_round"),
 }
 
 
@@ -178,6 +181,29 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
                         "policy's parameters")
     g.add_argument("--init-pulls", type=_int, default=None,
                    help="pull every arm this many times first (stated 0, original 1)")
+    add_execution_arguments(p)
+
+
+def _scheme(text: str) -> str:
+    """argparse type of ``--parallel``: a Ray scheme, or ``none`` (``serial``)."""
+    names = {"none": "serial", "serial": "serial", "batch": "batch", "split": "split"}
+    if text not in names:
+        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from none, "
+                                         "batch, split)")
+    return names[text]
+
+
+def add_execution_arguments(p: argparse.ArgumentParser) -> None:
+    """Where one object's plan runs (``[execution]``)."""
+    g = p.add_argument_group("execution (flags > --config file > defaults)")
+    g.add_argument("--parallel", type=_scheme, default=None, metavar="{none,batch,split}",
+                   help="run on Ray: split the arms across actors, or M arms per round "
+                        "(default none: this process)")
+    g.add_argument("--workers", type=positive_int, default=None,
+                   help="Ray sample workers of --parallel (default 2); with many objects, "
+                        "objects planned at once (default: the cluster's CPUs)")
+    g.add_argument("--arms-per-round", type=positive_int, default=None,
+                   help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
 
 
 def resolve_args(args, default_protocol: str = "stated"):

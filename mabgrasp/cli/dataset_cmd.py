@@ -44,9 +44,9 @@ def cmd_plan_many(args, specs: list[str], cfg) -> int:
     """
     if args.plot:
         raise ConfigError("--plot draws one object; plan a single shape to plot it")
-    if args.parallel != "none":
-        raise ConfigError("--parallel splits one object's plan; with many objects each object "
-                          "is already a Ray task (drop --parallel)")
+    if cfg.execution.scheme != "serial":
+        raise ConfigError("--parallel (execution.scheme) splits one object's plan; with many "
+                          "objects each object is already a Ray task (drop --parallel)")
     import contextlib
 
     from mabgrasp.dataset.run import RunCounts, display_name, plan_many

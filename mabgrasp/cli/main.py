@@ -21,33 +21,6 @@ from mabgrasp.cli.plan_args import add_plan_arguments
 from mabgrasp.errors import ConfigError, MabgraspError
 
 
-def _plan_one(args, cfg, shape_spec, progress: bool):
-    from mabgrasp.config.build import configured_policy, configured_problem, plan_configured
-
-    if args.parallel == "none":
-        return plan_configured(cfg, shape_spec, progress=progress)
-    proto, stop_cfg = cfg.protocol, cfg.stopping
-    if proto.experiment.init_pulls:
-        # The distributed schemes have no initial sweep; planning without it
-        # would silently be another experiment than the protocol names.
-        raise ConfigError(f"init_pulls = {proto.experiment.init_pulls} (protocol "
-                          f"{proto.name!r}) needs the serial planner: drop --parallel "
-                          "or set --init-pulls 0")
-    from mabgrasp.distributed import plan_distributed
-
-    problem = configured_problem(cfg, shape_spec)
-    # The configured policy, not its name: the protocol's pruning period and
-    # fraction are options of the policy object.
-    result = plan_distributed(
-        problem, configured_policy(cfg), scheme=args.parallel, workers=args.workers or 2,
-        arms_per_round=args.arms_per_round or (2 if args.parallel == "split" else 8),
-        max_pulls=stop_cfg.max_pulls, epsilon=stop_cfg.epsilon or None, rule=stop_cfg.rule,
-        seed=proto.problem.seed, address=args.address, crn=proto.sampling.crn,
-        progress=progress, verify_pulls=stop_cfg.verify_pulls,
-    )
-    return problem, result, None
-
-
 def cmd_plan(args) -> int:
     from pathlib import Path
 
@@ -58,8 +31,8 @@ def cmd_plan(args) -> int:
     if args.simulate:
         from mabgrasp.cli.simulate_cmd import check_simulate_option
 
-        check_simulate_option(args)
-    if args.top is not None and args.parallel != "none":
+        check_simulate_option(args, cfg.execution.scheme)
+    if args.top is not None and cfg.execution.scheme != "serial":
         raise ConfigError("--top needs the posterior of every arm: use it without --parallel")
     _policy_notice(cfg)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
@@ -71,7 +44,10 @@ def cmd_plan(args) -> int:
         from mabgrasp.cli.dataset_cmd import cmd_plan_many
 
         return cmd_plan_many(args, specs, cfg)
-    problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
+    from mabgrasp.config.build import plan_spec
+
+    problem, result, posterior = plan_spec(cfg, args.shape, progress=progress,
+                                           address=args.address)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.simulate:
         from mabgrasp.cli.simulate_cmd import simulate_after_plan

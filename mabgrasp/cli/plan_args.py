@@ -49,19 +49,12 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--top", metavar="N", type=_positive_int, default=None,
                    help="also report the N grasps of highest posterior mean")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.add_argument("--parallel", choices=("none", "split", "batch"), default="none",
-                   help="run on Ray: split the arms across actors, or M arms per round")
-    p.add_argument("--workers", type=_positive_int, default=None,
-                   help="Ray sample workers of --parallel (default 2); with many objects, "
-                        "objects planned at once (default: the cluster's CPUs)")
     p.add_argument("--out", metavar="JSONL", default=None,
                    help="with many objects: append one line per object here; a rerun skips "
                         "the objects already in it")
     p.add_argument("--retry-failed", action="store_true",
                    help="with --out: plan again the objects whose stored line is a failure "
                         "(without it a rerun skips them and exits 1 while any remain)")
-    p.add_argument("--arms-per-round", type=_positive_int, default=None,
-                   help="arms per round M (batch, default 8) or arm subsets M (split, default 2)")
     p.add_argument("--address", default=None,
                    help="Ray cluster address to join (default: start a local one)")
     add_config_arguments(p)

@@ -118,12 +118,13 @@ def _picture(d: dict, cfg, path: str) -> str:
     return kind
 
 
-def check_simulate_option(args) -> None:
-    """Fail before planning when ``plan --simulate`` cannot run."""
+def check_simulate_option(args, scheme: str = "serial") -> None:
+    """Fail before planning when ``plan --simulate`` cannot run (``scheme``: the
+    plan's ``execution.scheme``)."""
     if getattr(args, "simulate", None):
         from mabgrasp.physics.engine import require_mujoco
 
-        if args.parallel != "none" or args.more_shapes or Path(args.shape).is_dir() or args.out:
+        if scheme != "serial" or args.more_shapes or Path(args.shape).is_dir() or args.out:
             raise ConfigError(
                 "--simulate checks one plan: plan a single shape, or run "
                 "mabgrasp simulate on the result file"

@@ -9,7 +9,7 @@ the same on both.
 from __future__ import annotations
 
 __all__ = ["configured_policy", "configured_policy_params", "configured_problem",
-           "plan_configured", "policy_kwargs"]
+           "plan_configured", "plan_spec", "policy_kwargs"]
 
 
 def policy_kwargs(cfg) -> dict:
@@ -73,3 +73,53 @@ def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):
                       seed=seed, progress=progress, init_pulls=proto.experiment.init_pulls,
                       verify_pulls=stop.verify_pulls)
     return problem, planner.run(), planner.posterior
+
+
+def plan_spec(cfg, shape_spec, *, progress: bool = False, address: str | None = None):
+    """Plan ``shape_spec`` where ``cfg.execution`` says: :func:`plan_configured`
+    for ``serial``, else :func:`mabgrasp.distributed.plan_distributed` with the
+    same model, policy (its parameters and protocol defaults) and stopping rule.
+
+    Parameters
+    ----------
+    cfg : ResolvedConfig
+    shape_spec : str or GraspModel
+    progress : bool
+    address : str, optional
+        Ray cluster of a distributed scheme (default: this process's, else a
+        local instance).
+
+    Returns
+    -------
+    problem : GraspModel
+    result : PlanResult
+    posterior : BetaPosterior or None
+        None for a distributed scheme (the coordinator keeps it).
+
+    Raises
+    ------
+    ConfigError
+        A distributed scheme with the protocol's initial sweep (``init_pulls``),
+        which only the serial planner makes.
+    """
+    from mabgrasp.errors import ConfigError
+
+    ex = cfg.execution
+    if ex.scheme == "serial":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    proto, stop = cfg.protocol, cfg.stopping
+    if proto.experiment.init_pulls:
+        # The distributed schemes have no initial sweep; planning without it
+        # would silently be another experiment than the protocol names.
+        raise ConfigError(f"init_pulls = {proto.experiment.init_pulls} (protocol "
+                          f"{proto.name!r}) needs the serial planner: drop --parallel "
+                          "(execution.scheme) or set --init-pulls 0")
+    from mabgrasp.distributed import plan_distributed
+
+    problem = configured_problem(cfg, shape_spec)
+    result = plan_distributed(
+        problem, configured_policy(cfg), scheme=ex.scheme, workers=ex.workers,
+        arms_per_round=ex.arms, max_pulls=stop.max_pulls, epsilon=stop.epsilon or None,
+        rule=stop.rule, seed=proto.problem.seed, address=address, crn=proto.sampling.crn,
+        progress=progress, verify_pulls=stop.verify_pulls)
+    return problem, result, None

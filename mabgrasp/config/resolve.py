@@ -19,6 +19,8 @@ an optional top-level ``protocol = "original"`` and one table per section:
 ``[policy]``       :class:`PolicySettings`: ``name``, and the policy's own
                    parameters in ``[policy.params]``
 ``[stopping]``     :class:`StoppingSettings`
+``[execution]``    :class:`ExecutionSettings`: where one object's plan runs (this
+                   process, or a Ray scheme)
 
 Keys are the dataclass field names. Arrays are tuples; an empty array is
 ``None`` for fields whose default is ``None`` (TOML has no null). Unknown
@@ -38,112 +40,34 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mabgrasp.bandits.registry import POLICY_NAMES
+from mabgrasp.config.plan import (
+    POLICIES,
+    RULES,
+    SCHEMES,
+    ExecutionSettings,
+    PolicySettings,
+    StoppingSettings,
+)
 from mabgrasp.config.presets import PROTOCOL_NAMES, Protocol, get_protocol
-from mabgrasp.errors import ConfigError, check_int, check_real
+from mabgrasp.errors import ConfigError
 from mabgrasp.mesh.config import MeshConfig
 
-#: Policies ``mabgrasp plan`` can run.
-POLICIES = POLICY_NAMES
-
-#: Stopping rules used with ``epsilon``.
-RULES = ("interval", "separation")
-
-
-def _plain(key: str, value):
-    """A policy parameter as TOML holds it: a bool, number or string, or an array
-    of them (a tuple)."""
-    if isinstance(value, list | tuple):
-        return tuple(_plain(key, v) for v in value)
-    if isinstance(value, bool | int | float | str):
-        return value
-    raise ConfigError(f"params.{key} must be a TOML value (a number, string, boolean or "
-                      f"array), got {type(value).__name__}; pass a built policy instead")
-
-
-@dataclass(frozen=True)
-class PolicySettings:
-    """The bandit policy of a plan: its name and its own parameters.
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`POLICIES` (default Thompson sampling).
-    params : mapping or tuple of (key, value) pairs
-        Keyword parameters of the policy's constructor (``[policy.params]``,
-        ``--policy-param KEY=VALUE``), checked against its own signature
-        (:func:`~mabgrasp.bandits.registry.check_policy_params`); stored as
-        pairs sorted by key. Parameters left out take the policy's default,
-        or, for those the policy declares in ``config_defaults``, the
-        protocol's setting (pruning's period and fraction: ``[experiment]``).
-    """
-
-    name: str = "thompson"
-    params: tuple = ()
-
-    def __post_init__(self) -> None:
-        from mabgrasp.bandits.registry import check_policy_params
-
-        if self.name not in POLICIES:
-            raise ConfigError(f"name must be one of {', '.join(POLICIES)}, got {self.name!r}")
-        params = self.params
-        if not isinstance(params, Mapping):
-            try:
-                params = dict(params)
-            except (TypeError, ValueError):
-                raise ConfigError(f"params must be a table of keys, got {self.params!r}") \
-                    from None
-        plain = {k: _plain(k, v) for k, v in params.items()}
-        if plain:
-            try:
-                plain = dict(check_policy_params(self.name, plain))
-            except ConfigError as exc:
-                raise ConfigError(f"params: {exc}") from None
-        object.__setattr__(self, "params", tuple(sorted(plain.items())))
-
-
-@dataclass(frozen=True)
-class StoppingSettings:
-    """When a plan stops.
-
-    Parameters
-    ----------
-    max_pulls : int
-        Pull budget ``T_s`` (default 10,000).
-    epsilon : float
-        Also stop when ``rule`` fires at this width, in (0, 1); 0 (default) = off.
-    rule : {"interval", "separation"}
-        Eq. 5's interval width, or separation of the leader.
-    verify_pulls : int
-        After the plan, this many fresh samples of the returned grasp give its
-        Clopper-Pearson interval (``verified`` in the result; not counted in
-        ``max_pulls``; :mod:`mabgrasp.planning.verify`); 0 (default) = off.
-    """
-
-    max_pulls: int = 10_000
-    epsilon: float = 0.0
-    rule: str = "interval"
-    verify_pulls: int = 0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "max_pulls", check_int("max_pulls", self.max_pulls, 1))
-        object.__setattr__(self, "verify_pulls",
-                           check_int("verify_pulls", self.verify_pulls, 0))
-        # 0 turns the interval rule off.
-        object.__setattr__(self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0,
-                                                       high_open=True))
-        if self.rule not in RULES:
-            raise ConfigError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
-
+__all__ = ["POLICIES", "RULES", "SCHEMES", "SECTIONS", "ExecutionSettings", "PolicySettings",
+           "ResolvedConfig", "StoppingSettings", "flag_overrides", "load_file", "resolve",
+           "to_toml", "toml_value"]
 
 @dataclass(frozen=True)
 class ResolvedConfig:
-    """A protocol with its overrides, plus the plan's policy and stopping rule."""
+    """The one specification of a plan: the model (a protocol with its overrides,
+    and ``[mesh]``), the policy with its own parameters, the stopping rule and
+    the execution scheme. Every front end builds its plan from one
+    (:mod:`mabgrasp.config.build`)."""
 
     protocol: Protocol
     policy: PolicySettings = field(default_factory=PolicySettings)
     stopping: StoppingSettings = field(default_factory=StoppingSettings)
     mesh: MeshConfig = field(default_factory=MeshConfig)
+    execution: ExecutionSettings = field(default_factory=ExecutionSettings)
 
     def mesh_model(self) -> MeshConfig:
         """The mesh model's settings: ``[mesh]`` with ``[problem]``'s ``n_grasps``
@@ -160,7 +84,7 @@ class ResolvedConfig:
 
 _PROTOCOL_SECTIONS = ("problem", "shape", "observation", "gpis", "candidates", "uncertainty",
                       "sampling", "truth", "experiment")
-_PLAN_SECTIONS = ("mesh", "policy", "stopping")
+_PLAN_SECTIONS = ("mesh", "policy", "stopping", "execution")
 
 #: Fields of a section that another section sets: section -> {key: where}.
 _SET_ELSEWHERE = {"mesh": {"n_grasps": "problem.n_grasps", "seed": "problem.seed"}}

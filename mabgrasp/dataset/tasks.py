@@ -80,11 +80,14 @@ class PlanConfig:
 
     @classmethod
     def from_resolved(cls, cfg) -> PlanConfig:
-        """The plan config of a :class:`~mabgrasp.config.resolve.ResolvedConfig`."""
+        """The plan config of a :class:`~mabgrasp.config.resolve.ResolvedConfig`
+        (its ``[execution]`` left out: a dataset plans every object serially)."""
+        import dataclasses
         import tomllib
 
-        from mabgrasp.config.resolve import to_toml
+        from mabgrasp.config.resolve import ExecutionSettings, to_toml
 
+        cfg = dataclasses.replace(cfg, execution=ExecutionSettings())
         p, stop = cfg.protocol, cfg.stopping
         return cls(policy=cfg.policy.name, n_grasps=p.problem.n_grasps,
                    max_pulls=stop.max_pulls, epsilon=stop.epsilon or None, rule=stop.rule,
@@ -158,13 +161,15 @@ class PlanConfig:
         import dataclasses
 
         from mabgrasp.config.build import configured_policy_params
-        from mabgrasp.config.resolve import PolicySettings, to_toml
+        from mabgrasp.config.resolve import ExecutionSettings, PolicySettings, to_toml
         from mabgrasp.version import RESULTS_VERSION
 
         resolved = self.resolved()
         # The policy enters through its parameters with every default filled in,
-        # so an explicit default is the default.
-        bare = dataclasses.replace(resolved, policy=PolicySettings(resolved.policy.name))
+        # so an explicit default is the default; [execution] does not enter (each
+        # object is planned serially, whatever a file's scheme says).
+        bare = dataclasses.replace(resolved, policy=PolicySettings(resolved.policy.name),
+                                   execution=ExecutionSettings())
         text = json.dumps({"resolved": to_toml(bare),
                            "policy": repr(configured_policy_params(resolved)),
                            "results_version": RESULTS_VERSION},

@@ -51,6 +51,7 @@ from mabgrasp.jobs.request import (
     check_job_args,
     check_shape_here,
     parse_plan_argv,
+    plan_scheme,
     staged_argv,
 )
 from mabgrasp.planning.result import PlanResult
@@ -367,8 +368,8 @@ class Client:
             With ``wait``: seconds before :class:`JobError`.
         num_cpus : float, optional
             CPUs the job reserves on the cluster; jobs beyond the free CPUs queue
-            as PENDING. Default 1, and 0 for a folder, whose objects run as Ray
-            tasks over all the cluster's CPUs. Use 0 for ``--parallel`` plans too.
+            as PENDING. Default 1; 0 for a folder (its objects are Ray tasks) and
+            for a Ray scheme (``--parallel``, ``[execution]``): they reserve their own.
 
         Returns
         -------
@@ -398,10 +399,11 @@ class Client:
         args, at = _locate_shape(argv)
         check_shape_here(args)
         folder = Path(args.shape).expanduser().is_dir()
-        if num_cpus is None:
-            num_cpus = 0.0 if folder else 1.0
-        num_cpus = check_real("num_cpus", num_cpus, 0.0)
+        if num_cpus is not None:
+            num_cpus = check_real("num_cpus", num_cpus, 0.0)
         check_job_args(args)
+        if num_cpus is None:
+            num_cpus = 0.0 if folder or plan_scheme(args) != "serial" else 1.0
         with _staged(args.shape, args.config) as (spec, working_dir, name):
             job_argv = staged_argv(argv, at, spec, args.config)
             # In front: after a "--" among the user's arguments they would be positional.

@@ -151,6 +151,14 @@ def check_job_args(args: argparse.Namespace) -> None:
                           "stay in the job's working dir; plot the result locally")
 
 
+def plan_scheme(args: argparse.Namespace) -> str:
+    """The execution scheme (``serial``, ``batch``, ``split``) parsed plan
+    arguments resolve to, their ``--config`` file included."""
+    from mabgrasp.cli.config_cmd import resolve_args
+
+    return resolve_args(args).execution.scheme
+
+
 def staged_argv(argv: Sequence[str], at: int, spec: str, config: str | None) -> list[str]:
     """The job's plan arguments: ``argv`` with the SHAPE token (index ``at``)
     replaced by its name inside the job, and, with a ``config`` file, a

@@ -158,3 +158,33 @@ def test_pruning_takes_the_protocol_unless_its_parameter_is_given():
         "original", overrides={"policy": {"name": "pruning", "params": {"period": 1500}}}
     )
     assert PlanConfig.from_resolved(same).hash() == a.hash()
+
+
+def test_the_execution_scheme_is_part_of_the_spec_but_not_of_a_datasets_key(tmp_path):
+    """``[execution]`` (``--parallel``, ``--workers``, ``--arms-per-round``) says where
+    one object's plan runs; a dataset plans each object serially, so its store key
+    does not move with it (``--workers`` there is the objects at once)."""
+    f = tmp_path / "e.toml"
+    f.write_text('[execution]\nscheme = "split"\nworkers = 3\n')
+    cfg = resolve_args(_args("--config", str(f)))
+    assert (cfg.execution.scheme, cfg.execution.workers, cfg.execution.arms) == ("split", 3, 2)
+    assert resolve_args(_args("--config", str(f), "--parallel", "none")).execution.scheme \
+        == "serial"
+    back = tmp_path / "back.toml"
+    back.write_text(to_toml(cfg))
+    assert resolve(file=back) == cfg
+    serial = PlanConfig.from_resolved(resolve())
+    assert PlanConfig.from_resolved(cfg).hash() == serial.hash()
+    assert PlanConfig.from_resolved(cfg).resolved().execution.scheme == "serial"
+    with_file = PlanConfig(settings={**serial.settings, "execution": {"workers": 4}})
+    assert with_file.hash() == serial.hash(), "a worker count re-planned a dataset"
+    with pytest.raises(ConfigError, match="execution.scheme must be one of serial"):
+        resolve(overrides={"execution": {"scheme": "ray"}})
+
+
+def test_a_dataset_refuses_a_distributed_scheme_from_its_file(tmp_path, capsys):
+    f = tmp_path / "e.toml"
+    f.write_text('[execution]\nscheme = "batch"\n')
+    assert main(["plan", "disc", "box", "--config", str(f), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "execution.scheme" in err and err.count("\n") == 1

@@ -58,3 +58,21 @@ def test_parallel_plan_refuses_an_initial_sweep(capsys):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "init_pulls = 1" in err[0] and "--parallel" in err[0]
+
+
+def test_the_execution_section_of_a_file_plans_as_the_flags_do(ray_session, tmp_path):
+    """``[execution]`` of a ``--config`` file is the same plan as ``--parallel``,
+    ``--workers`` and ``--arms-per-round``; ``--parallel none`` brings it home."""
+    toml = tmp_path / "split.toml"
+    toml.write_text('[execution]\nscheme = "split"\nworkers = 1\narms_per_round = 3\n')
+    base = ["plan", "box", "--grasps", "40", "--max-pulls", "600", "--json", "--no-progress"]
+    code, by_file = _cli([*base, "--config", str(toml)])
+    assert code == 0
+    code, by_flags = _cli([*base, "--parallel", "split", "--workers", "1",
+                           "--arms-per-round", "3"])
+    assert code == 0
+    assert by_file["extra"]["scheme"] == "split" and by_file["extra"]["arms_per_round"] == 3
+    for key in ("best_arm", "p_f", "ci_low", "ci_high", "pulls"):
+        assert by_file[key] == by_flags[key], key
+    code, serial = _cli([*base, "--config", str(toml), "--parallel", "none"])
+    assert code == 0 and "scheme" not in serial["extra"]

@@ -331,3 +331,17 @@ def test_failed_start_leaves_nothing_behind(tmp_path):
     assert set(glob.glob("/tmp/mabgrasp-ray-*")) <= dirs
     assert _pids_mentioning("/tmp/mabgrasp-ray-") <= pids
     assert not (state / "cluster.json").exists()
+
+
+def test_a_ray_scheme_job_reserves_no_driver_cpu_by_default(tmp_path):
+    """A job on a Ray scheme reserves no CPU for its driver (its actors reserve
+    theirs), whether the scheme comes from --parallel or from its --config file."""
+    from mabgrasp.jobs.request import parse_plan_argv, plan_scheme
+
+    toml = tmp_path / "x.toml"
+    toml.write_text('[execution]\nscheme = "batch"\n')
+    assert plan_scheme(parse_plan_argv(["fish"])) == "serial"
+    assert plan_scheme(parse_plan_argv(["fish", "--parallel", "split"])) == "split"
+    assert plan_scheme(parse_plan_argv(["fish", "--config", str(toml)])) == "batch"
+    assert plan_scheme(parse_plan_argv(["fish", "--config", str(toml), "--parallel",
+                                        "none"])) == "serial"
