@@ -17,10 +17,16 @@ class PolicySpec:
     kwargs: tuple = ()
     horizon: int | None = None
 
-    def make(self):
-        from mabgrasp.bandits.registry import make_policy
+    def __post_init__(self) -> None:
+        from mabgrasp.bandits.registry import check_policy_params
 
-        return make_policy(self.name, **dict(self.kwargs))
+        # Bound to the policy's own constructor, as every front end's parameters are.
+        check_policy_params(self.name, self.kwargs)
+
+    def make(self):
+        from mabgrasp.bandits.registry import build_policy
+
+        return build_policy(self.name, self.kwargs)
 
 
 #: The correlated-reward policies and Dex-Net 1.0's rule as their baseline.

@@ -77,6 +77,12 @@ def test_a_new_parameter_reaches_every_front_end(zeta_policy, tmp_path, toy_mode
     BUILT.clear()
     mabgrasp.plan(model, "uniform", max_pulls=50, policy_params={"zeta": 0.125})
     assert [p.zeta for p in BUILT] == [0.125, 0.125]  # checked, then built
+    # The experiments' policy specs
+    from mabgrasp.experiments.study import PolicySpec
+
+    assert PolicySpec("z", "uniform", (("zeta", 0.2),)).make().zeta == 0.2
+    with pytest.raises(ConfigError, match="unknown parameter eta: policy 'uniform' takes zeta"):
+        PolicySpec("z", "uniform", (("eta", 0.2),))
 
 
 def test_a_changed_parameter_is_a_changed_store_key(zeta_policy, monkeypatch):
