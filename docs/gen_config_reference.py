@@ -101,16 +101,25 @@ def main(path: str = str(ROOT / "docs" / "config-fields.md")) -> None:
         cls = type(obj)
         src = Path(inspect.getsourcefile(cls)).resolve().relative_to(ROOT)
         docs = _param_docs(cls)
-        lines += [f"## `[{section}]`", "",
-                  f"`{cls.__module__}.{cls.__qualname__}`, defined in `{src.as_posix()}`.", "",
-                  "| key | `stated` | `original` | flag | meaning |", "|---|---|---|---|---|"]
+        lines += [
+            f"## `[{section}]`",
+            "",
+            f"`{cls.__module__}.{cls.__qualname__}`, defined in `{src.as_posix()}`.",
+            "",
+            "| key | `stated` | `original` | flag | meaning |",
+            "|---|---|---|---|---|",
+        ]
         for f in dataclasses.fields(obj):
-            a, b = (_shown(getattr(o, f.name), section == "policy")
-                    for o in (obj, original.section(section)))
+            a, b = (
+                _shown(getattr(o, f.name), section == "policy")
+                for o in (obj, original.section(section))
+            )
             mark = "" if a == b else " **≠**"
             flag = flags.get((section, f.name), "")
-            lines.append(f"| `{f.name}` | `{_cell(a)}` | `{_cell(b)}`{mark} | {flag} | "
-                         f"{_cell(docs.get(f.name, ''))} |")
+            lines.append(
+                f"| `{f.name}` | `{_cell(a)}` | `{_cell(b)}`{mark} | {flag} | "
+                f"{_cell(docs.get(f.name, ''))} |"
+            )
         lines.append("")
     Path(path).write_text("\n".join(lines), encoding="utf-8")
 

@@ -30,8 +30,9 @@ def _item(out) -> dict:
         d = dict(out.result)
     else:
         d = {"stop_reason": "failed", "error_type": out.error_type, "error": out.error}
-    d.update(shape=display_name(out.task.path), path=out.task.path, node=out.node,
-             object_s=out.wall_s)
+    d.update(
+        shape=display_name(out.task.path), path=out.task.path, node=out.node, object_s=out.wall_s
+    )
     return d
 
 
@@ -45,8 +46,10 @@ def cmd_plan_many(args, specs: list[str], cfg) -> int:
     if args.plot:
         raise ConfigError("--plot draws one object; plan a single shape to plot it")
     if cfg.execution.scheme != "serial":
-        raise ConfigError("--parallel (execution.scheme) splits one object's plan; with many "
-                          "objects each object is already a Ray task (drop --parallel)")
+        raise ConfigError(
+            "--parallel (execution.scheme) splits one object's plan; with many "
+            "objects each object is already a Ray task (drop --parallel)"
+        )
     import contextlib
 
     from mabgrasp.dataset.run import RunCounts, display_name, plan_many
@@ -56,9 +59,16 @@ def cmd_plan_many(args, specs: list[str], cfg) -> int:
     failures = []
     counts = RunCounts()
     planned = 0
-    run = plan_many(specs, _config(cfg), address=args.address, workers=args.workers,
-                    store=args.out, progress=progress, retry_failed=args.retry_failed,
-                    counts=counts)
+    run = plan_many(
+        specs,
+        _config(cfg),
+        address=args.address,
+        workers=args.workers,
+        store=args.out,
+        progress=progress,
+        retry_failed=args.retry_failed,
+        counts=counts,
+    )
     # Closed on any way out (Ctrl-C, SIGTERM's SystemExit): Ray and its temp dir first.
     with contextlib.closing(run):
         for out in run:
@@ -71,8 +81,10 @@ def cmd_plan_many(args, specs: list[str], cfg) -> int:
                 items[out.task.index] = _item(out)
             elif out.ok:
                 d = out.result
-                line = (f"{name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
-                        f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]")
+                line = (
+                    f"{name}: arm {d['best_arm']} p_f {d['p_f']:.3f} "
+                    f"[{d['ci_low']:.3f}, {d['ci_high']:.3f}]"
+                )
                 # Above the bar, not through it.
                 _tqdm_write(line) if progress else print(line)
     failed = len(failures)
@@ -85,13 +97,23 @@ def cmd_plan_many(args, specs: list[str], cfg) -> int:
     lines = [summary, *(f"  failed: {f}" for f in failures[1:])]
     if counts.stored_failures:
         n = counts.stored_failures
-        lines.append(f"{n} object{'s' if n != 1 else ''} failed in an earlier run and "
-                     f"{'were' if n != 1 else 'was'} not planned again: `mabgrasp results "
-                     f"summary {args.out}` lists them, --retry-failed plans them again")
+        lines.append(
+            f"{n} object{'s' if n != 1 else ''} failed in an earlier run and "
+            f"{'were' if n != 1 else 'was'} not planned again: `mabgrasp results "
+            f"summary {args.out}` lists them, --retry-failed plans them again"
+        )
     if args.json:
-        print(json.dumps({"results": [items[i] for i in sorted(items)],
-                          "planned": planned, "failed": failed,
-                          "skipped": counts.skipped, "stored_failures": counts.stored_failures}))
+        print(
+            json.dumps(
+                {
+                    "results": [items[i] for i in sorted(items)],
+                    "planned": planned,
+                    "failed": failed,
+                    "skipped": counts.skipped,
+                    "stored_failures": counts.stored_failures,
+                }
+            )
+        )
         for ln in lines:
             print(ln, file=sys.stderr)
     else:
@@ -121,8 +143,9 @@ def cmd_results_summary(args) -> int:
 def register(sub) -> None:
     """Add ``mabgrasp results summary FILE``."""
     p = sub.add_parser("results", help="inspect a --out result file of `mabgrasp plan`")
-    rsub = p.add_subparsers(dest="results_command", required=True, parser_class=type(p),
-                            metavar="{summary}")
+    rsub = p.add_subparsers(
+        dest="results_command", required=True, parser_class=type(p), metavar="{summary}"
+    )
     s = rsub.add_parser("summary", help="counts, the P_F distribution and the failures")
     s.add_argument("file", metavar="RESULTS.jsonl", help="the --out file of `mabgrasp plan`")
     s.add_argument("--json", action="store_true", help="print one JSON object")

@@ -37,8 +37,7 @@ def cmd_plan(args) -> int:
     _policy_notice(cfg)
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     if args.retry_failed and args.out is None:
-        raise ConfigError("--retry-failed retries the failures stored in an --out file: "
-                          "give --out")
+        raise ConfigError("--retry-failed retries the failures stored in an --out file: give --out")
     specs = [args.shape, *args.more_shapes]
     if len(specs) > 1 or Path(args.shape).is_dir() or args.out is not None:
         from mabgrasp.cli.dataset_cmd import cmd_plan_many
@@ -46,8 +45,7 @@ def cmd_plan(args) -> int:
         return cmd_plan_many(args, specs, cfg)
     from mabgrasp.config.build import plan_spec
 
-    problem, result, posterior = plan_spec(cfg, args.shape, progress=progress,
-                                           address=args.address)
+    problem, result, posterior = plan_spec(cfg, args.shape, progress=progress, address=args.address)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
     if args.simulate:
         from mabgrasp.cli.simulate_cmd import simulate_after_plan
@@ -64,16 +62,22 @@ def cmd_plan(args) -> int:
     else:
         g = result.grasp or {}
         print(f"shape {problem.name}: best grasp {result.best_arm} of {problem.n_arms}")
-        print(f"  P_F {result.p_f:.3f}  95% CI [{result.ci_low:.3f}, {result.ci_high:.3f}]"
-              " (its own pulls)")
+        print(
+            f"  P_F {result.p_f:.3f}  95% CI [{result.ci_low:.3f}, {result.ci_high:.3f}]"
+            " (its own pulls)"
+        )
         v = result.verified
         if v is not None:
-            print(f"  verified P_F {v.p_f:.3f}  {100 * v.level:.0f}% CI [{v.ci_low:.3f}, "
-                  f"{v.ci_high:.3f}] from {v.pulls} fresh samples (Clopper-Pearson)")
+            print(
+                f"  verified P_F {v.p_f:.3f}  {100 * v.level:.0f}% CI [{v.ci_low:.3f}, "
+                f"{v.ci_high:.3f}] from {v.pulls} fresh samples (Clopper-Pearson)"
+            )
         for line in _grasp_lines(g):
             print(f"  {line}")
-        print(f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
-              f"(stopped by {result.stop_reason})")
+        print(
+            f"  {result.pulls} pulls by {result.policy} in {result.wall_s:.2f} s "
+            f"(stopped by {result.stop_reason})"
+        )
         for line in describe_frames(d):
             print(f"  {line}")
         if args.plot:
@@ -94,8 +98,7 @@ def _policy_notice(cfg) -> None:
         print(f"mabgrasp: {msg}", file=sys.stderr, flush=True)
 
 
-def _gittins_notice(gamma: float, max_n: int | None = None,
-                    cache_dir: str | None = None) -> None:
+def _gittins_notice(gamma: float, max_n: int | None = None, cache_dir: str | None = None) -> None:
     """Say up front when a Gittins table will take long to build."""
     from mabgrasp.bandits.gittins.cache import build_notice
 
@@ -110,8 +113,10 @@ def _grasp_lines(g: dict) -> list[str]:
     if "center" in g and "quaternion" in g:
         q = ", ".join(f"{v:.3f}" for v in g["quaternion"])
         c = ", ".join(f"{1e3 * v:.1f}" for v in g["center"])
-        return [f"gripper centre ({c}) mm  quaternion [w, x, y, z] [{q}]  "
-                f"width {1e3 * g['width']:.1f} mm"]
+        return [
+            f"gripper centre ({c}) mm  quaternion [w, x, y, z] [{q}]  "
+            f"width {1e3 * g['width']:.1f} mm"
+        ]
     if g and not {"j1", "j2", "contacts"} & set(g):
         # Another model's own geometry (the contract's grasp()), as it gives it.
         return ["grasp " + "  ".join(f"{k} {json.dumps(v)}" for k, v in g.items())]
@@ -139,14 +144,26 @@ def cmd_evaluate(args) -> int:
     bf = sampler.brute_force(args.samples)
     dt = time.perf_counter() - t
     order = np.argsort(-bf.p_f)[: args.top]
-    rows = [{"arm": int(k), "p_f": float(bf.p_f[k]), "std_err": float(bf.std_err[k])}
-            for k in order]
+    rows = [
+        {"arm": int(k), "p_f": float(bf.p_f[k]), "std_err": float(bf.std_err[k])} for k in order
+    ]
     if args.json:
-        print(json.dumps({"shape": args.shape, "protocol": proto.name, "samples": args.samples,
-                          "seconds": dt, "top": rows}))
+        print(
+            json.dumps(
+                {
+                    "shape": args.shape,
+                    "protocol": proto.name,
+                    "samples": args.samples,
+                    "seconds": dt,
+                    "top": rows,
+                }
+            )
+        )
     else:
-        print(f"{problem.n_arms} grasps x {args.samples} samples in {dt:.2f} s "
-              f"({problem.n_arms * args.samples / dt:,.0f} samples/s, protocol {proto.name})")
+        print(
+            f"{problem.n_arms} grasps x {args.samples} samples in {dt:.2f} s "
+            f"({problem.n_arms * args.samples / dt:,.0f} samples/s, protocol {proto.name})"
+        )
         for r in rows:
             print(f"  arm {r['arm']:5d}  P_F {r['p_f']:.3f} +- {r['std_err']:.3f}")
     return 0
@@ -185,10 +202,13 @@ def cmd_gittins(args) -> int:
     for g in args.gamma:
         _gittins_notice(g, args.max_n, args.cache_dir)
         t = time.perf_counter()
-        table = load_table(g, args.max_n, progress=False if args.no_progress else None,
-                           cache_dir=args.cache_dir)
-        print(f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
-              f"{time.perf_counter() - t:.1f} s")
+        table = load_table(
+            g, args.max_n, progress=False if args.no_progress else None, cache_dir=args.cache_dir
+        )
+        print(
+            f"gamma {g}: states alpha+beta <= {table.max_n} ready in "
+            f"{time.perf_counter() - t:.1f} s"
+        )
     return 0
 
 
@@ -198,17 +218,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plan", help="plan a grasp for one shape (or a folder of shapes)")
     add_plan_arguments(p)
-    p.add_argument("--simulate", metavar="N", type=_positive_int, default=None,
-                   help='also run N lift-and-shake trials of the grasp in MuJoCo '
-                        '(pip install "mabgrasp[sim]")')
+    p.add_argument(
+        "--simulate",
+        metavar="N",
+        type=_positive_int,
+        default=None,
+        help="also run N lift-and-shake trials of the grasp in MuJoCo "
+        '(pip install "mabgrasp[sim]")',
+    )
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("evaluate", help="brute-force P_F of every candidate grasp")
     p.add_argument("shape", help="image file or built-in shape name")
-    p.add_argument("--samples", type=_positive_int, default=100,
-                   help="shape samples per grasp (default 100)")
-    p.add_argument("--top", type=_positive_int, default=5,
-                   help="grasps of highest P_F to print (default 5)")
+    p.add_argument(
+        "--samples", type=_positive_int, default=100, help="shape samples per grasp (default 100)"
+    )
+    p.add_argument(
+        "--top", type=_positive_int, default=5, help="grasps of highest P_F to print (default 5)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_model_arguments(p)
     p.set_defaults(func=cmd_evaluate)
@@ -223,12 +250,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_blur)
 
     p = sub.add_parser("gittins", help="prebuild and cache Gittins-index tables")
-    p.add_argument("--gamma", type=_open_unit, nargs="+", default=[0.98],
-                   help="discounts to build tables for (default 0.98)")
-    p.add_argument("--max-n", type=_positive_int, default=None,
-                   help="largest alpha + beta tabulated exactly (default 1000 for gamma <= 0.99)")
-    p.add_argument("--cache-dir", default=None,
-                   help="where the tables are cached (default: mabgrasp's cache folder)")
+    p.add_argument(
+        "--gamma",
+        type=_open_unit,
+        nargs="+",
+        default=[0.98],
+        help="discounts to build tables for (default 0.98)",
+    )
+    p.add_argument(
+        "--max-n",
+        type=_positive_int,
+        default=None,
+        help="largest alpha + beta tabulated exactly (default 1000 for gamma <= 0.99)",
+    )
+    p.add_argument(
+        "--cache-dir",
+        default=None,
+        help="where the tables are cached (default: mabgrasp's cache folder)",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=cmd_gittins)
 

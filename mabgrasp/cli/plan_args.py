@@ -39,22 +39,48 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     from mabgrasp.cli.config_cmd import add_config_arguments
 
     p.add_argument("shape", help="image file, folder of images (batch), or built-in shape name")
-    p.add_argument("more_shapes", nargs="*", metavar="SHAPE",
-                   help="more files or folders: every object is planned as a Ray task")
+    p.add_argument(
+        "more_shapes",
+        nargs="*",
+        metavar="SHAPE",
+        help="more files or folders: every object is planned as a Ray task",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="PNG", default=None,
-                   help="save the GPIS-Blur picture and the input image with the chosen grasp")
-    p.add_argument("--pixel-size", metavar="METRES", type=_positive_float, default=None,
-                   help="size of one input-image pixel in metres: adds the grasp in metres")
-    p.add_argument("--top", metavar="N", type=_positive_int, default=None,
-                   help="also report the N grasps of highest posterior mean")
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        default=None,
+        help="save the GPIS-Blur picture and the input image with the chosen grasp",
+    )
+    p.add_argument(
+        "--pixel-size",
+        metavar="METRES",
+        type=_positive_float,
+        default=None,
+        help="size of one input-image pixel in metres: adds the grasp in metres",
+    )
+    p.add_argument(
+        "--top",
+        metavar="N",
+        type=_positive_int,
+        default=None,
+        help="also report the N grasps of highest posterior mean",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.add_argument("--out", metavar="JSONL", default=None,
-                   help="with many objects: append one line per object here; a rerun skips "
-                        "the objects already in it")
-    p.add_argument("--retry-failed", action="store_true",
-                   help="with --out: plan again the objects whose stored line is a failure "
-                        "(without it a rerun skips them and exits 1 while any remain)")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address to join (default: start a local one)")
+    p.add_argument(
+        "--out",
+        metavar="JSONL",
+        default=None,
+        help="with many objects: append one line per object here; a rerun skips "
+        "the objects already in it",
+    )
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="with --out: plan again the objects whose stored line is a failure "
+        "(without it a rerun skips them and exits 1 while any remain)",
+    )
+    p.add_argument(
+        "--address", default=None, help="Ray cluster address to join (default: start a local one)"
+    )
     add_config_arguments(p)

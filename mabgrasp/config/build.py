@@ -8,8 +8,14 @@ the same on both.
 
 from __future__ import annotations
 
-__all__ = ["configured_policy", "configured_policy_params", "configured_problem",
-           "plan_configured", "plan_spec", "policy_kwargs"]
+__all__ = [
+    "configured_policy",
+    "configured_policy_params",
+    "configured_problem",
+    "plan_configured",
+    "plan_spec",
+    "policy_kwargs",
+]
 
 
 def policy_kwargs(cfg) -> dict:
@@ -68,10 +74,15 @@ def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):
     if problem is None:
         problem = configured_problem(cfg, shape_spec)
     seed = proto.problem.seed
-    planner = Planner(problem.sampler(seed, crn=proto.sampling.crn), configured_policy(cfg),
-                      build_stopping(stop.max_pulls, stop.epsilon or None, stop.rule),
-                      seed=seed, progress=progress, init_pulls=proto.experiment.init_pulls,
-                      verify_pulls=stop.verify_pulls)
+    planner = Planner(
+        problem.sampler(seed, crn=proto.sampling.crn),
+        configured_policy(cfg),
+        build_stopping(stop.max_pulls, stop.epsilon or None, stop.rule),
+        seed=seed,
+        progress=progress,
+        init_pulls=proto.experiment.init_pulls,
+        verify_pulls=stop.verify_pulls,
+    )
     return problem, planner.run(), planner.posterior
 
 
@@ -111,15 +122,27 @@ def plan_spec(cfg, shape_spec, *, progress: bool = False, address: str | None = 
     if proto.experiment.init_pulls:
         # The distributed schemes have no initial sweep; planning without it
         # would silently be another experiment than the protocol names.
-        raise ConfigError(f"init_pulls = {proto.experiment.init_pulls} (protocol "
-                          f"{proto.name!r}) needs the serial planner: drop --parallel "
-                          "(execution.scheme) or set --init-pulls 0")
+        raise ConfigError(
+            f"init_pulls = {proto.experiment.init_pulls} (protocol "
+            f"{proto.name!r}) needs the serial planner: drop --parallel "
+            "(execution.scheme) or set --init-pulls 0"
+        )
     from mabgrasp.distributed import plan_distributed
 
     problem = configured_problem(cfg, shape_spec)
     result = plan_distributed(
-        problem, configured_policy(cfg), scheme=ex.scheme, workers=ex.workers,
-        arms_per_round=ex.arms, max_pulls=stop.max_pulls, epsilon=stop.epsilon or None,
-        rule=stop.rule, seed=proto.problem.seed, address=address, crn=proto.sampling.crn,
-        progress=progress, verify_pulls=stop.verify_pulls)
+        problem,
+        configured_policy(cfg),
+        scheme=ex.scheme,
+        workers=ex.workers,
+        arms_per_round=ex.arms,
+        max_pulls=stop.max_pulls,
+        epsilon=stop.epsilon or None,
+        rule=stop.rule,
+        seed=proto.problem.seed,
+        address=address,
+        crn=proto.sampling.crn,
+        progress=progress,
+        verify_pulls=stop.verify_pulls,
+    )
     return problem, result, None

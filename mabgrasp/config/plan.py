@@ -13,8 +13,14 @@ from dataclasses import dataclass
 from mabgrasp.bandits.registry import POLICY_NAMES
 from mabgrasp.errors import ConfigError, check_int, check_real
 
-__all__ = ["POLICIES", "RULES", "SCHEMES", "ExecutionSettings", "PolicySettings",
-           "StoppingSettings"]
+__all__ = [
+    "POLICIES",
+    "RULES",
+    "SCHEMES",
+    "ExecutionSettings",
+    "PolicySettings",
+    "StoppingSettings",
+]
 
 #: Policies ``mabgrasp plan`` can run.
 POLICIES = POLICY_NAMES
@@ -30,8 +36,10 @@ def _plain(key: str, value):
         return tuple(_plain(key, v) for v in value)
     if isinstance(value, bool | int | float | str):
         return value
-    raise ConfigError(f"params.{key} must be a TOML value (a number, string, boolean or "
-                      f"array), got {type(value).__name__}; pass a built policy instead")
+    raise ConfigError(
+        f"params.{key} must be a TOML value (a number, string, boolean or "
+        f"array), got {type(value).__name__}; pass a built policy instead"
+    )
 
 
 @dataclass(frozen=True)
@@ -64,8 +72,7 @@ class PolicySettings:
             try:
                 params = dict(params)
             except (TypeError, ValueError):
-                raise ConfigError(f"params must be a table of keys, got {self.params!r}") \
-                    from None
+                raise ConfigError(f"params must be a table of keys, got {self.params!r}") from None
         plain = {k: _plain(k, v) for k, v in params.items()}
         if plain:
             try:
@@ -100,11 +107,11 @@ class StoppingSettings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "max_pulls", check_int("max_pulls", self.max_pulls, 1))
-        object.__setattr__(self, "verify_pulls",
-                           check_int("verify_pulls", self.verify_pulls, 0))
+        object.__setattr__(self, "verify_pulls", check_int("verify_pulls", self.verify_pulls, 0))
         # 0 turns the interval rule off.
-        object.__setattr__(self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0,
-                                                       high_open=True))
+        object.__setattr__(
+            self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0, high_open=True)
+        )
         if self.rule not in RULES:
             raise ConfigError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
 
@@ -143,11 +150,11 @@ class ExecutionSettings:
         if self.scheme not in SCHEMES:
             raise ConfigError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
         object.__setattr__(self, "workers", check_int("workers", self.workers, 1))
-        object.__setattr__(self, "arms_per_round",
-                           check_int("arms_per_round", self.arms_per_round, 0))
+        object.__setattr__(
+            self, "arms_per_round", check_int("arms_per_round", self.arms_per_round, 0)
+        )
 
     @property
     def arms(self) -> int:
         """``M``, the scheme's default filled in (0 for ``serial``)."""
         return self.arms_per_round or DEFAULT_ARMS_PER_ROUND.get(self.scheme, 0)
-

@@ -52,9 +52,22 @@ from mabgrasp.config.presets import PROTOCOL_NAMES, Protocol, get_protocol
 from mabgrasp.errors import ConfigError
 from mabgrasp.mesh.config import MeshConfig
 
-__all__ = ["POLICIES", "RULES", "SCHEMES", "SECTIONS", "ExecutionSettings", "PolicySettings",
-           "ResolvedConfig", "StoppingSettings", "flag_overrides", "load_file", "resolve",
-           "to_toml", "toml_value"]
+__all__ = [
+    "POLICIES",
+    "RULES",
+    "SCHEMES",
+    "SECTIONS",
+    "ExecutionSettings",
+    "PolicySettings",
+    "ResolvedConfig",
+    "StoppingSettings",
+    "flag_overrides",
+    "load_file",
+    "resolve",
+    "to_toml",
+    "toml_value",
+]
+
 
 @dataclass(frozen=True)
 class ResolvedConfig:
@@ -82,8 +95,17 @@ class ResolvedConfig:
         return getattr(self.protocol, name)
 
 
-_PROTOCOL_SECTIONS = ("problem", "shape", "observation", "gpis", "candidates", "uncertainty",
-                      "sampling", "truth", "experiment")
+_PROTOCOL_SECTIONS = (
+    "problem",
+    "shape",
+    "observation",
+    "gpis",
+    "candidates",
+    "uncertainty",
+    "sampling",
+    "truth",
+    "experiment",
+)
 _PLAN_SECTIONS = ("mesh", "policy", "stopping", "execution")
 
 #: Fields of a section that another section sets: section -> {key: where}.
@@ -110,8 +132,9 @@ def _apply_policy(obj: PolicySettings, values: dict, where: str) -> PolicySettin
     name = values.pop("name", obj.name)
     given = values.pop("params", None)
     if values:
-        raise ConfigError(f"{where}unknown key policy.{next(iter(values))}; valid keys: "
-                          "name, params")
+        raise ConfigError(
+            f"{where}unknown key policy.{next(iter(values))}; valid keys: name, params"
+        )
     if given is not None and not isinstance(given, Mapping | list | tuple):
         raise ConfigError(f"{where}policy.params must be a table of keys, got {given!r}")
     params = dict(obj.params) if name == obj.name else {}
@@ -136,8 +159,9 @@ def _apply(obj, section: str, values: dict, where: str):
         if key in elsewhere:
             raise ConfigError(f"{where}{section}.{key} is set by {elsewhere[key]}")
         if key not in fields:
-            raise ConfigError(f"{where}unknown key {section}.{key}; valid keys: "
-                              f"{', '.join(fields)}")
+            raise ConfigError(
+                f"{where}unknown key {section}.{key}; valid keys: {', '.join(fields)}"
+            )
         changes[key] = _from_toml(value, getattr(obj, key))
     if not changes:
         return obj
@@ -167,8 +191,13 @@ def load_file(path: str | Path) -> dict:
         raise ConfigError(f"{p}: {exc}") from None
 
 
-def resolve(protocol: str | None = None, file: str | Path | dict | None = None,
-            overrides: dict | None = None, *, default_protocol: str = "stated") -> ResolvedConfig:
+def resolve(
+    protocol: str | None = None,
+    file: str | Path | dict | None = None,
+    overrides: dict | None = None,
+    *,
+    default_protocol: str = "stated",
+) -> ResolvedConfig:
     """The configuration after every layer.
 
     Parameters
@@ -195,8 +224,9 @@ def resolve(protocol: str | None = None, file: str | Path | dict | None = None,
         raise ConfigError(f"{where}protocol must be a string, got {name!r}")
     for key in data:
         if key not in SECTIONS:
-            raise ConfigError(f"{where}unknown section {key!r}; valid sections: "
-                              f"protocol, {', '.join(SECTIONS)}")
+            raise ConfigError(
+                f"{where}unknown section {key!r}; valid sections: protocol, {', '.join(SECTIONS)}"
+            )
     if name is not None:
         # Checked even when a flag overrides it: the file is wrong either way.
         try:
@@ -285,11 +315,20 @@ def _policy_toml(policy: PolicySettings) -> list[str]:
 
     sig = policy_signature(policy.name)
     given = dict(policy_class(policy.name).config_defaults)
-    shown = ", ".join(f"{k} = {given[k]}" if k in given else
-                      k if p.default is p.empty else f"{k} = {_shown_default(p.default)}"
-                      for k, p in sig.items())
-    lines = [f"name = {_toml_value(policy.name)}", "",
-             f"# {policy.name} takes: {shown or 'no parameters'}", "[policy.params]"]
+    shown = ", ".join(
+        f"{k} = {given[k]}"
+        if k in given
+        else k
+        if p.default is p.empty
+        else f"{k} = {_shown_default(p.default)}"
+        for k, p in sig.items()
+    )
+    lines = [
+        f"name = {_toml_value(policy.name)}",
+        "",
+        f"# {policy.name} takes: {shown or 'no parameters'}",
+        "[policy.params]",
+    ]
     return lines + [f"{k} = {_toml_value(v)}" for k, v in policy.params]
 
 

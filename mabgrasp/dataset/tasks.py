@@ -28,8 +28,16 @@ from pathlib import Path
 
 from mabgrasp.errors import ConfigError, check_bool, check_int, check_real, one_line
 
-__all__ = ["PlanConfig", "ObjectTask", "ObjectOutcome", "plan_object", "file_sha256",
-           "expand_paths", "make_task", "failed_result"]
+__all__ = [
+    "PlanConfig",
+    "ObjectTask",
+    "ObjectOutcome",
+    "plan_object",
+    "file_sha256",
+    "expand_paths",
+    "make_task",
+    "failed_result",
+]
 
 #: Longest error message kept in an outcome (one line).
 _MAX_ERROR = 300
@@ -89,27 +97,38 @@ class PlanConfig:
 
         cfg = dataclasses.replace(cfg, execution=ExecutionSettings())
         p, stop = cfg.protocol, cfg.stopping
-        return cls(policy=cfg.policy.name, n_grasps=p.problem.n_grasps,
-                   max_pulls=stop.max_pulls, epsilon=stop.epsilon or None, rule=stop.rule,
-                   policy_params=cfg.policy.params, seed=p.problem.seed,
-                   grid_size=p.problem.grid_size, crn=p.sampling.crn,
-                   settings=tomllib.loads(to_toml(cfg)))
+        return cls(
+            policy=cfg.policy.name,
+            n_grasps=p.problem.n_grasps,
+            max_pulls=stop.max_pulls,
+            epsilon=stop.epsilon or None,
+            rule=stop.rule,
+            policy_params=cfg.policy.params,
+            seed=p.problem.seed,
+            grid_size=p.problem.grid_size,
+            crn=p.sampling.crn,
+            settings=tomllib.loads(to_toml(cfg)),
+        )
 
     def __post_init__(self) -> None:
         from mabgrasp.bandits.registry import POLICY_NAMES
         from mabgrasp.config.resolve import PolicySettings
 
         if self.policy not in POLICY_NAMES:
-            raise ConfigError(f"policy must be one of {', '.join(POLICY_NAMES)}, "
-                              f"got {self.policy!r}")
+            raise ConfigError(
+                f"policy must be one of {', '.join(POLICY_NAMES)}, got {self.policy!r}"
+            )
         # The policy's own signature checks its parameters (one rule for every front end).
         params = PolicySettings(self.policy, self.policy_params).params
         object.__setattr__(self, "policy_params", params)
         for name, low in (("n_grasps", 1), ("max_pulls", 1), ("seed", None), ("grid_size", 8)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.epsilon is not None:
-            object.__setattr__(self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0,
-                                                           low_open=True, high_open=True))
+            object.__setattr__(
+                self,
+                "epsilon",
+                check_real("epsilon", self.epsilon, 0.0, 1.0, low_open=True, high_open=True),
+            )
         if self.rule not in _RULES:
             raise ConfigError(f"rule must be 'interval' or 'separation', got {self.rule!r}")
         check_bool("crn", self.crn)
@@ -136,13 +155,23 @@ class PlanConfig:
 
         if self.settings is not None:
             return resolve(file=self.settings)
-        return resolve("stated", overrides={
-            "problem": {"n_grasps": self.n_grasps, "seed": self.seed,
-                        "grid_size": self.grid_size},
-            "sampling": {"crn": self.crn},
-            "policy": {"name": self.policy, "params": dict(self.policy_params)},
-            "stopping": {"max_pulls": self.max_pulls, "epsilon": self.epsilon or 0.0,
-                         "rule": self.rule}})
+        return resolve(
+            "stated",
+            overrides={
+                "problem": {
+                    "n_grasps": self.n_grasps,
+                    "seed": self.seed,
+                    "grid_size": self.grid_size,
+                },
+                "sampling": {"crn": self.crn},
+                "policy": {"name": self.policy, "params": dict(self.policy_params)},
+                "stopping": {
+                    "max_pulls": self.max_pulls,
+                    "epsilon": self.epsilon or 0.0,
+                    "rule": self.rule,
+                },
+            },
+        )
 
     def hash(self) -> str:
         """SHA-256 (hex) of what every object's answer depends on, besides its file.
@@ -168,12 +197,18 @@ class PlanConfig:
         # The policy enters through its parameters with every default filled in,
         # so an explicit default is the default; [execution] does not enter (each
         # object is planned serially, whatever a file's scheme says).
-        bare = dataclasses.replace(resolved, policy=PolicySettings(resolved.policy.name),
-                                   execution=ExecutionSettings())
-        text = json.dumps({"resolved": to_toml(bare),
-                           "policy": repr(configured_policy_params(resolved)),
-                           "results_version": RESULTS_VERSION},
-                          sort_keys=True, separators=(",", ":"))
+        bare = dataclasses.replace(
+            resolved, policy=PolicySettings(resolved.policy.name), execution=ExecutionSettings()
+        )
+        text = json.dumps(
+            {
+                "resolved": to_toml(bare),
+                "policy": repr(configured_policy_params(resolved)),
+                "results_version": RESULTS_VERSION,
+            },
+            sort_keys=True,
+            separators=(",", ":"),
+        )
         h = hashlib.sha256(text.encode()).hexdigest()
         object.__setattr__(self, "_hash", h)  # a cache, not a field: equality is unchanged
         return h
@@ -259,8 +294,12 @@ def expand_paths(specs) -> list[str]:
 def make_task(index: int, path: str, config: PlanConfig) -> ObjectTask:
     """The task of one object (reads the file once for its hash)."""
     p = Path(path)
-    return ObjectTask(index=int(index), path=str(path),
-                      sha256=file_sha256(p) if p.is_file() else "", config=config)
+    return ObjectTask(
+        index=int(index),
+        path=str(path),
+        sha256=file_sha256(p) if p.is_file() else "",
+        config=config,
+    )
 
 
 def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
@@ -293,9 +332,16 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
     except Exception as exc:  # every per-object failure is reported, never raised
         err_type = type(exc).__name__
         err = one_line(str(exc) or err_type, _MAX_ERROR)
-    return ObjectOutcome(task=task, result=result, error_type=err_type, error=err,
-                         wall_s=time.perf_counter() - t0, node=node or socket.gethostname(),
-                         pid=os.getpid(), host=socket.gethostname())
+    return ObjectOutcome(
+        task=task,
+        result=result,
+        error_type=err_type,
+        error=err,
+        wall_s=time.perf_counter() - t0,
+        node=node or socket.gethostname(),
+        pid=os.getpid(),
+        host=socket.gethostname(),
+    )
 
 
 def _plan(spec: str, cfg: PlanConfig) -> dict:
@@ -316,7 +362,17 @@ def failed_result(shape: str, error_type: str, error: str, *, policy: str = "", 
     from mabgrasp.planning.result import PlanResult
 
     nan = math.nan
-    return PlanResult(best_arm=-1, p_f=nan, ci_low=nan, ci_high=nan, pulls=0, wall_s=0.0,
-                      decision_s=0.0, sampling_s=0.0, policy=policy, seed=int(seed),
-                      stop_reason="failed",
-                      extra={"shape": shape, "error_type": error_type, "error": error})
+    return PlanResult(
+        best_arm=-1,
+        p_f=nan,
+        ci_low=nan,
+        ci_high=nan,
+        pulls=0,
+        wall_s=0.0,
+        decision_s=0.0,
+        sampling_s=0.0,
+        policy=policy,
+        seed=int(seed),
+        stop_reason="failed",
+        extra={"shape": shape, "error_type": error_type, "error": error},
+    )

@@ -79,12 +79,21 @@ from mabgrasp.planning.planner import build_stopping
 from mabgrasp.planning.result import PlanResult
 from mabgrasp.planning.verify import check_fresh, verify
 
-__all__ = ["DistributedConfig", "DistributedPlan", "DistributedBruteForce", "WarmActors",
-           "plan_distributed", "brute_force_distributed", "resolve_source"]
+__all__ = [
+    "DistributedConfig",
+    "DistributedPlan",
+    "DistributedBruteForce",
+    "WarmActors",
+    "plan_distributed",
+    "brute_force_distributed",
+    "resolve_source",
+]
 
 #: The schemes by name (``DistributedConfig.scheme``).
 SCHEMES: dict[str, Callable[[DistributedConfig], Scheme]] = {
-    "batch": BatchScheme, "split": SplitScheme}
+    "batch": BatchScheme,
+    "split": SplitScheme,
+}
 
 
 class DistributedPlan:
@@ -102,10 +111,17 @@ class DistributedPlan:
         The global posterior, best arm, stopping rules and trace (in this process).
     """
 
-    def __init__(self, source, policy: Policy, cfg: DistributedConfig, *,
-                 on_round: Callable[[DistributedPlan, int], None] | None = None,
-                 progress: bool = False, actor_options: dict | None = None,
-                 warm: WarmActors | None = None) -> None:
+    def __init__(
+        self,
+        source,
+        policy: Policy,
+        cfg: DistributedConfig,
+        *,
+        on_round: Callable[[DistributedPlan, int], None] | None = None,
+        progress: bool = False,
+        actor_options: dict | None = None,
+        warm: WarmActors | None = None,
+    ) -> None:
         self.source = source
         self.policy = policy
         self.cfg = cfg
@@ -114,8 +130,7 @@ class DistributedPlan:
         self.progress = progress
         self.actor_options = dict(actor_options or {})
         self.scheme: Scheme = SCHEMES[cfg.scheme](cfg)
-        stop = build_stopping(cfg.max_pulls - self.scheme.contest_pulls(), cfg.epsilon,
-                              cfg.rule)
+        stop = build_stopping(cfg.max_pulls - self.scheme.contest_pulls(), cfg.epsilon, cfg.rule)
         self.coordinator = Coordinator(int(source.n_arms), stop, cfg.seed)
         self.timing = Timing()
         self.setup_s = 0.0
@@ -131,10 +146,17 @@ class DistributedPlan:
         """Put the source in the object store once; start (or reuse) and configure the actors."""
         t0 = time.perf_counter()
         self.ctx = PlanContext(
-            source=self.source, source_ref=ray.put(self.source), policy=self.policy,
-            cfg=self.cfg, coordinator=self.coordinator, warm=self.warm,
-            actor_options=self.actor_options, on_round=self._hook,
-            on_verdict=self._show, timing=self.timing)
+            source=self.source,
+            source_ref=ray.put(self.source),
+            policy=self.policy,
+            cfg=self.cfg,
+            coordinator=self.coordinator,
+            warm=self.warm,
+            actor_options=self.actor_options,
+            on_round=self._hook,
+            on_verdict=self._show,
+            timing=self.timing,
+        )
         self.ctx.wait_ready(self.scheme.start(self.ctx), "actors to start")
         self.coordinator.start()
         self.setup_s = time.perf_counter() - t0
@@ -165,8 +187,12 @@ class DistributedPlan:
         if self.progress:
             from tqdm.auto import tqdm
 
-            self._bar = tqdm(total=cfg.max_pulls, unit="pull", leave=False,
-                             desc=f"{self.policy.name} ({cfg.scheme})")
+            self._bar = tqdm(
+                total=cfg.max_pulls,
+                unit="pull",
+                leave=False,
+                desc=f"{self.policy.name} ({cfg.scheme})",
+            )
         t0 = time.perf_counter()
         try:
             self.scheme.run(self.ctx)
@@ -185,8 +211,11 @@ class DistributedPlan:
         model = model_of(self.source)
         grasp = model.grasp(best) if model is not None else None
         extra = {
-            "scheme": cfg.scheme, "workers": cfg.workers, "arms_per_round": cfg.arms_per_round,
-            "rounds": tm.rounds, "syncs": tm.syncs,
+            "scheme": cfg.scheme,
+            "workers": cfg.workers,
+            "arms_per_round": cfg.arms_per_round,
+            "rounds": tm.rounds,
+            "syncs": tm.syncs,
             "rounds_in_flight": cfg.rounds_in_flight,
             "coordinator_busy_ms_per_sync": 1e3 * final["busy_s"] / max(1, tm.syncs),
             "coordinator_overhead_ms_per_round": 1e3 * tm.coord_s / max(1, tm.rounds),
@@ -195,7 +224,8 @@ class DistributedPlan:
             "updates_applied": int(final["updates"]),
             "posterior_sha256": final["posterior_sha256"],
             "duplicates_ignored": int(final["duplicates"]),
-            "resubmitted_batches": 0, "subset_restores": 0,
+            "resubmitted_batches": 0,
+            "subset_restores": 0,
             "worker_samples": report.worker_samples,
             "worker_compute_s": report.worker_compute_s,
             "stop_round": final["stop_round"],
@@ -204,23 +234,45 @@ class DistributedPlan:
         extra.update(report.extra)
         extra["worker_failures"] = list(extra.get("worker_failures", [])) + list(tm.failures)
         return PlanResult(
-            best_arm=best, p_f=float(final["mean"]), ci_low=float(final["ci_low"]),
-            ci_high=float(final["ci_high"]), pulls=int(final["pulls"]), wall_s=float(wall),
+            best_arm=best,
+            p_f=float(final["mean"]),
+            ci_low=float(final["ci_low"]),
+            ci_high=float(final["ci_high"]),
+            pulls=int(final["pulls"]),
+            wall_s=float(wall),
             decision_s=float(tm.decide_s + report.decide_s),
-            sampling_s=float(report.sampling_s), policy=self.policy.name, seed=int(cfg.seed),
-            stop_reason=final["stop"] or "budget", trace=final["trace"], grasp=grasp,
+            sampling_s=float(report.sampling_s),
+            policy=self.policy.name,
+            seed=int(cfg.seed),
+            stop_reason=final["stop"] or "budget",
+            trace=final["trace"],
+            grasp=grasp,
             extra=extra,
         )
 
 
-def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str = "batch",
-                     workers: int = 2, arms_per_round: int = 8, max_pulls: int = 10_000,
-                     epsilon: float | None = None, rule: str = "interval", seed: int = 0,
-                     address: str | None = None, crn: bool = True,
-                     policy_params: Mapping | None = None, progress: bool = False, source=None,
-                     on_round: Callable[[DistributedPlan, int], None] | None = None,
-                     actor_options: dict | None = None, actors: WarmActors | None = None,
-                     verify_pulls: int = 0, **options) -> PlanResult:
+def plan_distributed(
+    problem,
+    policy: str | Policy = "thompson",
+    *,
+    scheme: str = "batch",
+    workers: int = 2,
+    arms_per_round: int = 8,
+    max_pulls: int = 10_000,
+    epsilon: float | None = None,
+    rule: str = "interval",
+    seed: int = 0,
+    address: str | None = None,
+    crn: bool = True,
+    policy_params: Mapping | None = None,
+    progress: bool = False,
+    source=None,
+    on_round: Callable[[DistributedPlan, int], None] | None = None,
+    actor_options: dict | None = None,
+    actors: WarmActors | None = None,
+    verify_pulls: int = 0,
+    **options,
+) -> PlanResult:
     """Plan a grasp on a Ray cluster.
 
     Parameters
@@ -288,8 +340,16 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
         The cluster is unreachable or cannot host the actors; nothing is left
         running.
     """
-    cfg = DistributedConfig(scheme=scheme, workers=workers, arms_per_round=arms_per_round,
-                            max_pulls=max_pulls, epsilon=epsilon, rule=rule, seed=seed, **options)
+    cfg = DistributedConfig(
+        scheme=scheme,
+        workers=workers,
+        arms_per_round=arms_per_round,
+        max_pulls=max_pulls,
+        epsilon=epsilon,
+        rule=rule,
+        seed=seed,
+        **options,
+    )
     src = resolve_source(problem, seed=seed, crn=crn, source=source)
     cfg.check_arms(int(src.n_arms))
     verify_pulls = check_int("verify_pulls", verify_pulls, 0)
@@ -303,8 +363,15 @@ def plan_distributed(problem, policy: str | Policy = "thompson", *, scheme: str 
     session = connect(address)
     run = None
     try:
-        run = DistributedPlan(src, pol, cfg, on_round=on_round, progress=progress,
-                              actor_options=actor_options, warm=actors)
+        run = DistributedPlan(
+            src,
+            pol,
+            cfg,
+            on_round=on_round,
+            progress=progress,
+            actor_options=actor_options,
+            warm=actors,
+        )
         check_capacity(run.scheme.cpus(), f"{run.scheme.cpus()} worker actors")
         run.setup()
         result = run.run()

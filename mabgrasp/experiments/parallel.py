@@ -70,8 +70,16 @@ class StudyPool:
         self.close()
 
 
-def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | None = None,
-             progress: bool = True, desc: str = "runs") -> list:
+def map_runs(
+    pool: StudyPool,
+    fn,
+    jobs: list,
+    keys: list,
+    *,
+    run_dir: Path | None = None,
+    progress: bool = True,
+    desc: str = "runs",
+) -> list:
     """``fn`` over ``jobs`` on ``pool``, each result also kept in ``run_dir``.
 
     A job whose key has a stored result is not run again, so a reproduction
@@ -111,8 +119,9 @@ def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | Non
             except (OSError, pickle.UnpicklingError, EOFError, ValueError):
                 pass
     todo = [n for n in range(len(jobs)) if results[n] is None]
-    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="run",
-              disable=not progress) as bar:
+    with tqdm(
+        total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="run", disable=not progress
+    ) as bar:
         for n, r in zip(todo, pool.map(fn, [jobs[n] for n in todo]), strict=True):
             results[n] = r
             if paths[n] is not None:
@@ -124,9 +133,16 @@ def map_runs(pool: StudyPool, fn, jobs: list, keys: list, *, run_dir: Path | Non
     return results
 
 
-def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool = True,
-              desc: str = "runs", pool: StudyPool | None = None, job=None,
-              run_dir: Path | None = None) -> list:
+def run_study(
+    cfg: StudyConfig,
+    *,
+    processes: int | None = None,
+    progress: bool = True,
+    desc: str = "runs",
+    pool: StudyPool | None = None,
+    job=None,
+    run_dir: Path | None = None,
+) -> list:
     """All runs of a study, in run order.
 
     Parameters
@@ -154,8 +170,9 @@ def run_study(cfg: StudyConfig, *, processes: int | None = None, progress: bool 
     if own:
         pool = StudyPool(min(processes or os.cpu_count() or 1, cfg.runs))
     try:
-        return map_runs(pool, job or _run_one, jobs, keys, run_dir=run_dir, progress=progress,
-                        desc=desc)
+        return map_runs(
+            pool, job or _run_one, jobs, keys, run_dir=run_dir, progress=progress, desc=desc
+        )
     finally:
         if own:
             pool.close()
@@ -196,6 +213,16 @@ def _cached(key: str, ctx: dict, name: str, compute):
 
 def _cached_study(cfg: StudyConfig, ctx: dict, name: str) -> list:
     """The study's results from ``out/.name.pkl`` if made with this config, else run."""
-    return _cached(cfg.key(), ctx, name, lambda: run_study(
-        cfg, progress=ctx["progress"], desc=name, pool=ctx["pool"], job=study_job(cfg),
-        run_dir=ctx["out"] / ".runs"))
+    return _cached(
+        cfg.key(),
+        ctx,
+        name,
+        lambda: run_study(
+            cfg,
+            progress=ctx["progress"],
+            desc=name,
+            pool=ctx["pool"],
+            job=study_job(cfg),
+            run_dir=ctx["out"] / ".runs",
+        ),
+    )

@@ -33,8 +33,9 @@ class PolicySpec:
 CORRELATED = ("thompson-corr", "ttts-corr", "dexnet")
 
 
-def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None,
-                   prune: tuple = ()) -> tuple:
+def paper_policies(
+    gammas=(0.98, 0.99), adaptive_horizon: int | None = None, prune: tuple = ()
+) -> tuple:
     """The paper's four policies (Gittins at each ``gamma``) and the best-arm ones.
 
     ``adaptive_horizon`` caps the runs of the adaptive policies (everything but
@@ -43,8 +44,11 @@ def paper_policies(gammas=(0.98, 0.99), adaptive_horizon: int | None = None,
     arguments (``period``, ``fraction``).
     """
     h = adaptive_horizon
-    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning", tuple(prune)),
-             PolicySpec("thompson", "thompson", horizon=h)]
+    specs = [
+        PolicySpec("uniform", "uniform"),
+        PolicySpec("pruning", "pruning", tuple(prune)),
+        PolicySpec("thompson", "thompson", horizon=h),
+    ]
     specs += [PolicySpec(f"gittins {g}", "gittins", (("gamma", g),), horizon=h) for g in gammas]
     specs += [PolicySpec(n, n, horizon=h) for n in ("ttts", "bayes-ucb", "kl-lucb")]
     specs += [PolicySpec(n, n, horizon=h) for n in CORRELATED]
@@ -56,9 +60,12 @@ def original_policies(prune: tuple = (("period", 1500), ("fraction", 0.1))) -> t
     allocation, pruning (``kehoe.m``: every 1,500 pulls, dropping 10%), Thompson
     sampling and Gittins (gamma = 0.98), then the best-arm policies and the
     code's UCB, all with the same horizon."""
-    specs = [PolicySpec("uniform", "uniform"), PolicySpec("pruning", "pruning", tuple(prune)),
-             PolicySpec("thompson", "thompson"),
-             PolicySpec("gittins 0.98", "gittins", (("gamma", 0.98),))]
+    specs = [
+        PolicySpec("uniform", "uniform"),
+        PolicySpec("pruning", "pruning", tuple(prune)),
+        PolicySpec("thompson", "thompson"),
+        PolicySpec("gittins 0.98", "gittins", (("gamma", 0.98),)),
+    ]
     specs += [PolicySpec(n, n) for n in ("ttts", "bayes-ucb", "kl-lucb", "halving", "ucb")]
     specs += [PolicySpec(n, n) for n in CORRELATED]
     return tuple(specs)
@@ -139,10 +146,19 @@ class StudyConfig:
         from mabgrasp.experiments.setups import check_protocol
 
         check_protocol(self.protocol)
-        for name, low in (("runs", 1), ("n_grasps", 1), ("horizon", 1), ("truth_samples", 1),
-                          ("play_samples", 1), ("check_every", 1), ("refine_arms", 0),
-                          ("refine_samples", 0), ("table_samples", 1), ("init_pulls", 0),
-                          ("fresh_top", 0)):
+        for name, low in (
+            ("runs", 1),
+            ("n_grasps", 1),
+            ("horizon", 1),
+            ("truth_samples", 1),
+            ("play_samples", 1),
+            ("check_every", 1),
+            ("refine_arms", 0),
+            ("refine_samples", 0),
+            ("table_samples", 1),
+            ("init_pulls", 0),
+            ("fresh_top", 0),
+        ):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.order not in ("natural", "misleading"):
             raise ConfigError(f"order must be 'natural' or 'misleading', got {self.order!r}")
@@ -160,8 +176,9 @@ class StudyConfig:
         from mabgrasp.version import results_key
 
         d = {f.name: getattr(self, f.name) for f in fields(self)}
-        d["policies"] = [(p.label, p.name, policy_params(p.name, p.kwargs), p.horizon)
-                         for p in self.policies]
+        d["policies"] = [
+            (p.label, p.name, policy_params(p.name, p.kwargs), p.horizon) for p in self.policies
+        ]
         d["protocol"] = (self.protocol, _protocol_text(self.protocol))
         return results_key(repr(sorted(d.items())))
 

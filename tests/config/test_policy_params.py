@@ -174,8 +174,9 @@ def test_the_execution_scheme_is_part_of_the_spec_but_not_of_a_datasets_key(tmp_
     f.write_text('[execution]\nscheme = "split"\nworkers = 3\n')
     cfg = resolve_args(_args("--config", str(f)))
     assert (cfg.execution.scheme, cfg.execution.workers, cfg.execution.arms) == ("split", 3, 2)
-    assert resolve_args(_args("--config", str(f), "--parallel", "none")).execution.scheme \
-        == "serial"
+    assert (
+        resolve_args(_args("--config", str(f), "--parallel", "none")).execution.scheme == "serial"
+    )
     back = tmp_path / "back.toml"
     back.write_text(to_toml(cfg))
     assert resolve(file=back) == cfg
