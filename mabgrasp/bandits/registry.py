@@ -8,7 +8,7 @@ is one line in :data:`_POLICIES`: its name, module and class.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING
 
 from mabgrasp.errors import ConfigError
@@ -44,7 +44,7 @@ def policy_class(name: str) -> type[Policy]:
     return getattr(importlib.import_module(module), cls)
 
 
-def make_policy(name: str, **kwargs):
+def make_policy(name: str, **kwargs) -> Policy:
     """A fresh policy by name, with its keyword parameters (``gamma=0.99``, ...)."""
     return policy_class(name)(**kwargs)
 
@@ -87,12 +87,12 @@ def _accepted(name: str) -> str:
     return f"policy {name!r} takes {', '.join(shown)}"
 
 
-def _pairs(params) -> dict:
+def _pairs(params: Mapping | Iterable) -> dict:
     """A mapping or an iterable of ``(key, value)`` pairs as a dict."""
     return dict(params.items() if isinstance(params, Mapping) else params)
 
 
-def check_policy_params(name: str, params=()) -> tuple:
+def check_policy_params(name: str, params: Mapping | Iterable = ()) -> tuple:
     """``params`` bound to the policy's own constructor, checked by building it.
 
     Parameters
@@ -127,7 +127,7 @@ def check_policy_params(name: str, params=()) -> tuple:
     return tuple(sorted(given.items()))
 
 
-def build_policy(policy, params=()):
+def build_policy(policy: str | Policy, params: Mapping | Iterable = ()) -> Policy:
     """The policy of ``policy`` (a registered name or a built policy) with ``params``.
 
     The one way every front end builds a policy: :func:`mabgrasp.plan`,

@@ -43,7 +43,7 @@ import numpy as np
 from mabgrasp.bandits.context import PolicyContext
 from mabgrasp.bandits.policies import Policy
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.bandits.registry import build_policy, make_policy
+from mabgrasp.bandits.registry import build_policy
 from mabgrasp.bandits.step import assign_pull_indices
 from mabgrasp.bandits.stopping import AnyOf, Budget, IntervalWidth, Separation, StoppingRule
 from mabgrasp.errors import ConfigError, check_int
@@ -144,7 +144,7 @@ class Planner:
         verify_pulls: int = 0,
     ) -> None:
         self.source = source
-        policy = make_policy(policy) if isinstance(policy, str) else policy
+        policy = build_policy(policy)
         self.stopping = stopping
         budget = _budget_of(stopping)
         if budget is None:

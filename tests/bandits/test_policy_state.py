@@ -212,3 +212,22 @@ def test_correlated_policy_is_bound_to_one_posterior(name):
     # prepare() starts an unbound run again.
     pol.reset(K)
     pol.select(a, rng, 1)
+
+
+def test_a_policy_says_its_own_slow_preparation(tmp_path, capsys):
+    """The CLI's warning before a long Gittins table build is the policy's own
+    notice (no front end names gamma): said for an uncached slow table, not for
+    a given table nor for policies without one."""
+    from mabgrasp.cli.main import _policy_notice
+    from mabgrasp.config.resolve import resolve
+
+    slow = build_policy("gittins", {"gamma": 0.9999, "cache_dir": str(tmp_path)})
+    assert "gamma 0.9999" in slow.notice()
+    assert build_policy("thompson").notice() is None
+    given = make_policy("gittins", gamma=0.9999, table=object())
+    assert given.notice() is None
+    cfg = resolve(overrides={"policy": {"name": "gittins",
+                                        "params": {"gamma": 0.9999, "cache_dir": str(tmp_path)}}})
+    _policy_notice(cfg)
+    err = capsys.readouterr().err
+    assert err.startswith("mabgrasp: building the Gittins table for gamma 0.9999"), err
