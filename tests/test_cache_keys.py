@@ -156,3 +156,17 @@ def test_a_changed_policy_param_replans_and_a_progress_bar_does_not(tmp_path, to
     assert run(policy_params={"beta": 0.3}, progress=True) == (1, 0), "a cosmetic change"
     assert run(policy_params={"beta": 0.4}) == (0, 1), "another beta reused the stored plan"
     assert run(policy_params={"beta": 0.4}) == (1, 0)
+
+
+def test_where_a_policys_cache_lives_is_no_part_of_the_key(tmp_path):
+    """Gittins' ``cache_dir`` (declared ``key_exempt``) changes no decision: the
+    same key; its ``gamma`` does."""
+    base = PlanConfig(policy="gittins", n_grasps=30, max_pulls=120)
+    moved = PlanConfig(policy="gittins", policy_params={"cache_dir": str(tmp_path)},
+                       n_grasps=30, max_pulls=120)
+    other = PlanConfig(policy="gittins", policy_params={"gamma": 0.99}, n_grasps=30,
+                       max_pulls=120)
+    assert moved.hash() == base.hash()
+    assert other.hash() != base.hash()
+    study = StudyConfig(policies=(PolicySpec("g", "gittins", (("cache_dir", str(tmp_path)),)),))
+    assert study.key() == StudyConfig(policies=(PolicySpec("g", "gittins"),)).key()

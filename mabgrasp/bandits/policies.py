@@ -56,6 +56,10 @@ class Policy:
     #: parameter is the constructor's own, bound by name
     #: (:func:`mabgrasp.bandits.registry.check_policy_params`).
     config_defaults: tuple[tuple[str, str], ...] = ()
+    #: Constructor parameters that change no decision (where a disk cache
+    #: lives): left out of every cache key
+    #: (:func:`mabgrasp.bandits.registry.policy_params`).
+    key_exempt: tuple[str, ...] = ()
 
     def notice(self) -> str | None:
         """A one-line warning to show before a run when preparing it will take
@@ -311,6 +315,7 @@ class GittinsIndexPolicy(Policy):
     """
 
     name = "gittins"
+    key_exempt = ("cache_dir",)
     # The index array is a pure function of the posterior (table lookups): left
     # out of the state and rebuilt on the next decision.
     state_keys = ()

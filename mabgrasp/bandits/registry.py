@@ -187,7 +187,7 @@ def _canonical(value):
 _OPAQUE = object()
 
 
-def policy_params(name: str, kwargs=()) -> tuple:
+def policy_params(name: str, kwargs: Mapping | Iterable = ()) -> tuple:
     """Everything that determines a policy's decisions, defaults filled in.
 
     The constructor's signature (and its parents' where it passes ``**kwargs``
@@ -195,7 +195,8 @@ def policy_params(name: str, kwargs=()) -> tuple:
     included; the attributes of a fresh instance add what the constructor
     derives from them (the correlated policies' default kernel, the top-two
     re-draw cap). Values without a plain form (arrays, prebuilt tables) are
-    left out. Used as the policy's part of every cache key
+    left out, and so are the parameters the class declares in ``key_exempt``
+    (where a cache lives: they change no decision). Used as the policy's part of every cache key
     (:mod:`mabgrasp.version`), so a changed default is a changed key.
 
     Parameters
@@ -210,7 +211,7 @@ def policy_params(name: str, kwargs=()) -> tuple:
         ``(name, parameters, attributes)``, each a sorted tuple of pairs.
     """
     cls = policy_class(name)
-    given = dict(kwargs)
+    given = _pairs(kwargs)
     params = {k: p.default for k, p in policy_signature(name).items() if p.default is not p.empty}
     params.update(given)
     policy = cls(**given)
@@ -227,8 +228,10 @@ def policy_params(name: str, kwargs=()) -> tuple:
         )
     attrs.update(vars(policy))
 
+    exempt = set(cls.key_exempt)
+
     def plain(d: dict) -> tuple:
-        out = ((k, _canonical(v)) for k, v in sorted(d.items()))
+        out = ((k, _canonical(v)) for k, v in sorted(d.items()) if k not in exempt)
         return tuple((k, v) for k, v in out if v is not _OPAQUE)
 
     return name, plain(params), plain(attrs)
