@@ -63,6 +63,7 @@ __all__ = [
     "StoppingSettings",
     "flag_overrides",
     "load_file",
+    "model_settings",
     "resolve",
     "to_toml",
     "toml_value",
@@ -171,6 +172,14 @@ def _apply(obj, section: str, values: dict, where: str):
         raise ConfigError(f"{where}{section}.{exc}") from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}{section}: {exc}") from None
+
+
+def model_settings(settings: dict) -> dict:
+    """Parsed settings without the plan's own sections (``[policy]``, ``[stopping]``,
+    ``[execution]``): what rebuilds a stored plan's model, whichever version of
+    those sections the plan was written with (``[policy] gamma`` before the
+    policy's parameters moved to ``[policy.params]``)."""
+    return {k: v for k, v in settings.items() if k not in ("policy", "stopping", "execution")}
 
 
 def load_file(path: str | Path) -> dict:

@@ -124,11 +124,12 @@ def rebuild_problem(plan: dict, *, allow_changed: bool = False):
     import numpy as np
 
     from mabgrasp.config.build import configured_problem
-    from mabgrasp.config.resolve import resolve
+    from mabgrasp.config.resolve import model_settings, resolve
 
     spec = plan["shape"]
     changed = check_unchanged(plan, allow_changed)
-    cfg = resolve(file=plan["settings"]) if plan.get("settings") else resolve("stated")
+    settings = plan.get("settings")
+    cfg = resolve(file=model_settings(settings)) if settings else resolve("stated")
     problem = configured_problem(cfg, spec)
     result = plan["result"]
     arm = int(result["best_arm"])

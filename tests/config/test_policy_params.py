@@ -195,3 +195,21 @@ def test_a_dataset_refuses_a_distributed_scheme_from_its_file(tmp_path, capsys):
     assert main(["plan", "disc", "box", "--config", str(f), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "execution.scheme" in err and err.count("\n") == 1
+
+
+def test_a_plan_stored_by_an_earlier_version_still_rebuilds(tmp_path):
+    """Result files of earlier versions hold ``[policy] gamma = 0.98`` (for every
+    policy) in their settings; ``mabgrasp simulate`` rebuilds their model from the
+    model's sections alone (the plan's own sections are not read)."""
+    import tomllib
+
+    from mabgrasp.physics.plans import rebuild_problem
+
+    settings = tomllib.loads(to_toml(resolve(overrides={"problem": {"n_grasps": 20}})))
+    settings["policy"] = {"name": "thompson", "gamma": 0.98}  # the earlier form
+    with pytest.raises(ConfigError, match="unknown key policy.gamma"):
+        resolve(file=settings)  # a configuration file of that form is refused
+    plan = {"shape": "disc", "sha256": "", "settings": settings,
+            "result": {"best_arm": 3, "j1": None}}
+    problem, cfg, changed = rebuild_problem(plan)
+    assert problem.n_arms == 20 and not changed
