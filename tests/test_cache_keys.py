@@ -136,3 +136,37 @@ def test_cosmetic_changes_keep_the_keys():
 def test_every_field_a_run_reads_is_in_the_key(field, value):
     base = StudyConfig()
     assert replace(base, **{field: value}).key() != base.key()
+
+
+def test_a_changed_policy_param_replans_and_a_progress_bar_does_not(tmp_path, toy_model_file):
+    """A policy's own parameter (``policy_params``) is in the store's key; the
+    progress bar is not. One object and no cluster: planned in this process."""
+    from mabgrasp.dataset.run import RunCounts, plan_many
+
+    path = str(toy_model_file("ring", 40, 7))
+    store = tmp_path / "r.jsonl"
+
+    def run(**kwargs):
+        counts = RunCounts()
+        outs = list(plan_many([path], store=store, counts=counts, policy="ttts",
+                              max_pulls=300, **kwargs))
+        return counts.skipped, len(outs)
+
+    assert run(policy_params={"beta": 0.3}) == (0, 1)
+    assert run(policy_params={"beta": 0.3}, progress=True) == (1, 0), "a cosmetic change"
+    assert run(policy_params={"beta": 0.4}) == (0, 1), "another beta reused the stored plan"
+    assert run(policy_params={"beta": 0.4}) == (1, 0)
+
+
+def test_where_a_policys_cache_lives_is_no_part_of_the_key(tmp_path):
+    """Gittins' ``cache_dir`` (declared ``key_exempt``) changes no decision: the
+    same key; its ``gamma`` does."""
+    base = PlanConfig(policy="gittins", n_grasps=30, max_pulls=120)
+    moved = PlanConfig(policy="gittins", policy_params={"cache_dir": str(tmp_path)},
+                       n_grasps=30, max_pulls=120)
+    other = PlanConfig(policy="gittins", policy_params={"gamma": 0.99}, n_grasps=30,
+                       max_pulls=120)
+    assert moved.hash() == base.hash()
+    assert other.hash() != base.hash()
+    study = StudyConfig(policies=(PolicySpec("g", "gittins", (("cache_dir", str(tmp_path)),)),))
+    assert study.key() == StudyConfig(policies=(PolicySpec("g", "gittins"),)).key()

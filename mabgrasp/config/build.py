@@ -8,32 +8,46 @@ the same on both.
 
 from __future__ import annotations
 
-__all__ = ["configured_policy", "configured_policy_params", "configured_problem",
-           "plan_configured"]
+__all__ = [
+    "configured_policy",
+    "configured_policy_params",
+    "configured_problem",
+    "plan_configured",
+    "plan_spec",
+    "policy_kwargs",
+]
 
 
-def _policy_options(cfg) -> dict:
-    exp = cfg.protocol.experiment
-    return {"gamma": cfg.policy.gamma, "period": exp.prune_period,
-            "fraction": exp.prune_fraction}
+def policy_kwargs(cfg) -> dict:
+    """The constructor keywords of the policy ``cfg`` names.
+
+    ``cfg.policy.params`` over the settings the policy class declares in its
+    ``config_defaults`` (pruning's period and fraction from ``[experiment]``):
+    no policy's parameter is named here, so adding one touches its own file.
+    """
+    from mabgrasp.bandits.registry import policy_class
+
+    out = {}
+    for param, where in policy_class(cfg.policy.name).config_defaults:
+        section, key = where.split(".")
+        out[param] = getattr(cfg.section(section), key)
+    out.update(cfg.policy.params)
+    return out
 
 
 def configured_policy(cfg):
-    """The policy ``cfg`` names, with the shared options it takes (Gittins'
-    ``gamma``, pruning's period and fraction from the protocol)."""
-    from mabgrasp.bandits.registry import make_policy_with
+    """The policy ``cfg`` names, with its :func:`policy_kwargs`."""
+    from mabgrasp.bandits.registry import build_policy
 
-    return make_policy_with(cfg.policy.name, _policy_options(cfg))
+    return build_policy(cfg.policy.name, policy_kwargs(cfg))
 
 
 def configured_policy_params(cfg) -> tuple:
     """:func:`~mabgrasp.bandits.registry.policy_params` of :func:`configured_policy`
     (every default of the policy filled in), for the result store's key."""
-    from mabgrasp.bandits.registry import policy_class, policy_params
+    from mabgrasp.bandits.registry import policy_params
 
-    cls = policy_class(cfg.policy.name)
-    return policy_params(cfg.policy.name, {k: v for k, v in _policy_options(cfg).items()
-                                           if k in cls.options and v is not None})
+    return policy_params(cfg.policy.name, policy_kwargs(cfg))
 
 
 def configured_problem(cfg, shape_spec):
@@ -60,8 +74,75 @@ def plan_configured(cfg, shape_spec, *, progress: bool = False, problem=None):
     if problem is None:
         problem = configured_problem(cfg, shape_spec)
     seed = proto.problem.seed
-    planner = Planner(problem.sampler(seed, crn=proto.sampling.crn), configured_policy(cfg),
-                      build_stopping(stop.max_pulls, stop.epsilon or None, stop.rule),
-                      seed=seed, progress=progress, init_pulls=proto.experiment.init_pulls,
-                      verify_pulls=stop.verify_pulls)
+    planner = Planner(
+        problem.sampler(seed, crn=proto.sampling.crn),
+        configured_policy(cfg),
+        build_stopping(stop.max_pulls, stop.epsilon or None, stop.rule),
+        seed=seed,
+        progress=progress,
+        init_pulls=proto.experiment.init_pulls,
+        verify_pulls=stop.verify_pulls,
+    )
     return problem, planner.run(), planner.posterior
+
+
+def plan_spec(cfg, shape_spec, *, progress: bool = False, address: str | None = None):
+    """Plan ``shape_spec`` where ``cfg.execution`` says: :func:`plan_configured`
+    for ``serial``, else :func:`mabgrasp.distributed.plan_distributed` with the
+    same model, policy (its parameters and protocol defaults) and stopping rule.
+
+    Parameters
+    ----------
+    cfg : ResolvedConfig
+    shape_spec : str or GraspModel
+    progress : bool
+    address : str, optional
+        Ray cluster of a distributed scheme (default: this process's, else a
+        local instance).
+
+    Returns
+    -------
+    problem : GraspModel
+    result : PlanResult
+    posterior : BetaPosterior or None
+        None for a distributed scheme (the coordinator keeps it).
+
+    Raises
+    ------
+    ConfigError
+        A distributed scheme with the protocol's initial sweep (``init_pulls``),
+        which only the serial planner makes.
+    """
+    from mabgrasp.errors import ConfigError
+
+    ex = cfg.execution
+    if ex.scheme == "serial":
+        return plan_configured(cfg, shape_spec, progress=progress)
+    proto, stop = cfg.protocol, cfg.stopping
+    if proto.experiment.init_pulls:
+        # The distributed schemes have no initial sweep; planning without it
+        # would silently be another experiment than the protocol names.
+        raise ConfigError(
+            f"init_pulls = {proto.experiment.init_pulls} (protocol "
+            f"{proto.name!r}) needs the serial planner: drop --parallel "
+            "(execution.scheme) or set --init-pulls 0"
+        )
+    from mabgrasp.distributed import plan_distributed
+
+    problem = configured_problem(cfg, shape_spec)
+    result = plan_distributed(
+        problem,
+        configured_policy(cfg),
+        scheme=ex.scheme,
+        workers=ex.workers,
+        arms_per_round=ex.arms,
+        max_pulls=stop.max_pulls,
+        epsilon=stop.epsilon or None,
+        rule=stop.rule,
+        seed=proto.problem.seed,
+        address=address,
+        crn=proto.sampling.crn,
+        progress=progress,
+        verify_pulls=stop.verify_pulls,
+    )
+    return problem, result, None

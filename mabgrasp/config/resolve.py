@@ -16,8 +16,11 @@ an optional top-level ``protocol = "original"`` and one table per section:
 ``[experiment]``   :class:`~mabgrasp.config.presets.ExperimentSettings`
 ``[mesh]``         :class:`~mabgrasp.mesh.config.MeshConfig` (3D inputs; its
                    ``n_grasps`` and ``seed`` are ``[problem]``'s)
-``[policy]``       :class:`PolicySettings`
+``[policy]``       :class:`PolicySettings`: ``name``, and the policy's own
+                   parameters in ``[policy.params]``
 ``[stopping]``     :class:`StoppingSettings`
+``[execution]``    :class:`ExecutionSettings`: where one object's plan runs (this
+                   process, or a Ray scheme)
 
 Keys are the dataclass field names. Arrays are tuples; an empty array is
 ``None`` for fields whose default is ``None`` (TOML has no null). Unknown
@@ -33,86 +36,52 @@ import dataclasses
 import json
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mabgrasp.bandits.registry import POLICY_NAMES
+from mabgrasp.config.plan import (
+    POLICIES,
+    RULES,
+    SCHEMES,
+    ExecutionSettings,
+    PolicySettings,
+    StoppingSettings,
+)
 from mabgrasp.config.presets import PROTOCOL_NAMES, Protocol, get_protocol
-from mabgrasp.errors import ConfigError, check_int, check_real
+from mabgrasp.errors import ConfigError
 from mabgrasp.mesh.config import MeshConfig
 
-#: Policies ``mabgrasp plan`` can run.
-POLICIES = POLICY_NAMES
-
-#: Stopping rules used with ``epsilon``.
-RULES = ("interval", "separation")
-
-
-@dataclass(frozen=True)
-class PolicySettings:
-    """The bandit policy of a plan.
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`POLICIES` (default Thompson sampling).
-    gamma : float
-        Gittins discount in (0, 1) (default 0.98). Pruning takes its period and
-        fraction from ``[experiment]``.
-    """
-
-    name: str = "thompson"
-    gamma: float = 0.98
-
-    def __post_init__(self) -> None:
-        if self.name not in POLICIES:
-            raise ConfigError(f"name must be one of {', '.join(POLICIES)}, got {self.name!r}")
-        object.__setattr__(self, "gamma", check_real("gamma", self.gamma, 0.0, 1.0,
-                                                     low_open=True, high_open=True))
-
-
-@dataclass(frozen=True)
-class StoppingSettings:
-    """When a plan stops.
-
-    Parameters
-    ----------
-    max_pulls : int
-        Pull budget ``T_s`` (default 10,000).
-    epsilon : float
-        Also stop when ``rule`` fires at this width, in (0, 1); 0 (default) = off.
-    rule : {"interval", "separation"}
-        Eq. 5's interval width, or separation of the leader.
-    verify_pulls : int
-        After the plan, this many fresh samples of the returned grasp give its
-        Clopper-Pearson interval (``verified`` in the result; not counted in
-        ``max_pulls``; :mod:`mabgrasp.planning.verify`); 0 (default) = off.
-    """
-
-    max_pulls: int = 10_000
-    epsilon: float = 0.0
-    rule: str = "interval"
-    verify_pulls: int = 0
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "max_pulls", check_int("max_pulls", self.max_pulls, 1))
-        object.__setattr__(self, "verify_pulls",
-                           check_int("verify_pulls", self.verify_pulls, 0))
-        # 0 turns the interval rule off.
-        object.__setattr__(self, "epsilon", check_real("epsilon", self.epsilon, 0.0, 1.0,
-                                                       high_open=True))
-        if self.rule not in RULES:
-            raise ConfigError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+__all__ = [
+    "POLICIES",
+    "RULES",
+    "SCHEMES",
+    "SECTIONS",
+    "ExecutionSettings",
+    "PolicySettings",
+    "ResolvedConfig",
+    "StoppingSettings",
+    "flag_overrides",
+    "load_file",
+    "model_settings",
+    "resolve",
+    "to_toml",
+    "toml_value",
+]
 
 
 @dataclass(frozen=True)
 class ResolvedConfig:
-    """A protocol with its overrides, plus the plan's policy and stopping rule."""
+    """The one specification of a plan: the model (a protocol with its overrides,
+    and ``[mesh]``), the policy with its own parameters, the stopping rule and
+    the execution scheme. Every front end builds its plan from one
+    (:mod:`mabgrasp.config.build`)."""
 
     protocol: Protocol
     policy: PolicySettings = field(default_factory=PolicySettings)
     stopping: StoppingSettings = field(default_factory=StoppingSettings)
     mesh: MeshConfig = field(default_factory=MeshConfig)
+    execution: ExecutionSettings = field(default_factory=ExecutionSettings)
 
     def mesh_model(self) -> MeshConfig:
         """The mesh model's settings: ``[mesh]`` with ``[problem]``'s ``n_grasps``
@@ -127,9 +96,18 @@ class ResolvedConfig:
         return getattr(self.protocol, name)
 
 
-_PROTOCOL_SECTIONS = ("problem", "shape", "observation", "gpis", "candidates", "uncertainty",
-                      "sampling", "truth", "experiment")
-_PLAN_SECTIONS = ("mesh", "policy", "stopping")
+_PROTOCOL_SECTIONS = (
+    "problem",
+    "shape",
+    "observation",
+    "gpis",
+    "candidates",
+    "uncertainty",
+    "sampling",
+    "truth",
+    "experiment",
+)
+_PLAN_SECTIONS = ("mesh", "policy", "stopping", "execution")
 
 #: Fields of a section that another section sets: section -> {key: where}.
 _SET_ELSEWHERE = {"mesh": {"n_grasps": "problem.n_grasps", "seed": "problem.seed"}}
@@ -148,9 +126,33 @@ def _from_toml(value, default):
     return value
 
 
+def _apply_policy(obj: PolicySettings, values: dict, where: str) -> PolicySettings:
+    """``[policy]`` over ``obj``: a new ``name`` starts from no parameters (they
+    belong to the policy named below them); ``params`` are merged by key."""
+    values = dict(values)
+    name = values.pop("name", obj.name)
+    given = values.pop("params", None)
+    if values:
+        raise ConfigError(
+            f"{where}unknown key policy.{next(iter(values))}; valid keys: name, params"
+        )
+    if given is not None and not isinstance(given, Mapping | list | tuple):
+        raise ConfigError(f"{where}policy.params must be a table of keys, got {given!r}")
+    params = dict(obj.params) if name == obj.name else {}
+    params.update(dict(given or {}))
+    try:
+        return PolicySettings(name=name, params=params)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}policy.{exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}policy: {exc}") from None
+
+
 def _apply(obj, section: str, values: dict, where: str):
     if not isinstance(values, dict):
         raise ConfigError(f"{where}{section} must be a table of keys, got {values!r}")
+    if section == "policy":
+        return _apply_policy(obj, values, where)
     fields = {f.name: f for f in dataclasses.fields(obj)}
     elsewhere = _SET_ELSEWHERE.get(section, {})
     changes = {}
@@ -158,8 +160,9 @@ def _apply(obj, section: str, values: dict, where: str):
         if key in elsewhere:
             raise ConfigError(f"{where}{section}.{key} is set by {elsewhere[key]}")
         if key not in fields:
-            raise ConfigError(f"{where}unknown key {section}.{key}; valid keys: "
-                              f"{', '.join(fields)}")
+            raise ConfigError(
+                f"{where}unknown key {section}.{key}; valid keys: {', '.join(fields)}"
+            )
         changes[key] = _from_toml(value, getattr(obj, key))
     if not changes:
         return obj
@@ -169,6 +172,14 @@ def _apply(obj, section: str, values: dict, where: str):
         raise ConfigError(f"{where}{section}.{exc}") from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}{section}: {exc}") from None
+
+
+def model_settings(settings: dict) -> dict:
+    """Parsed settings without the plan's own sections (``[policy]``, ``[stopping]``,
+    ``[execution]``): what rebuilds a stored plan's model, whichever version of
+    those sections the plan was written with (``[policy] gamma`` before the
+    policy's parameters moved to ``[policy.params]``)."""
+    return {k: v for k, v in settings.items() if k not in ("policy", "stopping", "execution")}
 
 
 def load_file(path: str | Path) -> dict:
@@ -189,8 +200,13 @@ def load_file(path: str | Path) -> dict:
         raise ConfigError(f"{p}: {exc}") from None
 
 
-def resolve(protocol: str | None = None, file: str | Path | dict | None = None,
-            overrides: dict | None = None, *, default_protocol: str = "stated") -> ResolvedConfig:
+def resolve(
+    protocol: str | None = None,
+    file: str | Path | dict | None = None,
+    overrides: dict | None = None,
+    *,
+    default_protocol: str = "stated",
+) -> ResolvedConfig:
     """The configuration after every layer.
 
     Parameters
@@ -217,8 +233,9 @@ def resolve(protocol: str | None = None, file: str | Path | dict | None = None,
         raise ConfigError(f"{where}protocol must be a string, got {name!r}")
     for key in data:
         if key not in SECTIONS:
-            raise ConfigError(f"{where}unknown section {key!r}; valid sections: "
-                              f"protocol, {', '.join(SECTIONS)}")
+            raise ConfigError(
+                f"{where}unknown section {key!r}; valid sections: protocol, {', '.join(SECTIONS)}"
+            )
     if name is not None:
         # Checked even when a flag overrides it: the file is wrong either way.
         try:
@@ -248,6 +265,11 @@ def _merge(cfg: ResolvedConfig, layer: dict, where: str) -> ResolvedConfig:
     if plan_changes:
         cfg = dataclasses.replace(cfg, **plan_changes)
     return cfg
+
+
+def toml_value(v) -> str:
+    """``v`` as a TOML value (a tuple as an array; None as ``[]``)."""
+    return _toml_value(v)
 
 
 def _toml_value(v) -> str:
@@ -281,10 +303,42 @@ def to_toml(cfg: ResolvedConfig) -> str:
     for section in SECTIONS:
         obj = cfg.section(section)
         lines += ["", f"[{section}]"]
+        if section == "policy":
+            lines += _policy_toml(cfg.policy)
+            continue
         for f in dataclasses.fields(obj):
             if f.name not in _SET_ELSEWHERE.get(section, {}):
                 lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
     return "\n".join(lines) + "\n"
+
+
+def _shown_default(value) -> str:
+    """A parameter's default in a comment: TOML where it has a TOML form."""
+    return _toml_value(value) if isinstance(value, bool | int | float | str) else repr(value)
+
+
+def _policy_toml(policy: PolicySettings) -> list[str]:
+    """``[policy]`` and its ``[policy.params]`` (the parameters given), with a
+    comment naming every parameter the policy takes."""
+    from mabgrasp.bandits.registry import policy_class, policy_signature
+
+    sig = policy_signature(policy.name)
+    given = dict(policy_class(policy.name).config_defaults)
+    shown = ", ".join(
+        f"{k} = {given[k]}"
+        if k in given
+        else k
+        if p.default is p.empty
+        else f"{k} = {_shown_default(p.default)}"
+        for k, p in sig.items()
+    )
+    lines = [
+        f"name = {_toml_value(policy.name)}",
+        "",
+        f"# {policy.name} takes: {shown or 'no parameters'}",
+        "[policy.params]",
+    ]
+    return lines + [f"{k} = {_toml_value(v)}" for k, v in policy.params]
 
 
 def flag_overrides(args, table: dict) -> dict:

@@ -28,8 +28,16 @@ from pathlib import Path
 
 from mabgrasp.errors import ConfigError, check_bool, check_int, check_real, one_line
 
-__all__ = ["PlanConfig", "ObjectTask", "ObjectOutcome", "plan_object", "file_sha256",
-           "expand_paths", "make_task", "failed_result"]
+__all__ = [
+    "PlanConfig",
+    "ObjectTask",
+    "ObjectOutcome",
+    "plan_object",
+    "file_sha256",
+    "expand_paths",
+    "make_task",
+    "failed_result",
+]
 
 #: Longest error message kept in an outcome (one line).
 _MAX_ERROR = 300
@@ -51,8 +59,9 @@ class PlanConfig:
     epsilon : float or None
         Also stop by ``rule`` at this width, in (0, 1).
     rule : {"interval", "separation"}
-    gamma : float
-        Gittins discount (used by ``policy="gittins"`` only), in (0, 1).
+    policy_params : mapping or tuple of (key, value) pairs
+        The policy's own constructor parameters (``{name: value}``), checked
+        against its signature; stored sorted as pairs.
     seed : int
         Seeds the problem, the sampler and the policy of every object.
     grid_size : int
@@ -71,7 +80,7 @@ class PlanConfig:
     max_pulls: int = 10_000
     epsilon: float | None = None
     rule: str = "interval"
-    gamma: float = 0.98
+    policy_params: tuple = ()
     seed: int = 0
     grid_size: int = 40
     crn: bool = True
@@ -79,37 +88,56 @@ class PlanConfig:
 
     @classmethod
     def from_resolved(cls, cfg) -> PlanConfig:
-        """The plan config of a :class:`~mabgrasp.config.resolve.ResolvedConfig`."""
+        """The plan config of a :class:`~mabgrasp.config.resolve.ResolvedConfig`
+        (its ``[execution]`` left out: a dataset plans every object serially)."""
+        import dataclasses
         import tomllib
 
-        from mabgrasp.config.resolve import to_toml
+        from mabgrasp.config.resolve import ExecutionSettings, to_toml
 
+        cfg = dataclasses.replace(cfg, execution=ExecutionSettings())
         p, stop = cfg.protocol, cfg.stopping
-        return cls(policy=cfg.policy.name, n_grasps=p.problem.n_grasps,
-                   max_pulls=stop.max_pulls, epsilon=stop.epsilon or None, rule=stop.rule,
-                   gamma=cfg.policy.gamma, seed=p.problem.seed,
-                   grid_size=p.problem.grid_size, crn=p.sampling.crn,
-                   settings=tomllib.loads(to_toml(cfg)))
+        return cls(
+            policy=cfg.policy.name,
+            n_grasps=p.problem.n_grasps,
+            max_pulls=stop.max_pulls,
+            epsilon=stop.epsilon or None,
+            rule=stop.rule,
+            policy_params=cfg.policy.params,
+            seed=p.problem.seed,
+            grid_size=p.problem.grid_size,
+            crn=p.sampling.crn,
+            settings=tomllib.loads(to_toml(cfg)),
+        )
 
     def __post_init__(self) -> None:
         from mabgrasp.bandits.registry import POLICY_NAMES
+        from mabgrasp.config.resolve import PolicySettings
 
         if self.policy not in POLICY_NAMES:
-            raise ConfigError(f"policy must be one of {', '.join(POLICY_NAMES)}, "
-                              f"got {self.policy!r}")
+            raise ConfigError(
+                f"policy must be one of {', '.join(POLICY_NAMES)}, got {self.policy!r}"
+            )
+        # The policy's own signature checks its parameters (one rule for every front end).
+        params = PolicySettings(self.policy, self.policy_params).params
+        object.__setattr__(self, "policy_params", params)
         for name, low in (("n_grasps", 1), ("max_pulls", 1), ("seed", None), ("grid_size", 8)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
-        for name in ("epsilon", "gamma"):
-            v = getattr(self, name)
-            if v is not None or name == "gamma":
-                object.__setattr__(self, name, check_real(name, v, 0.0, 1.0, low_open=True,
-                                                          high_open=True))
+        if self.epsilon is not None:
+            object.__setattr__(
+                self,
+                "epsilon",
+                check_real("epsilon", self.epsilon, 0.0, 1.0, low_open=True, high_open=True),
+            )
         if self.rule not in _RULES:
             raise ConfigError(f"rule must be 'interval' or 'separation', got {self.rule!r}")
         check_bool("crn", self.crn)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields as plain JSON values (``policy_params`` as a table)."""
+        d = asdict(self)
+        d["policy_params"] = dict(self.policy_params)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> PlanConfig:
@@ -127,20 +155,31 @@ class PlanConfig:
 
         if self.settings is not None:
             return resolve(file=self.settings)
-        return resolve("stated", overrides={
-            "problem": {"n_grasps": self.n_grasps, "seed": self.seed,
-                        "grid_size": self.grid_size},
-            "sampling": {"crn": self.crn},
-            "policy": {"name": self.policy, "gamma": self.gamma},
-            "stopping": {"max_pulls": self.max_pulls, "epsilon": self.epsilon or 0.0,
-                         "rule": self.rule}})
+        return resolve(
+            "stated",
+            overrides={
+                "problem": {
+                    "n_grasps": self.n_grasps,
+                    "seed": self.seed,
+                    "grid_size": self.grid_size,
+                },
+                "sampling": {"crn": self.crn},
+                "policy": {"name": self.policy, "params": dict(self.policy_params)},
+                "stopping": {
+                    "max_pulls": self.max_pulls,
+                    "epsilon": self.epsilon or 0.0,
+                    "rule": self.rule,
+                },
+            },
+        )
 
     def hash(self) -> str:
         """SHA-256 (hex) of what every object's answer depends on, besides its file.
 
         The canonical JSON of the resolved configuration (every setting, the
         defaults filled in), the policy's parameters with its constructor's
-        defaults (:func:`~mabgrasp.config.build.configured_policy_params`) and
+        defaults and the protocol's settings it takes
+        (:func:`~mabgrasp.config.build.configured_policy_params`) and
         :data:`mabgrasp.version.RESULTS_VERSION`: a stored result is reused only
         for exactly this configuration under this results version. (The package
         version is left out: it did not move with declared changes of results.)
@@ -148,15 +187,28 @@ class PlanConfig:
         cached = self.__dict__.get("_hash")
         if cached is not None:
             return cached
+        import dataclasses
+
         from mabgrasp.config.build import configured_policy_params
-        from mabgrasp.config.resolve import to_toml
+        from mabgrasp.config.resolve import ExecutionSettings, PolicySettings, to_toml
         from mabgrasp.version import RESULTS_VERSION
 
         resolved = self.resolved()
-        text = json.dumps({"resolved": to_toml(resolved),
-                           "policy": repr(configured_policy_params(resolved)),
-                           "results_version": RESULTS_VERSION},
-                          sort_keys=True, separators=(",", ":"))
+        # The policy enters through its parameters with every default filled in,
+        # so an explicit default is the default; [execution] does not enter (each
+        # object is planned serially, whatever a file's scheme says).
+        bare = dataclasses.replace(
+            resolved, policy=PolicySettings(resolved.policy.name), execution=ExecutionSettings()
+        )
+        text = json.dumps(
+            {
+                "resolved": to_toml(bare),
+                "policy": repr(configured_policy_params(resolved)),
+                "results_version": RESULTS_VERSION,
+            },
+            sort_keys=True,
+            separators=(",", ":"),
+        )
         h = hashlib.sha256(text.encode()).hexdigest()
         object.__setattr__(self, "_hash", h)  # a cache, not a field: equality is unchanged
         return h
@@ -242,8 +294,12 @@ def expand_paths(specs) -> list[str]:
 def make_task(index: int, path: str, config: PlanConfig) -> ObjectTask:
     """The task of one object (reads the file once for its hash)."""
     p = Path(path)
-    return ObjectTask(index=int(index), path=str(path),
-                      sha256=file_sha256(p) if p.is_file() else "", config=config)
+    return ObjectTask(
+        index=int(index),
+        path=str(path),
+        sha256=file_sha256(p) if p.is_file() else "",
+        config=config,
+    )
 
 
 def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
@@ -276,9 +332,16 @@ def plan_object(task: ObjectTask, node: str | None = None) -> ObjectOutcome:
     except Exception as exc:  # every per-object failure is reported, never raised
         err_type = type(exc).__name__
         err = one_line(str(exc) or err_type, _MAX_ERROR)
-    return ObjectOutcome(task=task, result=result, error_type=err_type, error=err,
-                         wall_s=time.perf_counter() - t0, node=node or socket.gethostname(),
-                         pid=os.getpid(), host=socket.gethostname())
+    return ObjectOutcome(
+        task=task,
+        result=result,
+        error_type=err_type,
+        error=err,
+        wall_s=time.perf_counter() - t0,
+        node=node or socket.gethostname(),
+        pid=os.getpid(),
+        host=socket.gethostname(),
+    )
 
 
 def _plan(spec: str, cfg: PlanConfig) -> dict:
@@ -299,7 +362,17 @@ def failed_result(shape: str, error_type: str, error: str, *, policy: str = "", 
     from mabgrasp.planning.result import PlanResult
 
     nan = math.nan
-    return PlanResult(best_arm=-1, p_f=nan, ci_low=nan, ci_high=nan, pulls=0, wall_s=0.0,
-                      decision_s=0.0, sampling_s=0.0, policy=policy, seed=int(seed),
-                      stop_reason="failed",
-                      extra={"shape": shape, "error_type": error_type, "error": error})
+    return PlanResult(
+        best_arm=-1,
+        p_f=nan,
+        ci_low=nan,
+        ci_high=nan,
+        pulls=0,
+        wall_s=0.0,
+        decision_s=0.0,
+        sampling_s=0.0,
+        policy=policy,
+        seed=int(seed),
+        stop_reason="failed",
+        extra={"shape": shape, "error_type": error_type, "error": error},
+    )

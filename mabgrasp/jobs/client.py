@@ -22,7 +22,7 @@ import contextlib
 import os
 import shlex
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
 from mabgrasp.errors import (
@@ -51,6 +51,7 @@ from mabgrasp.jobs.request import (
     check_job_args,
     check_shape_here,
     parse_plan_argv,
+    plan_scheme,
     staged_argv,
 )
 from mabgrasp.planning.result import PlanResult
@@ -342,7 +343,8 @@ class Client:
 
     def submit(self, shape: str | os.PathLike[str], policy: str = "thompson", *,
                grasps: int = 1000, max_pulls: int = 10_000, epsilon: float | None = None,
-               seed: int = 0, extra_args: Sequence[str] = (), wait: bool = False,
+               seed: int = 0, policy_params: Mapping | None = None,
+               extra_args: Sequence[str] = (), wait: bool = False,
                timeout: float | None = None, num_cpus: float | None = None) -> Job:
         """Submit one plan as a Ray job.
 
@@ -354,6 +356,9 @@ class Client:
         policy, grasps, max_pulls, epsilon, seed
             As ``mabgrasp plan`` (``--policy``, ``--grasps``, ``--max-pulls``,
             ``--epsilon``, ``--seed``).
+        policy_params : mapping, optional
+            The policy's own parameters (``--policy-param KEY=VALUE``), checked
+            against its constructor before anything is submitted.
         extra_args : sequence of str
             More ``mabgrasp plan`` options, e.g. ``["--grid", "50"]``.
         wait : bool
@@ -363,8 +368,8 @@ class Client:
             With ``wait``: seconds before :class:`JobError`.
         num_cpus : float, optional
             CPUs the job reserves on the cluster; jobs beyond the free CPUs queue
-            as PENDING. Default 1, and 0 for a folder, whose objects run as Ray
-            tasks over all the cluster's CPUs. Use 0 for ``--parallel`` plans too.
+            as PENDING. Default 1; 0 for a folder (its objects are Ray tasks) and
+            for a Ray scheme (``--parallel``, ``[execution]``): they reserve their own.
 
         Returns
         -------
@@ -372,7 +377,7 @@ class Client:
         """
         req = PlanRequest(shape=os.fspath(shape), policy=policy, grasps=grasps,
                           max_pulls=max_pulls, epsilon=epsilon, seed=seed,
-                          extra_args=tuple(extra_args))
+                          policy_params=policy_params or {}, extra_args=tuple(extra_args))
         return self.submit_argv(req.argv(), wait=wait, timeout=timeout, num_cpus=num_cpus)
 
     def submit_argv(self, argv: Sequence[str], *, wait: bool = False,
@@ -394,10 +399,11 @@ class Client:
         args, at = _locate_shape(argv)
         check_shape_here(args)
         folder = Path(args.shape).expanduser().is_dir()
-        if num_cpus is None:
-            num_cpus = 0.0 if folder else 1.0
-        num_cpus = check_real("num_cpus", num_cpus, 0.0)
+        if num_cpus is not None:
+            num_cpus = check_real("num_cpus", num_cpus, 0.0)
         check_job_args(args)
+        if num_cpus is None:
+            num_cpus = 0.0 if folder or plan_scheme(args) != "serial" else 1.0
         with _staged(args.shape, args.config) as (spec, working_dir, name):
             job_argv = staged_argv(argv, at, spec, args.config)
             # In front: after a "--" among the user's arguments they would be positional.

@@ -41,6 +41,10 @@ class PlanRequest:
     epsilon : float, optional
         Also stop by the stopping rule at this width, in (0, 1).
     seed : int
+    policy_params : mapping or tuple of (key, value) pairs
+        The policy's own constructor parameters, checked here against its
+        signature (:func:`~mabgrasp.bandits.registry.check_policy_params`) and
+        passed as ``--policy-param KEY=VALUE``; stored sorted as pairs.
     extra_args : tuple of str
         More ``mabgrasp plan`` options, e.g. ``("--grid", "50")``.
     """
@@ -51,6 +55,7 @@ class PlanRequest:
     max_pulls: int = 10_000
     epsilon: float | None = None
     seed: int = 0
+    policy_params: tuple = ()
     extra_args: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -60,6 +65,10 @@ class PlanRequest:
             raise ConfigError(f"shape must be a non-empty string, got {self.shape!r}")
         if self.policy not in POLICIES:
             raise ConfigError(f"policy must be one of {', '.join(POLICIES)}, got {self.policy!r}")
+        from mabgrasp.config.resolve import PolicySettings
+
+        params = PolicySettings(self.policy, self.policy_params).params
+        object.__setattr__(self, "policy_params", params)
         # Stored as ints: they become command-line arguments of the job.
         for name, low in (("grasps", 1), ("max_pulls", 1), ("seed", None)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
@@ -70,10 +79,23 @@ class PlanRequest:
 
     def argv(self) -> list[str]:
         """The ``mabgrasp plan`` arguments (without ``plan``)."""
-        out = [self.shape, "--policy", self.policy, "--grasps", str(self.grasps),
-               "--max-pulls", str(self.max_pulls), "--seed", str(self.seed)]
+        out = [
+            self.shape,
+            "--policy",
+            self.policy,
+            "--grasps",
+            str(self.grasps),
+            "--max-pulls",
+            str(self.max_pulls),
+            "--seed",
+            str(self.seed),
+        ]
         if self.epsilon is not None:
             out += ["--epsilon", repr(float(self.epsilon))]
+        from mabgrasp.config.resolve import toml_value
+
+        for key, value in self.policy_params:
+            out += ["--policy-param", f"{key}={toml_value(value)}"]
         return out + list(self.extra_args)
 
 
@@ -128,14 +150,28 @@ def check_job_args(args: argparse.Namespace) -> None:
 
         resolve_args(args)
     if args.retry_failed:
-        raise ConfigError("--retry-failed is not supported for submitted jobs: it retries "
-                          "the failures of an --out file, which stays local")
+        raise ConfigError(
+            "--retry-failed is not supported for submitted jobs: it retries "
+            "the failures of an --out file, which stays local"
+        )
     if args.out is not None:
-        raise ConfigError("--out is not supported for submitted jobs: the file would stay "
-                          "in the job's working dir; read the results with `mabgrasp result`")
+        raise ConfigError(
+            "--out is not supported for submitted jobs: the file would stay "
+            "in the job's working dir; read the results with `mabgrasp result`"
+        )
     if args.plot is not None:
-        raise ConfigError("--plot is not supported for submitted jobs: the picture would "
-                          "stay in the job's working dir; plot the result locally")
+        raise ConfigError(
+            "--plot is not supported for submitted jobs: the picture would "
+            "stay in the job's working dir; plot the result locally"
+        )
+
+
+def plan_scheme(args: argparse.Namespace) -> str:
+    """The execution scheme (``serial``, ``batch``, ``split``) parsed plan
+    arguments resolve to, their ``--config`` file included."""
+    from mabgrasp.cli.config_cmd import resolve_args
+
+    return resolve_args(args).execution.scheme
 
 
 def staged_argv(argv: Sequence[str], at: int, spec: str, config: str | None) -> list[str]:
@@ -154,8 +190,10 @@ def staged_argv(argv: Sequence[str], at: int, spec: str, config: str | None) -> 
 
 def _one_shape(args: argparse.Namespace) -> None:
     if args.more_shapes:
-        raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
-                          f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
+        raise ConfigError(
+            f"plan arguments: a job plans one SHAPE (put the objects in one "
+            f"folder); unrecognized arguments: {' '.join(args.more_shapes)}"
+        )
 
 
 def check_shape_here(args: argparse.Namespace) -> None:
@@ -166,8 +204,10 @@ def check_shape_here(args: argparse.Namespace) -> None:
     if spec not in builtin_names() and not Path(spec).expanduser().exists():
         # A job plans a built-in shape or a file it ships from here: anything else
         # would only fail later, on the cluster.
-        raise ShapeError(f"{spec!r} is neither a file or folder here nor a built-in shape "
-                         f"({', '.join(builtin_names())})")
+        raise ShapeError(
+            f"{spec!r} is neither a file or folder here nor a built-in shape "
+            f"({', '.join(builtin_names())})"
+        )
 
 
 def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mabgrasp.bandits import BernoulliArms, BetaPosterior, PolicyContext
-from mabgrasp.bandits.registry import POLICY_NAMES, make_policy, make_policy_with
+from mabgrasp.bandits.registry import POLICY_NAMES, build_policy, make_policy
 from mabgrasp.bandits.step import apply, batch_size, step
 from mabgrasp.errors import ConfigError
 from mabgrasp.planning.planner import Planner, build_stopping
@@ -124,11 +124,21 @@ def test_batch_size_rule():
     assert batch_size(th, post, 0, width=8) == 1
 
 
-def test_shared_options_reach_only_the_policies_that_take_them():
-    g = make_policy_with("gittins", {"gamma": 0.9, "beta": 0.3})
+def test_policy_params_bind_to_the_policys_own_signature():
+    g = build_policy("gittins", {"gamma": 0.9})
     assert g.gamma == 0.9
-    t = make_policy_with("ttts", {"gamma": 0.9})
-    assert t.beta == 0.5
+    # Another policy's parameter is refused, naming this policy's own.
+    with pytest.raises(ConfigError, match=r"unknown parameter beta: policy 'gittins' takes gamma"):
+        build_policy("gittins", {"gamma": 0.9, "beta": 0.3})
+    with pytest.raises(ConfigError, match=r"policy 'ttts': beta must be"):
+        build_policy("ttts", {"beta": 1.5})
+    # A parameter the constructor passes on to its parent (**kwargs) is its own too.
+    t = build_policy("ttts-corr", {"beta": 0.3, "cap": 10.0})
+    assert (t.leader_prob, t.cap) == (0.3, 10.0)
+    built = build_policy("uniform")
+    assert build_policy(built) is built
+    with pytest.raises(ConfigError, match="need a policy name"):
+        build_policy(built, {"x": 1})
 
 
 def test_cli_lists_the_registry():
@@ -154,3 +164,70 @@ def test_init_pulls_sweeps_every_arm_first_and_counts_it():
     np.testing.assert_array_equal(early.counts, (np.arange(25) < 10).astype(np.int64))
     with pytest.raises(ConfigError):
         Planner(source, "thompson", build_stopping(200), init_pulls=-1)
+
+
+def test_thompson_refuses_an_unprepared_or_resized_run():
+    """No silent fresh index: an unprepared policy, or a posterior of another
+    size, is an error (it used to reset the index and carry on)."""
+    rng = np.random.default_rng(0)
+    for name in ("thompson", "ttts"):
+        pol = make_policy(name)
+        with pytest.raises(ConfigError, match=rf"{name}: prepare\(\) the policy"):
+            pol.select(BetaPosterior(10), rng, 1)
+        pol.reset(10)
+        assert pol.select(BetaPosterior(10), rng, 1).shape == (1,)
+        with pytest.raises(ConfigError, match="prepared for 10 arms.*posterior of 12"):
+            pol.select(BetaPosterior(12), rng, 1)
+        with pytest.raises(ConfigError, match="prepared for 10 arms"):
+            pol.fused_state(BetaPosterior(12))
+
+
+@pytest.mark.parametrize("name", ["thompson-corr", "ttts-corr", "dexnet"])
+def test_correlated_policy_is_bound_to_one_posterior(name):
+    """The smoothed state belongs to one posterior: another one is an error until
+    ``bind`` moves the run to it (it used to be rebuilt silently)."""
+    rng = np.random.default_rng(1)
+    pol = make_policy(name)
+    pol.reset(K)
+    a = BetaPosterior(K)
+    arms = rng.integers(0, K, 200)
+    rewards = (rng.random(200) < 0.4).astype(float)
+    a.update(arms, rewards)
+    pol.observe(arms, rewards, a)  # the first posterior of the run: bound
+    pol.select(a, rng, 1)
+    b = BetaPosterior.from_arrays(a.alpha.copy(), a.beta.copy(), 1.0, 1.0)
+    b.update(np.array([3, 3, 3]), np.array([1.0, 1.0, 1.0]))
+    for call in (lambda: pol.select(b, rng, 1), lambda: pol.recommend(b, rng),
+                 lambda: pol.observe(np.array([0]), np.array([1.0]), b),
+                 lambda: pol.fused_state(b)):
+        with pytest.raises(ConfigError, match="bound to another posterior"):
+            call()
+    pol.bind(b)
+    fresh = make_policy(name)
+    fresh.reset(K)
+    # Bound anew, its smoothed state is b's own, as a fresh run's on b.
+    for got, want in zip(pol.smoothed(b), fresh.smoothed(b), strict=True):
+        np.testing.assert_array_equal(got, want)
+    pol.select(b, rng, 1)
+    # prepare() starts an unbound run again.
+    pol.reset(K)
+    pol.select(a, rng, 1)
+
+
+def test_a_policy_says_its_own_slow_preparation(tmp_path, capsys):
+    """The CLI's warning before a long Gittins table build is the policy's own
+    notice (no front end names gamma): said for an uncached slow table, not for
+    a given table nor for policies without one."""
+    from mabgrasp.cli.main import _policy_notice
+    from mabgrasp.config.resolve import resolve
+
+    slow = build_policy("gittins", {"gamma": 0.9999, "cache_dir": str(tmp_path)})
+    assert "gamma 0.9999" in slow.notice()
+    assert build_policy("thompson").notice() is None
+    given = make_policy("gittins", gamma=0.9999, table=object())
+    assert given.notice() is None
+    cfg = resolve(overrides={"policy": {"name": "gittins",
+                                        "params": {"gamma": 0.9999, "cache_dir": str(tmp_path)}}})
+    _policy_notice(cfg)
+    err = capsys.readouterr().err
+    assert err.startswith("mabgrasp: building the Gittins table for gamma 0.9999"), err

@@ -25,7 +25,7 @@ def _cli(argv) -> tuple[int, dict | None]:
 
 
 def test_parallel_plan_uses_the_configured_pruning_period(ray_session, tmp_path):
-    from mabgrasp.bandits.registry import make_policy_with
+    from mabgrasp.bandits.registry import build_policy
     from mabgrasp.cli.config_cmd import resolve_args
     from mabgrasp.config.build import configured_problem
     from mabgrasp.distributed import plan_distributed
@@ -40,7 +40,7 @@ def test_parallel_plan_uses_the_configured_pruning_period(ray_session, tmp_path)
     problem = configured_problem(cfg, "box")
 
     def direct(period, fraction):
-        pol = make_policy_with("pruning", {"period": period, "fraction": fraction})
+        pol = build_policy("pruning", {"period": period, "fraction": fraction})
         return plan_distributed(problem, pol, scheme="batch", workers=1, arms_per_round=8,
                                 max_pulls=600, seed=cfg.protocol.problem.seed)
 
@@ -58,3 +58,21 @@ def test_parallel_plan_refuses_an_initial_sweep(capsys):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "init_pulls = 1" in err[0] and "--parallel" in err[0]
+
+
+def test_the_execution_section_of_a_file_plans_as_the_flags_do(ray_session, tmp_path):
+    """``[execution]`` of a ``--config`` file is the same plan as ``--parallel``,
+    ``--workers`` and ``--arms-per-round``; ``--parallel none`` brings it home."""
+    toml = tmp_path / "split.toml"
+    toml.write_text('[execution]\nscheme = "split"\nworkers = 1\narms_per_round = 3\n')
+    base = ["plan", "box", "--grasps", "40", "--max-pulls", "600", "--json", "--no-progress"]
+    code, by_file = _cli([*base, "--config", str(toml)])
+    assert code == 0
+    code, by_flags = _cli([*base, "--parallel", "split", "--workers", "1",
+                           "--arms-per-round", "3"])
+    assert code == 0
+    assert by_file["extra"]["scheme"] == "split" and by_file["extra"]["arms_per_round"] == 3
+    for key in ("best_arm", "p_f", "ci_low", "ci_high", "pulls"):
+        assert by_file[key] == by_flags[key], key
+    code, serial = _cli([*base, "--config", str(toml), "--parallel", "none"])
+    assert code == 0 and "scheme" not in serial["extra"]

@@ -68,6 +68,8 @@ def test_cluster_config_rejects(kwargs, match):
     ({"seed": "1"}, "seed"),
     ({"extra_args": ("--grid", 50)}, "extra_args"),
     ({"shape": ""}, "shape"),
+    ({"policy": "gittins", "policy_params": {"gama": 0.9}}, "unknown parameter gama"),
+    ({"policy": "gittins", "policy_params": {"gamma": 2.0}}, "gamma must be"),
 ])
 def test_plan_request_rejects(kwargs, match):
     args = {"shape": "fish", **kwargs}
@@ -80,6 +82,20 @@ def test_plan_request_argv():
                       extra_args=("--grid", "30"))
     assert req.argv() == ["fish", "--policy", "gittins", "--grasps", "50", "--max-pulls", "70",
                           "--seed", "9", "--epsilon", "0.05", "--grid", "30"]
+
+
+def test_plan_request_policy_params_reach_the_jobs_plan():
+    """A job's ``mabgrasp plan`` resolves the request's policy parameters back
+    unchanged, TOML strings and arrays included."""
+    from mabgrasp.cli.config_cmd import resolve_args
+    from mabgrasp.jobs.request import parse_plan_argv
+
+    params = {"beta": 0.25, "recommend": "lcb", "max_tries": 3}
+    req = PlanRequest("fish", "ttts-corr", policy_params=params)
+    assert req.argv()[-6:] == ["--policy-param", "beta=0.25", "--policy-param", "max_tries=3",
+                               "--policy-param", 'recommend="lcb"']
+    cfg = resolve_args(parse_plan_argv(req.argv()))
+    assert cfg.policy.name == "ttts-corr" and dict(cfg.policy.params) == params
 
 
 # --------------------------------------------------------------------------- plan arguments
@@ -315,3 +331,17 @@ def test_failed_start_leaves_nothing_behind(tmp_path):
     assert set(glob.glob("/tmp/mabgrasp-ray-*")) <= dirs
     assert _pids_mentioning("/tmp/mabgrasp-ray-") <= pids
     assert not (state / "cluster.json").exists()
+
+
+def test_a_ray_scheme_job_reserves_no_driver_cpu_by_default(tmp_path):
+    """A job on a Ray scheme reserves no CPU for its driver (its actors reserve
+    theirs), whether the scheme comes from --parallel or from its --config file."""
+    from mabgrasp.jobs.request import parse_plan_argv, plan_scheme
+
+    toml = tmp_path / "x.toml"
+    toml.write_text('[execution]\nscheme = "batch"\n')
+    assert plan_scheme(parse_plan_argv(["fish"])) == "serial"
+    assert plan_scheme(parse_plan_argv(["fish", "--parallel", "split"])) == "split"
+    assert plan_scheme(parse_plan_argv(["fish", "--config", str(toml)])) == "batch"
+    assert plan_scheme(parse_plan_argv(["fish", "--config", str(toml), "--parallel",
+                                        "none"])) == "serial"
