@@ -160,10 +160,10 @@ def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
     ----------
     g : Surface
         The sampled SDF (mean grid and perturbation).
-    grip : (7,) float64
-        ``half_open, min_width, pad_width, pad_height, finger_length, reach,
-        pad_depth`` (m); ``reach`` bounds the lines checked behind the palm
-        (the grid's diagonal).
+    grip : (6,) float64
+        ``half_open, min_width, pad_width, pad_height, finger_length, reach``
+        (m); ``reach`` bounds the lines checked behind the palm (the grid's
+        diagonal).
     c0, c1, c2, a0, a1, a2, b0, b1, b2 : float
         Centre ``c`` (m), unit closing axis ``a``, unit approach ``b``
         (perpendicular to ``a``).
@@ -195,8 +195,10 @@ def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
             if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], tip + fl):
                 return 1
     # Palm and the path the hand came along: three lines from the palm face
-    # back to the grid's edge, at both fingers' outer faces and midway.
-    outer = half + grip[6]
+    # back to the grid's edge, in the pads' inner planes and midway. (The
+    # pads' outer faces, half + pad_depth, would be stricter: a declared
+    # change of results for a later version, so not made silently here.)
+    outer = half
     for along in (-1.0, 0.0, 1.0):
         px = c[0] + along * outer * a[0] - fl * b[0]
         py = c[1] + along * outer * a[1] - fl * b[1]

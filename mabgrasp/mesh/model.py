@@ -117,8 +117,8 @@ class MeshGraspModel(GraspModel):
         return len(self.candidates)
 
     def grip_array(self) -> np.ndarray:
-        """``half_open, min_width, pad_width, pad_height, finger_length, reach,
-        pad_depth`` (m), as :func:`~mabgrasp.mesh.jaws.close_jaws` takes them."""
+        """``half_open, min_width, pad_width, pad_height, finger_length, reach``
+        (m), as :func:`~mabgrasp.mesh.jaws.close_jaws` takes them."""
         g = self.gripper
         reach = float(np.linalg.norm(np.asarray(self.sdf.shape) * self.sdf.cell))
         return np.array(
