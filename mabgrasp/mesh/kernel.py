@@ -41,6 +41,7 @@ __all__ = [
     "evaluate_batch",
     "exp_so3",
     "exp_so3_into",
+    "pose_draws",
     "simulate_batch",
 ]
 
@@ -158,10 +159,10 @@ def _friction(kern, k, j):
 
 
 @numba.njit(cache=True)
-def _simulate(delta, k, j, kern, out, rot):
-    """Close the jaws of (arm ``k``, pull ``j``); contacts into ``out`` (12,),
-    in the object's frame; ``rot`` (2, 3, 3) and ``out`` are scratch. Returns
-    the :func:`~mabgrasp.mesh.jaws.close_jaws` status and ``mu``."""
+def _draws(kern, k, j):
+    """The standard normals of pull ``j`` of arm ``k``: object translation
+    ``t`` and rotation ``w``, gripper translation ``g`` and rotation ``r`` (three
+    each, unscaled), then the friction coefficient ``mu`` (drawn)."""
     pose_i = 0 if kern.crn else k + 1
     t0, t1 = normal_pair(kern.key, STREAM_POSE, pose_i, j, 0)
     t2, w0 = normal_pair(kern.key, STREAM_POSE, pose_i, j, 1)
@@ -170,6 +171,45 @@ def _simulate(delta, k, j, kern, out, rot):
     g2, r0 = normal_pair(kern.key, STREAM_APPROACH, k, j, 1)
     r1, r2 = normal_pair(kern.key, STREAM_APPROACH, k, j, 2)
     mu = _friction(kern, k, j)
+    return t0, t1, t2, w0, w1, w2, g0, g1, g2, r0, r1, r2, mu
+
+
+@numba.njit(cache=True)
+def pose_draws(kern, arms, pulls):
+    """The pose and friction draws of each (arm, pull), as the reward uses them.
+
+    Parameters
+    ----------
+    kern : MeshKernel
+    arms, pulls : (n,) int64
+
+    Returns
+    -------
+    (n, 13) float64
+        Per row: object translation (3, m) and rotation vector (3, rad; the
+        rotation ``exp([w]_x)`` about ``kern.com``), gripper translation (3, m)
+        and rotation vector (3, rad; about the grasp centre), friction ``mu``;
+        all scaled by the kernel's sigmas.
+    """
+    n = arms.shape[0]
+    out = np.empty((n, 13))
+    for e in range(n):
+        d = _draws(kern, arms[e], pulls[e])
+        for i in range(3):
+            out[e, i] = kern.sigma_t * d[i]
+            out[e, 3 + i] = kern.sigma_r * d[3 + i]
+            out[e, 6 + i] = kern.sigma_gt * d[6 + i]
+            out[e, 9 + i] = kern.sigma_gr * d[9 + i]
+        out[e, 12] = d[12]
+    return out
+
+
+@numba.njit(cache=True)
+def _simulate(delta, k, j, kern, out, rot):
+    """Close the jaws of (arm ``k``, pull ``j``); contacts into ``out`` (12,),
+    in the object's frame; ``rot`` (2, 3, 3) and ``out`` are scratch. Returns
+    the :func:`~mabgrasp.mesh.jaws.close_jaws` status and ``mu``."""
+    t0, t1, t2, w0, w1, w2, g0, g1, g2, r0, r1, r2, mu = _draws(kern, k, j)
     ro, rg = rot[0], rot[1]
     exp_so3_into(kern.sigma_r * w0, kern.sigma_r * w1, kern.sigma_r * w2, ro)
     exp_so3_into(kern.sigma_gr * r0, kern.sigma_gr * r1, kern.sigma_gr * r2, rg)
