@@ -134,9 +134,11 @@ def rebuild_problem(plan: dict, *, allow_changed: bool = False):
     arm = int(result["best_arm"])
     if not 0 <= arm < problem.n_arms:
         raise SimulationError(f"the plan's grasp {arm} is not a candidate of the rebuilt problem")
-    if not changed and result.get("j1") is not None:
+    # The chosen grasp's jaws (planar) or centre (mesh) must be the plan's.
+    key = "j1" if result.get("j1") is not None else "center"
+    if not changed and result.get(key) is not None:
         g = problem.grasp(arm)
-        if not np.allclose(g["j1"], result["j1"], atol=1e-6):
+        if key not in g or not np.allclose(g[key], result[key], atol=1e-6):
             raise SimulationError(
                 f"the rebuilt problem of {spec} does not match the plan (other "
                 "settings or code version): its grasp's jaws differ"

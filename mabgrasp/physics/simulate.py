@@ -24,6 +24,8 @@ from mabgrasp.errors import ConfigError, SimulationError, check_int
 from mabgrasp.physics.config import TrialConfig
 from mabgrasp.physics.engine import engine_version
 from mabgrasp.physics.geometry import convex_pieces, outline
+from mabgrasp.physics.mesh_adapter import is_mesh, mesh_scene_of, mesh_trial_poses
+from mabgrasp.physics.mesh_scene import MeshSettings
 from mabgrasp.physics.scene import ObjectGeometry, Scene, build_scene, prism_geometry
 from mabgrasp.physics.trial import REASONS, TrialOutcome, TrialPose, run_trial
 
@@ -135,20 +137,42 @@ def trial_poses(
     return out
 
 
-def run_trials(scene: Scene, poses: list[TrialPose]) -> list[TrialOutcome]:
-    """Every pose's trial in ``scene``; a trial that raises counts as ``"unstable"``."""
+def run_trials(scene: Scene, poses: list) -> list[TrialOutcome]:
+    """Every pose's trial in ``scene`` (a planar or a mesh scene); a trial that
+    raises counts as ``"unstable"``."""
     from mabgrasp.physics.engine import require_mujoco
+    from mabgrasp.physics.mesh_scene import MeshScene
+    from mabgrasp.physics.mesh_trial import run_mesh_trial
 
     fatal = require_mujoco().FatalError
+    run = run_mesh_trial if isinstance(scene, MeshScene) else run_trial
     out = []
     for pose in poses:
         try:
-            o, _ = run_trial(scene, pose)
+            o, _ = run(scene, pose)
         except (ArithmeticError, ValueError, fatal):
             # A numerical failure the engine reports by raising is a failed trial too.
             o = TrialOutcome(False, "unstable", math.nan, 0.0, math.nan)
         out.append(o)
     return out
+
+
+#: The :class:`TrialConfig` fields a mesh trial uses (the rest describe planar objects).
+MESH_FIELDS = (
+    "close_speed",
+    "lift_height",
+    "lift_time",
+    "shake_accel",
+    "shake_freq",
+    "timestep",
+    "impratio",
+)
+
+
+def shared_params(cfg: TrialConfig) -> dict:
+    """The fields of ``cfg`` a mesh trial uses."""
+    d = cfg.to_dict()
+    return {k: d[k] for k in MESH_FIELDS}
 
 
 def summarise(
@@ -160,8 +184,11 @@ def summarise(
     cfg: TrialConfig,
     wall_s: float,
     level: float = 0.95,
+    extra: dict | None = None,
+    planar: bool = True,
 ) -> Simulation:
-    """The :class:`Simulation` of a list of outcomes."""
+    """The :class:`Simulation` of a list of outcomes (``extra`` joins ``params``;
+    without ``planar``, the config's fields of planar objects are left out)."""
     from mabgrasp.planning.verify import clopper_pearson
 
     n = len(outcomes)
@@ -182,7 +209,7 @@ def summarise(
         engine=engine_version(),
         seed=int(seed),
         start=int(start),
-        params=cfg.to_dict(),
+        params={**(cfg.to_dict() if planar else shared_params(cfg)), **(extra or {})},
         wall_s=float(wall_s),
     )
 
@@ -196,13 +223,16 @@ def simulate_grasp(
     config: TrialConfig | None = None,
     scene: Scene | None = None,
     start: int = TRIAL_START,
+    mesh: MeshSettings | None = None,
 ) -> Simulation:
     """Run ``n_trials`` physical trials of candidate ``arm`` of ``problem``.
 
     Parameters
     ----------
-    problem : GraspProblem
-        The plan's problem (its uncertainty model makes the draws).
+    problem : GraspProblem or MeshGraspModel
+        The plan's problem (its uncertainty model makes the draws): a planar
+        one (an extruded prism on a table) or a mesh model (the mesh's convex
+        decomposition, :mod:`mabgrasp.physics.mesh_trial`).
     arm : int
         Candidate index in ``[0, K)``.
     n_trials : int
@@ -215,6 +245,9 @@ def simulate_grasp(
         simulating several arms of one object).
     start : int
         First pull index of the draws.
+    mesh : MeshSettings, optional
+        A mesh object's density, grip force and decomposition (ignored for a
+        planar problem, and when ``scene`` is given).
 
     Returns
     -------
@@ -235,6 +268,25 @@ def simulate_grasp(
     if arm >= problem.n_arms:
         raise ConfigError(f"arm must be < {problem.n_arms}, got {arm}")
     t0 = time.perf_counter()
+    if is_mesh(problem):
+        if scene is None:
+            scene = mesh_scene_of(problem, cfg, mesh)
+        poses = mesh_trial_poses(problem, arm, n, seed, start)
+        outcomes = run_trials(scene, poses)
+        return summarise(
+            arm,
+            outcomes,
+            seed=seed,
+            start=start,
+            cfg=cfg,
+            wall_s=time.perf_counter() - t0,
+            planar=False,
+            extra={
+                "mesh": scene.settings.to_dict(),
+                "gripper": problem.gripper.to_dict(),
+                "collision": "coacd",
+            },
+        )
     if scene is None:
         scene = build_scene(object_geometry(problem, cfg), cfg)
     outcomes = run_trials(scene, trial_poses(problem, arm, n, seed, cfg, start))

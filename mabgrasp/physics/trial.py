@@ -34,7 +34,16 @@ from mabgrasp.physics.engine import require_mujoco
 from mabgrasp.physics.scene import Scene
 
 #: Failure reasons, besides ``"held"`` for a success.
-REASONS = ("held", "too_wide", "missed", "squeezed_out", "dropped", "shaken_out", "unstable")
+REASONS = (
+    "held",
+    "too_wide",
+    "blocked",
+    "missed",
+    "squeezed_out",
+    "dropped",
+    "shaken_out",
+    "unstable",
+)
 #: Steps between the close phase's contact checks (what tells a miss from a squeeze-out).
 _CHECK_EVERY = 10
 

@@ -1,0 +1,98 @@
+"""The physics check's adapter to the 3D grasp model (:mod:`mabgrasp.mesh`).
+
+The one module of :mod:`mabgrasp.physics` that reads a mesh model's insides
+(as :mod:`mabgrasp.physics.simulate` does the planar one's): its mesh (cut
+into convex pieces for MuJoCo), its gripper preset, and the pose and friction
+draws of its reward kernel. Trial ``i`` of arm ``k`` takes pull index
+``start + i`` of arm ``k`` of :func:`mabgrasp.mesh.kernel.pose_draws` under the
+plan's seed: the same uncertainty model the plan pulled (object pose in SE(3)
+about the centre of mass, gripper pose about the grasp centre, friction),
+never a pull the plan saw, with common random numbers for the object pose.
+What differs from a pull is the shape: the trial's object is the mesh itself,
+of which the shape field the planner sampled is only a belief.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mabgrasp.errors import ConfigError
+from mabgrasp.physics.config import TrialConfig
+from mabgrasp.physics.mesh_scene import MeshScene, MeshSettings, build_mesh_scene
+from mabgrasp.physics.mesh_trial import MeshTrialPose
+
+__all__ = ["is_mesh", "mesh_scene_of", "mesh_trial_poses"]
+
+
+def is_mesh(problem) -> bool:
+    """Whether ``problem`` is a 3D (mesh) grasp model."""
+    return getattr(problem, "kind", None) == "mesh"
+
+
+def _quat(r: np.ndarray) -> tuple:
+    from mabgrasp.mesh.model import quaternion_wxyz
+
+    return tuple(float(x) for x in quaternion_wxyz(np.asarray(r, np.float64)))
+
+
+def mesh_scene_of(
+    model, cfg: TrialConfig | None = None, settings: MeshSettings | None = None
+) -> MeshScene:
+    """The compiled scene of a mesh model's object and gripper.
+
+    Parameters
+    ----------
+    model : MeshGraspModel
+    cfg : TrialConfig, optional
+    settings : MeshSettings, optional
+        Density, force and the decomposition's parameters.
+    """
+    from mabgrasp.physics.decompose import decompose
+
+    settings = settings or MeshSettings()
+    pieces = decompose(model.mesh.vertices, model.mesh.faces, settings.decomposition)
+    return build_mesh_scene(pieces, model.gripper, cfg, settings)
+
+
+def mesh_trial_poses(model, arm: int, n: int, seed: int, start: int) -> list[MeshTrialPose]:
+    """The trials' draws of ``arm``: pull indices ``start .. start + n - 1``.
+
+    Parameters
+    ----------
+    model : MeshGraspModel
+    arm, n, seed, start : int
+
+    Returns
+    -------
+    list of MeshTrialPose
+        World frame = the mesh's nominal frame.
+    """
+    from mabgrasp.mesh.kernel import exp_so3, pose_draws
+    from mabgrasp.rng import seed_key
+
+    k = int(arm)
+    if not 0 <= k < model.n_arms:
+        raise ConfigError(f"arm must be in [0, {model.n_arms}), got {arm!r}")
+    kern = model.pack_kernel(seed_key(int(seed)), True)
+    arms = np.full(int(n), k, dtype=np.int64)
+    pulls = np.arange(int(start), int(start) + int(n), dtype=np.int64)
+    draws = pose_draws(kern, arms, pulls)
+    com = np.asarray(model.com, np.float64)
+    r0 = model.rotation(k)
+    c0 = model.candidates.centers[k]
+    out = []
+    for row in draws:
+        ro = exp_so3(row[3], row[4], row[5])
+        rg = exp_so3(row[9], row[10], row[11])
+        # x_world = Ro (x - com) + com + t: the body frame's origin is where x = 0 goes.
+        pos = com + row[0:3] - ro @ com
+        out.append(
+            MeshTrialPose(
+                object_pos=tuple(pos),
+                object_quat=_quat(ro),
+                hand_pos=tuple(c0 + row[6:9]),
+                hand_quat=_quat(rg @ r0),
+                mu=float(row[12]),
+            )
+        )
+    return out

@@ -1,0 +1,194 @@
+"""One physical trial of a 3D grasp: close (gravity off), lift 10 cm, shake, check.
+
+The phases (durations from :class:`~mabgrasp.physics.config.TrialConfig`,
+the force from :class:`~mabgrasp.physics.mesh_scene.MeshSettings`):
+
+1. open check: with the pads fully open, the object must not touch the hand:
+   touching a pad or a finger is ``"too_wide"`` (the object does not fit
+   between the open fingers there), touching the palm only ``"blocked"`` (the
+   fingers are too short for this approach);
+2. close, gravity off: the servo's target is fully closed, so the pads close
+   at ``close_speed`` and squeeze with ``grip_force`` once they touch, for the
+   time to close from the full opening plus 0.2 s; then both pads must touch
+   the object (else ``"missed"``, or ``"squeezed_out"`` if a pad met it);
+3. gravity on; lift ``lift_height`` in ``lift_time`` (cosine profile): held if
+   both pads touch the object and it rose at least half the lift (else
+   ``"dropped"``);
+4. shake: one period of ``A (1 - cos 2 pi f t) / 2`` along world x, then y,
+   then z, as in the planar trial; hold 0.1 s; held again (else ``"shaken_out"``).
+
+A trial that goes numerically wrong is ``"unstable"``, as in
+:mod:`mabgrasp.physics.trial`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mabgrasp.errors import ConfigError, check_real
+from mabgrasp.physics.engine import require_mujoco
+from mabgrasp.physics.mesh_scene import MeshScene
+from mabgrasp.physics.trial import TrialOutcome, _Runner
+
+__all__ = ["MeshTrialPose", "run_mesh_trial"]
+
+#: Gravity (m/s^2) once the pads have closed.
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class MeshTrialPose:
+    """Where one mesh trial puts the object and the gripper (world = the mesh's
+    nominal frame; metres; quaternions ``[w, x, y, z]``).
+
+    Attributes
+    ----------
+    object_pos : (3,) float
+        Position of the object frame's origin.
+    object_quat : (4,) float
+        Its orientation.
+    hand_pos : (3,) float
+        Grasp centre (midway between the pads).
+    hand_quat : (4,) float
+        Gripper orientation: its ``x`` the closing axis, ``y`` the approach.
+    mu : float
+        Pad-object friction coefficient.
+    """
+
+    object_pos: tuple
+    object_quat: tuple
+    hand_pos: tuple
+    hand_quat: tuple
+    mu: float
+
+    def __post_init__(self) -> None:
+        for name, n in (("object_pos", 3), ("object_quat", 4), ("hand_pos", 3), ("hand_quat", 4)):
+            v = np.asarray(getattr(self, name), dtype=np.float64).ravel()
+            if v.shape != (n,) or not np.all(np.isfinite(v)):
+                raise ConfigError(f"{name} must be {n} finite numbers, got {getattr(self, name)!r}")
+            if n == 4:
+                norm = float(np.linalg.norm(v))
+                if norm < 1e-9:
+                    raise ConfigError(f"{name} must not be zero")
+                v = v / norm
+            object.__setattr__(self, name, tuple(float(x) for x in v))
+        object.__setattr__(self, "mu", check_real("mu", self.mu, 0.0))
+
+
+def _contacts(scene: MeshScene) -> tuple[bool, bool]:
+    """Whether the object touches a pad or finger, and whether it touches the palm."""
+    d = scene.data
+    n = d.ncon
+    if not n:
+        return False, False
+    g = d.contact.geom[:n]
+    obj = np.isin(g, scene.object_geoms)
+    palm = int(scene.hand_geoms[0]) if scene.hand_geoms.size else -1
+    fingers = np.array([*scene.pads, *scene.hand_geoms[1:]], np.int64)
+    near = d.contact.dist[:n] < -1e-4
+    hit_f = np.isin(g, fingers)
+    hit_p = g == palm
+    f = bool(np.any(near & ((hit_f[:, 0] & obj[:, 1]) | (hit_f[:, 1] & obj[:, 0]))))
+    p = bool(np.any(near & ((hit_p[:, 0] & obj[:, 1]) | (hit_p[:, 1] & obj[:, 0]))))
+    return f, p
+
+
+def run_mesh_trial(
+    scene: MeshScene, pose: MeshTrialPose, *, record_every: int | None = None
+) -> tuple[TrialOutcome, list]:
+    """Run one mesh trial in ``scene`` (reset first, so trials do not depend on order).
+
+    Parameters
+    ----------
+    scene : MeshScene
+    pose : MeshTrialPose
+    record_every : int, optional
+        Keep ``(phase, t, qpos, hand position)`` every this many steps.
+
+    Returns
+    -------
+    TrialOutcome, list
+        The outcome and the recorded frames (empty unless ``record_every``).
+    """
+    mj = require_mujoco()
+    m, d, cfg, g = scene.model, scene.data, scene.cfg, scene.gripper
+    mj.mj_resetData(m, d)
+    m.opt.gravity[:] = 0.0
+    a = scene.object_qpos
+    d.qpos[a : a + 3] = pose.object_pos
+    d.qpos[a + 3 : a + 7] = pose.object_quat
+    q_open = g.max_width / 2 + g.pad_depth / 2
+    for j in scene.pad_joints:
+        d.qpos[m.jnt_qposadr[j]] = q_open
+    hand = np.asarray(pose.hand_pos, dtype=np.float64)
+    d.mocap_pos[0] = hand
+    d.mocap_quat[0] = pose.hand_quat
+    b = scene.hand_qpos
+    d.qpos[b : b + 3] = hand
+    d.qpos[b + 3 : b + 7] = pose.hand_quat
+    m.geom_friction[list(scene.pads), 0] = max(float(pose.mu), 0.0)
+    d.ctrl[0] = q_open
+    mj.mj_forward(m, d)
+    run = _Runner(scene, record_every)
+    run.phase = "close"
+    z_rest = float(d.xipos[scene.object_body][2])
+
+    def outcome(ok: bool, reason: str) -> tuple[TrialOutcome, list]:
+        z = float(d.xipos[scene.object_body][2])
+        lifted = z - z_rest if math.isfinite(z) else math.nan
+        return TrialOutcome(ok, reason, float(g.max_width), run.t, lifted), run.frames
+
+    fingers, palm = _contacts(scene)
+    if fingers:
+        return outcome(False, "too_wide")
+    if palm:
+        return outcome(False, "blocked")
+    dt = m.opt.timestep
+    d.ctrl[0] = -q_open
+    touched = False
+    for i in range(int(round((g.max_width / 2 / cfg.close_speed + 0.2) / dt))):
+        run.step()
+        if not touched and i % 10 == 0:
+            touched = run.any_pad_touching()
+    if run.unstable():
+        return outcome(False, "unstable")
+    if not run.pads_touching():
+        return outcome(False, "squeezed_out" if touched or run.any_pad_touching() else "missed")
+    z_rest = float(d.xipos[scene.object_body][2])
+    m.opt.gravity[:] = (0.0, 0.0, -GRAVITY)
+    run.phase = "lift"
+    n = int(round(cfg.lift_time / dt))
+    for i in range(1, n + 1):
+        h = hand.copy()
+        h[2] += cfg.lift_height * 0.5 * (1.0 - math.cos(math.pi * i / n))
+        run.step(h)
+    if run.unstable():
+        return outcome(False, "unstable")
+    top = hand.copy()
+    top[2] += cfg.lift_height
+
+    def held() -> bool:
+        rise = float(d.xipos[scene.object_body][2]) - z_rest
+        return run.pads_touching() and rise >= 0.5 * cfg.lift_height
+
+    if not held():
+        return outcome(False, "dropped")
+    run.phase = "shake"
+    n = int(round(1.0 / (cfg.shake_freq * dt)))
+    amp = cfg.shake_amplitude
+    for axis in range(3):
+        for i in range(1, n + 1):
+            h = top.copy()
+            h[axis] += amp * 0.5 * (1.0 - math.cos(2.0 * math.pi * i / n))
+            run.step(h)
+        if run.unstable():
+            return outcome(False, "unstable")
+    run.phase = "hold"
+    for _ in range(int(round(0.1 / dt))):
+        run.step(top)
+    if run.unstable():
+        return outcome(False, "unstable")
+    return outcome(True, "held") if held() else outcome(False, "shaken_out")
