@@ -158,6 +158,12 @@ def run_mesh_trial(
     if not run.pads_touching():
         return outcome(False, "squeezed_out" if touched or run.any_pad_touching() else "missed")
     z_rest = float(d.xipos[scene.object_body][2])
+
+    def fell() -> bool:
+        # No table: a lost object falls freely, which is not an instability.
+        z = float(d.xipos[scene.object_body][2])
+        return math.isfinite(z) and z < z_rest - 0.5 * cfg.lift_height and not run.pads_touching()
+
     m.opt.gravity[:] = (0.0, 0.0, -GRAVITY)
     run.phase = "lift"
     n = int(round(cfg.lift_time / dt))
@@ -165,6 +171,8 @@ def run_mesh_trial(
         h = hand.copy()
         h[2] += cfg.lift_height * 0.5 * (1.0 - math.cos(math.pi * i / n))
         run.step(h)
+    if fell():
+        return outcome(False, "dropped")
     if run.unstable():
         return outcome(False, "unstable")
     top = hand.copy()
@@ -184,11 +192,15 @@ def run_mesh_trial(
             h = top.copy()
             h[axis] += amp * 0.5 * (1.0 - math.cos(2.0 * math.pi * i / n))
             run.step(h)
+        if fell():
+            return outcome(False, "shaken_out")
         if run.unstable():
             return outcome(False, "unstable")
     run.phase = "hold"
     for _ in range(int(round(0.1 / dt))):
         run.step(top)
+    if fell():
+        return outcome(False, "shaken_out")
     if run.unstable():
         return outcome(False, "unstable")
     return outcome(True, "held") if held() else outcome(False, "shaken_out")
