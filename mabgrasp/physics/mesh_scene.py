@@ -20,7 +20,8 @@ object fails as ``"blocked"``). As in the planar scene
 (:mod:`mabgrasp.physics.scene`), the hand is a dynamic body welded to a mocap
 target, the two pads are coupled by a joint equality and driven by one
 position servo whose force is clipped at ``grip_force``, and the pads'
-``priority`` makes the pad-object friction the pads' coefficient alone.
+``priority`` makes the hand-object friction the hand's coefficient alone (the
+trial's draw, on pads, fingers and palm alike).
 """
 
 from __future__ import annotations
@@ -52,9 +53,11 @@ class MeshSettings:
         hollow scanned container and a solid plastic part (a 7 x 7 x 21 cm
         chips tube weighs ~0.4 kg).
     grip_force : float
-        The servo's force limit (N). 40 N: within the presets' ranges (Franka
-        Hand 70 N continuous, Robotiq 2F-85 20-235 N) and enough, at the mean
-        friction 0.5, to hold 0.8 kg through the 5 m/s^2 shake.
+        The servo's force limit (N), which the two coupled pads share: each
+        squeezes with ``grip_force / 2`` once both touch. 40 N: within the
+        presets' ranges (Franka Hand 70 N continuous, Robotiq 2F-85 20-235 N)
+        and enough, at the mean friction 0.5, to hold 1.3 kg through the
+        5 m/s^2 shake (2 x 0.5 x 20 N >= m (9.81 + 5) m/s^2).
     decomposition : Decomposition
         CoACD's parameters.
     """
@@ -103,7 +106,7 @@ def mesh_scene_xml(obj: ObjectGeometry, gripper, cfg: TrialConfig, settings: Mes
         f'contype="1" conaffinity="1" condim="3" rgba="0.8 0.5 0.2 1"/>'
         for i in range(len(obj.pieces))
     )
-    hand = 'contype="2" conaffinity="1" condim="3" rgba="0.2 0.2 0.2 0.5"'
+    hand = 'contype="2" conaffinity="1" condim="3" priority="1" rgba="0.2 0.2 0.2 0.5"'
     finger = (
         f'<geom name="finger_{{s}}" type="box" size="{pd:.6g} {f_len / 2:.6g} {pw:.6g}" '
         f'pos="0 {-(ph + f_len / 2):.6g} 0" mass="0.02" {hand}/>'

@@ -129,7 +129,8 @@ def run_mesh_trial(
     b = scene.hand_qpos
     d.qpos[b : b + 3] = hand
     d.qpos[b + 3 : b + 7] = pose.hand_quat
-    m.geom_friction[list(scene.pads), 0] = max(float(pose.mu), 0.0)
+    # The fingers and palm are of the pads' material: one coefficient on the hand.
+    m.geom_friction[[*scene.pads, *scene.hand_geoms], 0] = max(float(pose.mu), 0.0)
     d.ctrl[0] = q_open
     mj.mj_forward(m, d)
     run = _Runner(scene, record_every)

@@ -72,6 +72,19 @@ def test_a_grasp_across_a_spheres_diameter_holds_and_slips_without_friction():
     assert slipped.lifted < 0.05
 
 
+def test_an_object_heavier_than_the_grip_holds_slips_out_on_the_lift():
+    from mabgrasp.physics.mesh_scene import MeshSettings
+
+    # 4 x 4 x 6 cm at 20 000 kg/m^3 is 1.92 kg (18.8 N); the 40 N servo squeezes
+    # 20 N on each of two sides, which at mu 0.2 hold 8 N at most. At
+    # 500 kg/m^3 (0.05 kg) the same grasp holds.
+    heavy = build_mesh_scene(_box((0.04, 0.04, 0.06)), FRANKA, settings=MeshSettings(20000.0))
+    out, _ = run_mesh_trial(heavy, _pose((0.0, 0.0, 0.01), mu=0.2))
+    assert out.reason == "dropped" and out.lifted < 0.05, out
+    light = build_mesh_scene(_box((0.04, 0.04, 0.06)), FRANKA, settings=MeshSettings(500.0))
+    assert run_mesh_trial(light, _pose((0.0, 0.0, 0.01), mu=0.2))[0].reason == "held"
+
+
 def test_an_object_wider_than_the_opening_fails_as_too_wide():
     scene = build_mesh_scene(_box((0.10, 0.04, 0.04)), FRANKA)  # Franka opens 8 cm
     out, _ = run_mesh_trial(scene, _pose((0.0, 0.0, 0.0)))
