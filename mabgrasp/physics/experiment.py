@@ -280,7 +280,8 @@ def analyse(records: list[dict]) -> dict:
 
     out["thompson_minus"] = {}
     for name in PICKS[1:]:
-        diffs = [rate(rec, "thompson") - rate(rec, name) for rec in records]
+        # (The 3D study has no Ferrari-Canny pick: only objects with both count.)
+        diffs = [rate(rec, "thompson") - rate(rec, name) for rec in records if name in rec["picks"]]
         if len(diffs) > 1:
             m = float(np.mean(diffs))
             se = float(np.std(diffs, ddof=1) / math.sqrt(len(diffs)))

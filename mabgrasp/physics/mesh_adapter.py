@@ -21,7 +21,7 @@ from mabgrasp.physics.config import TrialConfig
 from mabgrasp.physics.mesh_scene import MeshScene, MeshSettings, build_mesh_scene
 from mabgrasp.physics.mesh_trial import MeshTrialPose
 
-__all__ = ["is_mesh", "mesh_scene_of", "mesh_trial_poses"]
+__all__ = ["is_mesh", "mesh_scene_of", "mesh_trial_poses", "nominal_closure"]
 
 
 def is_mesh(problem) -> bool:
@@ -95,4 +95,33 @@ def mesh_trial_poses(model, arm: int, n: int, seed: int, start: int) -> list[Mes
                 mu=float(row[12]),
             )
         )
+    return out
+
+
+def nominal_closure(model) -> np.ndarray:
+    """Force closure of every candidate on the nominal object: the mean shape,
+    no pose or gripper noise, the friction law's mean (what a planner without
+    uncertainty sees).
+
+    Returns
+    -------
+    (K,) float64
+        1.0 in force closure, else 0.0.
+    """
+    from mabgrasp.mesh.kernel import evaluate_batch
+    from mabgrasp.rng import seed_key
+
+    kern = model.pack_kernel(seed_key(0), True)._replace(
+        sigma_t=0.0, sigma_r=0.0, sigma_gt=0.0, sigma_gr=0.0, mu_std=0.0, has_field=False
+    )
+    k = model.n_arms
+    out = np.empty(k)
+    evaluate_batch(
+        np.zeros((1, 2, 2, 2), np.float32),
+        np.zeros(k, np.int64),
+        np.arange(k, dtype=np.int64),
+        np.zeros(k, np.int64),
+        kern,
+        out,
+    )
     return out

@@ -1,0 +1,184 @@
+"""Issue 24's experiment on meshes: the 3D half of :mod:`mabgrasp.physics.experiment`.
+
+Per mesh and noise level (:func:`mesh_object_study`), as in 2D:
+
+* P_F of every candidate by brute force (``screen_samples`` pulls each, common
+  random numbers), ``spread`` candidates picked evenly over its range, and
+  their P_F re-estimated on ``refine_samples`` fresh pulls;
+* the top grasp of Thompson sampling and of Dex-Net 1.0's rule after ``pulls``
+  pulls, ``random_picks`` random candidates (pooled), and the nominal grasp:
+  drawn among the candidates in force closure on the mean shape with no pose
+  or gripper noise at the mean friction (:func:`.mesh_adapter.nominal_closure`).
+  There is no Ferrari-Canny pick in 3D: the mesh model tests force closure by
+  a feasibility LP (:mod:`mabgrasp.mesh.closure`), not the epsilon metric,
+  and a 6D wrench-hull epsilon is not written yet;
+* physical trials of each (:mod:`.mesh_trial`), trial ``i`` of every arm
+  sharing its object pose.
+
+The records have the planar study's layout, so :func:`.experiment.analyse`
+pools them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from mabgrasp.errors import check_real
+from mabgrasp.physics.baselines import TAG_PHYSICS, nominal_choice
+from mabgrasp.physics.config import TrialConfig
+from mabgrasp.physics.experiment import pick_spread
+from mabgrasp.physics.mesh_scene import MeshSettings
+from mabgrasp.rng import generator
+
+__all__ = ["mesh_object_study", "scaled_mesh_noise"]
+
+#: The picks of the 3D study, in report order.
+MESH_PICKS = ("thompson", "dexnet", "random", "nominal")
+
+
+def scaled_mesh_noise(cfg, factor: float):
+    """A mesh config with its pose, gripper and friction deviations times ``factor``
+    (the shape field's, like the planar GPIS's, unchanged).
+
+    Parameters
+    ----------
+    cfg : MeshConfig
+    factor : float
+        ``>= 0``.
+    """
+    factor = check_real("noise factor", factor, 0.0)
+    return dataclasses.replace(
+        cfg,
+        sigma_t=cfg.sigma_t * factor,
+        sigma_r=cfg.sigma_r * factor,
+        sigma_grasp_t=cfg.sigma_grasp_t * factor,
+        sigma_grasp_r=cfg.sigma_grasp_r * factor,
+        mu_std=cfg.mu_std * factor,
+    )
+
+
+def _p_f(sampler, arms: np.ndarray, n: int, start: int) -> np.ndarray:
+    """Monte-Carlo P_F of ``arms`` from pulls ``start .. start + n - 1``."""
+    js = np.arange(start, start + n, dtype=np.int64)
+    out = np.empty(arms.size)
+    for i, a in enumerate(arms):
+        out[i] = sampler.pull(np.full(n, a, dtype=np.int64), js).mean()
+    return out
+
+
+def mesh_object_study(
+    spec: str,
+    *,
+    noise: float = 1.0,
+    n_grasps: int = 1000,
+    spread: int = 20,
+    trials: int = 10,
+    baseline_trials: int = 20,
+    pulls: int = 10_000,
+    screen_samples: int = 100,
+    random_picks: int = 5,
+    refine_samples: int = 1000,
+    seed: int = 0,
+    config: TrialConfig | None = None,
+    settings: MeshSettings | None = None,
+) -> dict:
+    """One mesh's rows of the experiment (see the module docstring).
+
+    Parameters
+    ----------
+    spec : str
+        Mesh file.
+    noise : float
+        Factor on the mesh model's default deviations (:func:`scaled_mesh_noise`).
+    n_grasps, spread, trials, baseline_trials, pulls, screen_samples, refine_samples : int
+    random_picks : int
+    seed : int
+    config : TrialConfig, optional
+    settings : MeshSettings, optional
+
+    Returns
+    -------
+    dict
+        As :func:`mabgrasp.physics.experiment.object_study`, with ``kind`` "mesh".
+    """
+    from mabgrasp.mesh.config import MeshConfig
+    from mabgrasp.models.registry import build_model
+    from mabgrasp.physics.mesh_adapter import mesh_scene_of, mesh_trial_poses, nominal_closure
+    from mabgrasp.physics.simulate import TRIAL_START, run_trials
+    from mabgrasp.planning.planner import plan
+
+    cfg = config or TrialConfig()
+    t0 = time.perf_counter()
+    mcfg = scaled_mesh_noise(MeshConfig(n_grasps=n_grasps, seed=seed), noise)
+    model = build_model(spec, mcfg)
+    sampler = model.sampler(seed)
+    screen = sampler.brute_force(screen_samples)
+    chosen = pick_spread(screen, spread)
+    t1 = time.perf_counter()
+    picks = {
+        "thompson": plan(model, "thompson", max_pulls=pulls, seed=seed).best_arm,
+        "dexnet": plan(model, "dexnet", max_pulls=pulls, seed=seed).best_arm,
+    }
+    rand = generator(seed, TAG_PHYSICS, 2).choice(model.n_arms, random_picks, replace=False)
+    closure = nominal_closure(model)
+    picks["nominal"] = nominal_choice(closure, seed)
+    t2 = time.perf_counter()
+    arms = np.unique(
+        np.concatenate([chosen, np.array(list(picks.values()), np.int64), rand.astype(np.int64)])
+    )
+    refined = _p_f(sampler, arms, refine_samples, 1 << 30)
+    p_of = {int(a): float(p) for a, p in zip(arms, refined, strict=True)}
+    t3 = time.perf_counter()
+    scene = mesh_scene_of(model, cfg, settings)
+
+    def row(arm: int, n: int) -> dict:
+        outs = run_trials(scene, mesh_trial_poses(model, arm, n, seed, TRIAL_START))
+        reasons: dict[str, int] = {}
+        for o in outs:
+            reasons[o.reason] = reasons.get(o.reason, 0) + 1
+        return {
+            "arm": int(arm),
+            "p_f": p_of[int(arm)],
+            "screen_p_f": float(screen[arm]),
+            "nominal_closure": float(closure[arm]),
+            "trials": n,
+            "successes": int(sum(o.success for o in outs)),
+            "outcomes": [int(o.success) for o in outs],
+            "reasons": reasons,
+        }
+
+    spread_rows = [row(int(a), trials) for a in chosen]
+    pick_rows = {name: row(int(a), baseline_trials) for name, a in picks.items()}
+    rows = [row(int(a), baseline_trials) for a in rand]
+    pick_rows["random"] = {
+        "arm": [r["arm"] for r in rows],
+        "p_f": float(np.mean([r["p_f"] for r in rows])),
+        "trials": sum(r["trials"] for r in rows),
+        "successes": sum(r["successes"] for r in rows),
+        "outcomes": [o for r in rows for o in r["outcomes"]],
+        "reasons": {
+            k: sum(r["reasons"].get(k, 0) for r in rows)
+            for k in sorted({k for r in rows for k in r["reasons"]})
+        },
+    }
+    t4 = time.perf_counter()
+    return {
+        "kind": "mesh",
+        "shape": str(spec),
+        "noise": float(noise),
+        "pieces": len(scene.obj.pieces),
+        "candidates": int(model.n_arms),
+        "nominal_in_closure": int(closure.sum()),
+        "spread": spread_rows,
+        "picks": pick_rows,
+        "seconds": {
+            "screen": t1 - t0,
+            "plan": t2 - t1,
+            "refine": t3 - t2,
+            "simulate": t4 - t3,
+            "trials": len(chosen) * trials + (len(picks) + len(rand)) * baseline_trials,
+        },
+    }
