@@ -10,3 +10,4 @@ HERE = Path(__file__).resolve().parent
 KIMIA99 = HERE.parents[1] / "shared" / "data" / "kimia99"
 #: The scripts' output directory.
 OUT = HERE / "out"
+OCRTOC = HERE.parents[1] / "shared" / "data" / "meshes" / "ocrtoc"

@@ -2,6 +2,7 @@
 
     python experiments/physics.py [--dataset DIR] [--objects 20] [--noise 1 2]
                                   [--workers 2] [--quick] [--out DIR]
+    python experiments/physics.py --mesh [--dataset DIR] ...     # the 3D part
 
 For each of ``--objects`` Kimia-99 shapes (every ``99 / objects``-th file, so
 every class appears) and each noise factor (1: the stated protocol; 2: every
@@ -12,6 +13,11 @@ and 5 random candidates pooled; 20 trials each). Writes ``physics.json`` (every 
 ``physics_pf_vs_success.png`` / ``physics_picks.png`` under ``--out``
 (default ``experiments/out/physics``) and prints the figures of the README's
 "Physics check" section.
+
+With ``--mesh`` it runs the 3D part instead, on every mesh of ``--dataset``
+(default the 26 OCRTOC meshes), by
+:func:`mabgrasp.physics.mesh_experiment.mesh_object_study` (no Ferrari-Canny
+pick there), into ``physics_mesh.json`` and ``physics_mesh_*.png``.
 """
 
 from __future__ import annotations
@@ -27,22 +33,24 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from paths import KIMIA99  # noqa: E402
+from paths import KIMIA99, OCRTOC  # noqa: E402
 
 
 def _study(args: tuple) -> dict:
     from threadpoolctl import threadpool_limits
 
     from mabgrasp.physics.experiment import object_study
+    from mabgrasp.physics.mesh_experiment import mesh_object_study
 
     spec, noise, kw = args
+    study = mesh_object_study if kw.pop("mesh", False) else object_study
     # One BLAS thread per worker: objects fill the cores, and a GPIS fit's
     # answer must not depend on the thread count (mabgrasp.dataset).
     with threadpool_limits(1):
-        return object_study(spec, noise=noise, **kw)
+        return study(spec, noise=noise, **kw)
 
 
-def _plots(records: list[dict], out: Path) -> None:
+def _plots(records: list[dict], out: Path, tag: str = "") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,21 +73,22 @@ def _plots(records: list[dict], out: Path) -> None:
         ax.set_ylabel("simulated success rate (10 trials)")
         ax.set_ylim(-0.05, 1.05)
     fig.tight_layout()
-    fig.savefig(out / "physics_pf_vs_success.png", dpi=110)
+    fig.savefig(out / f"physics{tag}_pf_vs_success.png", dpi=110)
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(7, 4))
     width = 0.8 / len(noises)
+    names = [k for k in PICKS if all(k in r["picks"] for r in records)]
     for i, nz in enumerate(noises):
         a = analyse([r for r in records if r["noise"] == nz])["picks"]
-        vals = [a[k]["success"] for k in PICKS]
-        ax.bar(np.arange(len(PICKS)) + i * width, vals, width, label=f"noise x{nz:g}")
-    ax.set_xticks(np.arange(len(PICKS)) + width * (len(noises) - 1) / 2, PICKS)
+        vals = [a[k]["success"] for k in names]
+        ax.bar(np.arange(len(names)) + i * width, vals, width, label=f"noise x{nz:g}")
+    ax.set_xticks(np.arange(len(names)) + width * (len(noises) - 1) / 2, names)
     ax.set_ylabel("mean simulated success")
     ax.set_ylim(0, 1)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "physics_picks.png", dpi=110)
+    fig.savefig(out / f"physics{tag}_picks.png", dpi=110)
     plt.close(fig)
 
 
@@ -115,7 +124,10 @@ def _friction(out: Path) -> int:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", default=str(KIMIA99))
+    ap.add_argument("--dataset", default=None, help="Kimia-99 PNGs (or with --mesh, meshes)")
+    ap.add_argument(
+        "--mesh", action="store_true", help="the 3D part: every mesh of --dataset (OCRTOC)"
+    )
     ap.add_argument("--objects", type=int, default=20)
     ap.add_argument("--noise", type=float, nargs="+", default=[1.0, 2.0])
     ap.add_argument("--workers", type=int, default=2)
@@ -134,24 +146,38 @@ def main(argv=None) -> int:
         "--out's physics.json; rebuilds the problems, no trials)",
     )
     args = ap.parse_args(argv)
+    name = "physics_mesh.json" if args.mesh else "physics.json"
     if args.friction:
         return _friction(Path(args.out))
     if args.analyse_only:
-        return _report(Path(args.out))
+        return _report(Path(args.out), name)
 
     from mabgrasp.physics.engine import engine_version
-    from mabgrasp.planar.shapes import dataset_files
 
-    files = dataset_files(args.dataset)
-    n_obj = 3 if args.quick else args.objects
-    step = max(1, len(files) // n_obj)
-    specs = [str(f) for f in files[::step][:n_obj]]
     kw = {"seed": args.seed}
+    if args.mesh:
+        files = sorted(
+            p
+            for p in Path(args.dataset or OCRTOC).iterdir()
+            if p.suffix.lower() in (".ply", ".obj", ".stl", ".off")
+        )
+        specs = [str(f) for f in files[: 3 if args.quick else None]]
+        kw["mesh"] = True
+    else:
+        from mabgrasp.planar.shapes import dataset_files
+
+        files = dataset_files(args.dataset or KIMIA99)
+        n_obj = 3 if args.quick else args.objects
+        step = max(1, len(files) // n_obj)
+        specs = [str(f) for f in files[::step][:n_obj]]
     if args.quick:
         kw.update(spread=8, trials=5, baseline_trials=5, pulls=2000)
-    tasks = [(s, nz, kw) for nz in args.noise for s in specs]
+    tasks = [(s, nz, dict(kw)) for nz in args.noise for s in specs]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs
+
+    before = output_snapshot(out)
     t0 = time.perf_counter()
     records = []
     with get_context("spawn").Pool(args.workers) as pool:
@@ -178,21 +204,25 @@ def main(argv=None) -> int:
         "noise": args.noise,
         "records": records,
     }
-    (out / "physics.json").write_text(json.dumps(doc, indent=1))
-    return _report(out)
+    (out / name).write_text(json.dumps(doc, indent=1))
+    rc = _report(out, name)
+    # Provenance of what this run wrote: results version and the study's settings.
+    key = json.dumps({"study": name, "kw": kw, "noise": args.noise, "specs": specs}, sort_keys=True)
+    stamp_outputs(out, key, before)
+    return rc
 
 
-def _report(out: Path) -> int:
-    """Summarise ``out/physics.json`` (into it too), draw the plots, print the figures."""
+def _report(out: Path, name: str = "physics.json") -> int:
+    """Summarise ``out/NAME`` (into it too), draw the plots, print the figures."""
     from mabgrasp.physics.experiment import PICKS, analyse
 
-    doc = json.loads((out / "physics.json").read_text())
+    doc = json.loads((out / name).read_text())
     records = doc["records"]
     noises = sorted({r["noise"] for r in records})
     summary = {nz: analyse([r for r in records if r["noise"] == nz]) for nz in noises}
     doc["summary"] = {f"{k:g}": v for k, v in summary.items()}
-    (out / "physics.json").write_text(json.dumps(doc, indent=1))
-    _plots(records, out)
+    (out / name).write_text(json.dumps(doc, indent=1))
+    _plots(records, out, "_mesh" if name == "physics_mesh.json" else "")
     n_objects = len({r["shape"] for r in records})
     # Counted from the trials themselves (a record's own count can be stale).
     n_trials = sum(s["trials"] for r in records for s in [*r["spread"], *r["picks"].values()])
@@ -212,6 +242,8 @@ def _report(out: Path) -> int:
             f"AUC {a['auc']:.3f}, trial success {a['trial_success']:.3f}"
         )
         for k in PICKS:
+            if k not in a["picks"]:
+                continue
             p = a["picks"][k]
             line = f"  {k:14s} success {p['success']:.3f}  mean P_F {p['p_f']:.3f}"
             d = a["thompson_minus"].get(k)
@@ -221,7 +253,7 @@ def _report(out: Path) -> int:
                     f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
                 )
             print(line)
-    print(f"wrote {out / 'physics.json'}")
+    print(f"wrote {out / name}")
     return 0
 
 
