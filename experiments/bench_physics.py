@@ -1,6 +1,7 @@
 """Benchmark of the physics check: one trial's time, and the collision geometry.
 
     python experiments/bench_physics.py [--dataset DIR] [--objects 5] [--trials 20]
+    python experiments/bench_physics.py --mesh [--dataset DIR] [--objects 5] [--trials 20]
 
 Prints, with the machine's size:
 
@@ -12,6 +13,12 @@ Prints, with the machine's size:
   prism were one mesh geom): pieces, scene build time, trial time, the area
   the hull adds, and where the pads stop on a C-shaped prism whose mouth the
   grasp axis crosses (a thin part and a concavity that must survive).
+
+With ``--mesh``, the 3D part on five OCRTOC meshes: one mesh trial's time on
+one core with the CoACD pieces, the decomposition's time (uncached), and the
+same trials with the mesh's single convex hull and with MuJoCo's own SDF
+collision of the whole mesh; and where pads closing on the mug's 15 mm
+handle stop with each.
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from paths import KIMIA99  # noqa: E402
+from paths import KIMIA99, OCRTOC  # noqa: E402
 
 
 def _machine() -> str:
@@ -65,12 +72,124 @@ def _c_shape_stop(pieces_2d: list[np.ndarray]) -> float:
     return float(q - scene.cfg.pad_thickness / 2)
 
 
+def _sdf_scene(mesh, gripper, cfg):
+    """The mesh trial's scene with the whole mesh as one MuJoCo SDF geom
+    (MuJoCo 4.1 collides ``type="sdf"`` mesh geoms by the mesh's own distance)."""
+    from mabgrasp.physics.engine import require_mujoco
+    from mabgrasp.physics.mesh_scene import (
+        MeshScene,
+        MeshSettings,
+        build_mesh_scene,
+        mesh_scene_xml,
+    )
+    from mabgrasp.physics.scene import _fmt
+
+    mujoco = require_mujoco()
+    ref = build_mesh_scene([mesh.vertices], gripper, cfg)
+    xml = mesh_scene_xml(ref.obj, gripper, cfg, MeshSettings())
+    head = f'<mesh name="piece0" vertex="{_fmt(mesh.vertices)}"'
+    assert head in xml
+    xml = xml.replace(head, f'{head} face="{_fmt(mesh.faces)}"')
+    xml = xml.replace('type="mesh" mesh="piece0"', 'type="sdf" mesh="piece0"')
+    model = mujoco.MjModel.from_xml_string(xml)
+    fields = {k: getattr(ref, k) for k in ref.__dataclass_fields__}
+    fields.update(model=model, data=mujoco.MjData(model))
+    return MeshScene(**fields)
+
+
+def _handle_gap(scene) -> float:
+    """Pads' gap (m) at the end of the close on the OCRTOC mug's handle (a 15 mm bar)."""
+    from mabgrasp.mesh.model import quaternion_wxyz
+    from mabgrasp.physics.mesh_trial import MeshTrialPose, run_mesh_trial
+
+    r = np.stack([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], axis=1)
+    pose = MeshTrialPose((0, 0, 0), (1, 0, 0, 0), (0.06, -0.0007, 0.0), quaternion_wxyz(r), 0.5)
+    _, frames = run_mesh_trial(scene, pose, record_every=5)
+    q = [f for f in frames if f[0] == "close"][-1][2][scene.model.jnt_qposadr[scene.pad_joints[1]]]
+    return 2.0 * float(q) - scene.gripper.pad_depth
+
+
+def mesh_bench(args) -> int:
+    """The 3D part: one mesh trial's time, and CoACD against hull and SDF."""
+    from threadpoolctl import threadpool_limits
+
+    from mabgrasp.mesh.config import MeshConfig
+    from mabgrasp.mesh.grippers import GRIPPERS
+    from mabgrasp.models.registry import build_model
+    from mabgrasp.physics.config import TrialConfig
+    from mabgrasp.physics.decompose import Decomposition, decompose
+    from mabgrasp.physics.engine import engine_version
+    from mabgrasp.physics.mesh_adapter import mesh_trial_poses
+    from mabgrasp.physics.mesh_scene import build_mesh_scene
+    from mabgrasp.physics.simulate import TRIAL_START
+    from mabgrasp.planning.planner import plan
+
+    print(f"machine: {_machine()}; {engine_version()}; one process, BLAS on one thread")
+    cfg = TrialConfig()
+    names = ["blue_cup", "doraemon_bowl", "stapler_1", "shampoo", "mini_claw_hammer_1"]
+    files = [Path(args.dataset) / f"{n}.ply" for n in names][: args.objects]
+    print(
+        f"\n{'mesh':20s} {'pieces':>6s} {'decomp s':>8s} {'build s':>8s} {'trial s':>8s} "
+        f"{'cpu s':>7s} {'held':>4s} | hull {'trial s':>7s} {'held':>4s} | "
+        f"sdf {'build s':>7s} {'trial s':>7s} {'held':>4s}"
+    )
+    cpu_all = []
+    with threadpool_limits(1):
+        for f in files:
+            model = build_model(str(f), MeshConfig(n_grasps=200))
+            arm = plan(model, "thompson", max_pulls=2000, seed=0).best_arm
+            poses = mesh_trial_poses(model, arm, args.trials, 0, TRIAL_START)
+            t = time.perf_counter()
+            pieces = decompose(model.mesh.vertices, model.mesh.faces, Decomposition(), cache=False)
+            dec = time.perf_counter() - t
+            t = time.perf_counter()
+            scene = build_mesh_scene(pieces, model.gripper, cfg)
+            build = time.perf_counter() - t
+            wall, cpu, outs = _time_trials(scene, poses)
+            cpu_all.append(cpu)
+            hull = build_mesh_scene(_hull([model.mesh.vertices]), model.gripper, cfg)
+            h_wall, _, h_outs = _time_trials(hull, poses)
+            t = time.perf_counter()
+            sdf = _sdf_scene(model.mesh, model.gripper, cfg)
+            s_build = time.perf_counter() - t
+            n_sdf = max(2, args.trials // 5)  # slow: fewer trials
+            s_wall, _, s_outs = _time_trials(sdf, poses[:n_sdf])
+            print(
+                f"{f.stem:20s} {len(pieces):6d} {dec:8.1f} {build:8.3f} {wall:8.3f} {cpu:7.3f} "
+                f"{sum(o.success for o in outs):4d} | hull {h_wall:7.3f} "
+                f"{sum(o.success for o in h_outs):4d} | sdf {s_build:7.3f} {s_wall:7.3f} "
+                f"{sum(o.success for o in s_outs):3d}/{n_sdf}"
+            )
+            if f.stem == "blue_cup":
+                franka = GRIPPERS["franka"]
+                gaps = {
+                    "coacd": _handle_gap(build_mesh_scene(pieces, franka, cfg)),
+                    "hull": _handle_gap(
+                        build_mesh_scene(_hull([model.mesh.vertices]), franka, cfg)
+                    ),
+                    "sdf": _handle_gap(_sdf_scene(model.mesh, franka, cfg)),
+                }
+                handle = ", ".join(f"{k} {1000 * v:.1f} mm" for k, v in gaps.items())
+    print(
+        f"\none mesh trial: {np.mean(cpu_all):.3f} s CPU on one core (mean of {len(cpu_all)} "
+        f"meshes x {args.trials} trials, CoACD pieces; target 0.3 s)"
+    )
+    if "blue_cup" in [f.stem for f in files]:
+        print(f"pads closing on the mug's 15 mm handle stop at: {handle}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", default=str(KIMIA99))
+    ap.add_argument("--dataset", default=None)
     ap.add_argument("--objects", type=int, default=5)
     ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--mesh", action="store_true", help="the 3D part, on OCRTOC meshes")
     args = ap.parse_args(argv)
+    if args.mesh:
+        args.dataset = args.dataset or str(OCRTOC)
+        return mesh_bench(args)
+    args.dataset = args.dataset or str(KIMIA99)
 
     from threadpoolctl import threadpool_limits
 
