@@ -104,14 +104,20 @@ def _answers(args, plans: list[dict], cfg):
 
 
 def _picture(d: dict, cfg, path: str) -> str:
+    from mabgrasp.physics.mesh_adapter import is_mesh, mesh_scene_of, mesh_trial_poses
     from mabgrasp.physics.render import trial_strip
     from mabgrasp.physics.scene import build_scene
-    from mabgrasp.physics.simulate import object_geometry, trial_poses
+    from mabgrasp.physics.simulate import TRIAL_START, object_geometry, trial_poses
 
     plan = {"shape": d["shape"], "settings": d.get("settings"), "result": d}
     problem, _, _ = rebuild_problem(plan, allow_changed=True)
-    scene = build_scene(object_geometry(problem, cfg), cfg)
-    pose = trial_poses(problem, int(d["best_arm"]), 1, d["simulated"]["seed"], cfg)[0]
+    arm, seed = int(d["best_arm"]), d["simulated"]["seed"]
+    if is_mesh(problem):
+        scene = mesh_scene_of(problem, cfg)
+        pose = mesh_trial_poses(problem, arm, 1, seed, TRIAL_START)[0]
+    else:
+        scene = build_scene(object_geometry(problem, cfg), cfg)
+        pose = trial_poses(problem, arm, 1, seed, cfg)[0]
     kind, _ = trial_strip(
         scene, pose, path, title=f"{Path(d['shape']).stem} grasp {d['best_arm']} trial 0:"
     )

@@ -15,6 +15,8 @@ import math
 import numpy as np
 
 from mabgrasp.physics.engine import require_mujoco
+from mabgrasp.physics.mesh_scene import MeshScene
+from mabgrasp.physics.mesh_trial import run_mesh_trial
 from mabgrasp.physics.scene import Scene
 from mabgrasp.physics.trial import TrialOutcome, TrialPose, run_trial
 
@@ -37,8 +39,12 @@ def _render_mujoco(scene: Scene, frames: list, size: tuple[int, int]) -> list[np
             d.qpos[:] = qpos
             d.mocap_pos[0] = hand
             mj.mj_forward(m, d)
-            cam.lookat[:] = (hand[0], hand[1], max(hand[2] - 0.02, 0.02))
-            cam.distance, cam.azimuth, cam.elevation = 0.22, 60.0, -20.0
+            if isinstance(scene, MeshScene):  # no table; objects up to ~25 cm
+                cam.lookat[:] = hand
+                cam.distance, cam.azimuth, cam.elevation = 0.4, 60.0, -20.0
+            else:
+                cam.lookat[:] = (hand[0], hand[1], max(hand[2] - 0.02, 0.02))
+                cam.distance, cam.azimuth, cam.elevation = 0.22, 60.0, -20.0
             r.update_scene(d, camera=cam)
             images.append(r.render().copy())
     return images
@@ -57,8 +63,9 @@ def trial_strip(
 
     Parameters
     ----------
-    scene : Scene
-    pose : TrialPose
+    scene : Scene or MeshScene
+    pose : TrialPose or MeshTrialPose
+        (A mesh scene's trial is :func:`~mabgrasp.physics.mesh_trial.run_mesh_trial`.)
     path : str
         The PNG to write.
     n_frames : int
@@ -78,7 +85,8 @@ def trial_strip(
     import matplotlib.pyplot as plt
 
     steps = max(1, int(round(0.05 / scene.cfg.timestep)))
-    outcome, frames = run_trial(scene, pose, record_every=steps)
+    run = run_mesh_trial if isinstance(scene, MeshScene) else run_trial
+    outcome, frames = run(scene, pose, record_every=steps)
     frames = _pick(frames, n_frames)
     try:
         images = _render_mujoco(scene, frames, size)
@@ -90,6 +98,8 @@ def trial_strip(
         if images is not None:
             ax.imshow(images[i])
             ax.set_axis_off()
+        elif isinstance(scene, MeshScene):
+            _draw_mesh(ax, scene, qpos, hand)
         else:
             _draw(ax, scene, qpos, hand, pose)
         ax.set_title(f"{phase} t={t:.2f} s", fontsize=8)
@@ -127,3 +137,28 @@ def _rect(cx: float, cz: float, w: float, h: float):
     from matplotlib.patches import Rectangle
 
     return Rectangle((cx - w / 2, cz - h / 2), w, h, color="tab:blue")
+
+
+def _draw_mesh(ax, scene: MeshScene, qpos: np.ndarray, hand: np.ndarray) -> None:
+    """Side view (world x, z) of a mesh trial: the pieces' vertices and the pad centres."""
+    a = scene.object_qpos
+    w, x, y, z = qpos[a + 3 : a + 7]
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    pts = np.vstack(scene.obj.pieces) @ r.T + qpos[a : a + 3]
+    ax.scatter(pts[:, 0], pts[:, 2], s=1, color="tab:orange", alpha=0.4)
+    b = scene.hand_qpos
+    w, x, y, z = qpos[b + 3 : b + 7]
+    axis = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)])
+    q = qpos[scene.model.jnt_qposadr[scene.pad_joints[1]]]
+    for side in (-1, 1):
+        c = hand + side * q * axis
+        ax.plot(c[0], c[2], "s", color="tab:blue", ms=6)
+    ax.set_xlim(hand[0] - 0.15, hand[0] + 0.15)
+    ax.set_ylim(hand[2] - 0.15, hand[2] + 0.15)
+    ax.set_aspect("equal")
