@@ -230,3 +230,44 @@ def test_a_mesh_plan_end_to_end_through_the_cli(box_model, tmp_path, monkeypatch
     assert {k: again[k] for k in ("successes", "reasons", "seed", "params")} == {
         k: sim[k] for k in ("successes", "reasons", "seed", "params")
     }
+
+
+@pytest.mark.ray
+def test_a_store_of_mesh_plans_checked_as_ray_tasks_gives_the_serial_answers(box_model, tmp_path):
+    import os
+
+    import ray
+
+    from mabgrasp.config.build import plan_configured
+    from mabgrasp.config.resolve import resolve
+    from mabgrasp.distributed.simulate import simulate_many
+    from mabgrasp.physics.plans import provenance, read_plans, simulate_plan
+    from mabgrasp.planning.output import plan_json
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    path, _ = box_model
+    settings = {"problem": {"n_grasps": 20}, "mesh": {"grid": 24}, "stopping": {"max_pulls": 50}}
+    cfg = resolve("stated", overrides=settings)
+    problem, result, _ = plan_configured(cfg, str(path))
+    assert problem.kind == "mesh"
+    prov = provenance(cfg, str(path))
+    rec = {
+        "format": 1,
+        "path": str(path),
+        "sha256": prov["sha256"],
+        "status": "ok",
+        "config": {"settings": prov["settings"]},
+        "result": plan_json(problem, result),
+    }
+    f = tmp_path / "results.jsonl"
+    f.write_text(json.dumps(rec) + "\n")
+    plans = read_plans(str(f))
+    serial = simulate_plan(plans[0], 3)
+    if not ray.is_initialized():
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    (got,) = list(simulate_many(plans, 3))
+    assert "error" not in got, got
+    serial["simulated"].pop("wall_s")
+    got["simulated"].pop("wall_s")
+    assert got["simulated"] == serial["simulated"]
+    assert got["simulated"]["params"]["collision"] == "coacd"
