@@ -15,7 +15,8 @@ Prints, with the machine's size:
   grasp axis crosses (a thin part and a concavity that must survive).
 
 With ``--mesh``, the 3D part on five OCRTOC meshes: one mesh trial's time on
-one core with the CoACD pieces, the decomposition's time (uncached), and the
+one core with the CoACD pieces, the decomposition's time (uncached unless
+``--cached``), and the
 same trials with the mesh's single convex hull and with MuJoCo's own SDF
 collision of the whole mesh; and where pads closing on the mug's 15 mm
 handle stop with each.
@@ -140,7 +141,9 @@ def mesh_bench(args) -> int:
             arm = plan(model, "thompson", max_pulls=2000, seed=0).best_arm
             poses = mesh_trial_poses(model, arm, args.trials, 0, TRIAL_START)
             t = time.perf_counter()
-            pieces = decompose(model.mesh.vertices, model.mesh.faces, Decomposition(), cache=False)
+            pieces = decompose(
+                model.mesh.vertices, model.mesh.faces, Decomposition(), cache=args.cached
+            )
             dec = time.perf_counter() - t
             t = time.perf_counter()
             scene = build_mesh_scene(pieces, model.gripper, cfg)
@@ -185,6 +188,11 @@ def main(argv=None) -> int:
     ap.add_argument("--objects", type=int, default=5)
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--mesh", action="store_true", help="the 3D part, on OCRTOC meshes")
+    ap.add_argument(
+        "--cached",
+        action="store_true",
+        help="with --mesh: read decompositions from the cache (decomp s is then the read)",
+    )
     args = ap.parse_args(argv)
     if args.mesh:
         args.dataset = args.dataset or str(OCRTOC)
