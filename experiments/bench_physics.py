@@ -98,16 +98,18 @@ def _sdf_scene(mesh, gripper, cfg):
     return MeshScene(**fields)
 
 
-def _handle_gap(scene) -> float:
-    """Pads' gap (m) at the end of the close on the OCRTOC mug's handle (a 15 mm bar)."""
+def _handle_gap(scene) -> tuple[float, str]:
+    """Pads' gap (m) at the end of the close on the OCRTOC mug's handle (a 15 mm
+    bar), and the trial's outcome (with the hull, the pads meet its slanted faces
+    and squeeze the mug out, then close on nothing: the gap is then meaningless)."""
     from mabgrasp.mesh.model import quaternion_wxyz
     from mabgrasp.physics.mesh_trial import MeshTrialPose, run_mesh_trial
 
     r = np.stack([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], axis=1)
     pose = MeshTrialPose((0, 0, 0), (1, 0, 0, 0), (0.06, -0.0007, 0.0), quaternion_wxyz(r), 0.5)
-    _, frames = run_mesh_trial(scene, pose, record_every=5)
+    out, frames = run_mesh_trial(scene, pose, record_every=5)
     q = [f for f in frames if f[0] == "close"][-1][2][scene.model.jnt_qposadr[scene.pad_joints[1]]]
-    return 2.0 * float(q) - scene.gripper.pad_depth
+    return 2.0 * float(q) - scene.gripper.pad_depth, out.reason
 
 
 def mesh_bench(args) -> int:
@@ -172,7 +174,7 @@ def mesh_bench(args) -> int:
                     ),
                     "sdf": _handle_gap(_sdf_scene(model.mesh, franka, cfg)),
                 }
-                handle = ", ".join(f"{k} {1000 * v:.1f} mm" for k, v in gaps.items())
+                handle = ", ".join(f"{k} {1000 * v:.1f} mm ({r})" for k, (v, r) in gaps.items())
     print(
         f"\none mesh trial: {np.mean(cpu_all):.3f} s CPU on one core (mean of {len(cpu_all)} "
         f"meshes x {args.trials} trials, CoACD pieces; target 0.3 s)"
