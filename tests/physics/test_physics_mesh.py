@@ -85,6 +85,26 @@ def test_an_object_heavier_than_the_grip_holds_slips_out_on_the_lift():
     assert run_mesh_trial(light, _pose((0.0, 0.0, 0.01), mu=0.2))[0].reason == "held"
 
 
+def test_an_exploding_trial_is_a_failure_with_its_reason():
+    from mabgrasp.physics.mesh_scene import MeshSettings
+
+    # A 1e9 N servo on a 50 g box: MuJoCo's accelerations blow up.
+    scene = build_mesh_scene(_box((0.04, 0.04, 0.06)), FRANKA, settings=MeshSettings(500.0, 1e9))
+    out, _ = run_mesh_trial(scene, _pose((0.0, 0.0, 0.01)))
+    assert not out.success and out.reason == "unstable"
+
+
+def test_mesh_trials_do_not_depend_on_order():
+    # Gravity is switched on mid-trial: the next trial must start without it.
+    scene = build_mesh_scene(_box((0.04, 0.04, 0.06)), FRANKA)
+    a = _pose((0.0, 0.0, 0.01))
+    first, frames_a = run_mesh_trial(scene, a, record_every=50)
+    run_mesh_trial(scene, _pose((0.0, 0.06, 0.0), mu=0.0))
+    again, frames_b = run_mesh_trial(scene, a, record_every=50)
+    assert first == again
+    assert all(np.array_equal(x[2], y[2]) for x, y in zip(frames_a, frames_b, strict=True))
+
+
 def test_an_object_wider_than_the_opening_fails_as_too_wide():
     scene = build_mesh_scene(_box((0.10, 0.04, 0.04)), FRANKA)  # Franka opens 8 cm
     out, _ = run_mesh_trial(scene, _pose((0.0, 0.0, 0.0)))
@@ -271,3 +291,21 @@ def test_a_store_of_mesh_plans_checked_as_ray_tasks_gives_the_serial_answers(box
     got["simulated"].pop("wall_s")
     assert got["simulated"] == serial["simulated"]
     assert got["simulated"]["params"]["collision"] == "coacd"
+
+
+@pytest.mark.filterwarnings("ignore:An input array is constant")
+def test_the_mesh_study_pools_with_the_planar_analysis(box_model, tmp_path, monkeypatch):
+    from mabgrasp.physics.experiment import analyse
+    from mabgrasp.physics.mesh_experiment import mesh_object_study
+
+    monkeypatch.setenv("MABGRASP_COACD_CACHE", str(tmp_path))
+    path, _ = box_model
+    kw = dict(n_grasps=20, spread=4, trials=2, baseline_trials=2, pulls=100)
+    kw.update(screen_samples=10, random_picks=2, refine_samples=20)
+    rec = mesh_object_study(str(path), **kw)
+    assert rec["kind"] == "mesh" and len(rec["spread"]) == 4
+    assert set(rec["picks"]) == {"thompson", "dexnet", "nominal", "random"}
+    assert all(len(r["outcomes"]) == r["trials"] for r in rec["spread"])
+    a = analyse([rec, rec])  # no Ferrari-Canny pick: left out of the pairs
+    assert set(a["thompson_minus"]) == {"dexnet", "random", "nominal"}
+    assert a["picks"]["random"]["objects"] == 2
