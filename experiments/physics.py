@@ -16,8 +16,9 @@ and 5 random candidates pooled; 20 trials each). Writes ``physics.json`` (every 
 
 With ``--mesh`` it runs the 3D part instead, on every mesh of ``--dataset``
 (default the 26 OCRTOC meshes), by
-:func:`mabgrasp.physics.mesh_experiment.mesh_object_study` (no Ferrari-Canny
-pick there), into ``physics_mesh.json`` and ``physics_mesh_*.png``.
+:func:`mabgrasp.physics.mesh_experiment.mesh_object_study`, into
+``physics_mesh.json`` and ``physics_mesh_*.png``; ``--mesh
+--add-ferrari-canny`` adds the Ferrari-Canny pick to a run made without it.
 """
 
 from __future__ import annotations
@@ -48,6 +49,38 @@ def _study(args: tuple) -> dict:
     # answer must not depend on the thread count (mabgrasp.dataset).
     with threadpool_limits(1):
         return study(spec, noise=noise, **kw)
+
+
+def _fc_row(args: tuple) -> dict:
+    from threadpoolctl import threadpool_limits
+
+    from mabgrasp.physics.mesh_experiment import ferrari_canny_pick
+
+    spec, noise, seed = args
+    with threadpool_limits(1):
+        return ferrari_canny_pick(spec, noise, seed=seed)
+
+
+def _add_ferrari_canny(out: Path, workers: int) -> int:
+    """Add the 3D Ferrari-Canny pick's trials to ``out/physics_mesh.json`` (a
+    run made before the pick existed; the other rows do not depend on it)."""
+    from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs
+
+    name = "physics_mesh.json"
+    before = output_snapshot(out)
+    doc = json.loads((out / name).read_text())
+    tasks = [(r["shape"], r["noise"], 0) for r in doc["records"]]
+    t0 = time.perf_counter()
+    with get_context("spawn").Pool(workers) as pool:
+        for rec, row in zip(doc["records"], pool.imap(_fc_row, tasks), strict=True):
+            rec["picks"]["ferrari_canny"] = row
+            rec["seconds"]["trials"] += row["trials"]
+    doc["ferrari_canny_wall_s"] = time.perf_counter() - t0
+    (out / name).write_text(json.dumps(doc, indent=1))
+    rc = _report(out, name)
+    key = json.dumps({"study": name, "added": "ferrari_canny", "tasks": tasks}, sort_keys=True)
+    stamp_outputs(out, key, before)
+    return rc
 
 
 def _plots(records: list[dict], out: Path, tag: str = "") -> None:
@@ -140,6 +173,11 @@ def main(argv=None) -> int:
         help="re-summarise --out's physics.json and redraw, without trials",
     )
     ap.add_argument(
+        "--add-ferrari-canny",
+        action="store_true",
+        help="with --mesh: add the Ferrari-Canny pick to --out's physics_mesh.json",
+    )
+    ap.add_argument(
         "--friction",
         action="store_true",
         help="Thompson's trials at noise x1 by their drawn pad friction (from "
@@ -151,6 +189,8 @@ def main(argv=None) -> int:
         return _friction(Path(args.out))
     if args.analyse_only:
         return _report(Path(args.out), name)
+    if args.add_ferrari_canny:
+        return _add_ferrari_canny(Path(args.out), args.workers)
 
     from mabgrasp.physics.engine import engine_version
 

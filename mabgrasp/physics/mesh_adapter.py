@@ -21,7 +21,7 @@ from mabgrasp.physics.config import TrialConfig
 from mabgrasp.physics.mesh_scene import MeshScene, MeshSettings, build_mesh_scene
 from mabgrasp.physics.mesh_trial import MeshTrialPose
 
-__all__ = ["is_mesh", "mesh_scene_of", "mesh_trial_poses", "nominal_closure"]
+__all__ = ["ferrari_canny_3d", "is_mesh", "mesh_scene_of", "mesh_trial_poses", "nominal_closure"]
 
 
 def is_mesh(problem) -> bool:
@@ -125,3 +125,58 @@ def nominal_closure(model) -> np.ndarray:
         out,
     )
     return out
+
+
+def _wrenches(x: np.ndarray, n: np.ndarray, mu: float, torsion: float, com, rho: float):
+    """A soft contact's wrench generators ``(f, (x - com) x f / rho)``: 8
+    friction-cone edges of unit normal force, and the two torsional moments."""
+    t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    out = []
+    for th in 2.0 * np.pi * np.arange(8) / 8:
+        f = n + mu * (np.cos(th) * t1 + np.sin(th) * t2)
+        out.append(np.concatenate([f, np.cross(x - com, f) / rho]))
+    for s in (1.0, -1.0):
+        out.append(np.concatenate([np.zeros(3), s * mu * torsion * n / rho]))
+    return out
+
+
+def ferrari_canny_3d(model) -> np.ndarray:
+    """The Ferrari-Canny epsilon of every candidate on the nominal object.
+
+    The radius of the largest ball about the origin inside the convex hull of
+    both contacts' wrench generators (soft contacts at the friction law's mean
+    and the model's torsional radius; torques about the centre of mass divided
+    by the object's radius, the largest vertex distance from it); 0 when the
+    origin is not strictly inside (no force closure).
+
+    Returns
+    -------
+    (K,) float64
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    cfg = model.config
+    com = np.asarray(model.com, np.float64)
+    rho = float(np.linalg.norm(model.mesh.vertices - com, axis=1).max())
+    c = model.candidates
+    eps = np.zeros(model.n_arms)
+    for k in range(model.n_arms):
+        n = c.normals[k]
+        if not (np.linalg.norm(n, axis=1) > 0.5).all():
+            continue  # the jaws do not close on the nominal shape
+        w = np.array(
+            [
+                g
+                for i in range(2)
+                for g in _wrenches(c.contacts[k, i], n[i], cfg.mu_mean, cfg.torsion, com, rho)
+            ]
+        )
+        try:
+            off = ConvexHull(w).equations[:, -1]
+        except QhullError:
+            continue  # a flat hull: the origin is on its boundary at best
+        if off.max() < 0:
+            eps[k] = float(-off.max())
+    return eps

@@ -8,10 +8,9 @@ Per mesh and noise level (:func:`mesh_object_study`), as in 2D:
 * the top grasp of Thompson sampling and of Dex-Net 1.0's rule after ``pulls``
   pulls, ``random_picks`` random candidates (pooled), and the nominal grasp:
   drawn among the candidates in force closure on the mean shape with no pose
-  or gripper noise at the mean friction (:func:`.mesh_adapter.nominal_closure`).
-  There is no Ferrari-Canny pick in 3D: the mesh model tests force closure by
-  a feasibility LP (:mod:`mabgrasp.mesh.closure`), not the epsilon metric,
-  and a 6D wrench-hull epsilon is not written yet;
+  or gripper noise at the mean friction (:func:`.mesh_adapter.nominal_closure`),
+  and the best Ferrari-Canny epsilon on that nominal object
+  (:func:`.mesh_adapter.ferrari_canny_3d`);
 * physical trials of each (:mod:`.mesh_trial`), trial ``i`` of every arm
   sharing its object pose.
 
@@ -36,7 +35,7 @@ from mabgrasp.rng import generator
 __all__ = ["mesh_object_study", "scaled_mesh_noise"]
 
 #: The picks of the 3D study, in report order.
-MESH_PICKS = ("thompson", "dexnet", "random", "nominal")
+MESH_PICKS = ("thompson", "dexnet", "random", "nominal", "ferrari_canny")
 
 
 def scaled_mesh_noise(cfg, factor: float):
@@ -57,6 +56,66 @@ def scaled_mesh_noise(cfg, factor: float):
         sigma_grasp_t=cfg.sigma_grasp_t * factor,
         sigma_grasp_r=cfg.sigma_grasp_r * factor,
         mu_std=cfg.mu_std * factor,
+    )
+
+
+def study_model(spec: str, noise: float, n_grasps: int, seed: int):
+    """The mesh model of the study at a noise factor."""
+    from mabgrasp.mesh.config import MeshConfig
+    from mabgrasp.models.registry import build_model
+
+    return build_model(spec, scaled_mesh_noise(MeshConfig(n_grasps=n_grasps, seed=seed), noise))
+
+
+def trial_row(model, scene, arm: int, n: int, seed: int, p_f: float, **extra) -> dict:
+    """``n`` trials of ``arm`` as a study row (``extra`` joins it)."""
+    from mabgrasp.physics.mesh_adapter import mesh_trial_poses
+    from mabgrasp.physics.simulate import TRIAL_START, run_trials
+
+    outs = run_trials(scene, mesh_trial_poses(model, arm, n, seed, TRIAL_START))
+    reasons: dict[str, int] = {}
+    for o in outs:
+        reasons[o.reason] = reasons.get(o.reason, 0) + 1
+    return {
+        "arm": int(arm),
+        "p_f": float(p_f),
+        **extra,
+        "trials": n,
+        "successes": int(sum(o.success for o in outs)),
+        "outcomes": [int(o.success) for o in outs],
+        "reasons": reasons,
+    }
+
+
+def ferrari_canny_pick(
+    spec: str,
+    noise: float,
+    *,
+    n_grasps: int = 1000,
+    trials: int = 20,
+    refine_samples: int = 1000,
+    seed: int = 0,
+    config=None,
+    settings=None,
+) -> dict:
+    """The study's Ferrari-Canny row alone (its trials are those a full
+    :func:`mesh_object_study` gives: they depend on the arm, seed and noise only)."""
+    from mabgrasp.physics.mesh_adapter import ferrari_canny_3d, mesh_scene_of, nominal_closure
+
+    model = study_model(spec, noise, n_grasps, seed)
+    eps = ferrari_canny_3d(model)
+    arm = int(np.argmax(eps))
+    p = _p_f(model.sampler(seed), np.array([arm]), refine_samples, 1 << 30)[0]
+    scene = mesh_scene_of(model, config or TrialConfig(), settings)
+    return trial_row(
+        model,
+        scene,
+        arm,
+        trials,
+        seed,
+        p,
+        epsilon=float(eps[arm]),
+        nominal_closure=float(nominal_closure(model)[arm]),
     )
 
 
@@ -104,16 +163,12 @@ def mesh_object_study(
     dict
         As :func:`mabgrasp.physics.experiment.object_study`, with ``kind`` "mesh".
     """
-    from mabgrasp.mesh.config import MeshConfig
-    from mabgrasp.models.registry import build_model
-    from mabgrasp.physics.mesh_adapter import mesh_scene_of, mesh_trial_poses, nominal_closure
-    from mabgrasp.physics.simulate import TRIAL_START, run_trials
+    from mabgrasp.physics.mesh_adapter import ferrari_canny_3d, mesh_scene_of, nominal_closure
     from mabgrasp.planning.planner import plan
 
     cfg = config or TrialConfig()
     t0 = time.perf_counter()
-    mcfg = scaled_mesh_noise(MeshConfig(n_grasps=n_grasps, seed=seed), noise)
-    model = build_model(spec, mcfg)
+    model = study_model(spec, noise, n_grasps, seed)
     sampler = model.sampler(seed)
     screen = sampler.brute_force(screen_samples)
     chosen = pick_spread(screen, spread)
@@ -125,6 +180,8 @@ def mesh_object_study(
     rand = generator(seed, TAG_PHYSICS, 2).choice(model.n_arms, random_picks, replace=False)
     closure = nominal_closure(model)
     picks["nominal"] = nominal_choice(closure, seed)
+    eps = ferrari_canny_3d(model)
+    picks["ferrari_canny"] = int(np.argmax(eps))
     t2 = time.perf_counter()
     arms = np.unique(
         np.concatenate([chosen, np.array(list(picks.values()), np.int64), rand.astype(np.int64)])
@@ -135,20 +192,17 @@ def mesh_object_study(
     scene = mesh_scene_of(model, cfg, settings)
 
     def row(arm: int, n: int) -> dict:
-        outs = run_trials(scene, mesh_trial_poses(model, arm, n, seed, TRIAL_START))
-        reasons: dict[str, int] = {}
-        for o in outs:
-            reasons[o.reason] = reasons.get(o.reason, 0) + 1
-        return {
-            "arm": int(arm),
-            "p_f": p_of[int(arm)],
-            "screen_p_f": float(screen[arm]),
-            "nominal_closure": float(closure[arm]),
-            "trials": n,
-            "successes": int(sum(o.success for o in outs)),
-            "outcomes": [int(o.success) for o in outs],
-            "reasons": reasons,
-        }
+        return trial_row(
+            model,
+            scene,
+            arm,
+            n,
+            seed,
+            p_of[int(arm)],
+            screen_p_f=float(screen[arm]),
+            nominal_closure=float(closure[arm]),
+            epsilon=float(eps[arm]),
+        )
 
     spread_rows = [row(int(a), trials) for a in chosen]
     pick_rows = {name: row(int(a), baseline_trials) for name, a in picks.items()}

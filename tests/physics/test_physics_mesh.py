@@ -304,8 +304,33 @@ def test_the_mesh_study_pools_with_the_planar_analysis(box_model, tmp_path, monk
     kw.update(screen_samples=10, random_picks=2, refine_samples=20)
     rec = mesh_object_study(str(path), **kw)
     assert rec["kind"] == "mesh" and len(rec["spread"]) == 4
-    assert set(rec["picks"]) == {"thompson", "dexnet", "nominal", "random"}
+    assert set(rec["picks"]) == {"thompson", "dexnet", "nominal", "random", "ferrari_canny"}
     assert all(len(r["outcomes"]) == r["trials"] for r in rec["spread"])
-    a = analyse([rec, rec])  # no Ferrari-Canny pick: left out of the pairs
+    fc = rec["picks"].pop("ferrari_canny")
+    a = analyse([rec, rec])  # an object without a pick is left out of its pairs
     assert set(a["thompson_minus"]) == {"dexnet", "random", "nominal"}
+    # The pick alone gives the full study's row (its trials depend on arm and seed).
+    from mabgrasp.physics.mesh_experiment import ferrari_canny_pick
+
+    alone = ferrari_canny_pick(str(path), 1.0, n_grasps=20, trials=2, refine_samples=20)
+    assert {k: alone[k] for k in ("arm", "p_f", "outcomes", "epsilon")} == {
+        k: fc[k] for k in ("arm", "p_f", "outcomes", "epsilon")
+    }
     assert a["picks"]["random"]["objects"] == 2
+
+
+def test_ferrari_canny_prefers_a_grasp_through_the_centre_of_mass(box_model):
+    from mabgrasp.physics.mesh_adapter import ferrari_canny_3d
+
+    _, model = box_model
+    com = np.asarray(model.com)
+    x, z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    y = np.array([0.0, 1.0, 0.0])
+    # Across the 5 cm faces: through the centre of mass, then 1.5 cm beside it.
+    two = model.with_grasps(np.stack([com, com + 0.015 * y]), np.stack([x, x]), np.stack([z, z]))
+    eps = ferrari_canny_3d(two)
+    assert abs(two.candidates.normals[1, 0] @ x) == pytest.approx(1.0, abs=0.01)  # on the faces
+    assert eps[0] > eps[1] > 0.0
+    # No ball larger than the tangential reach of the cones (mu per unit normal force).
+    mu = model.config.mu_mean
+    assert eps[0] <= mu + 1e-9
