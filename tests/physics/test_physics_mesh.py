@@ -334,3 +334,15 @@ def test_ferrari_canny_prefers_a_grasp_through_the_centre_of_mass(box_model):
     # No ball larger than the tangential reach of the cones (mu per unit normal force).
     mu = model.config.mu_mean
     assert eps[0] <= mu + 1e-9
+
+
+def test_a_mesh_plan_of_a_changed_file_is_refused(box_model, tmp_path, capsys):
+    from mabgrasp.cli.main import main
+
+    path, _ = box_model
+    plan = {"shape": str(path), "sha256": "0" * 64, "best_arm": 0, "seed": 0}
+    f = tmp_path / "plan.json"
+    f.write_text(json.dumps(plan))
+    assert main(["simulate", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "has changed since it was planned" in err and len(err.strip().splitlines()) == 1
