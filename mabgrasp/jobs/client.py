@@ -1,7 +1,7 @@
 """Plans as Ray jobs: submit ``mabgrasp plan`` to a cluster, follow it, read its result.
 
 A job runs ``mabgrasp plan SHAPE ... --json`` on the cluster. A shape given as a
-local file travels with the job: it is copied into a fresh directory that becomes
+local file (an image or a mesh) travels with the job: it is copied into a fresh directory that becomes
 the job's ``runtime_env`` working dir. A folder of shapes goes as one job with one
 result per shape. A built-in shape name (``mabgrasp shapes``) needs no file, and
 anything that is neither is passed as is, so it must name a file on the cluster.
@@ -349,8 +349,9 @@ class Client:
         Parameters
         ----------
         shape : str or path-like
-            Built-in shape name, image file or folder of images (shipped with the
-            job), or a path that exists on the cluster.
+            Built-in shape name, image or mesh file, or a folder of them (shipped
+            with the job), or a path that exists on the cluster. A mesh's result
+            has its 3D grasp in ``grasp`` (pose, quaternion, contacts, normals).
         policy, grasps, max_pulls, epsilon, seed
             As ``mabgrasp plan`` (``--policy``, ``--grasps``, ``--max-pulls``,
             ``--epsilon``, ``--seed``).

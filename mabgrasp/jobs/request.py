@@ -31,7 +31,8 @@ class PlanRequest:
     Attributes
     ----------
     shape : str
-        Image file, folder of images, built-in shape name, or a path on the cluster.
+        Image or mesh file, folder of them, built-in shape name, or a path on
+        the cluster.
     policy : str
         One of ``mabgrasp.bandits.registry.POLICY_NAMES``.
     grasps : int

@@ -7,7 +7,7 @@ and the CLI read results without importing the planner stack.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -126,19 +126,16 @@ class PlanResult:
     @classmethod
     def from_dict(cls, d: dict) -> PlanResult:
         d = dict(d)
-        grasp = {k: d.pop(k) for k in ("j1", "j2", "contacts") if k in d}
         trace = d.pop("trace", None) or {}
-        # Schema 2's additions (mabgrasp.planar.frames), and the provenance and
-        # physics check of plan --json (mabgrasp.cli.simulate_cmd), ride along in extra.
+        # Schema 2's additions (mabgrasp.planar.frames), the provenance and physics
+        # check of plan --json (mabgrasp.cli.simulate_cmd) and a candidate sampler's
+        # shortfall (mabgrasp.planning.output.candidate_counts) ride along in extra.
         extra = dict(d.pop("extra", None) or {})
-        extra.update(
-            {
-                k: d.pop(k)
-                for k in ("schema", "pixel", "metric", "top", "sha256", "settings", "simulated")
-                if k in d
-            }
-        )
+        extra.update({k: d.pop(k) for k in _EXTRA_KEYS if k in d})
         verified = d.pop("verified", None)
+        # What is left beyond the fields is the model's grasp geometry (planar
+        # j1, j2, contacts; a 3D pose, contacts and normals): to_dict's inverse.
+        grasp = {k: d.pop(k) for k in list(d) if k not in _FIELDS}
         if verified is not None:
             verified = Verification(**verified)
         return cls(
@@ -148,3 +145,9 @@ class PlanResult:
             verified=verified,
             grasp=grasp if any(v is not None for v in grasp.values()) else None,
         )
+
+
+#: Keys of the ``--json`` object that :meth:`PlanResult.from_dict` keeps in ``extra``.
+_EXTRA_KEYS = ("schema", "pixel", "metric", "top", "sha256", "settings", "simulated", "candidates")
+#: PlanResult's own fields.
+_FIELDS = frozenset(f.name for f in fields(PlanResult))

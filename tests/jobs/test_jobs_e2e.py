@@ -234,6 +234,69 @@ def test_folder_job_runs_objects_as_cluster_tasks_like_local_plan_many(client, k
     assert len(items) == 5 and items[0]["error_type"] == "ShapeError"
 
 
+def _box_ply(path: Path) -> Path:
+    import trimesh
+
+    trimesh.creation.box(extents=(0.04, 0.05, 0.07)).export(path)
+    return path
+
+
+#: A mesh job's own settings: a coarse SDF grid keeps it at seconds.
+MESH_GRID = 40
+
+
+def test_client_submits_a_mesh_and_reads_back_its_3d_grasp(client, tmp_path):
+    """A mesh file travels with its job like an image, and the client reads the
+    3D result back: the same choice and the same pose, quaternion, contacts and
+    normals (metres, mesh frame) as an in-process plan with the same seed."""
+    path = _box_ply(tmp_path / "box.ply")
+    job = client.submit(path, grasps=60, max_pulls=400, seed=2,
+                        extra_args=["--mesh-grid", str(MESH_GRID)])
+    remote = job.result(timeout=3 * JOB_TIMEOUT)
+    local = mabgrasp.plan(str(path), n_grasps=60, max_pulls=400, seed=2, grid=MESH_GRID)
+    _same_choice(remote, local)
+    g = remote.grasp
+    assert g is not None and g["frame"] == "mesh" and g["unit"] == "m"
+    assert g == local.grasp  # JSON keeps every float exactly
+    rot = np.asarray(g["rotation"])
+    np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-9)
+    w, x, y, z = g["quaternion"]  # [w, x, y, z]: its first column is the closing axis
+    axis = [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)]
+    np.testing.assert_allclose(axis, rot[:, 0], atol=1e-9)
+    assert np.asarray(g["contacts"]).shape == (2, 3) == np.asarray(g["normals"]).shape
+    assert any(r.id == job.id and r.shape == "box.ply" for r in client.jobs())
+
+
+def test_a_folder_job_mixing_a_mesh_and_images_matches_local_plan_many(client, kimia,
+                                                                      tmp_path):
+    from mabgrasp.config.resolve import resolve
+    from mabgrasp.dataset.tasks import PlanConfig
+
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    names = ["trainimage2_1.png", "trainimage7_2.png"]
+    for n in names:
+        shutil.copy(kimia / n, folder / n)
+    _box_ply(folder / "box.ply")
+    job = client.submit(folder, grasps=60, max_pulls=500, seed=6,
+                        extra_args=["--grid", "24", "--mesh-grid", str(MESH_GRID)])
+    results = job.result(timeout=3 * JOB_TIMEOUT)
+    # Images first, then meshes (the registry's order), as a local folder plan.
+    assert [r.extra["shape"] for r in results] == [*names, "box.ply"]
+    cfg = PlanConfig.from_resolved(resolve("stated", overrides={
+        "problem": {"n_grasps": 60, "seed": 6, "grid_size": 24},
+        "stopping": {"max_pulls": 500}, "mesh": {"grid": MESH_GRID}}))
+    local = {Path(o.task.path).name: o.result for o in mabgrasp.plan_many(folder, cfg)}
+    for remote in results:
+        ref = local[remote.extra["shape"]]
+        assert (remote.best_arm, remote.p_f, remote.pulls) == \
+            (ref["best_arm"], ref["p_f"], ref["pulls"])
+    mesh = results[-1].grasp
+    assert mesh is not None and mesh == {k: local["box.ply"][k] for k in mesh}
+    assert len(mesh["quaternion"]) == 4 and "j1" not in mesh
+    assert results[0].grasp is not None and set(results[0].grasp) == {"j1", "j2", "contacts"}
+
+
 def test_bad_shape_is_refused_before_it_reaches_the_cluster(client, cluster, cli_state,
                                                             tmp_path, run_cli, error_lines):
     # A path that exists nowhere, here or built in, is refused before submitting:
