@@ -50,6 +50,7 @@ def cmd_plan_many(args, specs: list[str], cfg) -> int:
     import contextlib
 
     from mabgrasp.dataset.run import RunCounts, display_name, plan_many
+    from mabgrasp.planning.output import shortfall_notice
 
     progress = not args.no_progress and not args.json and sys.stderr.isatty()
     items = {}
@@ -65,6 +66,8 @@ def cmd_plan_many(args, specs: list[str], cfg) -> int:
             name = display_name(out.task.path)
             if out.ok:
                 planned += 1
+                if (notice := shortfall_notice(out.result, name)) is not None:
+                    print(notice, file=sys.stderr, flush=True)
             else:
                 failures.append((out.task.index, f"{name}: {out.error_type}: {out.error}"))
             if args.json:

@@ -52,7 +52,7 @@ def cmd_plan(args) -> int:
     from pathlib import Path
 
     from mabgrasp.cli.config_cmd import resolve_args
-    from mabgrasp.planning.output import describe_frames, plan_json
+    from mabgrasp.planning.output import describe_frames, plan_json, shortfall_notice
 
     cfg = resolve_args(args, default_protocol="stated")
     if args.simulate:
@@ -74,6 +74,8 @@ def cmd_plan(args) -> int:
         return cmd_plan_many(args, specs, cfg)
     problem, result, posterior = _plan_one(args, cfg, args.shape, progress)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
+    if (notice := shortfall_notice(d, problem.name)) is not None:
+        print(notice, file=sys.stderr, flush=True)
     if args.simulate:
         from mabgrasp.cli.simulate_cmd import simulate_after_plan
 

@@ -111,10 +111,18 @@ class MeshGraspModel(GraspModel):
         self.candidates = candidates
         self.com = np.asarray(com, dtype=np.float64)
         self.observed = observed
+        # n_grasps asked of the candidate sampler (set by build; 0: given grasps).
+        self._requested = 0
 
     @property
     def n_arms(self) -> int:
         return len(self.candidates)
+
+    @property
+    def requested_arms(self) -> int:
+        """``n_grasps`` of the build (more than :attr:`n_arms` when the antipodal
+        sampler ran dry); ``n_arms`` for a model of given grasps."""
+        return max(self.n_arms, self._requested)
 
     def grip_array(self) -> np.ndarray:
         """``half_open, min_width, pad_width, pad_height, finger_length, reach,
@@ -290,8 +298,10 @@ def _config_of(cfg: Any, options: dict[str, Any]) -> MeshConfig:
         return cfg
     if isinstance(cfg, ResolvedConfig):
         return cfg.mesh_model()
-    raise ConfigError(f"a mesh model is built from a MeshConfig or a resolved configuration, "
-                      f"got {type(cfg).__name__}")
+    raise ConfigError(
+        f"a mesh model is built from a MeshConfig or a resolved configuration, "
+        f"got {type(cfg).__name__}"
+    )
 
 
 def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGraspModel:
@@ -360,4 +370,5 @@ def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGrasp
         mu=config.candidate_mu,
         seed=config.seed,
     )
+    model._requested = config.n_grasps
     return model

@@ -245,6 +245,12 @@ class GraspModel(abc.ABC):
         return save_figure(fig, path)
 
     @property
+    def requested_arms(self) -> int:
+        """Candidate grasps asked for; more than :attr:`n_arms` when the model's
+        candidate sampler ran dry (default: ``n_arms``)."""
+        return self.n_arms
+
+    @property
     def name(self) -> str:
         """The object's name in messages (default: the model kind)."""
         return self.kind

@@ -15,7 +15,15 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int, check_real
 
-__all__ = ["SCHEMA", "check_pixel_size", "describe_frames", "plan_json", "top_grasps"]
+__all__ = [
+    "SCHEMA",
+    "candidate_counts",
+    "check_pixel_size",
+    "describe_frames",
+    "plan_json",
+    "shortfall_notice",
+    "top_grasps",
+]
 
 #: Version of the ``--json`` object: 2 added ``pixel``, ``metric``, ``top`` and ``schema``.
 SCHEMA = 2
@@ -95,16 +103,49 @@ def plan_json(
     -------
     dict
         ``result.to_dict()`` plus ``schema``, ``pixel`` (when the shape came from
-        an image or a built-in raster), ``metric`` and ``top``.
+        an image or a built-in raster), ``metric``, ``top``, and ``candidates``
+        when the model has fewer candidate grasps than asked for
+        (:func:`candidate_counts`).
     """
     pixel_size = check_pixel_size(pixel_size)
-    d = {"schema": SCHEMA, **result.to_dict()}
+    d = {"schema": SCHEMA, **result.to_dict(), **candidate_counts(model)}
     d.update(model.frames(result.best_arm, result.grasp, pixel_size=pixel_size))
     if top is not None:
         if posterior is None:
             raise ConfigError("top needs the plan's posterior")
         d["top"] = top_grasps(model, posterior, top, pixel_size)
     return d
+
+
+def candidate_counts(model) -> dict:
+    """``{"candidates": {"requested": R, "sampled": K}}`` when ``model`` has fewer
+    candidate grasps ``K`` than the ``R`` asked for (its candidate sampler ran
+    dry), else ``{}``.
+
+    Parameters
+    ----------
+    model : GraspModel
+
+    Returns
+    -------
+    dict
+    """
+    requested, sampled = int(model.requested_arms), int(model.n_arms)
+    if requested <= sampled:
+        return {}
+    return {"candidates": {"requested": requested, "sampled": sampled}}
+
+
+def shortfall_notice(d: dict, name: str) -> str | None:
+    """The one-line stderr notice of a plan's ``--json`` object ``d`` whose
+    candidate sampler ran dry (:func:`candidate_counts`), else None."""
+    c = d.get("candidates")
+    if not c:
+        return None
+    return (
+        f"mabgrasp: notice: {name}: {c['sampled']} of the {c['requested']} candidate "
+        "grasps requested: the candidate sampler found no more"
+    )
 
 
 def describe_frames(d: dict) -> list[str]:

@@ -81,3 +81,70 @@ def test_a_folder_mixing_a_mesh_and_an_image_plans_both(box_ply, tmp_path, kimia
     assert set(rows) == {"box.ply", image.name}
     assert "quaternion" in rows["box.ply"]["result"]
     assert "pixel" in rows[image.name]["result"]
+
+
+OCRTOC = ROOT.parent.parent / "shared/data/meshes/ocrtoc"
+
+
+@pytest.fixture()
+def big_cube(tmp_path) -> Path:
+    """A 120 mm cube: wider than the 85 mm opening of the default gripper on every axis."""
+    import trimesh
+
+    path = tmp_path / "big_cube.ply"
+    trimesh.creation.box(extents=(0.12, 0.12, 0.12)).export(path)
+    return path
+
+
+def test_a_candidate_sampler_that_runs_dry_says_so():
+    # book_holder_3 at a 40-node grid: the antipodal sampler finds fewer than
+    # 200 grasps (16 when written). The JSON says how many of how many, --top
+    # asking for all 200 lists exactly the sampled ones, and stderr has one notice.
+    mesh = OCRTOC / "book_holder_3.ply"
+    if not mesh.is_file():
+        pytest.fail(f"the OCRTOC meshes are missing: expected {mesh}")
+    argv = ["--grasps", "200", "--max-pulls", "300", "--mesh-grid", "40", "--no-progress"]
+    r = _cli("plan", str(mesh), *argv, "--top", "200", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    c = d["candidates"]
+    assert c["requested"] == 200 and 0 < c["sampled"] < 200
+    assert len(d["top"]) == c["sampled"] and 0 <= d["best_arm"] < c["sampled"]
+    notices = [ln for ln in r.stderr.splitlines() if ln.startswith("mabgrasp: notice:")]
+    assert notices == [
+        f"mabgrasp: notice: book_holder_3: {c['sampled']} of the 200 candidate grasps "
+        "requested: the candidate sampler found no more"
+    ]
+
+
+def test_a_full_candidate_set_has_no_shortfall_field(box_ply):
+    r = _cli("plan", str(box_ply), *MESH, "--json")
+    assert r.returncode == 0, r.stderr
+    assert "candidates" not in json.loads(r.stdout)
+    assert "notice" not in r.stderr
+
+
+def test_no_candidate_grasp_is_a_one_line_error(big_cube):
+    r = _cli("plan", str(big_cube), *MESH)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mabgrasp: error:")
+    assert "no candidate grasp" in lines[0] and "85 mm opening" in lines[0]
+
+
+@pytest.mark.ray
+def test_a_dataset_object_without_candidates_fails_alone(box_ply, big_cube, tmp_path):
+    d = tmp_path / "objects"
+    d.mkdir()
+    shutil.copy(box_ply, d / "box.ply")
+    shutil.copy(big_cube, d / "big_cube.ply")
+    out = tmp_path / "out.jsonl"
+    r = _cli("plan", str(d), *MESH, "--out", str(out), "--workers", "1")
+    assert r.returncode == 1, r.stderr
+    rows = {Path(rec["path"]).name: rec for rec in read_records(out)}
+    assert rows["box.ply"]["result"]["best_arm"] >= 0
+    assert rows["big_cube.ply"]["result"] is None
+    assert "no candidate grasp" in rows["big_cube.ply"]["error"]
+    summary = r.stdout.strip().splitlines()[-1]
+    assert summary.startswith("1 planned, 1 failed: big_cube.ply: MeshError:")
+    assert "no candidate grasp" in summary

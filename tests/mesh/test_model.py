@@ -210,3 +210,32 @@ def test_sampler_pickles_and_independent_sampling_reproduces(noisy_box):
     c = ind.pull(arms[:60], pulls[:60])
     np.testing.assert_array_equal(c, noisy_box.sampler(5, crn=False).pull(arms[:60], pulls[:60]))
     assert c.dtype == np.float64 and set(np.unique(c)) <= {0.0, 1.0}
+
+
+def test_a_plan_json_reads_back_with_its_3d_grasp(noisy_box):
+    # The jobs client and the result store read plan --json through
+    # PlanResult.from_dict: a 3D grasp must come back whole, not as a TypeError.
+    import json
+
+    from mabgrasp.planning.output import plan_json
+    from mabgrasp.planning.planner import plan
+    from mabgrasp.planning.result import PlanResult
+
+    r = plan(noisy_box, max_pulls=200, seed=1)
+    d = json.loads(json.dumps(plan_json(noisy_box, r)))
+    back = PlanResult.from_dict(d)
+    assert back.grasp == r.grasp == noisy_box.grasp(r.best_arm)
+    assert back.extra == {"schema": 2}
+    assert {**back.to_dict(), "extra": {}} == r.to_dict()
+    assert "candidates" not in d  # every requested candidate was sampled
+
+
+def test_a_model_short_of_candidates_says_how_many(noisy_box):
+    from mabgrasp.planning.output import candidate_counts
+
+    assert noisy_box.requested_arms == noisy_box.n_arms
+    short = build(box((0.04, 0.05, 0.07)), noisy_box.config)
+    short._requested = short.n_arms + 7  # as if the sampler had run dry 7 short
+    assert candidate_counts(short) == {
+        "candidates": {"requested": short.n_arms + 7, "sampled": short.n_arms}
+    }
