@@ -96,6 +96,15 @@ def _exit_distance(g, p, v, limit):
 
 
 @numba.njit(cache=True)
+def _cross(a, b):
+    """``a x b`` of two 3-vectors (numba's ``np.cross`` is general, with
+    broadcasting and its error messages, and costs ~2.5 s of the first compile)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+@numba.njit(cache=True)
 def _try_axes(g, grip, pts, u, mu, n_appr, phases, out_c, out_a, out_b, out_geo):
     """Antipodal axes from ``pts`` ((N, 3)) with cone draws ``u`` ((N, 2)
     uniforms); writes up to ``N * n_appr`` candidates, returns how many."""
@@ -113,9 +122,9 @@ def _try_axes(g, grip, pts, u, mu, n_appr, phases, out_c, out_a, out_b, out_geo)
         # (uniform over the cone's cap for small angles), azimuth uniform.
         e1 = np.zeros(3)
         e1[np.argmin(np.abs(n_in))] = 1.0
-        t1 = np.cross(n_in, e1)
+        t1 = _cross(n_in, e1)
         t1 /= np.linalg.norm(t1)
-        t2 = np.cross(n_in, t1)
+        t2 = _cross(n_in, t1)
         th = cone * math.sqrt(u[e, 0])
         ph = 2.0 * math.pi * u[e, 1]
         v = math.cos(th) * n_in + math.sin(th) * (math.cos(ph) * t1 + math.sin(ph) * t2)
@@ -125,9 +134,9 @@ def _try_axes(g, grip, pts, u, mu, n_appr, phases, out_c, out_a, out_b, out_geo)
         c = p + 0.5 * s * v
         e1[:] = 0.0
         e1[np.argmin(np.abs(v))] = 1.0
-        w1 = np.cross(v, e1)
+        w1 = _cross(v, e1)
         w1 /= np.linalg.norm(w1)
-        w2 = np.cross(v, w1)
+        w2 = _cross(v, w1)
         for r in range(n_appr):
             ang = phases[e] + 2.0 * math.pi * r / n_appr
             b = math.cos(ang) * w1 + math.sin(ang) * w2
@@ -135,10 +144,14 @@ def _try_axes(g, grip, pts, u, mu, n_appr, phases, out_c, out_a, out_b, out_geo)
                 continue
             if not fc_nguyen(geo[0:3], geo[6:9], geo[3:6], geo[9:12], mu):
                 continue
-            out_c[count] = c
-            out_a[count] = v
-            out_b[count] = b
-            out_geo[count] = geo
+            # Element by element: a row assignment compiles numba's broadcast
+            # check and its error message (~2.5 s of the first compile).
+            for q in range(3):
+                out_c[count, q] = c[q]
+                out_a[count, q] = v[q]
+                out_b[count, q] = b[q]
+            for q in range(12):
+                out_geo[count, q] = geo[q]
             count += 1
     return count
 

@@ -350,6 +350,19 @@ def _axis_crossings(g, dims, ax):
 
 
 @numba.njit(cache=True)
+def _sorted(x):
+    """Sorted copy of 1-D ``x`` by insertion (few items; ``np.sort`` compiles 1.5 s)."""
+    out = x.copy()
+    for i in range(1, out.shape[0]):
+        v, k = out[i], i - 1
+        while k >= 0 and out[k] > v:
+            out[k + 1] = out[k]
+            k -= 1
+        out[k + 1] = v
+    return out
+
+
+@numba.njit(cache=True)
 def _votes_axis(g, dims, ax, votes):
     count, heights = _axis_crossings(g, dims, ax)
     u_ax, v_ax = (ax + 1) % 3, (ax + 2) % 3
@@ -360,7 +373,7 @@ def _votes_axis(g, dims, ax, votes):
         total = b - a
         if total == 0:
             continue
-        hs = np.sort(heights[a:b])
+        hs = _sorted(heights[a:b])
         idx[u_ax] = c // nv
         idx[v_ax] = c % nv
         below = 0
