@@ -5,9 +5,15 @@ and CPU (process) seconds: the machine is shared, and under load the CPU
 figure is the one-core cost while the wall figure includes waiting.
 
     python experiments/bench_mesh.py [--mesh PATH] [--cold] [--quick]
+    python experiments/bench_mesh.py --only cold       # CLI plan: cold, warm
+    python experiments/bench_mesh.py --only compile    # compile CPU per function
+    python experiments/bench_mesh.py --only dataset    # 26 meshes, 1 and 2 workers
 
 ``--cold`` also times a first plan in a fresh process with an empty numba
-cache (compiling everything); ``--quick`` cuts repeats and the plan to 2,000 pulls.
+cache (compiling everything); ``--quick`` cuts repeats and the plan to 2,000
+pulls. ``--only`` runs one part: ``cold``, ``compile`` and ``dataset`` are in
+``bench_mesh_more.py``; ``--grasps`` and ``--pulls`` set their plans (default
+1,000 and 10,000).
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
+# This checkout's mabgrasp, not an installed one (experiments/ is sys.path[0]).
+sys.path.insert(0, str(HERE.parent))
 MESHES = HERE.parents[1] / "shared" / "data" / "meshes"
 DEFAULT_MESH = MESHES / "ocrtoc" / "blue_cup.ply"  # 20,000 faces, watertight
 OPEN_SCANS = ["clear_box_2", "correction_fluid", "doraemon_bowl", "pen_container_1", "suger_1"]
@@ -220,10 +228,9 @@ def bench_shapes(model, repeat: int) -> None:
 
 
 def plan_once(path: str, n_grasps: int, budget: int) -> tuple[float, float, float]:
-    from mabgrasp.planner import Planner, build_stopping
-
     from mabgrasp.mesh.config import MeshConfig
     from mabgrasp.mesh.model import build
+    from mabgrasp.planning.planner import Planner, build_stopping
 
     t0 = time.perf_counter()
     model = build(path, MeshConfig(n_grasps=n_grasps))
@@ -275,22 +282,43 @@ def main() -> None:
     ap.add_argument("--mesh", default=str(DEFAULT_MESH))
     ap.add_argument("--cold", action="store_true")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument(
+        "--only", choices=("sdf", "kernel", "plan", "sign", "cold", "compile", "dataset")
+    )
+    ap.add_argument("--grasps", type=int, default=1000)
+    ap.add_argument("--pulls", type=int, default=10_000)
     args = ap.parse_args()
     path = Path(args.mesh)
+    if args.only in ("cold", "compile", "dataset"):
+        import bench_mesh_more as more
+
+        print(machine())
+        if args.only == "cold":
+            more.bench_cold_cli(path, args.grasps, args.pulls)
+        elif args.only == "compile":
+            more.bench_compile(path, args.grasps, args.pulls)
+        else:
+            more.bench_dataset(args.grasps, args.pulls)
+        print(machine())
+        return
     repeat = 1 if args.quick else 3
     print(machine())
-    bench_sdf(path, repeat)
+    if args.only in (None, "sdf"):
+        bench_sdf(path, repeat)
     from mabgrasp.mesh.config import MeshConfig
     from mabgrasp.mesh.model import build
 
-    model = build(path, MeshConfig(n_grasps=1000))
-    print(f"model: {model.n_arms} candidates on {path.name}")
-    bench_kernel(model, 16 if args.quick else 64)
-    bench_shapes(model, repeat)
-    budget = 2000 if args.quick else 10_000
-    print(f"plan: {model.n_arms} grasps x {budget:,} pulls, Thompson, Planner (fused=False):")
-    bench_plan(path, 1000, budget, args.cold)
-    bench_sign(150 if args.quick else 300)
+    if args.only in (None, "kernel"):
+        model = build(path, MeshConfig(n_grasps=1000))
+        print(f"model: {model.n_arms} candidates on {path.name}")
+        bench_kernel(model, 16 if args.quick else 64)
+        bench_shapes(model, repeat)
+    if args.only in (None, "plan"):
+        budget = 2000 if args.quick else 10_000
+        print(f"plan: 1000 grasps x {budget:,} pulls, Thompson, Planner (fused=False):")
+        bench_plan(path, 1000, budget, args.cold)
+    if args.only in (None, "sign"):
+        bench_sign(150 if args.quick else 300)
     print(machine())
 
 
