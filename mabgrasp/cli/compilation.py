@@ -22,10 +22,26 @@ from typing import TextIO
 #: on a 2-core machine (``docs/benchmarks.md``).
 PLAN_COMPILE_S = 12
 
+#: The same for a mesh (the 3D kernels, ``docs/meshes.md``): ~41 s of one
+#: core's CPU, of which the reward kernel compiles on the second core.
+MESH_PLAN_COMPILE_S = 30
+
+
+def plan_compile_seconds(args) -> float:
+    """The notice's estimate for parsed command-line ``args``: a ``plan`` of a
+    mesh file (or of several inputs, one a mesh) compiles the 3D kernels."""
+    if getattr(args, "command", None) != "plan":
+        return PLAN_COMPILE_S
+    from mabgrasp.models.registry import model_kind
+
+    specs = [getattr(args, "shape", None), *(getattr(args, "more_shapes", None) or [])]
+    if any(isinstance(s, str) and model_kind(s) == "mesh" for s in specs):
+        return MESH_PLAN_COMPILE_S
+    return PLAN_COMPILE_S
+
 
 @contextlib.contextmanager
-def compile_notice(seconds: float = PLAN_COMPILE_S,
-                   stream: TextIO | None = None) -> Iterator[None]:
+def compile_notice(seconds: float = PLAN_COMPILE_S, stream: TextIO | None = None) -> Iterator[None]:
     """Print ``compiling numba kernels once, ~N s`` before the first compilation.
 
     Parameters
@@ -44,8 +60,12 @@ def compile_notice(seconds: float = PLAN_COMPILE_S,
             if not self.printed:
                 self.printed = True
                 out = stream if stream is not None else sys.stderr
-                print(f"mabgrasp: compiling numba kernels once, ~{seconds:.0f} s "
-                      "(cached for later runs)", file=out, flush=True)
+                print(
+                    f"mabgrasp: compiling numba kernels once, ~{seconds:.0f} s "
+                    "(cached for later runs)",
+                    file=out,
+                    flush=True,
+                )
 
         def on_end(self, ev) -> None:
             pass

@@ -291,9 +291,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command in _COMPILING:
-            from mabgrasp.cli.compilation import compile_notice
+            from mabgrasp.cli.compilation import compile_notice, plan_compile_seconds
 
-            with compile_notice():
+            with compile_notice(plan_compile_seconds(args)):
                 return int(args.func(args) or 0)
         return int(args.func(args) or 0)
     except BrokenPipeError:

@@ -15,13 +15,17 @@ import pytest
 from mabgrasp.dataset.store import read_records
 
 ROOT = Path(__file__).resolve().parents[2]
-MESH = ["--grasps", "60", "--max-pulls", "400", "--mesh-grid", "40", "--seed", "2",
-        "--no-progress"]
+MESH = ["--grasps", "60", "--max-pulls", "400", "--mesh-grid", "40", "--seed", "2", "--no-progress"]
 
 
 def _cli(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "mabgrasp", *argv], capture_output=True,
-                          text=True, cwd=ROOT, timeout=900)
+    return subprocess.run(
+        [sys.executable, "-m", "mabgrasp", *argv],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=900,
+    )
 
 
 @pytest.fixture()
@@ -35,8 +39,22 @@ def box_ply(tmp_path) -> Path:
 
 def test_plan_a_mesh_file_gives_a_gripper_pose_in_metres(box_ply, tmp_path):
     png = tmp_path / "box.png"
-    r = _cli("plan", str(box_ply), *MESH, "--policy", "thompson-corr", "--sigma-t", "0.004",
-             "--gripper", "franka", "--top", "2", "--plot", str(png), "--json")
+    r = _cli(
+        "plan",
+        str(box_ply),
+        *MESH,
+        "--policy",
+        "thompson-corr",
+        "--sigma-t",
+        "0.004",
+        "--gripper",
+        "franka",
+        "--top",
+        "2",
+        "--plot",
+        str(png),
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
     assert d["policy"] == "thompson-corr" and d["pulls"] == 400
@@ -48,8 +66,7 @@ def test_plan_a_mesh_file_gives_a_gripper_pose_in_metres(box_ply, tmp_path):
 
 
 def test_mesh_flags_reach_the_mesh_section(box_ply):
-    r = _cli("config", "show", "--gripper", "franka", "--shape-noise", "0",
-             "--mesh-scale", "0.5")
+    r = _cli("config", "show", "--gripper", "franka", "--shape-noise", "0", "--mesh-scale", "0.5")
     assert r.returncode == 0, r.stderr
     mesh = r.stdout.split("[mesh]")[1].split("\n[")[0]
     assert 'gripper = "franka"' in mesh and "shape_noise = 0.0" in mesh
@@ -148,3 +165,15 @@ def test_a_dataset_object_without_candidates_fails_alone(box_ply, big_cube, tmp_
     summary = r.stdout.strip().splitlines()[-1]
     assert summary.startswith("1 planned, 1 failed: big_cube.ply: MeshError:")
     assert "no candidate grasp" in summary
+
+
+def test_the_compile_notice_estimates_a_mesh_plan_apart():
+    from mabgrasp.cli.compilation import MESH_PLAN_COMPILE_S, PLAN_COMPILE_S, plan_compile_seconds
+    from mabgrasp.cli.main import build_parser
+
+    p = build_parser()
+    assert MESH_PLAN_COMPILE_S > PLAN_COMPILE_S
+    assert plan_compile_seconds(p.parse_args(["plan", "mug.PLY"])) == MESH_PLAN_COMPILE_S
+    assert plan_compile_seconds(p.parse_args(["plan", "a.png", "b.obj"])) == MESH_PLAN_COMPILE_S
+    assert plan_compile_seconds(p.parse_args(["plan", "fish"])) == PLAN_COMPILE_S
+    assert plan_compile_seconds(p.parse_args(["plan", "a.png"])) == PLAN_COMPILE_S
