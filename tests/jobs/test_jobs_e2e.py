@@ -267,6 +267,22 @@ def test_client_submits_a_mesh_and_reads_back_its_3d_grasp(client, tmp_path):
     assert any(r.id == job.id and r.shape == "box.ply" for r in client.jobs())
 
 
+def test_cli_submits_a_mesh_file_and_prints_its_pose(cluster, cli_state, tmp_path, run_cli):
+    path = _box_ply(tmp_path / "box.ply")
+    r = run_cli("submit", *cli_state, "--wait", "--timeout", 3 * JOB_TIMEOUT, "--",
+                "plan", path, "--grasps", 60, "--max-pulls", 400, "--seed", 2,
+                "--mesh-grid", MESH_GRID)
+    assert r.returncode == 0, r.stderr
+    remote = json.loads(r.stdout.strip().splitlines()[-1])
+    assert remote["shape"] == "box.ply" and remote["frame"] == "mesh"
+    local = mabgrasp.plan(str(path), n_grasps=60, max_pulls=400, seed=2, grid=MESH_GRID)
+    assert remote["best_arm"] == local.best_arm
+    assert remote["quaternion"] == local.grasp["quaternion"]
+    r = run_cli("result", _submitted_id(r.stderr), *cli_state)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == remote
+
+
 def test_a_folder_job_mixing_a_mesh_and_images_matches_local_plan_many(client, kimia,
                                                                       tmp_path):
     from mabgrasp.config.resolve import resolve
