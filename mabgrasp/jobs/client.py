@@ -1,10 +1,11 @@
 """Plans as Ray jobs: submit ``mabgrasp plan`` to a cluster, follow it, read its result.
 
 A job runs ``mabgrasp plan SHAPE ... --json`` on the cluster. A shape given as a
-local file (an image or a mesh) travels with the job: it is copied into a fresh directory that becomes
-the job's ``runtime_env`` working dir. A folder of shapes goes as one job with one
-result per shape. A built-in shape name (``mabgrasp shapes``) needs no file, and
-anything that is neither is passed as is, so it must name a file on the cluster.
+local file (an image or a mesh) travels with the job: it is copied into a fresh
+directory that becomes the job's ``runtime_env`` working dir. A folder of shapes
+goes as one job with one result per shape. A built-in shape name (``mabgrasp
+shapes``) needs no file, and anything that is neither is passed as is, so it
+must name a file on the cluster.
 
 The result is read back from the JSON line the job prints and turned into the
 same :class:`~mabgrasp.planning.planner.PlanResult` a local :func:`mabgrasp.plan` returns.
