@@ -17,6 +17,7 @@ the cluster recorded in the state file when ``address`` is that cluster (see
 ``RAY_API_SERVER_ADDRESS`` or ``RAY_ADDRESS`` in the environment override
 ``address``.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -57,7 +58,12 @@ from mabgrasp.jobs.request import (
 from mabgrasp.planning.result import PlanResult
 
 __all__ = [
-    "DEFAULT_ADDRESS", "TERMINAL_STATUSES", "Client", "Job", "JobRecord", "PlanRequest",
+    "DEFAULT_ADDRESS",
+    "TERMINAL_STATUSES",
+    "Client",
+    "Job",
+    "JobRecord",
+    "PlanRequest",
     "parse_plan_argv",
 ]
 
@@ -123,8 +129,9 @@ class Job:
                 except StopAsyncIteration:
                     return
                 except aiohttp.ClientError as exc:
-                    raise ClusterError(f"lost the log stream of job {self._id}: "
-                                       f"{one_line(exc)}") from None
+                    raise ClusterError(
+                        f"lost the log stream of job {self._id}: {one_line(exc)}"
+                    ) from None
                 yield chunk
         finally:
             with contextlib.suppress(Exception):
@@ -154,8 +161,9 @@ class Job:
                 return status
             if deadline is not None and time.monotonic() >= deadline:
                 raise JobError(f"job {self._id} is still {status} after {timeout:g} s")
-            time.sleep(pause if deadline is None else
-                       max(0.0, min(pause, deadline - time.monotonic())))
+            time.sleep(
+                pause if deadline is None else max(0.0, min(pause, deadline - time.monotonic()))
+            )
             pause = min(1.0, pause * 1.5)
 
     def cancel(self) -> bool:
@@ -214,8 +222,9 @@ class Job:
             d.pop("shape", None)
             return PlanResult.from_dict(d)
         except (TypeError, ValueError, KeyError) as exc:
-            raise JobError(f"job {self._id} printed an unreadable result: "
-                           f"{one_line(exc)}") from None
+            raise JobError(
+                f"job {self._id} printed an unreadable result: {one_line(exc)}"
+            ) from None
 
 
 # --------------------------------------------------------------------------- client
@@ -258,8 +267,14 @@ class Client:
     >>> job.result(timeout=300).best_arm
     """
 
-    def __init__(self, address: str | None = None, *, token: str | None = None,
-                 state_file: str | os.PathLike[str] | None = None, timeout: float = 10.0):
+    def __init__(
+        self,
+        address: str | None = None,
+        *,
+        token: str | None = None,
+        state_file: str | os.PathLike[str] | None = None,
+        timeout: float = 10.0,
+    ):
         from mabgrasp.jobs.cluster import load_cluster
 
         timeout = check_real("timeout", timeout, 0.0, low_open=True)
@@ -323,14 +338,17 @@ class Client:
             if "invalid" in str(exc).lower() or "forbidden" in str(exc).lower():
                 msg = f"the cluster at {self._address} rejected the authentication token"
             else:
-                msg = (f"the cluster at {self._address} needs an authentication token and none "
-                       "was found: give --state-file the state file `mabgrasp cluster start` "
-                       "wrote, or set RAY_AUTH_TOKEN_PATH to the cluster's token file; or it "
-                       "has token auth disabled and this client sent one")
+                msg = (
+                    f"the cluster at {self._address} needs an authentication token and none "
+                    "was found: give --state-file the state file `mabgrasp cluster start` "
+                    "wrote, or set RAY_AUTH_TOKEN_PATH to the cluster's token file; or it "
+                    "has token auth disabled and this client sent one"
+                )
             raise AuthError(msg) from None
         except (ConnectionError, requests.RequestException) as exc:
-            raise ClusterError(f"lost the connection to {self._address} "
-                               f"({type(exc).__name__})") from None
+            raise ClusterError(
+                f"lost the connection to {self._address} ({type(exc).__name__})"
+            ) from None
         except RuntimeError as exc:
             text = str(exc)
             if job_id is not None and ("404" in text or "does not exist" in text):
@@ -341,10 +359,20 @@ class Client:
 
     # -- submitting
 
-    def submit(self, shape: str | os.PathLike[str], policy: str = "thompson", *,
-               grasps: int = 1000, max_pulls: int = 10_000, epsilon: float | None = None,
-               seed: int = 0, extra_args: Sequence[str] = (), wait: bool = False,
-               timeout: float | None = None, num_cpus: float | None = None) -> Job:
+    def submit(
+        self,
+        shape: str | os.PathLike[str],
+        policy: str = "thompson",
+        *,
+        grasps: int = 1000,
+        max_pulls: int = 10_000,
+        epsilon: float | None = None,
+        seed: int = 0,
+        extra_args: Sequence[str] = (),
+        wait: bool = False,
+        timeout: float | None = None,
+        num_cpus: float | None = None,
+    ) -> Job:
         """Submit one plan as a Ray job.
 
         Parameters
@@ -372,13 +400,25 @@ class Client:
         -------
         Job
         """
-        req = PlanRequest(shape=os.fspath(shape), policy=policy, grasps=grasps,
-                          max_pulls=max_pulls, epsilon=epsilon, seed=seed,
-                          extra_args=tuple(extra_args))
+        req = PlanRequest(
+            shape=os.fspath(shape),
+            policy=policy,
+            grasps=grasps,
+            max_pulls=max_pulls,
+            epsilon=epsilon,
+            seed=seed,
+            extra_args=tuple(extra_args),
+        )
         return self.submit_argv(req.argv(), wait=wait, timeout=timeout, num_cpus=num_cpus)
 
-    def submit_argv(self, argv: Sequence[str], *, wait: bool = False,
-                    timeout: float | None = None, num_cpus: float | None = None) -> Job:
+    def submit_argv(
+        self,
+        argv: Sequence[str],
+        *,
+        wait: bool = False,
+        timeout: float | None = None,
+        num_cpus: float | None = None,
+    ) -> Job:
         """Submit ``mabgrasp plan ARGV... --json`` as a Ray job.
 
         ``argv`` are ``mabgrasp plan``'s arguments (SHAPE and options), checked
@@ -413,8 +453,10 @@ class Client:
                 kwargs["runtime_env"] = {"working_dir": working_dir}
             with self._errors():
                 job_id = self._sdk.submit_job(
-                    entrypoint=entrypoint, entrypoint_num_cpus=num_cpus,
-                    metadata={_SHAPE_KEY: name}, **kwargs,
+                    entrypoint=entrypoint,
+                    entrypoint_num_cpus=num_cpus,
+                    metadata={_SHAPE_KEY: name},
+                    **kwargs,
                 )
         job = Job(self, job_id)
         if wait:

@@ -71,8 +71,17 @@ class PlanRequest:
 
     def argv(self) -> list[str]:
         """The ``mabgrasp plan`` arguments (without ``plan``)."""
-        out = [self.shape, "--policy", self.policy, "--grasps", str(self.grasps),
-               "--max-pulls", str(self.max_pulls), "--seed", str(self.seed)]
+        out = [
+            self.shape,
+            "--policy",
+            self.policy,
+            "--grasps",
+            str(self.grasps),
+            "--max-pulls",
+            str(self.max_pulls),
+            "--seed",
+            str(self.seed),
+        ]
         if self.epsilon is not None:
             out += ["--epsilon", repr(float(self.epsilon))]
         return out + list(self.extra_args)
@@ -129,14 +138,20 @@ def check_job_args(args: argparse.Namespace) -> None:
 
         resolve_args(args)
     if args.retry_failed:
-        raise ConfigError("--retry-failed is not supported for submitted jobs: it retries "
-                          "the failures of an --out file, which stays local")
+        raise ConfigError(
+            "--retry-failed is not supported for submitted jobs: it retries "
+            "the failures of an --out file, which stays local"
+        )
     if args.out is not None:
-        raise ConfigError("--out is not supported for submitted jobs: the file would stay "
-                          "in the job's working dir; read the results with `mabgrasp result`")
+        raise ConfigError(
+            "--out is not supported for submitted jobs: the file would stay "
+            "in the job's working dir; read the results with `mabgrasp result`"
+        )
     if args.plot is not None:
-        raise ConfigError("--plot is not supported for submitted jobs: the picture would "
-                          "stay in the job's working dir; plot the result locally")
+        raise ConfigError(
+            "--plot is not supported for submitted jobs: the picture would "
+            "stay in the job's working dir; plot the result locally"
+        )
 
 
 def staged_argv(argv: Sequence[str], at: int, spec: str, config: str | None) -> list[str]:
@@ -155,8 +170,10 @@ def staged_argv(argv: Sequence[str], at: int, spec: str, config: str | None) -> 
 
 def _one_shape(args: argparse.Namespace) -> None:
     if args.more_shapes:
-        raise ConfigError(f"plan arguments: a job plans one SHAPE (put the objects in one "
-                          f"folder); unrecognized arguments: {' '.join(args.more_shapes)}")
+        raise ConfigError(
+            f"plan arguments: a job plans one SHAPE (put the objects in one "
+            f"folder); unrecognized arguments: {' '.join(args.more_shapes)}"
+        )
 
 
 def check_shape_here(args: argparse.Namespace) -> None:
@@ -167,8 +184,10 @@ def check_shape_here(args: argparse.Namespace) -> None:
     if spec not in builtin_names() and not Path(spec).expanduser().exists():
         # A job plans a built-in shape or a file it ships from here: anything else
         # would only fail later, on the cluster.
-        raise ShapeError(f"{spec!r} is neither a file or folder here nor a built-in shape "
-                         f"({', '.join(builtin_names())})")
+        raise ShapeError(
+            f"{spec!r} is neither a file or folder here nor a built-in shape "
+            f"({', '.join(builtin_names())})"
+        )
 
 
 def _locate_shape(argv: Sequence[str]) -> tuple[argparse.Namespace, int]:

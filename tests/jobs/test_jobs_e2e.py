@@ -38,8 +38,9 @@ def _local(shape, seed: int, policy: str = "thompson"):
 def _same_choice(remote, local) -> None:
     assert remote.best_arm == local.best_arm
     assert remote.p_f == pytest.approx(local.p_f, abs=1e-12)
-    assert (remote.ci_low, remote.ci_high) == pytest.approx((local.ci_low, local.ci_high),
-                                                            abs=1e-12)
+    assert (remote.ci_low, remote.ci_high) == pytest.approx(
+        (local.ci_low, local.ci_high), abs=1e-12
+    )
     assert remote.pulls == local.pulls
     assert remote.policy == local.policy and remote.seed == local.seed
 
@@ -92,9 +93,24 @@ def test_cluster_is_up_on_loopback(cluster, cli_state, run_cli):
 
 def test_cli_submit_ships_a_kimia_file(cluster, cli_state, kimia, run_cli):
     shape = kimia / "trainimage9_3.png"
-    r = run_cli("submit", *cli_state, "--wait", "--timeout", JOB_TIMEOUT, "--",
-                "plan", shape, "--policy", "thompson", "--grasps", GRASPS,
-                "--max-pulls", PULLS, "--seed", 3)
+    r = run_cli(
+        "submit",
+        *cli_state,
+        "--wait",
+        "--timeout",
+        JOB_TIMEOUT,
+        "--",
+        "plan",
+        shape,
+        "--policy",
+        "thompson",
+        "--grasps",
+        GRASPS,
+        "--max-pulls",
+        PULLS,
+        "--seed",
+        3,
+    )
     assert r.returncode == 0, r.stderr
     job_id = _submitted_id(r.stderr)
     remote = json.loads(r.stdout.strip().splitlines()[-1])
@@ -154,12 +170,20 @@ def test_a_config_file_travels_with_the_job(client, tmp_path):
 
 
 def test_eight_jobs_at_once(client, kimia):
-    specs = [("fish", 0, "thompson"), ("star", 1, "thompson"), ("cross", 2, "uniform"),
-             ("box", 3, "bayes-ucb"), ("ell", 4, "thompson"), ("triangle", 5, "gittins"),
-             (str(kimia / "trainimage1_1.png"), 6, "thompson"),
-             (str(kimia / "trainimage5_2.png"), 7, "ttts")]
-    jobs = [client.submit(s, policy=p, grasps=GRASPS, max_pulls=PULLS, seed=seed)
-            for s, seed, p in specs]
+    specs = [
+        ("fish", 0, "thompson"),
+        ("star", 1, "thompson"),
+        ("cross", 2, "uniform"),
+        ("box", 3, "bayes-ucb"),
+        ("ell", 4, "thompson"),
+        ("triangle", 5, "gittins"),
+        (str(kimia / "trainimage1_1.png"), 6, "thompson"),
+        (str(kimia / "trainimage5_2.png"), 7, "ttts"),
+    ]
+    jobs = [
+        client.submit(s, policy=p, grasps=GRASPS, max_pulls=PULLS, seed=seed)
+        for s, seed, p in specs
+    ]
     assert len({j.id for j in jobs}) == 8
     # The reference plans run here while the cluster works through its queue.
     local = [_local(shape, seed=seed, policy=policy) for shape, seed, policy in specs]
@@ -199,8 +223,9 @@ def test_batch_folder_is_one_job_with_a_result_per_shape(client, kimia, tmp_path
         _same_choice(remote, _local(folder / name, seed=4))
 
 
-def test_folder_job_runs_objects_as_cluster_tasks_like_local_plan_many(client, kimia, tmp_path,
-                                                                      cli_state, run_cli):
+def test_folder_job_runs_objects_as_cluster_tasks_like_local_plan_many(
+    client, kimia, tmp_path, cli_state, run_cli
+):
     """A folder job plans its objects as Ray tasks of the cluster it runs on; its
     results (an image with no object in it marked failed) equal a local plan_many's,
     object by object. (An undecodable file never leaves this machine: the client
@@ -220,13 +245,20 @@ def test_folder_job_runs_objects_as_cluster_tasks_like_local_plan_many(client, k
     bad, *good = results
     assert bad.stop_reason == "failed" and bad.best_arm == -1
     assert bad.extra["error_type"] == "ShapeError" and bad.extra["error"]
-    local = {Path(o.task.path).name: o for o in mabgrasp.plan_many(
-        folder, n_grasps=60, max_pulls=500, seed=6, grid_size=24)}
+    local = {
+        Path(o.task.path).name: o
+        for o in mabgrasp.plan_many(folder, n_grasps=60, max_pulls=500, seed=6, grid_size=24)
+    }
     assert not local["empty.png"].ok
     for remote in good:
         ref = local[remote.extra["shape"]].result
-        assert (remote.best_arm, remote.p_f, remote.ci_low, remote.ci_high, remote.pulls) == \
-            (ref["best_arm"], ref["p_f"], ref["ci_low"], ref["ci_high"], ref["pulls"])
+        assert (remote.best_arm, remote.p_f, remote.ci_low, remote.ci_high, remote.pulls) == (
+            ref["best_arm"],
+            ref["p_f"],
+            ref["ci_low"],
+            ref["ci_high"],
+            ref["pulls"],
+        )
         assert remote.grasp == {k: ref[k] for k in ("j1", "j2", "contacts")}
     r = run_cli("result", job.id, *cli_state)
     assert r.returncode == 0
@@ -250,8 +282,9 @@ def test_client_submits_a_mesh_and_reads_back_its_3d_grasp(client, tmp_path):
     3D result back: the same choice and the same pose, quaternion, contacts and
     normals (metres, mesh frame) as an in-process plan with the same seed."""
     path = _box_ply(tmp_path / "box.ply")
-    job = client.submit(path, grasps=60, max_pulls=400, seed=2,
-                        extra_args=["--mesh-grid", str(MESH_GRID)])
+    job = client.submit(
+        path, grasps=60, max_pulls=400, seed=2, extra_args=["--mesh-grid", str(MESH_GRID)]
+    )
     remote = job.result(timeout=3 * JOB_TIMEOUT)
     local = mabgrasp.plan(str(path), n_grasps=60, max_pulls=400, seed=2, grid=MESH_GRID)
     _same_choice(remote, local)
@@ -269,9 +302,24 @@ def test_client_submits_a_mesh_and_reads_back_its_3d_grasp(client, tmp_path):
 
 def test_cli_submits_a_mesh_file_and_prints_its_pose(cluster, cli_state, tmp_path, run_cli):
     path = _box_ply(tmp_path / "box.ply")
-    r = run_cli("submit", *cli_state, "--wait", "--timeout", 3 * JOB_TIMEOUT, "--",
-                "plan", path, "--grasps", 60, "--max-pulls", 400, "--seed", 2,
-                "--mesh-grid", MESH_GRID)
+    r = run_cli(
+        "submit",
+        *cli_state,
+        "--wait",
+        "--timeout",
+        3 * JOB_TIMEOUT,
+        "--",
+        "plan",
+        path,
+        "--grasps",
+        60,
+        "--max-pulls",
+        400,
+        "--seed",
+        2,
+        "--mesh-grid",
+        MESH_GRID,
+    )
     assert r.returncode == 0, r.stderr
     remote = json.loads(r.stdout.strip().splitlines()[-1])
     assert remote["shape"] == "box.ply" and remote["frame"] == "mesh"
@@ -283,8 +331,7 @@ def test_cli_submits_a_mesh_file_and_prints_its_pose(cluster, cli_state, tmp_pat
     assert json.loads(r.stdout) == remote
 
 
-def test_a_folder_job_mixing_a_mesh_and_images_matches_local_plan_many(client, kimia,
-                                                                      tmp_path):
+def test_a_folder_job_mixing_a_mesh_and_images_matches_local_plan_many(client, kimia, tmp_path):
     from mabgrasp.config.resolve import resolve
     from mabgrasp.dataset.tasks import PlanConfig
 
@@ -294,32 +341,60 @@ def test_a_folder_job_mixing_a_mesh_and_images_matches_local_plan_many(client, k
     for n in names:
         shutil.copy(kimia / n, folder / n)
     _box_ply(folder / "box.ply")
-    job = client.submit(folder, grasps=60, max_pulls=500, seed=6,
-                        extra_args=["--grid", "24", "--mesh-grid", str(MESH_GRID)])
+    job = client.submit(
+        folder,
+        grasps=60,
+        max_pulls=500,
+        seed=6,
+        extra_args=["--grid", "24", "--mesh-grid", str(MESH_GRID)],
+    )
     results = job.result(timeout=3 * JOB_TIMEOUT)
     # Images first, then meshes (the registry's order), as a local folder plan.
     assert [r.extra["shape"] for r in results] == [*names, "box.ply"]
-    cfg = PlanConfig.from_resolved(resolve("stated", overrides={
-        "problem": {"n_grasps": 60, "seed": 6, "grid_size": 24},
-        "stopping": {"max_pulls": 500}, "mesh": {"grid": MESH_GRID}}))
+    cfg = PlanConfig.from_resolved(
+        resolve(
+            "stated",
+            overrides={
+                "problem": {"n_grasps": 60, "seed": 6, "grid_size": 24},
+                "stopping": {"max_pulls": 500},
+                "mesh": {"grid": MESH_GRID},
+            },
+        )
+    )
     local = {Path(o.task.path).name: o.result for o in mabgrasp.plan_many(folder, cfg)}
     for remote in results:
         ref = local[remote.extra["shape"]]
-        assert (remote.best_arm, remote.p_f, remote.pulls) == \
-            (ref["best_arm"], ref["p_f"], ref["pulls"])
+        assert (remote.best_arm, remote.p_f, remote.pulls) == (
+            ref["best_arm"],
+            ref["p_f"],
+            ref["pulls"],
+        )
     mesh = results[-1].grasp
     assert mesh is not None and mesh == {k: local["box.ply"][k] for k in mesh}
     assert len(mesh["quaternion"]) == 4 and "j1" not in mesh
     assert results[0].grasp is not None and set(results[0].grasp) == {"j1", "j2", "contacts"}
 
 
-def test_bad_shape_is_refused_before_it_reaches_the_cluster(client, cluster, cli_state,
-                                                            tmp_path, run_cli, error_lines):
+def test_bad_shape_is_refused_before_it_reaches_the_cluster(
+    client, cluster, cli_state, tmp_path, run_cli, error_lines
+):
     # A path that exists nowhere, here or built in, is refused before submitting:
     # no job is made, and the cluster answers as before.
     jobs_before = len(client.jobs())
-    r = run_cli("submit", *cli_state, "--wait", "--timeout", JOB_TIMEOUT, "--",
-                "plan", "/no/such/shape.png", "--grasps", GRASPS, "--max-pulls", PULLS)
+    r = run_cli(
+        "submit",
+        *cli_state,
+        "--wait",
+        "--timeout",
+        JOB_TIMEOUT,
+        "--",
+        "plan",
+        "/no/such/shape.png",
+        "--grasps",
+        GRASPS,
+        "--max-pulls",
+        PULLS,
+    )
     assert r.returncode == 2
     assert "nor a built-in shape" in r.stderr and "Traceback" not in r.stderr
     assert len(error_lines(r.stderr)) == 1
@@ -339,15 +414,17 @@ def test_bad_shape_is_refused_before_it_reaches_the_cluster(client, cluster, cli
     st = cluster_status(cluster)
     assert st.reachable and st.nodes == 1
     remote = client.submit("disc", grasps=GRASPS, max_pulls=PULLS, seed=5).result(
-        timeout=JOB_TIMEOUT)
+        timeout=JOB_TIMEOUT
+    )
     _same_choice(remote, _local("disc", seed=5))
 
 
 def test_unknown_job_id(client, cli_state, run_cli, error_lines):
     with pytest.raises(JobError, match="no job 'raysubmit_doesnotexist'"):
         client.job("raysubmit_doesnotexist")
-    expected = [f"mabgrasp: error: no job 'raysubmit_doesnotexist' on the cluster at "
-                f"{client.address}"]
+    expected = [
+        f"mabgrasp: error: no job 'raysubmit_doesnotexist' on the cluster at {client.address}"
+    ]
     for cmd in ("status", "cancel"):
         r = run_cli(cmd, "raysubmit_doesnotexist", *cli_state)
         assert r.returncode == 2, (cmd, r.stderr)
@@ -372,17 +449,25 @@ def test_token_auth_is_enforced(cluster, tmp_path, run_cli, error_lines, clean_e
 
     # Without the state file the CLI falls back to Ray's own token sources.
     nowhere = tmp_path / "no-state.json"
-    r = run_cli("jobs", "--address", url, "--state-file", nowhere,
-                env=clean_env(RAY_AUTH_TOKEN="f" * 64))
+    r = run_cli(
+        "jobs", "--address", url, "--state-file", nowhere, env=clean_env(RAY_AUTH_TOKEN="f" * 64)
+    )
     assert r.returncode == 2 and "rejected the authentication token" in r.stderr
     assert len(error_lines(r.stderr)) == 1
     # No token anywhere (a HOME without ~/.ray/auth_token): refused as well.
-    r = run_cli("jobs", "--address", url, "--state-file", nowhere,
-                env=clean_env(HOME=str(tmp_path)))
+    r = run_cli(
+        "jobs", "--address", url, "--state-file", nowhere, env=clean_env(HOME=str(tmp_path))
+    )
     assert r.returncode == 2 and "needs an authentication token" in r.stderr
     # Ray's own token variable with the right token works.
-    r = run_cli("jobs", "--address", url, "--state-file", nowhere,
-                env=clean_env(RAY_AUTH_TOKEN_PATH=cluster.token_file))
+    r = run_cli(
+        "jobs",
+        "--address",
+        url,
+        "--state-file",
+        nowhere,
+        env=clean_env(RAY_AUTH_TOKEN_PATH=cluster.token_file),
+    )
     assert r.returncode == 0, r.stderr
 
 
