@@ -47,13 +47,16 @@ def kernel_cached() -> bool:
 
 
 def _in_ray_worker() -> bool:
+    """Whether this process is a Ray worker (never initialising Ray to tell)."""
     ray = sys.modules.get("ray")
-    if ray is None:
+    if ray is None or not ray.is_initialized():
         return False
     try:
-        return ray.get_runtime_context().worker.mode == ray.WORKER_MODE
-    except Exception:
-        return False
+        from ray._private.worker import WORKER_MODE, global_worker
+
+        return global_worker.mode == WORKER_MODE
+    except Exception:  # Ray's internals moved: inside Ray, start nothing
+        return True
 
 
 def _child_env() -> dict[str, str]:

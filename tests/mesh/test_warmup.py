@@ -97,3 +97,19 @@ def test_start_only_on_a_cold_cache_and_join_waits(monkeypatch):
     warmup.join()
     assert child.waited and warmup._child is None
     warmup.join()  # nothing left to wait for
+
+
+def test_telling_a_ray_worker_never_starts_ray(monkeypatch):
+    # ray.get_runtime_context() initialises a local Ray in a plain process: the
+    # check must ask is_initialized() first and go no further when it is not.
+    import types
+
+    calls = []
+    fake = types.SimpleNamespace(
+        is_initialized=lambda: calls.append("is_initialized") or False,
+        get_runtime_context=lambda: calls.append("get_runtime_context"),
+        init=lambda *a, **k: calls.append("init"),
+    )
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    assert warmup._in_ray_worker() is False
+    assert calls == ["is_initialized"]
