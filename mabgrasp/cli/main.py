@@ -25,7 +25,7 @@ def cmd_plan(args) -> int:
     from pathlib import Path
 
     from mabgrasp.cli.config_cmd import resolve_args
-    from mabgrasp.planning.output import describe_frames, plan_json
+    from mabgrasp.planning.output import describe_frames, plan_json, shortfall_notice
 
     cfg = resolve_args(args, default_protocol="stated")
     if args.simulate:
@@ -47,6 +47,8 @@ def cmd_plan(args) -> int:
 
     problem, result, posterior = plan_spec(cfg, args.shape, progress=progress, address=args.address)
     d = plan_json(problem, result, posterior, top=args.top, pixel_size=args.pixel_size)
+    if (notice := shortfall_notice(d, problem.name)) is not None:
+        print(notice, file=sys.stderr, flush=True)
     if args.simulate:
         from mabgrasp.cli.simulate_cmd import simulate_after_plan
 
@@ -315,9 +317,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command in _COMPILING:
-            from mabgrasp.cli.compilation import compile_notice
+            from mabgrasp.cli.compilation import compile_notice, plan_compile_seconds
 
-            with compile_notice():
+            with compile_notice(plan_compile_seconds(args)):
                 return int(args.func(args) or 0)
         return int(args.func(args) or 0)
     except BrokenPipeError:

@@ -1,10 +1,11 @@
 """Plans as Ray jobs: submit ``mabgrasp plan`` to a cluster, follow it, read its result.
 
 A job runs ``mabgrasp plan SHAPE ... --json`` on the cluster. A shape given as a
-local file travels with the job: it is copied into a fresh directory that becomes
-the job's ``runtime_env`` working dir. A folder of shapes goes as one job with one
-result per shape. A built-in shape name (``mabgrasp shapes``) needs no file, and
-anything that is neither is passed as is, so it must name a file on the cluster.
+local file (an image or a mesh) travels with the job: it is copied into a fresh
+directory that becomes the job's ``runtime_env`` working dir. A folder of shapes
+goes as one job with one result per shape. A built-in shape name (``mabgrasp
+shapes``) needs no file, and anything that is neither is passed as is, so it
+must name a file on the cluster.
 
 The result is read back from the JSON line the job prints and turned into the
 same :class:`~mabgrasp.planning.planner.PlanResult` a local :func:`mabgrasp.plan` returns.
@@ -16,12 +17,12 @@ the cluster recorded in the state file when ``address`` is that cluster (see
 ``RAY_API_SERVER_ADDRESS`` or ``RAY_ADDRESS`` in the environment override
 ``address``.
 """
+
 from __future__ import annotations
 
 import contextlib
 import os
 import shlex
-import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
@@ -34,14 +35,12 @@ from mabgrasp.errors import (
     check_real,
     one_line,
 )
+from mabgrasp.jobs.job import Job
 from mabgrasp.jobs.logs import (
     _SHAPE_KEY,
     DEFAULT_ADDRESS,
     TERMINAL_STATUSES,
     JobRecord,
-    _error_line,
-    _plan_result,
-    _result_json,
 )
 from mabgrasp.jobs.request import (
     PlanRequest,
@@ -54,171 +53,16 @@ from mabgrasp.jobs.request import (
     plan_scheme,
     staged_argv,
 )
-from mabgrasp.planning.result import PlanResult
 
 __all__ = [
-    "DEFAULT_ADDRESS", "TERMINAL_STATUSES", "Client", "Job", "JobRecord", "PlanRequest",
+    "DEFAULT_ADDRESS",
+    "TERMINAL_STATUSES",
+    "Client",
+    "Job",
+    "JobRecord",
+    "PlanRequest",
     "parse_plan_argv",
 ]
-
-
-class Job:
-    """A plan job on a cluster. Get one from :meth:`Client.submit` or :meth:`Client.job`.
-
-    Parameters
-    ----------
-    client : Client
-    job_id : str
-        Submission id.
-    """
-
-    def __init__(self, client: Client, job_id: str):
-        self._client = client
-        self._id = job_id
-
-    def __repr__(self) -> str:
-        return f"Job({self._id!r}, address={self._client.address!r})"
-
-    @property
-    def id(self) -> str:
-        """Submission id (``raysubmit_...``)."""
-        return self._id
-
-    def info(self) -> JobRecord:
-        """Status, entrypoint, times and Ray's message."""
-        with self._client._errors(self._id):
-            return JobRecord._from_ray(self._client._sdk.get_job_info(self._id))
-
-    def status(self) -> str:
-        """PENDING, RUNNING, SUCCEEDED, FAILED or STOPPED.
-
-        Raises
-        ------
-        JobError
-            No such job on the cluster.
-        """
-        with self._client._errors(self._id):
-            s = self._client._sdk.get_job_status(self._id)
-        return str(getattr(s, "value", s))
-
-    def logs(self) -> str:
-        """Everything the job printed so far."""
-        with self._client._errors(self._id):
-            return self._client._sdk.get_job_logs(self._id)
-
-    def follow_logs(self) -> Iterator[str]:
-        """Yield the job's output as it comes, until the job ends."""
-        import asyncio
-
-        import aiohttp
-
-        self.status()  # a clear JobError for an unknown id, before the websocket
-        stream = self._client._sdk.tail_job_logs(self._id)
-        loop = asyncio.new_event_loop()
-        try:
-            while True:
-                try:
-                    with self._client._errors(self._id):
-                        chunk = loop.run_until_complete(stream.__anext__())
-                except StopAsyncIteration:
-                    return
-                except aiohttp.ClientError as exc:
-                    raise ClusterError(f"lost the log stream of job {self._id}: "
-                                       f"{one_line(exc)}") from None
-                yield chunk
-        finally:
-            with contextlib.suppress(Exception):
-                loop.run_until_complete(stream.aclose())
-            loop.close()
-
-    def wait(self, timeout: float | None = None) -> str:
-        """Block until the job has ended; return its final status.
-
-        Parameters
-        ----------
-        timeout : float, optional
-            Seconds; wait for ever when omitted.
-
-        Raises
-        ------
-        JobError
-            Still not ended after ``timeout`` seconds, or unknown job.
-        """
-        if timeout is not None:
-            timeout = check_real("timeout", timeout, 0.0)
-        deadline = None if timeout is None else time.monotonic() + timeout
-        pause = 0.2
-        while True:
-            status = self.status()
-            if status in TERMINAL_STATUSES:
-                return status
-            if deadline is not None and time.monotonic() >= deadline:
-                raise JobError(f"job {self._id} is still {status} after {timeout:g} s")
-            time.sleep(pause if deadline is None else
-                       max(0.0, min(pause, deadline - time.monotonic())))
-            pause = min(1.0, pause * 1.5)
-
-    def cancel(self) -> bool:
-        """Ask the cluster to stop the job. False if it had already ended."""
-        with self._client._errors(self._id):
-            return bool(self._client._sdk.stop_job(self._id))
-
-    def error(self) -> str:
-        """Why the job failed: the last error line of its logs (or Ray's message)."""
-        return _error_line(self.logs(), self.info().message)
-
-    def result_json(self, timeout: float | None = None) -> dict:
-        """Wait for the job and return the JSON object ``mabgrasp plan --json`` printed.
-
-        Raises
-        ------
-        JobError
-            The job failed (the message has the last error line of its logs), was
-            stopped, did not end within ``timeout``, or printed no plan JSON.
-        """
-        status = self.wait(timeout)
-        if status == "FAILED":
-            # A folder whose objects partly failed exits 1 with every result printed.
-            logs = self.logs()
-            d = _result_json(logs)
-            if d is not None and "results" in d:
-                return d
-            raise JobError(f"job {self._id} failed: {_error_line(logs, self.info().message)}")
-        if status == "STOPPED":
-            raise JobError(f"job {self._id} was stopped before it finished")
-        d = _result_json(self.logs())
-        if d is None:
-            raise JobError(f"job {self._id} succeeded but its logs hold no plan JSON")
-        return d
-
-    def result(self, timeout: float | None = None) -> PlanResult | list[PlanResult]:
-        """Wait for the job and return its plan, as a local :func:`mabgrasp.plan` does.
-
-        Returns
-        -------
-        PlanResult, or list of PlanResult for a folder (in the job's file order,
-        each with its file name in ``extra["shape"]``; an object that failed is
-        marked by :func:`mabgrasp.dataset.tasks.failed_result`: ``best_arm`` -1,
-        ``stop_reason`` "failed", the error in ``extra``).
-
-        Raises
-        ------
-        JobError
-            As :meth:`result_json`, or the JSON is not a plan result.
-        """
-        d = self.result_json(timeout)
-        try:
-            if "results" in d:
-                return [_plan_result(item) for item in d["results"]]
-            d = dict(d)
-            d.pop("shape", None)
-            return PlanResult.from_dict(d)
-        except (TypeError, ValueError, KeyError) as exc:
-            raise JobError(f"job {self._id} printed an unreadable result: "
-                           f"{one_line(exc)}") from None
-
-
-# --------------------------------------------------------------------------- client
 
 
 def _normalize(address: str) -> str:
@@ -258,8 +102,14 @@ class Client:
     >>> job.result(timeout=300).best_arm
     """
 
-    def __init__(self, address: str | None = None, *, token: str | None = None,
-                 state_file: str | os.PathLike[str] | None = None, timeout: float = 10.0):
+    def __init__(
+        self,
+        address: str | None = None,
+        *,
+        token: str | None = None,
+        state_file: str | os.PathLike[str] | None = None,
+        timeout: float = 10.0,
+    ):
         from mabgrasp.jobs.cluster import load_cluster
 
         timeout = check_real("timeout", timeout, 0.0, low_open=True)
@@ -323,14 +173,17 @@ class Client:
             if "invalid" in str(exc).lower() or "forbidden" in str(exc).lower():
                 msg = f"the cluster at {self._address} rejected the authentication token"
             else:
-                msg = (f"the cluster at {self._address} needs an authentication token and none "
-                       "was found: give --state-file the state file `mabgrasp cluster start` "
-                       "wrote, or set RAY_AUTH_TOKEN_PATH to the cluster's token file; or it "
-                       "has token auth disabled and this client sent one")
+                msg = (
+                    f"the cluster at {self._address} needs an authentication token and none "
+                    "was found: give --state-file the state file `mabgrasp cluster start` "
+                    "wrote, or set RAY_AUTH_TOKEN_PATH to the cluster's token file; or it "
+                    "has token auth disabled and this client sent one"
+                )
             raise AuthError(msg) from None
         except (ConnectionError, requests.RequestException) as exc:
-            raise ClusterError(f"lost the connection to {self._address} "
-                               f"({type(exc).__name__})") from None
+            raise ClusterError(
+                f"lost the connection to {self._address} ({type(exc).__name__})"
+            ) from None
         except RuntimeError as exc:
             text = str(exc)
             if job_id is not None and ("404" in text or "does not exist" in text):
@@ -341,18 +194,29 @@ class Client:
 
     # -- submitting
 
-    def submit(self, shape: str | os.PathLike[str], policy: str = "thompson", *,
-               grasps: int = 1000, max_pulls: int = 10_000, epsilon: float | None = None,
-               seed: int = 0, policy_params: Mapping | None = None,
-               extra_args: Sequence[str] = (), wait: bool = False,
-               timeout: float | None = None, num_cpus: float | None = None) -> Job:
+    def submit(
+        self,
+        shape: str | os.PathLike[str],
+        policy: str = "thompson",
+        *,
+        grasps: int = 1000,
+        max_pulls: int = 10_000,
+        epsilon: float | None = None,
+        seed: int = 0,
+        policy_params: Mapping | None = None,
+        extra_args: Sequence[str] = (),
+        wait: bool = False,
+        timeout: float | None = None,
+        num_cpus: float | None = None,
+    ) -> Job:
         """Submit one plan as a Ray job.
 
         Parameters
         ----------
         shape : str or path-like
-            Built-in shape name, image file or folder of images (shipped with the
-            job), or a path that exists on the cluster.
+            Built-in shape name, image or mesh file, or a folder of them (shipped
+            with the job), or a path that exists on the cluster. A mesh's result
+            has its 3D grasp in ``grasp`` (pose, quaternion, contacts, normals).
         policy, grasps, max_pulls, epsilon, seed
             As ``mabgrasp plan`` (``--policy``, ``--grasps``, ``--max-pulls``,
             ``--epsilon``, ``--seed``).
@@ -375,13 +239,26 @@ class Client:
         -------
         Job
         """
-        req = PlanRequest(shape=os.fspath(shape), policy=policy, grasps=grasps,
-                          max_pulls=max_pulls, epsilon=epsilon, seed=seed,
-                          policy_params=policy_params or {}, extra_args=tuple(extra_args))
+        req = PlanRequest(
+            shape=os.fspath(shape),
+            policy=policy,
+            grasps=grasps,
+            max_pulls=max_pulls,
+            epsilon=epsilon,
+            seed=seed,
+            policy_params=policy_params or {},
+            extra_args=tuple(extra_args),
+        )
         return self.submit_argv(req.argv(), wait=wait, timeout=timeout, num_cpus=num_cpus)
 
-    def submit_argv(self, argv: Sequence[str], *, wait: bool = False,
-                    timeout: float | None = None, num_cpus: float | None = None) -> Job:
+    def submit_argv(
+        self,
+        argv: Sequence[str],
+        *,
+        wait: bool = False,
+        timeout: float | None = None,
+        num_cpus: float | None = None,
+    ) -> Job:
         """Submit ``mabgrasp plan ARGV... --json`` as a Ray job.
 
         ``argv`` are ``mabgrasp plan``'s arguments (SHAPE and options), checked
@@ -417,8 +294,10 @@ class Client:
                 kwargs["runtime_env"] = {"working_dir": working_dir}
             with self._errors():
                 job_id = self._sdk.submit_job(
-                    entrypoint=entrypoint, entrypoint_num_cpus=num_cpus,
-                    metadata={_SHAPE_KEY: name}, **kwargs,
+                    entrypoint=entrypoint,
+                    entrypoint_num_cpus=num_cpus,
+                    metadata={_SHAPE_KEY: name},
+                    **kwargs,
                 )
         job = Job(self, job_id)
         if wait:

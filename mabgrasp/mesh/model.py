@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from mabgrasp.errors import ConfigError
+from mabgrasp.mesh import warmup
 from mabgrasp.mesh.camera import observed_points
 from mabgrasp.mesh.candidates import Candidates, grasp_geometry, sample_candidates
 from mabgrasp.mesh.config import MeshConfig
@@ -111,10 +112,18 @@ class MeshGraspModel(GraspModel):
         self.candidates = candidates
         self.com = np.asarray(com, dtype=np.float64)
         self.observed = observed
+        # n_grasps asked of the candidate sampler (set by build; 0: given grasps).
+        self._requested = 0
 
     @property
     def n_arms(self) -> int:
         return len(self.candidates)
+
+    @property
+    def requested_arms(self) -> int:
+        """``n_grasps`` of the build (more than :attr:`n_arms` when the antipodal
+        sampler ran dry); ``n_arms`` for a model of given grasps."""
+        return max(self.n_arms, self._requested)
 
     def grip_array(self) -> np.ndarray:
         """``half_open, min_width, pad_width, pad_height, finger_length, reach``
@@ -290,8 +299,10 @@ def _config_of(cfg: Any, options: dict[str, Any]) -> MeshConfig:
         return cfg
     if isinstance(cfg, ResolvedConfig):
         return cfg.mesh_model()
-    raise ConfigError(f"a mesh model is built from a MeshConfig or a resolved configuration, "
-                      f"got {type(cfg).__name__}")
+    raise ConfigError(
+        f"a mesh model is built from a MeshConfig or a resolved configuration, "
+        f"got {type(cfg).__name__}"
+    )
 
 
 def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGraspModel:
@@ -319,6 +330,9 @@ def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGrasp
         Unreadable or unusable mesh, bad gripper, or no candidate grasp.
     """
     config = _config_of(cfg, options)
+    # A cold numba cache: the reward kernel compiles in a second process
+    # meanwhile (mabgrasp.mesh.warmup); the first pull waits for it.
+    warmup.start()
     gripper = load_gripper(config.gripper)
     if isinstance(spec, Mesh):
         mesh = spec
@@ -360,4 +374,5 @@ def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGrasp
         mu=config.candidate_mu,
         seed=config.seed,
     )
+    model._requested = config.n_grasps
     return model

@@ -59,7 +59,16 @@ class Trace:
 
 
 #: Keys of a printed result that :meth:`PlanResult.from_dict` keeps in ``extra``.
-EXTRA_KEYS = ("schema", "pixel", "metric", "top", "sha256", "settings", "simulated")
+EXTRA_KEYS = (
+    "schema",
+    "pixel",
+    "metric",
+    "top",
+    "sha256",
+    "settings",
+    "simulated",
+    "candidates",
+)
 
 
 @dataclass
@@ -140,13 +149,15 @@ class PlanResult:
         """
         d = dict(d)
         trace = d.pop("trace", None) or {}
-        # Schema 2's additions (the model's frames), and the provenance and
-        # physics check of plan --json (mabgrasp.cli.simulate_cmd), ride along in extra.
+        # Schema 2's additions (the model's frames), the provenance and physics
+        # check of plan --json (mabgrasp.cli.simulate_cmd) and a candidate sampler's
+        # shortfall (mabgrasp.planning.output.candidate_counts) ride along in extra.
         extra = dict(d.pop("extra", None) or {})
         extra.update({k: d.pop(k) for k in EXTRA_KEYS if k in d})
-        names = {f.name for f in fields(cls)}
-        grasp = {k: d.pop(k) for k in list(d) if k not in names}
         verified = d.pop("verified", None)
+        # What is left beyond the fields is the model's grasp geometry (planar
+        # j1, j2, contacts; a 3D pose, contacts and normals): to_dict's inverse.
+        grasp = {k: d.pop(k) for k in list(d) if k not in _FIELDS}
         if verified is not None:
             verified = Verification(**verified)
         return cls(
@@ -156,3 +167,7 @@ class PlanResult:
             verified=verified,
             grasp=grasp if any(v is not None for v in grasp.values()) else None,
         )
+
+
+#: PlanResult's own fields.
+_FIELDS = frozenset(f.name for f in fields(PlanResult))
