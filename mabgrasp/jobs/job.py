@@ -11,7 +11,8 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from contextlib import AbstractContextManager
+from typing import Any, Protocol
 
 from mabgrasp.errors import ClusterError, JobError, check_real, one_line
 from mabgrasp.jobs.logs import (
@@ -23,10 +24,20 @@ from mabgrasp.jobs.logs import (
 )
 from mabgrasp.planning.result import PlanResult
 
-if TYPE_CHECKING:
-    from mabgrasp.jobs.client import Client
+__all__ = ["Job", "JobClient"]
 
-__all__ = ["Job"]
+
+class JobClient(Protocol):
+    """What a :class:`Job` needs of the client that made it
+    (:class:`mabgrasp.jobs.client.Client`): its address, Ray's job SDK and the
+    context that turns the SDK's errors into mabgrasp's."""
+
+    @property
+    def address(self) -> str: ...
+
+    _sdk: Any
+
+    def _errors(self, job_id: str | None = None) -> AbstractContextManager[None]: ...
 
 
 class Job:
@@ -34,12 +45,12 @@ class Job:
 
     Parameters
     ----------
-    client : Client
+    client : JobClient
     job_id : str
         Submission id.
     """
 
-    def __init__(self, client: Client, job_id: str):
+    def __init__(self, client: JobClient, job_id: str):
         self._client = client
         self._id = job_id
 
