@@ -4,6 +4,7 @@ image: the 3D model reached through the same command line as the planar one."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -100,7 +101,10 @@ def test_a_folder_mixing_a_mesh_and_an_image_plans_both(box_ply, tmp_path, kimia
     assert "pixel" in rows[image.name]["result"]
 
 
-OCRTOC = ROOT.parent.parent / "shared/data/meshes/ocrtoc"
+#: Beside the project, or under ``$MABGRASP_SHARED`` (as conftest.py).
+OCRTOC = (
+    Path(os.environ.get("MABGRASP_SHARED") or ROOT.parent / "shared") / "data/meshes/ocrtoc"
+)
 
 
 @pytest.fixture()

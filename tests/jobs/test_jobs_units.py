@@ -12,13 +12,6 @@ from pathlib import Path
 import pytest
 
 from mabgrasp.errors import ClusterError, ConfigError, DatasetError, ShapeError
-from mabgrasp.jobs.client import (
-    PlanRequest,
-    _error_line,
-    _locate_shape,
-    _result_json,
-    _staged,
-)
 from mabgrasp.jobs.cluster import (
     STATE_VERSION,
     ClusterConfig,
@@ -30,6 +23,8 @@ from mabgrasp.jobs.cluster import (
     stop_cluster,
     write_state,
 )
+from mabgrasp.jobs.logs import _error_line, _result_json
+from mabgrasp.jobs.request import PlanRequest, _locate_shape, _staged
 
 
 def _info(state_file: Path, **kw) -> ClusterInfo:
