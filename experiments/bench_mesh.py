@@ -142,6 +142,7 @@ def _open3d_inside(mesh, pts):
 def bench_sign(n_points: int) -> None:
     """Sign on the open scans against points whose parity seven random rays agree on."""
     from mabgrasp.mesh import sdf as sdfmod
+    from mabgrasp.mesh import sign as signmod
     from mabgrasp.mesh.loading import load_mesh
 
     print(
@@ -168,7 +169,7 @@ def bench_sign(n_points: int) -> None:
         # One axis only (z, both directions must agree), for comparison.
         g = (tri - s.origin) / s.cell
         votes = np.zeros(s.shape, np.int8)
-        sdfmod._votes_axis(g, np.asarray(s.shape, np.int64), 2, votes)
+        signmod._votes_axis(g, np.asarray(s.shape, np.int64), 2, votes)
         z_in = votes == 2
         node = np.clip(np.rint((pts - s.origin) / s.cell).astype(int), 0, np.array(s.shape) - 1)
         z_pt = z_in[tuple(node.T)]
