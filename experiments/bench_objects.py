@@ -96,7 +96,7 @@ def part_throughput(cluster: bool = False) -> None:
     import ray
 
     from mabgrasp.dataset.tasks import PlanConfig, expand_paths, make_task, plan_object
-    from mabgrasp.distributed.objects import plan_many
+    from mabgrasp.dataset.run import plan_many
     from mabgrasp.distributed.tasks import TaskRunner
 
     cfg = PlanConfig(n_grasps=1000, max_pulls=10_000, seed=0)
@@ -297,7 +297,7 @@ def part_raydata() -> None:
     import ray.data
 
     from mabgrasp.dataset.tasks import PlanConfig, expand_paths
-    from mabgrasp.distributed.objects import plan_many
+    from mabgrasp.dataset.run import plan_many
     from mabgrasp.distributed.tasks import TaskRunner
 
     cfg = PlanConfig(n_grasps=500, max_pulls=5000, seed=0)
