@@ -1,0 +1,255 @@
+"""Exact and fast checks of Thompson sampling's decision law
+(``mabgrasp/bandits/thompson.py`` and ``thompson_index.py``), written against
+the mutants that survived the mutation driver (issue 26, item 5).
+
+The law references are independent: argmax probabilities of independent
+Beta draws by numerical integration, and Russo's top-two law written out.
+The index's bookkeeping (groups, solo arms, lists) is checked against its
+definition: after any sequence of updates, every arm is filed under its own
+posterior state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import special, stats
+
+from mabgrasp.bandits import thompson_index as ti
+from mabgrasp.bandits.posterior import BetaPosterior
+from mabgrasp.bandits.thompson import ThompsonSampling, TopTwoThompson
+from mabgrasp.errors import ConfigError
+from mabgrasp.rng import generator_key
+
+
+def _argmax_law(alpha, beta):
+    x = np.linspace(0.0, 1.0, 20_001)[1:-1]
+    cdf = np.clip(special.betainc(alpha[:, None], beta[:, None], x[None, :]), 1e-300, None)
+    pdf = stats.beta.pdf(x[None, :], alpha[:, None], beta[:, None])
+    others = np.exp(np.log(cdf).sum(axis=0)[None, :] - np.log(cdf))
+    p = np.trapezoid(pdf * others, x, axis=1)
+    return p / p.sum()
+
+
+def _small_mixed():
+    """Two groups, solo arms with large and with non-integer states."""
+    alpha = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 40.0, 25.0, 2.5, 3.0, 1.5])
+    beta = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 30.0, 20.0, 1.5, 2.0, 0.7])
+    return alpha, beta
+
+
+def test_top_two_parameters_are_checked_and_kept():
+    for bad in (0.0, 1.0, -0.1):
+        with pytest.raises(ConfigError, match="beta"):
+            TopTwoThompson(bad)
+    with pytest.raises(ConfigError, match="max_tries"):
+        TopTwoThompson(0.5, 0)
+    p = TopTwoThompson(0.3, 7)
+    assert (p.beta, p.leader_prob, p.max_tries) == (0.3, 0.3, 7)
+    d = TopTwoThompson()
+    assert (d.beta, d.leader_prob, d.max_tries) == (0.5, 0.5, 100)
+    assert TopTwoThompson(0.5, 1).max_tries == 1
+    t = ThompsonSampling()
+    assert (t.leader_prob, t.max_tries, t.delta, t.name) == (1.0, 1, 1e-3, "thompson")
+    assert TopTwoThompson.name == "ttts"
+
+
+def test_fused_state_carries_the_parameters_and_the_index():
+    p = TopTwoThompson(0.3, 7)
+    p.reset(6, 100)
+    post = BetaPosterior(6)
+    st = p.fused_state(post)
+    assert (st.delta, st.leader_prob, st.max_tries) == (1e-3, 0.3, 7)
+    assert type(st.delta) is float and type(st.max_tries) is int
+    assert st.fs is p._fs and st.ist is p._ist and st.gs is p._gs and st.ladder is p._ladder
+    assert st.fs.shape == (4, 6) and st.ladder.shape == (ti._S * ti._S, ti._LADDER)
+    # A posterior of another size rebuilds the index for it.
+    st = p.fused_state(BetaPosterior(9))
+    assert st.fs.shape == (4, 9) and p._fs.shape == (4, 9)
+    q = ThompsonSampling()
+    assert q.fused_state(BetaPosterior(3)).fs.shape == (4, 3), "works before prepare"
+
+
+@pytest.mark.parametrize("cls,args", [(ThompsonSampling, ()), (TopTwoThompson, (0.4, 3))])
+def test_select_is_the_kernel_on_the_generators_key(cls, args):
+    alpha, beta = _small_mixed()
+    post = BetaPosterior.from_arrays(alpha, beta)
+    pol = cls(*args)
+    pol.reset(alpha.size, 100)
+    got = pol.select(post, np.random.default_rng(5), 40)
+    key = generator_key(np.random.default_rng(5))
+    ref = ti.ts_choose(
+        key,
+        alpha,
+        beta,
+        40,
+        -1,
+        *ti.new_state(alpha.size),
+        pol.delta,
+        pol.leader_prob,
+        pol.max_tries,
+    )
+    np.testing.assert_array_equal(got, ref)
+    assert got.dtype == np.int64
+    with pytest.raises(ConfigError, match="k"):
+        pol.select(post, np.random.default_rng(5), 0)
+
+
+def test_thompson_law_on_a_small_mixed_posterior():
+    alpha, beta = _small_mixed()
+    n = 30_000
+    got = np.bincount(
+        ti.ts_choose(np.uint64(3), alpha, beta, n, -1, *ti.new_state(10), 1e-3), minlength=10
+    )
+    p = _argmax_law(alpha, beta)
+    big = n * p > 10
+    assert stats.chisquare(got[big], got[big].sum() * p[big] / p[big].sum()).pvalue > 1e-3
+    assert got[~big].sum() <= max(30, 3 * n * p[~big].sum())
+
+
+def test_exclusion_gives_the_law_of_the_other_arms():
+    alpha, beta = _small_mixed()
+    n = 20_000
+    for ex in (5, 0, 9):
+        got = np.bincount(
+            ti.ts_choose(np.uint64(8), alpha, beta, n, ex, *ti.new_state(10), 1e-3), minlength=10
+        )
+        assert got[ex] == 0
+        rest = np.array([j for j in range(10) if j != ex])
+        p = _argmax_law(alpha[rest], beta[rest])
+        big = n * p > 10
+        g = got[rest][big]
+        assert stats.chisquare(g, g.sum() * p[big] / p[big].sum()).pvalue > 1e-3
+
+
+def test_top_two_law_with_many_tries():
+    """Russo's law: P(i) = b P_i + (1 - b) sum_{j != i} P_j P_i / (1 - P_j)."""
+    a = np.array([6.0, 4.0, 3.0, 1.0])
+    b = np.array([3.0, 3.0, 3.0, 1.0])
+    law = _argmax_law(a, b)
+    lead = 0.35
+    ref = lead * law
+    for j in range(4):
+        mask = np.arange(4) != j
+        ref[mask] += (1 - lead) * law[j] * law[mask] / (1 - law[j])
+    n = 30_000
+    got = np.bincount(
+        ti.ts_choose(np.uint64(12), a, b, n, -1, *ti.new_state(4), 1e-3, lead, 100), minlength=4
+    )
+    assert stats.chisquare(got, n * ref).pvalue > 1e-3
+    # Plain Thompson is a different law here.
+    assert stats.chisquare(got, n * law).pvalue < 1e-6
+
+
+def test_one_arm_and_draw_counts():
+    a, b = np.array([3.0]), np.array([2.0])
+    assert (
+        ti.ts_choose(np.uint64(1), a, b, 5, -1, *ti.new_state(1), 1e-3, 0.5, 10).tolist() == [0] * 5
+    )
+    out = ti.ts_choose(np.uint64(1), *_small_mixed(), 0, -1, *ti.new_state(10), 1e-3)
+    assert out.shape == (0,) and out.dtype == np.int64
+
+
+def _check_index(alpha, beta, fs, ist, gs):
+    """Every arm filed under its own state: groups hold exactly their arms."""
+    k = alpha.size
+    np.testing.assert_array_equal(fs[ti._CA], alpha)
+    np.testing.assert_array_equal(fs[ti._CB], beta)
+    meta = gs[ti._META]
+    groups = {}
+    for i in range(k):
+        a, b = alpha[i], beta[i]
+        grouped = a == int(a) and b == int(b) and a + b <= ti._S and a >= 1 and b >= 1
+        assert ist[ti._KIND, i] == (ti._GROUP if grouped else ti._SOLO)
+        if grouped:
+            groups.setdefault((int(a) - 1) * ti._S + int(b) - 1, set()).add(i)
+    active = set(gs[ti._ACTIVE, : meta[ti._NACT]].tolist())
+    assert active == set(groups)
+    for s, members in groups.items():
+        assert gs[ti._GSIZE, s] == len(members)
+        walk, i, prev = [], gs[ti._GHEAD, s], -1
+        while i >= 0:
+            assert ist[ti._GPREV, i] == prev
+            walk.append(i)
+            prev, i = i, ist[ti._GNEXT, i]
+        assert set(walk) == members and len(walk) == len(members)
+        assert gs[ti._APOS, s] >= 0 and gs[ti._ACTIVE, gs[ti._APOS, s]] == s
+    solos = set(np.flatnonzero(ist[ti._KIND] == ti._SOLO).tolist())
+    listed = ist[ti._SLIST, : meta[ti._NSOLO]].tolist()
+    assert set(listed) == solos and len(listed) == len(solos)
+    for t, i in enumerate(listed):
+        assert ist[ti._SPOS, i] == t
+
+
+def test_index_files_every_arm_under_its_state_through_updates():
+    rng = np.random.default_rng(40)
+    k = 30
+    alpha, beta = np.ones(k), np.ones(k)
+    state = ti.new_state(k)
+    fs, ist, gs, ladder = state
+    assert fs.shape == (4, k) and ist.shape == (7, k) and gs.shape == (6, ti._S * ti._S)
+    assert np.isnan(fs[:2]).all() and (ist[ti._KIND] == ti._NONE).all()
+    assert (gs[ti._GSIZE] == 0).all() and (gs[ti._META, :4] == 0).all()
+    assert (ladder[:, 0] == 0).all() and np.isnan(ladder[:, 1:]).all()
+    for step in range(300):
+        arms = rng.integers(0, k, size=int(rng.integers(1, 4)))
+        for arm in arms:
+            if rng.random() < 0.5:
+                alpha[arm] += 1
+            else:
+                beta[arm] += 1 if rng.random() < 0.8 else 0.5
+        if step % 7 == 0:
+            alpha[int(rng.integers(k))] = 70.0  # leaves the groups (a + b > 64)
+        ti.ts_choose(np.uint64(step), alpha, beta, 1, -1, fs, ist, gs, ladder, 1e-3)
+        _check_index(alpha, beta, fs, ist, gs)
+    assert gs[ti._META, ti._DECISIONS] == 300
+
+
+def test_resync_arms_matches_a_full_sync():
+    rng = np.random.default_rng(41)
+    k = 40
+    alpha = rng.integers(1, 6, k).astype(float)
+    beta = rng.integers(1, 6, k).astype(float)
+    pol = ThompsonSampling()
+    pol.reset(k, 100)
+    post = BetaPosterior.from_arrays(alpha.copy(), beta.copy())
+    ix = pol.fused_state(post)
+    ti.index_start(ix, np.uint64(1), post.alpha, post.beta)
+    _check_index(post.alpha, post.beta, ix.fs, ix.ist, ix.gs)
+    moved = np.array([31, 4, 17, 22], np.int64)
+    post.alpha[[31, 4]] += 1.0
+    post.beta[17] += 2.0  # 22 listed but unchanged
+    ti.resync_arms(ix, post.alpha, post.beta, moved, 0, 4)
+    _check_index(post.alpha, post.beta, ix.fs, ix.ist, ix.gs)
+    post.beta[9] += 1.0
+    ti.index_update(ix, 9, 0.0, post.alpha, post.beta)
+    _check_index(post.alpha, post.beta, ix.fs, ix.ist, ix.gs)
+    # A slice of the arms only: those outside it stay as they were.
+    post.alpha[[1, 2]] += 1.0
+    ti.resync_arms(ix, post.alpha, post.beta, np.array([1, 2], np.int64), 0, 1)
+    assert ix.fs[ti._CA, 1] == post.alpha[1] and ix.fs[ti._CA, 2] == post.alpha[2] - 1.0
+
+
+def test_solo_bound_is_an_upper_bound_on_the_quantile():
+    for a, b in [(40.0, 30.0), (2.5, 1.5), (70.0, 3.0), (300.0, 200.0)]:
+        for delta in (1e-3, 0.2):
+            q = ti._solo_bound(a, b, delta, a / (a + b))
+            ref = special.betainccinv(a, b, delta)
+            assert ref <= q <= ref + 1e-6
+            assert special.betaincc(a, b, q) <= delta
+
+
+def test_pick_member_skips_start_and_excluded():
+    alpha = np.ones(6)
+    beta = np.ones(6)
+    fs, ist, gs, ladder = ti.new_state(6)
+    ti._sync(alpha, beta, fs, ist, gs)
+    s = ti._state_id(1.0, 1.0)
+    assert s == 0 and ti._state_id(3.0, 2.0) == 2 * ti._S + 1
+    order = []
+    i = gs[ti._GHEAD, s]
+    while i >= 0:
+        order.append(int(i))
+        i = ist[ti._GNEXT, i]
+    picks = [ti._pick_member(gs, ist, s, r, order[1], order[3]) for r in range(4)]
+    assert picks == [order[0], order[2], order[4], order[5]]
