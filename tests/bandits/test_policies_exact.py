@@ -26,6 +26,11 @@ from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.errors import ConfigError
 
 
+def _named(word: str) -> str:
+    """A pattern matching ``word`` as a whole word (not inside ``XXwordXX``)."""
+    return rf"(?<![A-Za-z]){word}(?![A-Za-z])"
+
+
 def _post_with_means(means, n=100):
     """A posterior whose sample means are ``means`` (``n`` pulls an arm)."""
     m = np.asarray(means, float)
@@ -84,13 +89,13 @@ def test_uniform_allocation_is_uniform_and_unbounded():
     # Chi-square with 5 dof: 20.5 is its 0.999 quantile.
     assert ((counts - 10_000) ** 2 / 10_000).sum() < 20.5
     assert pol.select(post, np.random.default_rng(0)).shape == (1,)
-    with pytest.raises(ConfigError, match="k"):
+    with pytest.raises(ConfigError, match=_named("k")):
         pol.select(post, np.random.default_rng(0), 0)
 
 
 @pytest.mark.parametrize("period,fraction", [(0, 0.1), (10, 0.0), (10, 1.0), (10, -0.2)])
 def test_pruning_rejects_bad_parameters(period, fraction):
-    with pytest.raises(ConfigError, match="period" if period < 1 else "fraction"):
+    with pytest.raises(ConfigError, match=_named("period" if period < 1 else "fraction")):
         IterativePruning(period, fraction)
 
 
@@ -246,9 +251,9 @@ class _Table:
 
 
 def test_gittins_policy_pulls_the_highest_indices_and_refreshes_pulled_arms():
-    with pytest.raises(ConfigError, match="gamma"):
+    with pytest.raises(ConfigError, match=_named("gamma")):
         GittinsIndexPolicy(1.0)
-    with pytest.raises(ConfigError, match="gamma"):
+    with pytest.raises(ConfigError, match=_named("gamma")):
         GittinsIndexPolicy(0.0)
     tab = _Table()
     pol = GittinsIndexPolicy(0.9, table=tab)
@@ -282,3 +287,53 @@ def test_gittins_policy_pulls_the_highest_indices_and_refreshes_pulled_arms():
     # A new run starts without the old index.
     pol.reset(5, 100)
     assert pol._index is None and pol.table is tab
+
+
+def test_names_options_and_state_keys():
+    """What the registry, the front ends and checkpoints read off the classes."""
+    from mabgrasp.bandits.registry import make_policy
+
+    assert [
+        c.name for c in (UniformAllocation, IterativePruning, SequentialHalving, GittinsIndexPolicy)
+    ] == ["uniform", "pruning", "halving", "gittins"]
+    assert type(make_policy("uniform")) is UniformAllocation
+    assert type(make_policy("pruning")) is IterativePruning
+    assert type(make_policy("halving")) is SequentialHalving
+    assert IterativePruning.options == ("period", "fraction")
+    assert GittinsIndexPolicy.options == ("gamma",) and Policy.options == ()
+    assert GittinsIndexPolicy.state_keys == () and Policy.state_keys == ()
+    p = Policy()
+    p.reset(3)
+    assert p.state_dict() == {}
+    p.load_state_dict({})
+
+
+def test_halving_resumes_from_its_state_mid_round():
+    post = _post_with_means([0.9, 0.2, 0.4, 0.3, 0.8, 0.1])
+    a = SequentialHalving()
+    a.reset(6, 90, seed=4)
+    a.observe(a.select(post, np.random.default_rng(0), 20), np.zeros(20), post)
+    st = a.state_dict()
+    assert set(st) == {"alive", "_round", "_queue", "_pos", "_rng_state"}
+    b = SequentialHalving()
+    b.reset(6, 90, seed=4)
+    b.load_state_dict(st)
+    for _ in range(6):
+        x, y = a.select(post, None, 7), b.select(post, None, 7)
+        np.testing.assert_array_equal(x, y)
+        a.observe(x, np.zeros(7), post)
+        b.observe(y, np.zeros(7), post)
+        np.testing.assert_array_equal(a.alive, b.alive)
+    assert a._round == b._round >= 1
+
+
+def test_single_draw_by_default_and_a_drop_of_one():
+    post = _post_with_means([0.5, 0.1, 0.9, 0.3, 0.7])
+    rng = np.random.default_rng(0)
+    for pol in (IterativePruning(period=1, fraction=0.1), SequentialHalving(), UniformAllocation()):
+        pol.reset(5, 100)
+        assert pol.select(post, rng).shape == (1,)
+    pol = IterativePruning(period=1, fraction=0.1)
+    pol.reset(5, 100)
+    pol.observe(np.array([0]), np.zeros(1), post)  # ceil(0.5) = 1
+    assert np.flatnonzero(~pol.alive).tolist() == [1]
