@@ -243,7 +243,12 @@ def main(argv=None) -> int:
     ap.add_argument("module", type=Path, help="source file to mutate (repository-relative)")
     ap.add_argument("--tests", nargs="+", default=[], help="pytest node ids to run")
     ap.add_argument("--out", type=Path, help="JSON results file")
-    ap.add_argument("--timeout", type=float, default=0.0, help="seconds (default 5x baseline+5)")
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        default=0.0,
+        help="seconds (default 5x baseline + 5, at least 3x + 5)",
+    )
     ap.add_argument("--only", type=int, nargs="*", help="run only these mutant ids")
     ap.add_argument("--sample", type=int, default=0, help="run a random sample of this size")
     ap.add_argument("--seed", type=int, default=0, help="seed of --sample")
@@ -309,7 +314,8 @@ def main(argv=None) -> int:
         if not covered:
             print(f"the tests never run {a.module} (imported from elsewhere?)", file=sys.stderr)
             return 2
-        timeout = a.timeout or 5.0 * base + 5.0
+        # Never below 3x the unmutated run: a slow survivor must not pass for a kill.
+        timeout = max(a.timeout, 3.0 * base + 5.0) if a.timeout else 5.0 * base + 5.0
         print(
             f"{len(mutants)} of {n_all} mutants; baseline {base:.1f} s; timeout {timeout:.0f} s",
             flush=True,
