@@ -17,7 +17,7 @@ from scipy import special, stats
 
 from mabgrasp.bandits import thompson_index as ti
 from mabgrasp.bandits.posterior import BetaPosterior
-from mabgrasp.bandits.thompson import ThompsonSampling, TopTwoThompson
+from mabgrasp.bandits.thompson import ThompsonIndex, ThompsonSampling, TopTwoThompson
 from mabgrasp.errors import ConfigError
 from mabgrasp.rng import generator_key
 
@@ -40,9 +40,9 @@ def _small_mixed():
 
 def test_top_two_parameters_are_checked_and_kept():
     for bad in (0.0, 1.0, -0.1):
-        with pytest.raises(ConfigError, match="beta"):
+        with pytest.raises(ConfigError, match=r"(?<![A-Za-z])beta(?![A-Za-z])"):
             TopTwoThompson(bad)
-    with pytest.raises(ConfigError, match="max_tries"):
+    with pytest.raises(ConfigError, match=r"(?<![A-Za-z])max_tries(?![A-Za-z])"):
         TopTwoThompson(0.5, 0)
     p = TopTwoThompson(0.3, 7)
     assert (p.beta, p.leader_prob, p.max_tries) == (0.3, 0.3, 7)
@@ -253,3 +253,61 @@ def test_pick_member_skips_start_and_excluded():
         i = ist[ti._GNEXT, i]
     picks = [ti._pick_member(gs, ist, s, r, order[1], order[3]) for r in range(4)]
     assert picks == [order[0], order[2], order[4], order[5]]
+
+
+def test_fused_form_is_the_index_kernels():
+    for cls in (ThompsonSampling, TopTwoThompson):
+        ff = cls.fused_form
+        assert ff.state is ThompsonIndex
+        assert (ff.start, ff.decide, ff.update) == (
+            ti.index_start,
+            ti.index_decide,
+            ti.index_update,
+        )
+
+
+def test_a_new_posterior_size_keeps_the_budget():
+    p = ThompsonSampling()
+    p.reset(6, 123)
+    p.fused_state(BetaPosterior(9))
+    assert p.n_arms == 9 and p.budget == 123
+
+
+@pytest.mark.parametrize("cls,args", [(ThompsonSampling, ()), (TopTwoThompson, (0.4, 3))])
+def test_the_index_persists_across_calls_and_through_its_state(cls, args):
+    """Calls share one index (it steers which draws are made): the same arms as
+    the kernel on one persistent state, and as a policy resumed from state_dict."""
+    alpha, beta = _small_mixed()
+    post = BetaPosterior.from_arrays(alpha.copy(), beta.copy())
+    pol = cls(*args)
+    pol.reset(10, 1000)
+    state = ti.new_state(10)
+    rng, rng_ref = np.random.default_rng(9), np.random.default_rng(9)
+    upd = np.random.default_rng(10)
+    got, ref = [], []
+    for _ in range(30):
+        got.append(pol.select(post, rng, 3))
+        ref.append(
+            ti.ts_choose(
+                generator_key(rng_ref),
+                post.alpha,
+                post.beta,
+                3,
+                -1,
+                *state,
+                pol.delta,
+                pol.leader_prob,
+                pol.max_tries,
+            )
+        )
+        arm = int(got[-1][0])
+        post.update(np.array([arm]), np.array([float(upd.random() < 0.6)]))
+    np.testing.assert_array_equal(np.concatenate(got), np.concatenate(ref))
+    st = pol.state_dict()
+    assert set(st) == {"_fs", "_ist", "_gs"}
+    other = cls(*args)
+    other.reset(10, 1000)
+    other.load_state_dict(st)
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    for _ in range(10):
+        np.testing.assert_array_equal(pol.select(post, a, 4), other.select(post, b, 4))
