@@ -231,6 +231,26 @@ def test_no_friction_never_closes():
     assert not cl.fc_nguyen(x1, n1, x1.copy(), n2, 0.5), "coincident contacts"
 
 
+def test_nguyen_is_both_normals_within_the_friction_angle():
+    """Generic pairs: closed iff the contact line makes an angle below
+    atan(mu) with n1 and with -n2 (angles by arccos, away from the boundary)."""
+    rng = np.random.default_rng(26)
+    seen = set()
+    for _ in range(200):
+        x1, n1, x2, n2 = _pair(rng, rng.uniform(0.1, 1.0))
+        mu = rng.uniform(0.1, 1.5)
+        v = (x2 - x1) / np.linalg.norm(x2 - x1)
+        a1 = math.acos(np.clip(v @ n1, -1, 1))
+        a2 = math.acos(np.clip(-v @ n2, -1, 1))
+        half = math.atan(mu)
+        if min(abs(a1 - half), abs(a2 - half)) < 1e-6:
+            continue
+        ref = a1 < half and a2 < half
+        assert cl.fc_nguyen(x1, n1, x2, n2, mu) == ref
+        seen.add(ref)
+    assert seen == {True, False}
+
+
 def test_nguyen_is_strict_at_the_cone_half_angle():
     """The line at angle ``th`` to both normals closes iff ``tan th < mu``."""
     x1, x2 = np.zeros(3), np.array([0.05, 0.0, 0.0])
