@@ -12,7 +12,10 @@ and runs the given tests on each, one mutant at a time:
   ``py_func`` attribute of numba's dispatchers), so a mutant costs the tests'
   run time, not a recompile; the rest of the package is compiled as usual
   (cached after the first, unmutated run). Tests that reach the module from
-  other compiled code cannot run this way: the unmutated run must pass;
+  other compiled code cannot run this way: the unmutated run must pass.
+  ``--jit`` compiles the mutated module too, for modules whose plain-Python
+  run differs (``thompson_index``: its uint64 stream seeds cross into
+  compiled code as Python ints), at a recompile per mutant;
 * a mutant on a line the tests never execute is "no tests" (not run, not
   killed); one whose tests run past ``--timeout`` seconds is killed by timeout.
 
@@ -250,6 +253,11 @@ def main(argv=None) -> int:
         help="seconds (default 5x baseline + 5, at least 3x + 5)",
     )
     ap.add_argument("--only", type=int, nargs="*", help="run only these mutant ids")
+    ap.add_argument(
+        "--jit",
+        action="store_true",
+        help="compile the mutated module too (for modules whose plain-Python run differs)",
+    )
     ap.add_argument("--sample", type=int, default=0, help="run a random sample of this size")
     ap.add_argument("--seed", type=int, default=0, help="seed of --sample")
     ap.add_argument("--show", choices=["survived", "no tests", "all"], help="print from --out")
@@ -273,7 +281,7 @@ def main(argv=None) -> int:
 
         pick = sorted(random.Random(a.seed).sample(range(len(mutants)), a.sample))
         mutants = [mutants[i] for i in pick]
-    _patch_numba(".".join(a.module.with_suffix("").parts))
+    _patch_numba("" if a.jit else ".".join(a.module.with_suffix("").parts))
     assert "mabgrasp" not in sys.modules
     import numpy  # noqa: F401  (imported once, before the forks)
     import pytest  # noqa: F401
@@ -311,6 +319,8 @@ def main(argv=None) -> int:
             print(f"the tests fail on the unmutated code ({verdict})", file=sys.stderr)
             return 2
         covered = set(json.loads((work / ".covered.json").read_text()))
+        if a.jit:  # compiled code is not traced: every line counts as run
+            covered = set(range(1, original.count("\n") + 2))
         if not covered:
             print(f"the tests never run {a.module} (imported from elsewhere?)", file=sys.stderr)
             return 2
@@ -327,6 +337,9 @@ def main(argv=None) -> int:
                 status, dt = "no tests", 0.0
             else:
                 target.write_text(m["code"])
+                # numba's cache of the module (keyed by its file's stamp) goes too.
+                for f in target.parent.glob(f"__pycache__/{target.stem}.*.nb[ic]"):
+                    f.unlink()
                 status, dt = _run(work, a.tests, timeout)
                 target.write_text(original)
             results.append({k: m[k] for k in ("id", "line", "old", "new")} | {"status": status})
