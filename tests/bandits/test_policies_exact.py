@@ -171,8 +171,16 @@ def test_halving_round_count(k, rounds):
 
 
 def test_halving_needs_a_budget():
-    with pytest.raises(ConfigError, match="budget"):
+    with pytest.raises(
+        ConfigError, match=r"^sequential halving needs a pull budget \(max_pulls\)$"
+    ):
         SequentialHalving().reset(4, None)
+    pol = SequentialHalving()
+    pol.reset(4, 10)
+    assert pol.alive.dtype == np.bool_, "checkpoints carry a bool mask"
+    pol = IterativePruning()
+    pol.reset(4, 10)
+    assert pol.alive.dtype == np.bool_
 
 
 def test_halving_schedule_on_a_small_case():
