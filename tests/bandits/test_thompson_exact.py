@@ -91,6 +91,7 @@ def test_select_is_the_kernel_on_the_generators_key(cls, args):
     )
     np.testing.assert_array_equal(got, ref)
     assert got.dtype == np.int64
+    assert pol.select(post, np.random.default_rng(5)).shape == (1,), "one arm by default"
     with pytest.raises(ConfigError, match="k"):
         pol.select(post, np.random.default_rng(5), 0)
 
