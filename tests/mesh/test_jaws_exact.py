@@ -174,3 +174,56 @@ def test_close_jaws_reads_the_perturbed_surface():
     code, out = _close(g, (0.0, 0.0, 0.0))
     assert code == 0
     np.testing.assert_allclose(out[[0, 3]], (-HALF_BOX + 0.001, HALF_BOX - 0.001), atol=1e-6)
+
+
+def test_each_origin_component_is_its_own():
+    """A grid whose origin differs per axis: the plane and the grid's edges
+    are read with the right component."""
+    origin = np.array([-0.04, -0.05, -0.03])
+    x, y, z = np.meshgrid(*(origin[i] + CELL * np.arange(N) for i in range(3)), indexing="ij")
+    vals = (0.3 * x - 0.5 * y + 0.8 * z + 0.01).astype(np.float32)
+    hi = origin + CELL * (N - 1)
+    g = jaws.Surface(
+        vals,
+        origin,
+        CELL,
+        1.0 / CELL,
+        hi,
+        False,
+        np.zeros((2, 2, 2), np.float32),
+        origin.copy(),
+        1.0,
+    )
+    rng = np.random.default_rng(52)
+    for p in rng.uniform(origin + 0.001, hi - 0.001, (20, 3)):
+        ref = 0.3 * p[0] - 0.5 * p[1] + 0.8 * p[2] + 0.01
+        assert jaws.field_at(g, *p) == pytest.approx(ref, abs=1e-8)
+    # Lines that start exactly on the grid's lower y face and upper z face, in
+    # an object there: on the face is still inside the grid.
+    slab = _surface(np.where(_nodes()[1] < -0.03, -1.0, 1.0) * 0.01)
+    assert not jaws._free_line(slab, 0.0, ORIGIN[1], 0.0, 0.0, 1.0, 0.0, 0.005)
+    top = _surface(np.where(_nodes()[2] > 0.03, -1.0, 1.0) * 0.01)
+    assert not jaws._free_line(top, 0.0, 0.0, ORIGIN[2] + CELL * (N - 1), 0.0, 0.0, -1.0, 0.005)
+
+
+def test_the_finger_tips_and_the_outer_palm_lines_are_checked():
+    g = _surface(_cube())
+    # Only the finger's tip region (z from c to c + pad_height / 2) meets the
+    # cube's bottom face: a collision, though the rest of the finger is clear.
+    assert _close(g, (0.021, 0.0, -0.012))[0] == 1
+    # Only the outer palm line at c - outer a (x = 0.007) passes through the
+    # cube; the fingers (x = 0.012) and the middle line (x = 0.042) do not.
+    assert _close(g, (0.042, 0.0, 0.035))[0] == 1
+
+
+def test_close_jaws_along_a_tilted_axis():
+    g = _surface(_cube())
+    th = np.radians(20.0)
+    a = (np.cos(th), 0.0, np.sin(th))
+    b = (-np.sin(th), 0.0, np.cos(th))
+    code, out = _close(g, (0.0, 0.0, 0.0), a=a, b=b)
+    assert code == 0
+    z = HALF_BOX * np.tan(th)
+    np.testing.assert_allclose(out[:3], (-HALF_BOX, 0.0, -z), atol=1e-6)
+    np.testing.assert_allclose(out[3:6], (HALF_BOX, 0.0, z), atol=1e-6)
+    np.testing.assert_allclose(out[6:9], (1.0, 0.0, 0.0), atol=1e-5)
