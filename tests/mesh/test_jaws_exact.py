@@ -194,6 +194,9 @@ def test_each_origin_component_is_its_own():
         origin.copy(),
         1.0,
     )
+    # Inside the grid below y = origin[2] (-0.03), in the object: not free.
+    assert jaws.field_at(g, -0.035, -0.045, -0.029) < 0.0
+    assert not jaws._free_line(g, -0.035, -0.045, -0.029, 1.0, 0.0, 0.0, 0.001)
     rng = np.random.default_rng(52)
     for p in rng.uniform(origin + 0.001, hi - 0.001, (20, 3)):
         ref = 0.3 * p[0] - 0.5 * p[1] + 0.8 * p[2] + 0.01
@@ -214,6 +217,9 @@ def test_the_finger_tips_and_the_outer_palm_lines_are_checked():
     # Only the outer palm line at c - outer a (x = 0.007) passes through the
     # cube; the fingers (x = 0.012) and the middle line (x = 0.042) do not.
     assert _close(g, (0.042, 0.0, 0.035))[0] == 1
+    # The same along y (each component of the lines' starts is used).
+    assert _close(g, (0.0, 0.042, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
+    assert _close(g, (0.0, -0.042, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
 
 
 def test_close_jaws_along_a_tilted_axis():
