@@ -67,6 +67,7 @@ nav:
   - Datasets and the result store: datasets.md
   - Clusters and jobs: clusters.md
   - Benchmarks: benchmarks.md
+  - Testing: testing.md
   - Correlated grasps: correlated.md
   - Physics check: physics.md
   - Design: design.md
