@@ -217,6 +217,10 @@ def test_the_finger_tips_and_the_outer_palm_lines_are_checked():
     # Only the outer palm line at c - outer a (x = 0.007) passes through the
     # cube; the fingers (x = 0.012) and the middle line (x = 0.042) do not.
     assert _close(g, (0.042, 0.0, 0.035))[0] == 1
+    # The finger's tip above the cube, its body through the top face: the
+    # lines run from the tip back along -b; approach along +z, then along +y.
+    assert _close(g, (0.021, 0.0, 0.012))[0] == 1
+    assert _close(g, (0.021, 0.012, 0.0), b=(0.0, 1.0, 0.0))[0] == 1
     # The same along y (each component of the lines' starts is used).
     assert _close(g, (0.0, 0.042, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
     assert _close(g, (0.0, -0.042, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
