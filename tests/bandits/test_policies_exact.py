@@ -297,7 +297,7 @@ def test_gittins_policy_pulls_the_highest_indices_and_refreshes_pulled_arms():
     assert pol._index is None and pol.table is tab
 
 
-def test_names_options_and_state_keys():
+def test_names_config_defaults_and_state_keys():
     """What the registry, the front ends and checkpoints read off the classes."""
     from mabgrasp.bandits.registry import make_policy
 
@@ -307,8 +307,11 @@ def test_names_options_and_state_keys():
     assert type(make_policy("uniform")) is UniformAllocation
     assert type(make_policy("pruning")) is IterativePruning
     assert type(make_policy("halving")) is SequentialHalving
-    assert IterativePruning.options == ("period", "fraction")
-    assert GittinsIndexPolicy.options == ("gamma",) and Policy.options == ()
+    assert IterativePruning.config_defaults == (
+        ("period", "experiment.prune_period"),
+        ("fraction", "experiment.prune_fraction"),
+    )
+    assert Policy.config_defaults == () and GittinsIndexPolicy.config_defaults == ()
     assert GittinsIndexPolicy.state_keys == () and Policy.state_keys == ()
     p = Policy()
     p.reset(3)

@@ -16,6 +16,7 @@ import pytest
 from scipy import special, stats
 
 from mabgrasp.bandits import thompson_index as ti
+from mabgrasp.bandits import thompson_state as tst
 from mabgrasp.bandits.posterior import BetaPosterior
 from mabgrasp.bandits.thompson import ThompsonIndex, ThompsonSampling, TopTwoThompson
 from mabgrasp.errors import ConfigError
@@ -62,12 +63,15 @@ def test_fused_state_carries_the_parameters_and_the_index():
     assert (st.delta, st.leader_prob, st.max_tries) == (1e-3, 0.3, 7)
     assert type(st.delta) is float and type(st.max_tries) is int
     assert st.fs is p._fs and st.ist is p._ist and st.gs is p._gs and st.ladder is p._ladder
-    assert st.fs.shape == (4, 6) and st.ladder.shape == (ti._S * ti._S, ti._LADDER)
-    # A posterior of another size rebuilds the index for it.
+    assert st.fs.shape == (4, 6) and st.ladder.shape == (tst._S * tst._S, tst._LADDER)
+    # A posterior of another size is refused until the policy is reset for it.
+    with pytest.raises(ConfigError, match="prepare"):
+        p.fused_state(BetaPosterior(9))
+    p.reset(9, 100)
     st = p.fused_state(BetaPosterior(9))
     assert st.fs.shape == (4, 9) and p._fs.shape == (4, 9)
-    q = ThompsonSampling()
-    assert q.fused_state(BetaPosterior(3)).fs.shape == (4, 3), "works before prepare"
+    with pytest.raises(ConfigError, match="prepare"):
+        ThompsonSampling().fused_state(BetaPosterior(3))
 
 
 @pytest.mark.parametrize("cls,args", [(ThompsonSampling, ()), (TopTwoThompson, (0.4, 3))])
@@ -84,7 +88,7 @@ def test_select_is_the_kernel_on_the_generators_key(cls, args):
         beta,
         40,
         -1,
-        *ti.new_state(alpha.size),
+        *tst.new_state(alpha.size),
         pol.delta,
         pol.leader_prob,
         pol.max_tries,
@@ -100,7 +104,7 @@ def test_thompson_law_on_a_small_mixed_posterior():
     alpha, beta = _small_mixed()
     n = 30_000
     got = np.bincount(
-        ti.ts_choose(np.uint64(3), alpha, beta, n, -1, *ti.new_state(10), 1e-3), minlength=10
+        ti.ts_choose(np.uint64(3), alpha, beta, n, -1, *tst.new_state(10), 1e-3), minlength=10
     )
     p = _argmax_law(alpha, beta)
     big = n * p > 10
@@ -113,7 +117,7 @@ def test_exclusion_gives_the_law_of_the_other_arms():
     n = 20_000
     for ex in (5, 0, 9):
         got = np.bincount(
-            ti.ts_choose(np.uint64(8), alpha, beta, n, ex, *ti.new_state(10), 1e-3), minlength=10
+            ti.ts_choose(np.uint64(8), alpha, beta, n, ex, *tst.new_state(10), 1e-3), minlength=10
         )
         assert got[ex] == 0
         rest = np.array([j for j in range(10) if j != ex])
@@ -135,7 +139,7 @@ def test_top_two_law_with_many_tries():
         ref[mask] += (1 - lead) * law[j] * law[mask] / (1 - law[j])
     n = 30_000
     got = np.bincount(
-        ti.ts_choose(np.uint64(12), a, b, n, -1, *ti.new_state(4), 1e-3, lead, 100), minlength=4
+        ti.ts_choose(np.uint64(12), a, b, n, -1, *tst.new_state(4), 1e-3, lead, 100), minlength=4
     )
     assert stats.chisquare(got, n * ref).pvalue > 1e-3
     # Plain Thompson is a different law here.
@@ -145,52 +149,53 @@ def test_top_two_law_with_many_tries():
 def test_one_arm_and_draw_counts():
     a, b = np.array([3.0]), np.array([2.0])
     assert (
-        ti.ts_choose(np.uint64(1), a, b, 5, -1, *ti.new_state(1), 1e-3, 0.5, 10).tolist() == [0] * 5
+        ti.ts_choose(np.uint64(1), a, b, 5, -1, *tst.new_state(1), 1e-3, 0.5, 10).tolist()
+        == [0] * 5
     )
-    out = ti.ts_choose(np.uint64(1), *_small_mixed(), 0, -1, *ti.new_state(10), 1e-3)
+    out = ti.ts_choose(np.uint64(1), *_small_mixed(), 0, -1, *tst.new_state(10), 1e-3)
     assert out.shape == (0,) and out.dtype == np.int64
 
 
 def _check_index(alpha, beta, fs, ist, gs):
     """Every arm filed under its own state: groups hold exactly their arms."""
     k = alpha.size
-    np.testing.assert_array_equal(fs[ti._CA], alpha)
-    np.testing.assert_array_equal(fs[ti._CB], beta)
-    meta = gs[ti._META]
+    np.testing.assert_array_equal(fs[tst._CA], alpha)
+    np.testing.assert_array_equal(fs[tst._CB], beta)
+    meta = gs[tst._META]
     groups = {}
     for i in range(k):
         a, b = alpha[i], beta[i]
-        grouped = a == int(a) and b == int(b) and a + b <= ti._S and a >= 1 and b >= 1
-        assert ist[ti._KIND, i] == (ti._GROUP if grouped else ti._SOLO)
+        grouped = a == int(a) and b == int(b) and a + b <= tst._S and a >= 1 and b >= 1
+        assert ist[tst._KIND, i] == (tst._GROUP if grouped else tst._SOLO)
         if grouped:
-            groups.setdefault((int(a) - 1) * ti._S + int(b) - 1, set()).add(i)
-    active = set(gs[ti._ACTIVE, : meta[ti._NACT]].tolist())
+            groups.setdefault((int(a) - 1) * tst._S + int(b) - 1, set()).add(i)
+    active = set(gs[tst._ACTIVE, : meta[tst._NACT]].tolist())
     assert active == set(groups)
     for s, members in groups.items():
-        assert gs[ti._GSIZE, s] == len(members)
-        walk, i, prev = [], gs[ti._GHEAD, s], -1
+        assert gs[tst._GSIZE, s] == len(members)
+        walk, i, prev = [], gs[tst._GHEAD, s], -1
         while i >= 0:
-            assert ist[ti._GPREV, i] == prev
+            assert ist[tst._GPREV, i] == prev
             walk.append(i)
-            prev, i = i, ist[ti._GNEXT, i]
+            prev, i = i, ist[tst._GNEXT, i]
         assert set(walk) == members and len(walk) == len(members)
-        assert gs[ti._APOS, s] >= 0 and gs[ti._ACTIVE, gs[ti._APOS, s]] == s
-    solos = set(np.flatnonzero(ist[ti._KIND] == ti._SOLO).tolist())
-    listed = ist[ti._SLIST, : meta[ti._NSOLO]].tolist()
+        assert gs[tst._APOS, s] >= 0 and gs[tst._ACTIVE, gs[tst._APOS, s]] == s
+    solos = set(np.flatnonzero(ist[tst._KIND] == tst._SOLO).tolist())
+    listed = ist[tst._SLIST, : meta[tst._NSOLO]].tolist()
     assert set(listed) == solos and len(listed) == len(solos)
     for t, i in enumerate(listed):
-        assert ist[ti._SPOS, i] == t
+        assert ist[tst._SPOS, i] == t
 
 
 def test_index_files_every_arm_under_its_state_through_updates():
     rng = np.random.default_rng(40)
     k = 30
     alpha, beta = np.ones(k), np.ones(k)
-    state = ti.new_state(k)
+    state = tst.new_state(k)
     fs, ist, gs, ladder = state
-    assert fs.shape == (4, k) and ist.shape == (7, k) and gs.shape == (6, ti._S * ti._S)
-    assert np.isnan(fs[:2]).all() and (ist[ti._KIND] == ti._NONE).all()
-    assert (gs[ti._GSIZE] == 0).all() and (gs[ti._META, :4] == 0).all()
+    assert fs.shape == (4, k) and ist.shape == (7, k) and gs.shape == (6, tst._S * tst._S)
+    assert np.isnan(fs[:2]).all() and (ist[tst._KIND] == tst._NONE).all()
+    assert (gs[tst._GSIZE] == 0).all() and (gs[tst._META, :4] == 0).all()
     assert (ladder[:, 0] == 0).all() and np.isnan(ladder[:, 1:]).all()
     for step in range(300):
         arms = rng.integers(0, k, size=int(rng.integers(1, 4)))
@@ -203,7 +208,7 @@ def test_index_files_every_arm_under_its_state_through_updates():
             alpha[int(rng.integers(k))] = 70.0  # leaves the groups (a + b > 64)
         ti.ts_choose(np.uint64(step), alpha, beta, 1, -1, fs, ist, gs, ladder, 1e-3)
         _check_index(alpha, beta, fs, ist, gs)
-    assert gs[ti._META, ti._DECISIONS] == 300
+    assert gs[tst._META, tst._DECISIONS] == 300
 
 
 def test_resync_arms_matches_a_full_sync():
@@ -228,7 +233,7 @@ def test_resync_arms_matches_a_full_sync():
     # A slice of the arms only: those outside it stay as they were.
     post.alpha[[1, 2]] += 1.0
     ti.resync_arms(ix, post.alpha, post.beta, np.array([1, 2], np.int64), 0, 1)
-    assert ix.fs[ti._CA, 1] == post.alpha[1] and ix.fs[ti._CA, 2] == post.alpha[2] - 1.0
+    assert ix.fs[tst._CA, 1] == post.alpha[1] and ix.fs[tst._CA, 2] == post.alpha[2] - 1.0
 
 
 def test_solo_bound_is_an_upper_bound_on_the_quantile():
@@ -243,15 +248,15 @@ def test_solo_bound_is_an_upper_bound_on_the_quantile():
 def test_pick_member_skips_start_and_excluded():
     alpha = np.ones(6)
     beta = np.ones(6)
-    fs, ist, gs, ladder = ti.new_state(6)
-    ti._sync(alpha, beta, fs, ist, gs)
-    s = ti._state_id(1.0, 1.0)
-    assert s == 0 and ti._state_id(3.0, 2.0) == 2 * ti._S + 1
+    fs, ist, gs, ladder = tst.new_state(6)
+    tst._sync(alpha, beta, fs, ist, gs)
+    s = tst._state_id(1.0, 1.0)
+    assert s == 0 and tst._state_id(3.0, 2.0) == 2 * tst._S + 1
     order = []
-    i = gs[ti._GHEAD, s]
+    i = gs[tst._GHEAD, s]
     while i >= 0:
         order.append(int(i))
-        i = ist[ti._GNEXT, i]
+        i = ist[tst._GNEXT, i]
     picks = [ti._pick_member(gs, ist, s, r, order[1], order[3]) for r in range(4)]
     assert picks == [order[0], order[2], order[4], order[5]]
 
@@ -267,9 +272,14 @@ def test_fused_form_is_the_index_kernels():
         )
 
 
-def test_a_new_posterior_size_keeps_the_budget():
+def test_a_new_posterior_size_is_refused_until_reset():
+    """A posterior of another size is an error naming prepare(), never a silent
+    re-index; a reset for the new size keeps the budget it is given."""
     p = ThompsonSampling()
     p.reset(6, 123)
+    with pytest.raises(ConfigError, match="prepare"):
+        p.fused_state(BetaPosterior(9))
+    p.reset(9, 123)
     p.fused_state(BetaPosterior(9))
     assert p.n_arms == 9 and p.budget == 123
 
@@ -282,7 +292,7 @@ def test_the_index_persists_across_calls_and_through_its_state(cls, args):
     post = BetaPosterior.from_arrays(alpha.copy(), beta.copy())
     pol = cls(*args)
     pol.reset(10, 1000)
-    state = ti.new_state(10)
+    state = tst.new_state(10)
     rng, rng_ref = np.random.default_rng(9), np.random.default_rng(9)
     upd = np.random.default_rng(10)
     got, ref = [], []

@@ -112,8 +112,8 @@ def test_free_line_sees_the_object_and_the_grids_edge():
     assert not jaws._free_line(g, 0.0, 0.0, -0.03, 0.0, 0.0, 1.0, 0.03)
 
 
-#: half_open, min_width, pad_width, pad_height, finger_length, reach, pad_depth
-GRIP = np.array([0.03, 0.005, 0.01, 0.01, 0.02, 0.1, 0.005])
+#: half_open, min_width, pad_width, pad_height, finger_length, reach
+GRIP = np.array([0.03, 0.005, 0.01, 0.01, 0.02, 0.1])
 A, B = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
 
 
@@ -209,21 +209,22 @@ def test_each_origin_component_is_its_own():
     assert not jaws._free_line(top, 0.0, 0.0, ORIGIN[2] + CELL * (N - 1), 0.0, 0.0, -1.0, 0.005)
 
 
-def test_the_finger_tips_and_the_outer_palm_lines_are_checked():
+def test_the_finger_tips_and_the_palm_lines_are_checked():
     g = _surface(_cube())
     # Only the finger's tip region (z from c to c + pad_height / 2) meets the
     # cube's bottom face: a collision, though the rest of the finger is clear.
     assert _close(g, (0.021, 0.0, -0.012))[0] == 1
-    # Only the outer palm line at c - outer a (x = 0.007) passes through the
-    # cube; the fingers (x = 0.012) and the middle line (x = 0.042) do not.
-    assert _close(g, (0.042, 0.0, 0.035))[0] == 1
+    # Only the palm line behind the finger at c - half a (x = 0.008, from
+    # z = c - finger_length = 0.015 down) passes through the cube; that finger
+    # (z from 0.040 to 0.015), the other one and the middle line do not.
+    assert _close(g, (0.038, 0.0, 0.035))[0] == 1
     # The finger's tip above the cube, its body through the top face: the
     # lines run from the tip back along -b; approach along +z, then along +y.
     assert _close(g, (0.021, 0.0, 0.012))[0] == 1
     assert _close(g, (0.021, 0.012, 0.0), b=(0.0, 1.0, 0.0))[0] == 1
     # The same along y (each component of the lines' starts is used).
-    assert _close(g, (0.0, 0.042, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
-    assert _close(g, (0.0, -0.042, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
+    assert _close(g, (0.0, 0.038, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
+    assert _close(g, (0.0, -0.038, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
 
 
 def test_close_jaws_along_a_tilted_axis():
