@@ -31,7 +31,7 @@ import numpy as np
 from mabgrasp.errors import ConfigError, check_real
 from mabgrasp.physics.engine import require_mujoco
 from mabgrasp.physics.mesh_scene import MeshScene
-from mabgrasp.physics.trial import TrialOutcome, _Runner
+from mabgrasp.physics.trial import TrialOutcome, _Runner, lift_and_shake
 
 __all__ = ["MeshTrialPose", "run_mesh_trial"]
 
@@ -166,42 +166,4 @@ def run_mesh_trial(
         return math.isfinite(z) and z < z_rest - 0.5 * cfg.lift_height and not run.pads_touching()
 
     m.opt.gravity[:] = (0.0, 0.0, -GRAVITY)
-    run.phase = "lift"
-    n = int(round(cfg.lift_time / dt))
-    for i in range(1, n + 1):
-        h = hand.copy()
-        h[2] += cfg.lift_height * 0.5 * (1.0 - math.cos(math.pi * i / n))
-        run.step(h)
-    if fell():
-        return outcome(False, "dropped")
-    if run.unstable():
-        return outcome(False, "unstable")
-    top = hand.copy()
-    top[2] += cfg.lift_height
-
-    def held() -> bool:
-        rise = float(d.xipos[scene.object_body][2]) - z_rest
-        return run.pads_touching() and rise >= 0.5 * cfg.lift_height
-
-    if not held():
-        return outcome(False, "dropped")
-    run.phase = "shake"
-    n = int(round(1.0 / (cfg.shake_freq * dt)))
-    amp = cfg.shake_amplitude
-    for axis in range(3):
-        for i in range(1, n + 1):
-            h = top.copy()
-            h[axis] += amp * 0.5 * (1.0 - math.cos(2.0 * math.pi * i / n))
-            run.step(h)
-        if fell():
-            return outcome(False, "shaken_out")
-        if run.unstable():
-            return outcome(False, "unstable")
-    run.phase = "hold"
-    for _ in range(int(round(0.1 / dt))):
-        run.step(top)
-    if fell():
-        return outcome(False, "shaken_out")
-    if run.unstable():
-        return outcome(False, "unstable")
-    return outcome(True, "held") if held() else outcome(False, "shaken_out")
+    return lift_and_shake(run, scene, hand, z_rest, outcome, fell)

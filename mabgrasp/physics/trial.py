@@ -272,12 +272,51 @@ def run_trial(
         # A pad met the object and the grasp still ended without both: the pinch
         # pushed it out in the plane (the planar model's failure of force closure).
         return outcome(False, "squeezed_out" if touched or run.any_pad_touching() else "missed")
+    return lift_and_shake(run, scene, hand, z_rest, outcome)
+
+
+def _never() -> bool:
+    return False
+
+
+def lift_and_shake(run, scene, hand: np.ndarray, z_rest: float, outcome, fell=_never):
+    """The last phases of a trial, after the pads closed: lift, shake, hold.
+
+    The hand rises ``lift_height`` along a half cosine over ``lift_time``,
+    then shakes by ``shake_amplitude`` along x, y and z in turn (one period of
+    ``1 / shake_freq`` each) and holds still for 0.1 s. The object is held if
+    both pads still touch it and it rose at least half the lift.
+
+    Parameters
+    ----------
+    run : _Runner
+        The trial's stepper (phases, recorded frames, contact checks).
+    scene : Scene or MeshScene
+        Its ``model``, ``data``, ``cfg`` and ``object_body`` are read.
+    hand : (3,) float
+        The hand's position at the end of the close (m).
+    z_rest : float
+        The object's centre height before the lift (m).
+    outcome : callable
+        ``outcome(ok, reason)``, the trial's result with its frames.
+    fell : callable, optional
+        True when the object has fallen away (a trial with no table); checked
+        after each phase before the stability check.
+
+    Returns
+    -------
+    TrialOutcome, list
+    """
+    d, cfg = scene.data, scene.cfg
+    dt = scene.model.opt.timestep
     run.phase = "lift"
     n = int(round(cfg.lift_time / dt))
     for i in range(1, n + 1):
         h = hand.copy()
         h[2] += cfg.lift_height * 0.5 * (1.0 - math.cos(math.pi * i / n))
         run.step(h)
+    if fell():
+        return outcome(False, "dropped")
     if run.unstable():
         return outcome(False, "unstable")
     top = hand.copy()
@@ -297,11 +336,15 @@ def run_trial(
             h = top.copy()
             h[axis] += amp * 0.5 * (1.0 - math.cos(2.0 * math.pi * i / n))
             run.step(h)
+        if fell():
+            return outcome(False, "shaken_out")
         if run.unstable():
             return outcome(False, "unstable")
     run.phase = "hold"
     for _ in range(int(round(0.1 / dt))):
         run.step(top)
+    if fell():
+        return outcome(False, "shaken_out")
     if run.unstable():
         return outcome(False, "unstable")
     return outcome(True, "held") if held() else outcome(False, "shaken_out")
