@@ -95,8 +95,8 @@ class Phase:
 def part_throughput(cluster: bool = False) -> None:
     import ray
 
-    from mabgrasp.dataset.tasks import PlanConfig, expand_paths, make_task, plan_object
     from mabgrasp.dataset.run import plan_many
+    from mabgrasp.dataset.tasks import PlanConfig, expand_paths, make_task, plan_object
     from mabgrasp.distributed.tasks import TaskRunner
 
     cfg = PlanConfig(n_grasps=1000, max_pulls=10_000, seed=0)
@@ -296,8 +296,8 @@ def part_raydata() -> None:
     import ray
     import ray.data
 
-    from mabgrasp.dataset.tasks import PlanConfig, expand_paths
     from mabgrasp.dataset.run import plan_many
+    from mabgrasp.dataset.tasks import PlanConfig, expand_paths
     from mabgrasp.distributed.tasks import TaskRunner
 
     cfg = PlanConfig(n_grasps=500, max_pulls=5000, seed=0)
