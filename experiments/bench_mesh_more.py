@@ -2,10 +2,8 @@
 
 * :func:`bench_cold_cli`: ``python -m mabgrasp plan MESH --json`` in a fresh
   process, first with an empty numba cache (a fresh ``NUMBA_CACHE_DIR``: it
-  compiles everything, with the reward kernel in a second process as
-  ``mabgrasp.mesh.warmup`` does), then again on the cache it wrote (warm),
-  then cold with the background compile off, all in one run; wall and CPU
-  (the process and its children) each.
+  compiles everything), then again on the cache it wrote (warm), in one run;
+  wall and CPU (the process and its children) each.
 * :func:`bench_compile`: the same cold plan with a listener on numba's
   ``numba:compile`` event: CPU seconds per compiled function, exclusive of the
   functions it compiled in turn.
@@ -79,7 +77,7 @@ def _run(argv: list[str], env: dict[str, str]) -> tuple[float, float, subprocess
 
 
 def bench_cold_cli(mesh: Path, grasps: int = 1000, pulls: int = 10_000) -> None:
-    """Cold, warm, and cold without the background compile, of one CLI plan."""
+    """Cold and warm, of one CLI plan."""
     argv = [
         sys.executable,
         "-m",
@@ -99,18 +97,8 @@ def bench_cold_cli(mesh: Path, grasps: int = 1000, pulls: int = 10_000) -> None:
     )
     cold_dir = tempfile.mkdtemp(prefix="numba-cold-")
     runs = [
-        (
-            "cold (empty numba cache, kernel compiled in the background)",
-            _env(NUMBA_CACHE_DIR=cold_dir),
-        ),
+        ("cold (empty numba cache)", _env(NUMBA_CACHE_DIR=cold_dir)),
         ("warm (the cache the cold run wrote)", _env(NUMBA_CACHE_DIR=cold_dir)),
-        (
-            "cold, background compile off (MABGRASP_BACKGROUND_COMPILE=0)",
-            _env(
-                NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="numba-cold-"),
-                MABGRASP_BACKGROUND_COMPILE="0",
-            ),
-        ),
     ]
     for label, env in runs:
         load = loadavg()
@@ -128,9 +116,7 @@ def bench_cold_cli(mesh: Path, grasps: int = 1000, pulls: int = 10_000) -> None:
 
 def bench_compile(mesh: Path, grasps: int = 1000, pulls: int = 10_000, top: int = 25) -> None:
     """Per-function compile CPU of a cold CLI plan, everything in one process."""
-    env = _env(
-        NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="numba-cold-"), MABGRASP_BACKGROUND_COMPILE="0"
-    )
+    env = _env(NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="numba-cold-"))
     argv = [
         sys.executable,
         "-c",
@@ -161,7 +147,7 @@ def bench_compile(mesh: Path, grasps: int = 1000, pulls: int = 10_000, top: int 
         mod = ".".join(parts[:3] if name.startswith("mabgrasp") else parts[:2])
         by_module[mod] = by_module.get(mod, 0.0) + s
     print(
-        f"cold plan of {mesh.name}, one process, no background compile: {wall:.1f} s wall, "
+        f"cold plan of {mesh.name}, one process: {wall:.1f} s wall, "
         f"{cpu:.1f} s CPU, of which numba compiles {total:.1f} s CPU in {len(rows)} "
         f"functions (load average before {load}); by module:"
     )

@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from mabgrasp.errors import ConfigError
-from mabgrasp.mesh import warmup
 from mabgrasp.mesh.camera import observed_points
 from mabgrasp.mesh.candidates import Candidates, grasp_geometry, sample_candidates
 from mabgrasp.mesh.config import MeshConfig
@@ -330,9 +329,6 @@ def build(spec: str | Path | Mesh, cfg: Any = None, **options: Any) -> MeshGrasp
         Unreadable or unusable mesh, bad gripper, or no candidate grasp.
     """
     config = _config_of(cfg, options)
-    # A cold numba cache: the reward kernel compiles in a second process
-    # meanwhile (mabgrasp.mesh.warmup); the first pull waits for it.
-    warmup.start()
     gripper = load_gripper(config.gripper)
     if isinstance(spec, Mesh):
         mesh = spec

@@ -17,7 +17,6 @@ from collections import OrderedDict
 import numpy as np
 
 from mabgrasp.errors import ConfigError
-from mabgrasp.mesh import warmup
 from mabgrasp.mesh.kernel import MeshKernel, evaluate_batch, simulate_batch
 from mabgrasp.rng import STREAM_SHAPE, STREAM_SHAPE_INDEPENDENT, normals_block, seed_key
 
@@ -143,7 +142,6 @@ class MeshRewardSampler:
         arms, pulls = self._check(arms, pulls)
         out = np.empty(arms.size, dtype=np.float64)
         if arms.size:
-            warmup.join()  # the kernel, compiled in the background on a cold cache
             grids, slots = self._deltas(arms, pulls)
             evaluate_batch(grids, slots, arms, pulls, self.kernel, out)
         return out
