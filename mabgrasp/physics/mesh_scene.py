@@ -34,7 +34,13 @@ from mabgrasp.errors import check_real
 from mabgrasp.physics.config import TrialConfig
 from mabgrasp.physics.decompose import Decomposition
 from mabgrasp.physics.engine import require_mujoco
-from mabgrasp.physics.scene import ObjectGeometry, Scene
+from mabgrasp.physics.scene import (
+    ObjectGeometry,
+    Scene,
+    coupling_xml,
+    mjcf_floats,
+    scene_handles,
+)
 
 __all__ = ["PALM_DEPTH", "MeshScene", "MeshSettings", "build_mesh_scene", "mesh_scene_xml"]
 
@@ -86,10 +92,6 @@ class MeshScene(Scene):
     hand_geoms: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
-def _fmt(a) -> str:
-    return " ".join(f"{x:.6g}" for x in np.ravel(a))
-
-
 def mesh_scene_xml(obj: ObjectGeometry, gripper, cfg: TrialConfig, settings: MeshSettings) -> str:
     """The MJCF text of a mesh trial's scene (see the module docstring)."""
     g = gripper
@@ -99,7 +101,7 @@ def mesh_scene_xml(obj: ObjectGeometry, gripper, cfg: TrialConfig, settings: Mes
     damping = settings.grip_force / (2.0 * cfg.close_speed)
     kp = settings.grip_force / 0.005
     assets = "\n".join(
-        f'<mesh name="piece{i}" vertex="{_fmt(p)}"/>' for i, p in enumerate(obj.pieces)
+        f'<mesh name="piece{i}" vertex="{mjcf_floats(p)}"/>' for i, p in enumerate(obj.pieces)
     )
     geoms = "\n".join(
         f'<geom type="mesh" mesh="piece{i}" density="{settings.density:.6g}" '
@@ -156,15 +158,7 @@ def mesh_scene_xml(obj: ObjectGeometry, gripper, cfg: TrialConfig, settings: Mes
       </body>
     </body>
   </worldbody>
-  <equality>
-    <joint joint1="pad_l" joint2="pad_r"/>
-    <weld body1="hand" body2="target"/>
-  </equality>
-  <actuator>
-    <position name="grip" joint="pad_r" kp="{kp:.6g}" ctrlrange="{-q_open:.6g} {q_open:.6g}"
-              forcerange="{-settings.grip_force:.6g} {settings.grip_force:.6g}"/>
-  </actuator>
-</mujoco>"""
+{coupling_xml(kp, q_open, settings.grip_force)}"""
 
 
 def build_mesh_scene(
@@ -199,25 +193,13 @@ def build_mesh_scene(
     def gid(n: str) -> int:
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)
 
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     hand = [gid(n) for n in ("palm", "finger_l", "finger_r")]
     return MeshScene(
         model=model,
         data=data,
         obj=obj,
         cfg=cfg,
-        object_body=body,
-        object_geoms=np.flatnonzero(model.geom_bodyid == body),
-        pads=(gid("pad_l"), gid("pad_r")),
-        pad_joints=tuple(
-            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("pad_l", "pad_r")
-        ),
-        object_qpos=int(
-            model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "object")]
-        ),
-        hand_qpos=int(
-            model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "hand")]
-        ),
+        **scene_handles(model),
         gripper=gripper,
         settings=settings,
         hand_geoms=np.array([h for h in hand if h >= 0], np.int64),

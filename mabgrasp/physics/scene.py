@@ -120,8 +120,47 @@ def _densify(poly: np.ndarray, step: float = 0.001) -> np.ndarray:
     return np.vstack(out)
 
 
-def _fmt(a) -> str:
+def mjcf_floats(a) -> str:
+    """``a``'s values as an MJCF attribute (space-separated, 6 significant digits)."""
     return " ".join(f"{x:.6g}" for x in np.ravel(a))
+
+
+def coupling_xml(kp: float, q_max: float, grip_force: float) -> str:
+    """The end of a trial's MJCF, shared by planar and mesh scenes: the pads'
+    joint equality (one prismatic degree of freedom), the hand's weld to the
+    mocap target, and the position servo on ``pad_r`` (gain ``kp``, targets
+    within ``+-q_max`` m, force clipped at ``grip_force`` N)."""
+    return f"""  <equality>
+    <joint joint1="pad_l" joint2="pad_r"/>
+    <weld body1="hand" body2="target"/>
+  </equality>
+  <actuator>
+    <position name="grip" joint="pad_r" kp="{kp:.6g}" ctrlrange="{-q_max:.6g} {q_max:.6g}"
+              forcerange="{-grip_force:.6g} {grip_force:.6g}"/>
+  </actuator>
+</mujoco>"""
+
+
+def scene_handles(model) -> dict:
+    """The ids a trial reads off a compiled scene, by the names both scene
+    builders give: the object's body, geoms and free joint's qpos address, the
+    pads and their joints, the hand's qpos address (:class:`Scene`'s fields)."""
+    mujoco = require_mujoco()
+
+    def joint(n: str) -> int:
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
+
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    return {
+        "object_body": body,
+        "object_geoms": np.flatnonzero(model.geom_bodyid == body),
+        "pads": tuple(
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("pad_l", "pad_r")
+        ),
+        "pad_joints": (joint("pad_l"), joint("pad_r")),
+        "object_qpos": int(model.jnt_qposadr[joint("object")]),
+        "hand_qpos": int(model.jnt_qposadr[joint("hand")]),
+    }
 
 
 def scene_xml(obj: ObjectGeometry, cfg: TrialConfig) -> str:
@@ -135,7 +174,7 @@ def scene_xml(obj: ObjectGeometry, cfg: TrialConfig) -> str:
     # Stiff enough to saturate at grip_force 5 mm before its target.
     kp = cfg.grip_force / 0.005
     assets = "\n".join(
-        f'<mesh name="piece{i}" vertex="{_fmt(p)}"/>' for i, p in enumerate(obj.pieces)
+        f'<mesh name="piece{i}" vertex="{mjcf_floats(p)}"/>' for i, p in enumerate(obj.pieces)
     )
     geoms = "\n".join(
         f'<geom type="mesh" mesh="piece{i}" density="{cfg.density:.6g}" '
@@ -181,15 +220,7 @@ def scene_xml(obj: ObjectGeometry, cfg: TrialConfig) -> str:
       </body>
     </body>
   </worldbody>
-  <equality>
-    <joint joint1="pad_l" joint2="pad_r"/>
-    <weld body1="hand" body2="target"/>
-  </equality>
-  <actuator>
-    <position name="grip" joint="pad_r" kp="{kp:.6g}" ctrlrange="{-q_max:.6g} {q_max:.6g}"
-              forcerange="{-cfg.grip_force:.6g} {cfg.grip_force:.6g}"/>
-  </actuator>
-</mujoco>"""
+{coupling_xml(kp, q_max, cfg.grip_force)}"""
 
 
 @dataclass
@@ -227,23 +258,4 @@ def build_scene(obj: ObjectGeometry, cfg: TrialConfig | None = None) -> Scene:
     cfg = cfg or TrialConfig()
     model = mujoco.MjModel.from_xml_string(scene_xml(obj, cfg))
     data = mujoco.MjData(model)
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
-    geoms = np.flatnonzero(model.geom_bodyid == body)
-    pads = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("pad_l", "pad_r"))
-    joints = tuple(
-        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("pad_l", "pad_r")
-    )
-    fj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "object")
-    hj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "hand")
-    return Scene(
-        model=model,
-        data=data,
-        obj=obj,
-        cfg=cfg,
-        object_body=body,
-        object_geoms=geoms,
-        pads=pads,
-        pad_joints=joints,
-        object_qpos=int(model.jnt_qposadr[fj]),
-        hand_qpos=int(model.jnt_qposadr[hj]),
-    )
+    return Scene(model=model, data=data, obj=obj, cfg=cfg, **scene_handles(model))
