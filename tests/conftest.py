@@ -13,6 +13,7 @@ import pytest
 SHARED = Path(os.environ.get("MABGRASP_SHARED")
               or Path(__file__).resolve().parents[1].parent / "shared")
 KIMIA = SHARED / "data" / "kimia99"
+OCRTOC = SHARED / "data" / "meshes" / "ocrtoc"
 
 # The outside test model (tests/plugins/mabgrasp_toy.py and its entry point):
 # on this process's path and on that of every process it starts, Ray's
@@ -43,6 +44,14 @@ def kimia_dir() -> Path:
     if not KIMIA.is_dir():
         pytest.fail(f"the Kimia-99 data is missing: expected it at {KIMIA}")
     return KIMIA
+
+
+@pytest.fixture(scope="session")
+def ocrtoc_dir() -> Path:
+    """The 26 scanned OCRTOC meshes of ``../shared/data/meshes``."""
+    if not OCRTOC.is_dir():
+        pytest.fail(f"the OCRTOC meshes are missing: expected them at {OCRTOC}")
+    return OCRTOC
 
 
 @pytest.fixture(scope="session")

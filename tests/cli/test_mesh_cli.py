@@ -4,7 +4,6 @@ image: the 3D model reached through the same command line as the planar one."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -101,10 +100,6 @@ def test_a_folder_mixing_a_mesh_and_an_image_plans_both(box_ply, tmp_path, kimia
     assert "pixel" in rows[image.name]["result"]
 
 
-#: Beside the project, or under ``$MABGRASP_SHARED`` (as conftest.py).
-OCRTOC = (
-    Path(os.environ.get("MABGRASP_SHARED") or ROOT.parent / "shared") / "data/meshes/ocrtoc"
-)
 
 
 @pytest.fixture()
@@ -117,13 +112,11 @@ def big_cube(tmp_path) -> Path:
     return path
 
 
-def test_a_candidate_sampler_that_runs_dry_says_so():
+def test_a_candidate_sampler_that_runs_dry_says_so(ocrtoc_dir):
     # book_holder_3 at a 40-node grid: the antipodal sampler finds fewer than
     # 200 grasps (16 when written). The JSON says how many of how many, --top
     # asking for all 200 lists exactly the sampled ones, and stderr has one notice.
-    mesh = OCRTOC / "book_holder_3.ply"
-    if not mesh.is_file():
-        pytest.fail(f"the OCRTOC meshes are missing: expected {mesh}")
+    mesh = ocrtoc_dir / "book_holder_3.ply"
     argv = ["--grasps", "200", "--max-pulls", "300", "--mesh-grid", "40", "--no-progress"]
     r = _cli("plan", str(mesh), *argv, "--top", "200", "--json")
     assert r.returncode == 0, r.stderr

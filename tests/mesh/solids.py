@@ -2,20 +2,10 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 import trimesh
 
 from mabgrasp.mesh.loading import Mesh, mesh_from_arrays
-
-#: The shared meshes: beside the project, or under ``$MABGRASP_SHARED`` (as conftest.py).
-MESHES = str(
-    Path(os.environ.get("MABGRASP_SHARED") or Path(__file__).resolve().parents[2].parent / "shared")
-    / "data"
-    / "meshes"
-)
 
 
 def as_mesh(tm: trimesh.Trimesh, name: str) -> Mesh:

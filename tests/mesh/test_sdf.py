@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import trimesh
@@ -11,7 +9,7 @@ import trimesh
 from mabgrasp.mesh.loading import load_mesh
 from mabgrasp.mesh.sdf import build_sdf
 
-from .solids import MESHES, box, box_sdf, cylinder, cylinder_sdf, sphere
+from .solids import box, box_sdf, cylinder, cylinder_sdf, sphere
 
 GRID = 64
 
@@ -92,13 +90,13 @@ OPEN_SCANS = ["clear_box_2", "correction_fluid", "doraemon_bowl", "pen_container
 
 
 @pytest.mark.parametrize("name", OPEN_SCANS)
-def test_sign_on_non_watertight_scans(name):
+def test_sign_on_non_watertight_scans(name, ocrtoc_dir):
     """Points that rays in seven random directions all cross an odd number of
     times are known inside; all even, known outside. The SDF reads every one
     of them so, except within half a cell of the surface (where a wall thinner
     than a cell, as the bowl's, reads as a thin positive gap between nodes:
     resolution, not sign; the measured ones are within 0.2 cells)."""
-    path = Path(MESHES) / "ocrtoc" / f"{name}.ply"
+    path = ocrtoc_dir / f"{name}.ply"
     if not path.exists():
         pytest.skip(f"{path} not found")
     assert not trimesh.load(str(path), force="mesh").is_watertight
