@@ -38,7 +38,7 @@ from mabgrasp.physics.scene import (
     ObjectGeometry,
     Scene,
     coupling_xml,
-    mjcf_floats,
+    object_xml,
     scene_handles,
 )
 
@@ -100,14 +100,7 @@ def mesh_scene_xml(obj: ObjectGeometry, gripper, cfg: TrialConfig, settings: Mes
     f_len = g.finger_length - ph
     damping = settings.grip_force / (2.0 * cfg.close_speed)
     kp = settings.grip_force / 0.005
-    assets = "\n".join(
-        f'<mesh name="piece{i}" vertex="{mjcf_floats(p)}"/>' for i, p in enumerate(obj.pieces)
-    )
-    geoms = "\n".join(
-        f'<geom type="mesh" mesh="piece{i}" density="{settings.density:.6g}" '
-        f'contype="1" conaffinity="1" condim="3" rgba="0.8 0.5 0.2 1"/>'
-        for i in range(len(obj.pieces))
-    )
+    assets, geoms = object_xml(obj, settings.density)
     hand = 'contype="2" conaffinity="1" condim="3" priority="1" rgba="0.2 0.2 0.2 0.5"'
     finger = (
         f'<geom name="finger_{{s}}" type="box" size="{pd:.6g} {f_len / 2:.6g} {pw:.6g}" '

@@ -125,6 +125,20 @@ def mjcf_floats(a) -> str:
     return " ".join(f"{x:.6g}" for x in np.ravel(a))
 
 
+def object_xml(obj: ObjectGeometry, density: float) -> tuple[str, str]:
+    """The object's MJCF: one mesh asset per convex piece, and one geom per
+    piece of ``density`` (kg/m^3) colliding with the table and the hand."""
+    assets = "\n".join(
+        f'<mesh name="piece{i}" vertex="{mjcf_floats(p)}"/>' for i, p in enumerate(obj.pieces)
+    )
+    geoms = "\n".join(
+        f'<geom type="mesh" mesh="piece{i}" density="{density:.6g}" '
+        f'contype="1" conaffinity="1" condim="3" rgba="0.8 0.5 0.2 1"/>'
+        for i in range(len(obj.pieces))
+    )
+    return assets, geoms
+
+
 def coupling_xml(kp: float, q_max: float, grip_force: float) -> str:
     """The end of a trial's MJCF, shared by planar and mesh scenes: the pads'
     joint equality (one prismatic degree of freedom), the hand's weld to the
@@ -173,14 +187,7 @@ def scene_xml(obj: ObjectGeometry, cfg: TrialConfig) -> str:
     damping = cfg.grip_force / (2.0 * cfg.close_speed)
     # Stiff enough to saturate at grip_force 5 mm before its target.
     kp = cfg.grip_force / 0.005
-    assets = "\n".join(
-        f'<mesh name="piece{i}" vertex="{mjcf_floats(p)}"/>' for i, p in enumerate(obj.pieces)
-    )
-    geoms = "\n".join(
-        f'<geom type="mesh" mesh="piece{i}" density="{cfg.density:.6g}" '
-        f'contype="1" conaffinity="1" condim="3" rgba="0.8 0.5 0.2 1"/>'
-        for i in range(len(obj.pieces))
-    )
+    assets, geoms = object_xml(obj, cfg.density)
     pad = (
         f'type="box" size="{pt:.6g} {pw:.6g} {ph:.6g}" contype="2" conaffinity="1" '
         f'condim="3" priority="1" friction="0.5 0.005 0.0001" mass="0.05" '
