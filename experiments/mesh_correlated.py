@@ -319,7 +319,7 @@ def main(argv=None) -> None:
     key = json.dumps(
         {k: v for k, v in vars(args).items() if k not in ("processes", "out")}, sort_keys=True
     )
-    stamp_outputs(out.parent, "mesh_correlated " + key, before)
+    stamp_outputs(out.parent, "mesh_correlated " + key, before, model="mesh")
     print(
         f"\nwall {report['wall_s']:.0f} s, worker CPU ~{report['cpu_s_workers']:.0f} s; "
         f"load average {os.getloadavg()}; wrote {out}"

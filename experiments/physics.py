@@ -64,9 +64,11 @@ def _fc_row(args: tuple) -> dict:
 def _add_ferrari_canny(out: Path, workers: int) -> int:
     """Add the 3D Ferrari-Canny pick's trials to ``out/physics_mesh.json`` (a
     run made before the pick existed; the other rows do not depend on it)."""
-    from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs
+    from mabgrasp.experiments.provenance import output_snapshot, stale_outputs, stamp_outputs
 
     name = "physics_mesh.json"
+    if name in stale_outputs(out):
+        raise SystemExit(f"{out / name} was made by another results version: run it again")
     before = output_snapshot(out)
     doc = json.loads((out / name).read_text())
     tasks = [(r["shape"], r["noise"], 0) for r in doc["records"]]
@@ -79,7 +81,7 @@ def _add_ferrari_canny(out: Path, workers: int) -> int:
     (out / name).write_text(json.dumps(doc, indent=1))
     rc = _report(out, name)
     key = json.dumps({"study": name, "added": "ferrari_canny", "tasks": tasks}, sort_keys=True)
-    stamp_outputs(out, key, before)
+    stamp_outputs(out, key, before, model="mesh")
     return rc
 
 
@@ -248,7 +250,7 @@ def main(argv=None) -> int:
     rc = _report(out, name)
     # Provenance of what this run wrote: results version and the study's settings.
     key = json.dumps({"study": name, "kw": kw, "noise": args.noise, "specs": specs}, sort_keys=True)
-    stamp_outputs(out, key, before)
+    stamp_outputs(out, key, before, model="mesh" if args.mesh else "planar")
     return rc
 
 

@@ -8,6 +8,12 @@ pins digests of representative results under this version: a change of code
 that moves a digest fails that test until the pins and this number move
 together (``python experiments/digest_runs.py --pin`` rewrites the pins).
 
+Each grasp model has its own results version beside this one (its registry
+module's ``RESULTS_VERSION``, as :func:`mabgrasp.models.registry.results_tag`
+reads it): a result store's lines and the mesh and physics outputs record the
+model's tag too, so a change of one model's results re-plans that model's
+objects only. This number covers the layers above the models.
+
 This module imports nothing beyond the standard library, so ``import mabgrasp``
 stays light.
 """

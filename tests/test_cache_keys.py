@@ -11,7 +11,7 @@ from dataclasses import replace
 import pytest
 
 from mabgrasp.bandits.correlated import CorrelatedTopTwo
-from mabgrasp.dataset.store import ResultStore
+from mabgrasp.dataset.store import ResultStore, read_records
 from mabgrasp.dataset.tasks import ObjectOutcome, PlanConfig, make_task
 from mabgrasp.experiments.parallel import _cached, run_study
 from mabgrasp.experiments.schemes import distributed_key
@@ -113,6 +113,33 @@ def test_results_version_bump_invalidates_every_cache(monkeypatch, tmp_path):
     assert _cached("k", ctx, "x", lambda: 1) == 1
     monkeypatch.setattr(version, "RESULTS_VERSION", version.RESULTS_VERSION + 1)
     assert _cached("k", ctx, "x", lambda: 2) == 2
+
+
+def test_a_model_s_results_version_re_plans_its_objects_only(monkeypatch, tmp_path):
+    """A stored answer is keyed by its model's results tag: moving the mesh
+    model's version re-plans a mesh object and keeps a planar one."""
+    import mabgrasp.mesh.inputs as mesh_inputs
+    from mabgrasp.models import registry
+
+    cfg = PlanConfig(n_grasps=30, max_pulls=120, grid_size=24, seed=2)
+    mug = tmp_path / "mug.ply"
+    mug.write_bytes(b"ply")
+    tasks = [make_task(0, "disc", cfg), make_task(1, str(mug), cfg)]
+    with ResultStore(tmp_path / "r.jsonl") as st:
+        for t in tasks:
+            assert st.append(ObjectOutcome(task=t, result={"best_arm": 0, "p_f": 0.5},
+                                           error_type="", error="", wall_s=0.0, node="n",
+                                           pid=1))
+    (line,) = [r for r in read_records(tmp_path / "r.jsonl") if r["path"] == str(mug)]
+    assert line["model_results"] == f"mesh-{mesh_inputs.RESULTS_VERSION}"
+    monkeypatch.setattr(mesh_inputs, "RESULTS_VERSION", mesh_inputs.RESULTS_VERSION + 1)
+    registry._suffix_tag.cache_clear()
+    try:
+        with ResultStore(tmp_path / "r.jsonl") as st:
+            assert st.is_done("disc", "", cfg.hash())
+            assert not st.is_done(str(mug), tasks[1].sha256, cfg.hash()), "stale mesh answer"
+    finally:
+        registry._suffix_tag.cache_clear()
 
 
 def test_cosmetic_changes_keep_the_keys():

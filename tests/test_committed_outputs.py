@@ -35,6 +35,18 @@ def test_committed_outputs_are_of_the_current_results_version(protocol):
     assert not stale, f"{protocol}: outputs of another results version: {', '.join(stale)}"
 
 
+def test_a_model_s_results_tag_makes_its_outputs_stale(tmp_path, monkeypatch):
+    import mabgrasp.mesh.inputs as mesh_inputs
+    from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs
+
+    before = output_snapshot(tmp_path)
+    (tmp_path / "mesh.json").write_text("{}")
+    stamp_outputs(tmp_path, "key", before, model="mesh")
+    assert stale_outputs(tmp_path) == []
+    monkeypatch.setattr(mesh_inputs, "RESULTS_VERSION", mesh_inputs.RESULTS_VERSION + 1)
+    assert stale_outputs(tmp_path) == ["mesh.json"]
+
+
 def test_a_run_stamps_what_it_wrote_and_only_that(tmp_path):
 
     from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs

@@ -12,13 +12,14 @@ object is reported done, so a crash (even ``kill -9``) can at worst leave the
 newline, or not valid JSON) and cuts it off; that object is simply planned
 again. An exclusive ``flock`` keeps two runs from appending to one file.
 
-Resume: an object is done when a line with its path, the same file sha256 and
-the same config hash exists (an error line counts: a corrupt file stays corrupt
-until its bytes change). A rerun skips those and never writes a second line for
-them, so after a crash or Ctrl-C only the objects that were in flight are
-planned again. A rerun asked to retry the stored failures
-(``mabgrasp plan --retry-failed``) plans those again and appends their new line;
-the last line of an object is its current one.
+Resume: an object is done when a line with its path, the same file sha256, the
+same config hash and the results tag of the model that plans it (its kind and
+``RESULTS_VERSION``, :func:`~mabgrasp.models.registry.results_tag`) exists
+(an error line counts: a corrupt file stays corrupt until its bytes change).
+A rerun skips those and never writes a second line for them, so after a crash
+or Ctrl-C only the objects that were in flight are planned again. A rerun
+asked to retry the stored failures (``mabgrasp plan --retry-failed``) plans
+those again and appends their new line; the last line of an object is its current one.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from pathlib import Path
 
 from mabgrasp.dataset.tasks import ObjectOutcome, failed_result
 from mabgrasp.errors import ConfigError, MabgraspError
+from mabgrasp.models.registry import results_tag
 
 __all__ = ["ResultStore", "StoreSummary", "read_records", "summarize", "record_result",
            "StoreError"]
@@ -47,10 +49,13 @@ class StoreError(MabgraspError):
     """A result file cannot be opened, locked or read."""
 
 
-def _key(path: str, sha256: str, config_hash: str) -> bytes:
-    # A 16-byte digest rather than the three strings: 100,000 done objects then
-    # take a few MB of the driver, not tens.
-    text = "\0".join((path, sha256, config_hash)).encode()
+def _key(path: str, sha256: str, config_hash: str, model: str | None = None) -> bytes:
+    # A 16-byte digest rather than the strings: 100,000 done objects then take
+    # a few MB of the driver, not tens. ``model`` is the results tag a line
+    # was made under (the current one of the path's model when asking).
+    if model is None:
+        model = results_tag(path)
+    text = "\0".join((path, sha256, config_hash, model)).encode()
     return hashlib.blake2b(text, digest_size=16).digest()
 
 
@@ -59,7 +64,8 @@ def record_of(outcome: ObjectOutcome) -> dict:
     t = outcome.task
     return {
         "format": FORMAT, "path": t.path, "sha256": t.sha256, "config": t.config.to_dict(),
-        "config_hash": t.config.hash(), "status": "ok" if outcome.ok else "error",
+        "config_hash": t.config.hash(), "model_results": results_tag(t.path),
+        "status": "ok" if outcome.ok else "error",
         "result": outcome.result, "error_type": outcome.error_type, "error": outcome.error,
         "wall_s": outcome.wall_s, "node": outcome.node, "host": outcome.host,
         "pid": outcome.pid,
@@ -166,7 +172,9 @@ class ResultStore:
             self.repaired_bytes = len(tail)
         self.unreadable_lines = len(bad)
         for rec in records:
-            key = _key(rec.get("path", ""), rec.get("sha256", ""), rec.get("config_hash", ""))
+            # A line without a model's results tag predates them: never reused.
+            key = _key(rec.get("path", ""), rec.get("sha256", ""), rec.get("config_hash", ""),
+                       str(rec.get("model_results", "")))
             self._done.add(key)
             # The last line of a key decides: a retried failure that worked is done.
             (self._failed.add if rec.get("result") is None else self._failed.discard)(key)

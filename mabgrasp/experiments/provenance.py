@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 
 from mabgrasp.experiments.output import atomic_write_text
+from mabgrasp.models.registry import kind_results_tag
 from mabgrasp.version import RESULTS_VERSION, key_digest
 
 __all__ = ["PROVENANCE", "output_snapshot", "outputs", "read_provenance", "stale_outputs",
@@ -55,10 +56,11 @@ def output_snapshot(out_dir: str | Path) -> dict[str, tuple[int, int]]:
 
 
 def stamp_outputs(out_dir: str | Path, study_key: str,
-                  before: dict[str, tuple[int, int]]) -> Path:
+                  before: dict[str, tuple[int, int]], model: str | None = None) -> Path:
     """Record every output that is new or changed since the snapshot ``before``
     (:func:`output_snapshot`) as made under this results version and
-    ``study_key``'s hash.
+    ``study_key``'s hash, and, given a model kind (``"mesh"``), under that
+    model's results tag (:func:`~mabgrasp.models.registry.kind_results_tag`).
 
     Returns
     -------
@@ -67,6 +69,8 @@ def stamp_outputs(out_dir: str | Path, study_key: str,
     out_dir = Path(out_dir)
     files = read_provenance(out_dir)
     entry = {"results_version": RESULTS_VERSION, "config_hash": key_digest(study_key, 16)}
+    if model is not None:
+        entry["model_results"] = kind_results_tag(model)
     for name, now in output_snapshot(out_dir).items():
         if before.get(name) != now:
             files[name] = dict(entry)
@@ -76,7 +80,15 @@ def stamp_outputs(out_dir: str | Path, study_key: str,
 
 
 def stale_outputs(out_dir: str | Path) -> list[str]:
-    """Output files of ``out_dir`` not recorded under the current results version."""
+    """Output files of ``out_dir`` not recorded under the current results version
+    (and, where the entry names a model's results tag, under that model's current
+    one)."""
     files = read_provenance(out_dir)
-    return [n for n in outputs(out_dir)
-            if files.get(n, {}).get("results_version") != RESULTS_VERSION]
+
+    def current(entry: dict) -> bool:
+        if entry.get("results_version") != RESULTS_VERSION:
+            return False
+        tag = entry.get("model_results")
+        return tag is None or tag == kind_results_tag(str(tag).rsplit("-", 1)[0])
+
+    return [n for n in outputs(out_dir) if not current(files.get(n, {}))]

@@ -16,10 +16,13 @@ from mabgrasp.models.registry import MESH_SUFFIXES
 if TYPE_CHECKING:
     from mabgrasp.mesh.model import MeshGraspModel
 
-__all__ = ["SUFFIXES", "build", "check", "names", "order"]
+__all__ = ["RESULTS_VERSION", "SUFFIXES", "build", "check", "names", "order"]
 
 #: Mesh file endings (trimesh's loaders).
 SUFFIXES = MESH_SUFFIXES
+
+#: The mesh model's results version. History: 1, the first mesh model.
+RESULTS_VERSION = 1
 
 
 def names() -> list[str]:

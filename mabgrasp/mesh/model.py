@@ -29,6 +29,7 @@ from mabgrasp.mesh.candidates import Candidates, grasp_geometry, sample_candidat
 from mabgrasp.mesh.config import MeshConfig
 from mabgrasp.mesh.field import ShapeField, build_field
 from mabgrasp.mesh.grippers import Gripper, load_gripper
+from mabgrasp.mesh.inputs import RESULTS_VERSION
 from mabgrasp.mesh.kernel import CLOSURE_LP, CLOSURE_NGUYEN, MeshKernel
 from mabgrasp.mesh.loading import Mesh, load_mesh
 from mabgrasp.mesh.sampler import MeshRewardSampler
@@ -37,8 +38,9 @@ from mabgrasp.models.contract import ArmFeatures, GraspModel
 
 __all__ = ["MeshGraspModel", "build", "quaternion_wxyz"]
 
-#: Bumped when the reward model changes meaning (part of the fingerprint).
-MODEL_VERSION = "mesh-1"
+#: The results version of the model (:data:`mabgrasp.mesh.inputs.RESULTS_VERSION`),
+#: part of the fingerprint.
+MODEL_VERSION = f"mesh-{RESULTS_VERSION}"
 
 
 def quaternion_wxyz(r: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ declare themselves with an entry point in the group ``mabgrasp.models``
 
 from __future__ import annotations
 
+import functools
 import importlib
 import os
 from collections.abc import Iterable, Sequence
@@ -28,8 +29,10 @@ __all__ = [
     "check_input",
     "expand_inputs",
     "input_files",
+    "kind_results_tag",
     "model_kind",
     "model_modules",
+    "results_tag",
 ]
 
 
@@ -40,9 +43,14 @@ class ModelModule(Protocol):
     ----------
     SUFFIXES : frozenset of str
         Lower-case file endings it reads (``".png"``, ``".ply"``, ...).
+    RESULTS_VERSION : int
+        The model's own results version: moved with every declared change of
+        what the model gives for a seed. A stored answer is reused only under
+        it and :data:`mabgrasp.version.RESULTS_VERSION` (the layers above).
     """
 
     SUFFIXES: frozenset[str]
+    RESULTS_VERSION: int
 
     def names(self) -> list[str]:
         """Objects it plans without a file (built-in shapes)."""
@@ -118,6 +126,27 @@ def model_kind(spec: Any) -> str:
             if kind not in BUILTIN_MODELS and suffix in _module(kind).SUFFIXES:
                 return kind
     return "planar"
+
+
+def kind_results_tag(kind: str) -> str:
+    """``"<kind>-<version>"`` of a model kind: its ``RESULTS_VERSION`` now."""
+    return f"{kind}-{int(_module(kind).RESULTS_VERSION)}"
+
+
+@functools.lru_cache(maxsize=64)
+def _suffix_tag(suffix: str) -> str:
+    return kind_results_tag(model_kind(f"x{suffix}") if suffix else "planar")
+
+
+def results_tag(spec: str | Path) -> str:
+    """``"<kind>-<version>"``: the kind of model that plans ``spec`` (a file or a
+    built-in name) and that model's ``RESULTS_VERSION``, e.g. ``"mesh-2"``.
+
+    A result store and the committed outputs record it beside the configuration's
+    hash, so a stored answer of a model whose results have moved is planned again.
+    Looked up by file ending, once per ending.
+    """
+    return _suffix_tag(Path(str(spec)).suffix.lower())
 
 
 def build_model(

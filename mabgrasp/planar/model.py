@@ -16,10 +16,14 @@ from mabgrasp.planar.formats import IMAGE_SUFFIXES, dataset_order
 if TYPE_CHECKING:
     from mabgrasp.planar.problem import GraspProblem
 
-__all__ = ["SUFFIXES", "build", "check", "names", "order"]
+__all__ = ["RESULTS_VERSION", "SUFFIXES", "build", "check", "names", "order"]
 
 #: Image file endings read as silhouettes (OpenCV's decoders).
 SUFFIXES = IMAGE_SUFFIXES
+
+#: The planar model's results version (history: 1, the first pinned; the
+#: digests of ``tests/results_pins.json`` pin it with the layers above).
+RESULTS_VERSION = 1
 
 
 def names() -> list[str]:

@@ -25,6 +25,7 @@ from mabgrasp.errors import ShapeError
 from mabgrasp.models.contract import ArmFeatures, GraspModel
 
 SUFFIXES = frozenset({".toy"})
+RESULTS_VERSION = 1
 
 
 def names() -> list[str]:
