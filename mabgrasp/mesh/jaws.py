@@ -7,14 +7,16 @@ open to ``half = max_width / 2`` on either side of ``c`` and close along
 ``-+a`` (as the 2D jaws of Laskey et al., Sec. III, march along the grasp axis).
 
 It fails if, at the open width, a finger or the palm is in the object, or if
-anything lies behind the palm within the gripper's cross-section (the path the
-hand came along): six lines on the two pads' inner faces, from the finger tip
-back to the palm face, and three lines (at both fingers' outer faces and
-midway) from the
-palm face back to the grid's edge. Lines are
-checked by sphere tracing, which needs the field to be a distance (the mean
-grid is one to ~0.15 cells; a perturbation of a few mm with a correlation
-length of 10 mm changes slopes by well under one), with a floor on the step.
+anything lies behind the palm within the hand's cross-section (the path the
+hand came along). These are three boxes in the gripper's frame, as the
+physics check's gripper is built (:mod:`mabgrasp.physics.mesh_scene`): each
+finger with its pad (``pad_depth`` thick outside the pad face, ``pad_width``
+across, from the tip back to the palm face), and the palm's cross-section
+(the open hand's full width with both fingers) from the palm face back to
+the grid's edge. A box is checked by bisection on a distance bound, and a
+jaw's contact by sphere tracing; both need the field to be a distance (the
+mean grid is one to ~0.15 cells; a perturbation of a few mm with a
+correlation length of 10 mm changes slopes by well under one).
 """
 
 from __future__ import annotations
@@ -106,30 +108,6 @@ def field_grad(g, x, y, z):
 
 
 @numba.njit(cache=True)
-def _free_line(g, px, py, pz, dx, dy, dz, length):
-    """Whether the segment ``p + s d`` (``0 <= s <= length``, ``d`` unit) is out
-    of the object, by sphere tracing."""
-    s = 0.0
-    floor = MIN_STEP * g.cell
-    while s <= length:
-        x, y, z = px + s * dx, py + s * dy, pz + s * dz
-        if (
-            x < g.origin[0]
-            or y < g.origin[1]
-            or z < g.origin[2]
-            or x > g.hi[0]
-            or y > g.hi[1]
-            or z > g.hi[2]
-        ):
-            return True  # left the grid: nothing of the object beyond
-        d = field_at(g, x, y, z)
-        if d <= 0.0:
-            return False
-        s += max(d, floor)
-    return field_at(g, px + length * dx, py + length * dy, pz + length * dz) > 0.0
-
-
-@numba.njit(cache=True)
 def _march(g, px, py, pz, dx, dy, dz, length):
     """Distance along ``d`` from ``p`` to the first surface crossing within
     ``length`` (sub-voxel: the last step is cut where the field, linear along
@@ -151,6 +129,76 @@ def _march(g, px, py, pz, dx, dy, dz, length):
     return -1.0
 
 
+#: Depth of the box stack of :func:`_free_box` (a binary split per level:
+#: ample for a box 2^20 leaves long on each axis).
+STACK = 64
+
+
+@numba.njit(cache=True)
+def _free_box(g, c, a, e, b, lo_a, hi_a, lo_e, hi_e, lo_b, hi_b):
+    """Whether the box ``c + u_a a + u_e e + u_b b`` (``u`` in
+    ``[lo_a, hi_a] x [lo_e, hi_e] x [lo_b, hi_b]``, m; ``a, e, b`` orthonormal)
+    is out of the object.
+
+    Bisection on a distance bound: a box whose centre reads more than its
+    half-diagonal is free (the field is a distance, so nothing of the object
+    is nearer); a centre at or below zero is in the object; otherwise the box
+    is cut in two across its longest side, down to boxes of one cell, whose
+    centre alone decides. So a free box costs a few reads, and only the parts
+    near the surface are refined. A box outside the grid is free (nothing of
+    the object lies beyond it).
+    """
+    stack = np.empty((STACK, 6))
+    stack[0, 0], stack[0, 1], stack[0, 2] = lo_a, lo_e, lo_b
+    stack[0, 3], stack[0, 4], stack[0, 5] = hi_a, hi_e, hi_b
+    top = 1
+    leaf = 0.5 * g.cell
+    while top > 0:
+        top -= 1
+        la, le, lb = stack[top, 0], stack[top, 1], stack[top, 2]
+        ha, he, hb = stack[top, 3], stack[top, 4], stack[top, 5]
+        ma, me, mb = 0.5 * (la + ha), 0.5 * (le + he), 0.5 * (lb + hb)
+        ra, re, rb = 0.5 * (ha - la), 0.5 * (he - le), 0.5 * (hb - lb)
+        x = c[0] + ma * a[0] + me * e[0] + mb * b[0]
+        y = c[1] + ma * a[1] + me * e[1] + mb * b[1]
+        z = c[2] + ma * a[2] + me * e[2] + mb * b[2]
+        # The box's extent along each world axis: outside the grid, free.
+        wx = ra * abs(a[0]) + re * abs(e[0]) + rb * abs(b[0])
+        wy = ra * abs(a[1]) + re * abs(e[1]) + rb * abs(b[1])
+        wz = ra * abs(a[2]) + re * abs(e[2]) + rb * abs(b[2])
+        if (
+            x + wx < g.origin[0]
+            or y + wy < g.origin[1]
+            or z + wz < g.origin[2]
+            or x - wx > g.hi[0]
+            or y - wy > g.hi[1]
+            or z - wz > g.hi[2]
+        ):
+            continue
+        d = field_at(g, x, y, z)
+        if d <= 0.0:
+            return False
+        if d * d > ra * ra + re * re + rb * rb:
+            continue
+        if ra <= leaf and re <= leaf and rb <= leaf:
+            continue
+        if top + 2 > STACK:
+            return False  # not reached for boxes under 2^20 cells a side
+        for q in range(6):
+            stack[top + 1, q] = stack[top, q]
+        if ra >= re and ra >= rb:
+            stack[top, 3] = ma
+            stack[top + 1, 0] = ma
+        elif re >= rb:
+            stack[top, 4] = me
+            stack[top + 1, 1] = me
+        else:
+            stack[top, 5] = mb
+            stack[top + 1, 2] = mb
+        top += 2
+    return True
+
+
 @numba.njit(cache=True)
 def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
     """Close the jaws at centre ``c`` along axis ``a`` with approach ``b``
@@ -160,10 +208,10 @@ def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
     ----------
     g : Surface
         The sampled SDF (mean grid and perturbation).
-    grip : (6,) float64
-        ``half_open, min_width, pad_width, pad_height, finger_length, reach``
-        (m); ``reach`` bounds the lines checked behind the palm (the grid's
-        diagonal).
+    grip : (7,) float64
+        ``half_open, min_width, pad_width, pad_height, finger_length, reach,
+        pad_depth`` (m); ``reach`` is how far behind the palm face the hand's
+        path is checked (the grid's diagonal).
     c0, c1, c2, a0, a1, a2, b0, b1, b2 : float
         Centre ``c`` (m), unit closing axis ``a``, unit approach ``b``
         (perpendicular to ``a``).
@@ -178,33 +226,23 @@ def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
         approach; 2 a jaw met nothing; 3 contacts closer than ``min_width``.
     """
     half, min_w, pad_w, pad_h, fl, reach = grip[0], grip[1], grip[2], grip[3], grip[4], grip[5]
+    depth = grip[6]
     c = (c0, c1, c2)
     a = (a0, a1, a2)
     b = (b0, b1, b2)
-    ex = a[1] * b[2] - a[2] * b[1]
-    ey = a[2] * b[0] - a[0] * b[2]
-    ez = a[0] * b[1] - a[1] * b[0]
+    e = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
     tip = 0.5 * pad_h
-    # Fingers: inner pad faces at +-half, three lines across each, from the
-    # tip back along -b to the palm face.
-    for side in (-1.0, 1.0):
-        for across in (-0.5, 0.0, 0.5):
-            px = c[0] + side * half * a[0] + across * pad_w * ex + tip * b[0]
-            py = c[1] + side * half * a[1] + across * pad_w * ey + tip * b[1]
-            pz = c[2] + side * half * a[2] + across * pad_w * ez + tip * b[2]
-            if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], tip + fl):
-                return 1
-    # Palm and the path the hand came along: three lines from the palm face
-    # back to the grid's edge, in the pads' inner planes and midway. (The
-    # pads' outer faces, half + pad_depth, would be stricter: a declared
-    # change of results for a later version, so not made silently here.)
-    outer = half
-    for along in (-1.0, 0.0, 1.0):
-        px = c[0] + along * outer * a[0] - fl * b[0]
-        py = c[1] + along * outer * a[1] - fl * b[1]
-        pz = c[2] + along * outer * a[2] - fl * b[2]
-        if not _free_line(g, px, py, pz, -b[0], -b[1], -b[2], reach):
-            return 1
+    across = 0.5 * pad_w
+    # Each finger with its pad: pad_depth thick outside the pad face at
+    # +-half, pad_width across, from the tip back to the palm face.
+    if not _free_box(g, c, a, e, b, half, half + depth, -across, across, -fl, tip):
+        return 1
+    if not _free_box(g, c, a, e, b, -half - depth, -half, -across, across, -fl, tip):
+        return 1
+    # The palm, as wide as the open hand with its fingers, and the path the
+    # hand came along: its cross-section from the palm face back ``reach``.
+    if not _free_box(g, c, a, e, b, -half - depth, half + depth, -across, across, -fl - reach, -fl):
+        return 1
     s1 = _march(
         g, c[0] - half * a[0], c[1] - half * a[1], c[2] - half * a[2], a[0], a[1], a[2], 2.0 * half
     )

@@ -79,9 +79,9 @@ class MeshKernel(NamedTuple):
         Object and gripper pose noise (m, rad).
     mu_mean, mu_std : float
         Friction law.
-    grip : (6,) float64
-        ``half_open, min_width, pad_width, pad_height, finger_length, reach``
-        (m), as :func:`~mabgrasp.mesh.jaws.close_jaws` reads them.
+    grip : (7,) float64
+        ``half_open, min_width, pad_width, pad_height, finger_length, reach,
+        pad_depth`` (m), as :func:`~mabgrasp.mesh.jaws.close_jaws` reads them.
     facets : int
         Friction-cone facets.
     torsion : float

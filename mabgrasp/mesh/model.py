@@ -127,12 +127,20 @@ class MeshGraspModel(GraspModel):
         return max(self.n_arms, self._requested)
 
     def grip_array(self) -> np.ndarray:
-        """``half_open, min_width, pad_width, pad_height, finger_length, reach``
-        (m), as :func:`~mabgrasp.mesh.jaws.close_jaws` takes them."""
+        """``half_open, min_width, pad_width, pad_height, finger_length, reach,
+        pad_depth`` (m), as :func:`~mabgrasp.mesh.jaws.close_jaws` takes them."""
         g = self.gripper
         reach = float(np.linalg.norm(np.asarray(self.sdf.shape) * self.sdf.cell))
         return np.array(
-            [0.5 * g.max_width, g.min_width, g.pad_width, g.pad_height, g.finger_length, reach]
+            [
+                0.5 * g.max_width,
+                g.min_width,
+                g.pad_width,
+                g.pad_height,
+                g.finger_length,
+                reach,
+                g.pad_depth,
+            ]
         )
 
     def pack_kernel(self, key: np.uint64, crn: bool) -> MeshKernel:

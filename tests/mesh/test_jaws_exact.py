@@ -98,22 +98,77 @@ def test_march_finds_the_plane_crossing():
     )
 
 
-def test_free_line_sees_the_object_and_the_grids_edge():
+X, Y, Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
+O3 = (0.0, 0.0, 0.0)
+
+
+def _box(g, lo, hi, c=O3, frame=(X, Y, Z)):
+    """``_free_box`` of ``[lo, hi]`` (per axis of ``frame``) about ``c``."""
+    return jaws._free_box(g, c, *frame, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
+
+
+def test_free_box_sees_the_object_and_the_grids_edge():
     g = _surface(_cube())
-    assert not jaws._free_line(g, -0.03, 0.0, 0.0, 1.0, 0.0, 0.0, 0.06)
-    assert jaws._free_line(g, -0.03, 0.0, 0.0, 1.0, 0.0, 0.0, 0.019)
-    assert not jaws._free_line(g, -0.03, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0205)
-    assert jaws._free_line(g, -0.03, 0.02, 0.0, 1.0, 0.0, 0.0, 0.06), "beside the cube"
-    # Leaving the grid before reaching anything: free, whatever lies beyond.
-    for d in np.eye(3):
-        assert jaws._free_line(g, *(0.03 * d), *d, 0.5)
-        assert jaws._free_line(g, *(-0.03 * d), *(-d), 0.5)
-    # A line that ends inside the object.
-    assert not jaws._free_line(g, 0.0, 0.0, -0.03, 0.0, 0.0, 1.0, 0.03)
+    # Clear of the cube's +x face by 1 mm (half a cell), and a box through it.
+    assert _box(g, (0.011, -0.005, -0.005), (0.03, 0.005, 0.005))
+    assert not _box(g, (0.008, -0.005, -0.005), (0.03, 0.005, 0.005))
+    # Only a corner of the box is in the cube (2 mm deep on each axis), as a
+    # pad's corner meets an edge: lines through the faces' centres miss it.
+    assert not _box(g, (0.008, 0.008, 0.008), (0.03, 0.03, 0.03))
+    assert _box(g, (0.011, 0.011, 0.011), (0.03, 0.03, 0.03))
+    # A long thin box beside the cube, and one whose far end reaches into it.
+    assert _box(g, (-0.035, 0.012, -0.001), (0.035, 0.014, 0.001))
+    assert not _box(g, (-0.035, 0.007, -0.001), (0.035, 0.009, 0.001))
+    # Outside the grid: free, whatever the clamped field reads there; a box
+    # that starts outside and reaches in through the slab is not.
+    slab = _surface(np.where(_nodes()[0] < -0.03, -1.0, 1.0) * 0.01)
+    assert _box(slab, (-0.09, -0.01, -0.01), (-0.05, 0.01, 0.01))
+    assert not _box(slab, (-0.09, -0.01, -0.01), (-0.033, 0.01, 0.01))
+    # The box's centre and frame are used: the box above, moved up along z
+    # is clear; moved down along z and turned so that its first side runs
+    # along z, it reaches into the cube (unturned it would be clear).
+    lo, hi = (0.008, -0.005, -0.005), (0.03, 0.005, 0.005)
+    assert _box(g, lo, hi, c=(0.0, 0.0, 0.021))
+    assert _box(g, lo, hi, c=(0.0, 0.0, -0.02))
+    assert not _box(g, lo, hi, c=(0.0, 0.0, -0.02), frame=(Z, X, Y))
 
 
-#: half_open, min_width, pad_width, pad_height, finger_length, reach
-GRIP = np.array([0.03, 0.005, 0.01, 0.01, 0.02, 0.1])
+def _exact_cube(p):
+    q = np.abs(p) - HALF_BOX
+    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+
+
+def test_free_box_against_a_dense_lattice_on_random_boxes():
+    """Random oriented boxes against the cube's exact distance on a 0.25 mm
+    lattice of each box: a box whose nearest lattice point is outside by more
+    than a cell reads free; one with a point deeper than a cell reads not free
+    (the bisection's leaves are a cell wide, their half-diagonal 0.87 cells;
+    the trilinear grid adds under 0.15 cells at the cube's edges)."""
+    g = _surface(_cube())
+    rng = np.random.default_rng(53)
+    decided = 0
+    for _ in range(150):
+        q, _r = np.linalg.qr(rng.normal(size=(3, 3)))
+        frame = tuple(tuple(float(v) for v in q[:, i]) for i in range(3))
+        c = rng.uniform(-0.025, 0.025, 3)
+        lo = -rng.uniform(0.001, 0.012, 3)
+        hi = rng.uniform(0.001, 0.012, 3)
+        u = [np.arange(lo[i], hi[i] + 1e-9, 0.00025) for i in range(3)]
+        ua, ue, ub = np.meshgrid(*u, indexing="ij")
+        pts = c + ua[..., None] * q[:, 0] + ue[..., None] * q[:, 1] + ub[..., None] * q[:, 2]
+        nearest = _exact_cube(pts.reshape(-1, 3)).min()
+        got = _box(g, lo, hi, c=tuple(c), frame=frame)
+        if nearest > CELL:
+            assert got, (c, lo, hi, nearest)
+            decided += 1
+        elif nearest < -CELL:
+            assert not got, (c, lo, hi, nearest)
+            decided += 1
+    assert decided >= 100
+
+
+#: half_open, min_width, pad_width, pad_height, finger_length, reach, pad_depth
+GRIP = np.array([0.03, 0.005, 0.01, 0.01, 0.02, 0.1, 0.004])
 A, B = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
 
 
@@ -196,7 +251,7 @@ def test_each_origin_component_is_its_own():
     )
     # Inside the grid below y = origin[2] (-0.03), in the object: not free.
     assert jaws.field_at(g, -0.035, -0.045, -0.029) < 0.0
-    assert not jaws._free_line(g, -0.035, -0.045, -0.029, 1.0, 0.0, 0.0, 0.001)
+    assert not _box(g, (0.0, 0.0, 0.0), (0.001, 0.0005, 0.0005), c=(-0.035, -0.045, -0.029))
     rng = np.random.default_rng(52)
     for p in rng.uniform(origin + 0.001, hi - 0.001, (20, 3)):
         ref = 0.3 * p[0] - 0.5 * p[1] + 0.8 * p[2] + 0.01
@@ -204,27 +259,52 @@ def test_each_origin_component_is_its_own():
     # Lines that start exactly on the grid's lower y face and upper z face, in
     # an object there: on the face is still inside the grid.
     slab = _surface(np.where(_nodes()[1] < -0.03, -1.0, 1.0) * 0.01)
-    assert not jaws._free_line(slab, 0.0, ORIGIN[1], 0.0, 0.0, 1.0, 0.0, 0.005)
+    assert not _box(slab, (-0.001, 0.0, -0.001), (0.001, 0.005, 0.001), c=(0.0, ORIGIN[1], 0.0))
     top = _surface(np.where(_nodes()[2] > 0.03, -1.0, 1.0) * 0.01)
-    assert not jaws._free_line(top, 0.0, 0.0, ORIGIN[2] + CELL * (N - 1), 0.0, 0.0, -1.0, 0.005)
+    z_top = ORIGIN[2] + CELL * (N - 1)
+    assert not _box(top, (-0.001, -0.001, -0.005), (0.001, 0.001, 0.0), c=(0.0, 0.0, z_top))
 
 
-def test_the_finger_tips_and_the_palm_lines_are_checked():
+def test_the_fingers_and_the_palm_are_checked_as_boxes():
+    """GRIP's hand: pad faces at +-0.03 about c, fingers 4 mm thick outside
+    them and 10 mm across (along e = a x b = -y), from the tip (c + 5 mm
+    along b) back to the palm face (c - 20 mm); the palm 68 mm wide, back
+    0.1 m from there. The cube spans +-0.01."""
     g = _surface(_cube())
-    # Only the finger's tip region (z from c to c + pad_height / 2) meets the
-    # cube's bottom face: a collision, though the rest of the finger is clear.
-    assert _close(g, (0.021, 0.0, -0.012))[0] == 1
-    # Only the palm line behind the finger at c - half a (x = 0.008, from
-    # z = c - finger_length = 0.015 down) passes through the cube; that finger
-    # (z from 0.040 to 0.015), the other one and the middle line do not.
+    # Only the finger's tip region meets the cube's bottom face: the finger
+    # spans x in [-0.010, -0.006] and z in [-0.031, -0.006]; the palm
+    # (z <= -0.031) and the other finger (x >= 0.054) are clear.
+    assert _close(g, (0.024, 0.0, -0.011))[0] == 1
+    # Only the palm meets the cube: at c = (0.038, 0, 0.035) it spans x in
+    # [0.004, 0.072] and z in [-0.085, 0.015]; the near finger (x in [0.004,
+    # 0.008], z from 0.015 up) is above the cube.
     assert _close(g, (0.038, 0.0, 0.035))[0] == 1
-    # The finger's tip above the cube, its body through the top face: the
-    # lines run from the tip back along -b; approach along +z, then along +y.
-    assert _close(g, (0.021, 0.0, 0.012))[0] == 1
-    assert _close(g, (0.021, 0.012, 0.0), b=(0.0, 1.0, 0.0))[0] == 1
-    # The same along y (each component of the lines' starts is used).
+    # A finger's body through the cube, approaching along +z and along +y.
+    assert _close(g, (0.024, 0.0, 0.012))[0] == 1
+    assert _close(g, (0.024, 0.012, 0.0), b=(0.0, 1.0, 0.0))[0] == 1
+    # The same along y (each component of the boxes' frame is used).
     assert _close(g, (0.0, 0.038, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
     assert _close(g, (0.0, -0.038, 0.035), a=(0.0, 1.0, 0.0))[0] == 1
+
+
+def test_a_finger_s_outer_side_and_the_palm_s_edge_collide():
+    """Parts of the hand that lines on the pads' inner faces and the palm's
+    centre line do not reach: the physics check's gripper has them."""
+    # A wall 8 mm thick (|x| < 0.004), the jaws centred 36 mm off it: the
+    # near pad's face is 2 mm clear of the wall, its finger's outer 3 mm
+    # (x from 0.001) in it. Without the finger's depth the jaws would meet
+    # nothing (code 2).
+    wall = _surface(np.abs(_nodes()[0]) - 0.004)
+    grip = GRIP.copy()
+    grip[6] = 0.005
+    assert _close(wall, (0.036, 0.0, 0.0), grip=grip)[0] == 1
+    grip[6] = 0.001
+    assert _close(wall, (0.036, 0.0, 0.0), grip=grip)[0] == 2
+    # The palm's edge: 10 mm across (y in [0.007, 0.017] at c_y = 0.012), so
+    # 3 mm of it is over the cube, while the jaws' axis (y = 0.012) misses it.
+    g = _surface(_cube())
+    assert _close(g, (0.0, 0.012, 0.025))[0] == 1
+    assert _close(g, (0.0, 0.012, 0.0))[0] == 2
 
 
 def test_close_jaws_along_a_tilted_axis():
