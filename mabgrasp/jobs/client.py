@@ -25,6 +25,7 @@ import os
 import shlex
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from mabgrasp.errors import (
     AuthError,
@@ -139,6 +140,12 @@ class Client:
         """The job server's URL."""
         return self._address
 
+    @property
+    def sdk(self) -> Any:
+        """Ray's ``JobSubmissionClient`` for this server (call it inside
+        :meth:`sdk_errors`)."""
+        return self._sdk
+
     def __repr__(self) -> str:
         return f"Client({self._address!r})"
 
@@ -156,11 +163,11 @@ class Client:
             ) from None
         from ray.job_submission import JobSubmissionClient
 
-        with self._errors():
+        with self.sdk_errors():
             return JobSubmissionClient(self._address, headers=self._headers)
 
     @contextlib.contextmanager
-    def _errors(self, job_id: str | None = None) -> Iterator[None]:
+    def sdk_errors(self, job_id: str | None = None) -> Iterator[None]:
         """Turn Ray SDK exceptions into mabgrasp's one-line errors."""
         import requests
         from ray.exceptions import AuthenticationError
@@ -292,7 +299,7 @@ class Client:
             kwargs = {}
             if working_dir is not None:
                 kwargs["runtime_env"] = {"working_dir": working_dir}
-            with self._errors():
+            with self.sdk_errors():
                 job_id = self._sdk.submit_job(
                     entrypoint=entrypoint,
                     entrypoint_num_cpus=num_cpus,
@@ -322,7 +329,7 @@ class Client:
 
     def jobs(self) -> list[JobRecord]:
         """All submitted jobs the cluster knows of, oldest first."""
-        with self._errors():
+        with self.sdk_errors():
             details = self._sdk.list_jobs()
         records = [JobRecord._from_ray(d) for d in details if d.submission_id]
         return sorted(records, key=lambda r: (r.submitted_at or 0.0, r.id))

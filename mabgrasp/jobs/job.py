@@ -35,9 +35,10 @@ class JobClient(Protocol):
     @property
     def address(self) -> str: ...
 
-    _sdk: Any
+    @property
+    def sdk(self) -> Any: ...
 
-    def _errors(self, job_id: str | None = None) -> AbstractContextManager[None]: ...
+    def sdk_errors(self, job_id: str | None = None) -> AbstractContextManager[None]: ...
 
 
 class Job:
@@ -64,8 +65,8 @@ class Job:
 
     def info(self) -> JobRecord:
         """Status, entrypoint, times and Ray's message."""
-        with self._client._errors(self._id):
-            return JobRecord._from_ray(self._client._sdk.get_job_info(self._id))
+        with self._client.sdk_errors(self._id):
+            return JobRecord._from_ray(self._client.sdk.get_job_info(self._id))
 
     def status(self) -> str:
         """PENDING, RUNNING, SUCCEEDED, FAILED or STOPPED.
@@ -75,14 +76,14 @@ class Job:
         JobError
             No such job on the cluster.
         """
-        with self._client._errors(self._id):
-            s = self._client._sdk.get_job_status(self._id)
+        with self._client.sdk_errors(self._id):
+            s = self._client.sdk.get_job_status(self._id)
         return str(getattr(s, "value", s))
 
     def logs(self) -> str:
         """Everything the job printed so far."""
-        with self._client._errors(self._id):
-            return self._client._sdk.get_job_logs(self._id)
+        with self._client.sdk_errors(self._id):
+            return self._client.sdk.get_job_logs(self._id)
 
     def follow_logs(self) -> Iterator[str]:
         """Yield the job's output as it comes, until the job ends."""
@@ -91,12 +92,12 @@ class Job:
         import aiohttp
 
         self.status()  # a clear JobError for an unknown id, before the websocket
-        stream = self._client._sdk.tail_job_logs(self._id)
+        stream = self._client.sdk.tail_job_logs(self._id)
         loop = asyncio.new_event_loop()
         try:
             while True:
                 try:
-                    with self._client._errors(self._id):
+                    with self._client.sdk_errors(self._id):
                         chunk = loop.run_until_complete(stream.__anext__())
                 except StopAsyncIteration:
                     return
@@ -140,8 +141,8 @@ class Job:
 
     def cancel(self) -> bool:
         """Ask the cluster to stop the job. False if it had already ended."""
-        with self._client._errors(self._id):
-            return bool(self._client._sdk.stop_job(self._id))
+        with self._client.sdk_errors(self._id):
+            return bool(self._client.sdk.stop_job(self._id))
 
     def error(self) -> str:
         """Why the job failed: the last error line of its logs (or Ray's message)."""

@@ -108,7 +108,7 @@ def test_missing_token_message_gives_a_command_line_hint():
 
     client = Client.__new__(Client)  # no server: only the error translation is tested
     client._address = "http://127.0.0.1:8265"
-    with pytest.raises(AuthError) as info, client._errors():
+    with pytest.raises(AuthError) as info, client.sdk_errors():
         raise AuthenticationError("no token")
     msg = str(info.value)
     assert "token=" not in msg
