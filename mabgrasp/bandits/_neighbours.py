@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -31,6 +32,41 @@ import numpy as np
 #: Cells and bins are 1/_SUB of the reach, scanned +-_SUB: fewer candidates
 #: than cells of the whole reach scanned +-1 (25/4 against 9 reach^2 in area).
 _SUB = 2
+
+
+class Buckets(NamedTuple):
+    """The cell list of :func:`buckets`: what every walk reads.
+
+    Attributes
+    ----------
+    es : (K, 4) float64
+        The scaled embedding in bucket order.
+    key : (K,) int64
+        Bucket of each sorted position.
+    order : (K,) int64
+        Arm at each sorted position.
+    start : (nx ny nb + 1,) int64
+        First sorted position of each bucket.
+    boxes : (n_buckets, 8) or (0, 8) float64
+        The buckets' bounding boxes (:func:`_boxes`), or none (no pruning).
+    nx, ny, nb : int
+        Cells along x and y, angle bins.
+    sub : int
+        Scan half-width in cells and bins.
+    wrap : bool
+        Whether angle bins wrap around.
+    """
+
+    es: np.ndarray
+    key: np.ndarray
+    order: np.ndarray
+    start: np.ndarray
+    boxes: np.ndarray
+    nx: int
+    ny: int
+    nb: int
+    sub: int
+    wrap: bool
 
 
 @numba.njit(cache=True)
@@ -68,7 +104,7 @@ def _boxes(es, key, n_buckets):
     return out
 
 
-def buckets(cfg, x, emb: np.ndarray, r: float) -> tuple:
+def buckets(cfg, x, emb: np.ndarray, r: float) -> Buckets:
     """The cell list at reach ``r``.
 
     Parameters
@@ -82,13 +118,9 @@ def buckets(cfg, x, emb: np.ndarray, r: float) -> tuple:
 
     Returns
     -------
-    tuple
-        ``(es, key_s, order, start, boxes, nx, ny, nb, sub, wrap)``: the
-        embedding (K, 4) and bucket keys (K,) in bucket order, that order (K,)
-        int64, the bucket starts (nx ny nb + 1,) int64, the buckets' bounding
-        boxes (:func:`_boxes`; (0, 8) when there are over ``4 K + 1024``
-        buckets, to bound the memory), the grid size, the scan half-width
-        ``sub`` and whether angle bins wrap around.
+    Buckets
+        Boxes are left out ((0, 8)) when there are over ``4 K + 1024``
+        buckets, to bound the memory.
     """
     k = x.n_arms
     sub = _SUB
@@ -117,7 +149,7 @@ def buckets(cfg, x, emb: np.ndarray, r: float) -> tuple:
     key_s = np.ascontiguousarray(key[order])
     n_buckets = nx * ny * nb
     boxes = _boxes(es, key_s, n_buckets) if n_buckets <= 4 * k + 1024 else np.empty((0, 8))
-    return es, key_s, order, start, boxes, nx, ny, nb, sub, wrap
+    return Buckets(es, key_s, order, start, boxes, nx, ny, nb, sub, wrap)
 
 
 #: Modes of :func:`_walk`: count a row; fill it; count the pairs after the
@@ -185,8 +217,9 @@ def _far(es, r2, p, boxes, bucket):
 
 
 @numba.njit(cache=True)
-def _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, mode, idx, d2s, order, both):
-    """The neighbours of sorted position ``p`` other than itself, as
+def _walk(g, r2, p, mode, idx, d2s, both):
+    """The neighbours of sorted position ``p`` (in the cell list ``g``, a
+    :class:`Buckets`) other than itself, as
     :func:`_pairs` takes them in ``mode`` (``_BOTH``: only those after ``p``).
     Returns their count.
 
@@ -195,6 +228,8 @@ def _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, mode, idx, d2s, o
     buckets whose bounding box is out of reach are skipped (~30% of the
     candidate pairs at K = 100,000).
     """
+    es, key, order, start, boxes = g.es, g.key, g.order, g.start, g.boxes
+    nx, ny, nb, sub, wrap = g.nx, g.ny, g.nb, g.sub, g.wrap
     b = key[p]
     ab = b % nb
     cy = (b // nb) % ny
@@ -244,8 +279,9 @@ def _walk(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, mode, idx, d2s, o
 
 
 @numba.njit(cache=True)
-def count_rows(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, rows):
-    """Row lengths (the arm itself included) of the sorted positions ``rows``.
+def count_rows(g, r2, rows):
+    """Row lengths (the arm itself included) of the sorted positions ``rows``
+    of the cell list ``g``.
 
     Returns
     -------
@@ -254,40 +290,21 @@ def count_rows(es, r2, key, start, boxes, nx, ny, nb, sub, wrap, rows):
     out = np.empty(rows.shape[0], np.int64)
     no_i, no_d, no_o = np.empty(0, np.int32), np.empty(0), np.empty(0, np.int64)
     for q in range(rows.shape[0]):
-        out[q] = 1 + _walk(
-            es,
-            r2,
-            key,
-            start,
-            boxes,
-            nx,
-            ny,
-            nb,
-            sub,
-            wrap,
-            rows[q],
-            _COUNT,
-            no_i,
-            no_d,
-            no_o,
-            no_o,
-        )
+        out[q] = 1 + _walk(g, r2, rows[q], _COUNT, no_i, no_d, no_o)
     return out
 
 
 @numba.njit(cache=True)
-def count_all(es, r2, key, start, boxes, nx, ny, nb, sub, wrap):
+def count_all(g, r2):
     """Every row's length (the arm itself included), by sorted position: (K,)
     int64. Each pair is examined once and counted into both its rows, half the
     work of :func:`count_rows` on every row, with writes to a (K,) array that
     stays in cache (serial: the other end is another row's count)."""
-    k = es.shape[0]
+    k = g.es.shape[0]
     both = np.ones(k, np.int64)
-    no_i, no_d, no_o = np.empty(0, np.int32), np.empty(0), np.empty(0, np.int64)
+    no_i, no_d = np.empty(0, np.int32), np.empty(0)
     for p in range(k):
-        both[p] += _walk(
-            es, r2, key, start, boxes, nx, ny, nb, sub, wrap, p, _BOTH, no_i, no_d, no_o, both
-        )
+        both[p] += _walk(g, r2, p, _BOTH, no_i, no_d, both)
     return both
 
 
@@ -300,40 +317,21 @@ def _alloc(nnz):
 
 
 @numba.njit(cache=True, nogil=True)
-def _fill_block(
-    es, r2, key, start, boxes, nx, ny, nb, sub, wrap, order, indptr, idx, weights, p0, p1
-):
+def _fill_block(g, r2, indptr, idx, weights, p0, p1):
     """Fill the rows of sorted positions ``p0 <= p < p1`` (GIL released)."""
     for p in range(p0, p1):
-        i = order[p]
+        i = g.order[p]
         lo, hi = indptr[i], indptr[i + 1]
         idx[lo] = i
         weights[lo] = 1.0
         d2s = np.empty(hi - lo - 1)
-        _walk(
-            es,
-            r2,
-            key,
-            start,
-            boxes,
-            nx,
-            ny,
-            nb,
-            sub,
-            wrap,
-            p,
-            _FILL,
-            idx[lo + 1 : hi],
-            d2s,
-            order,
-            order,
-        )
+        _walk(g, r2, p, _FILL, idx[lo + 1 : hi], d2s, g.order)
         # The weights of the entries kept only: exp is the costliest step.
         for q in range(hi - lo - 1):
             weights[lo + 1 + q] = math.exp(-0.5 * d2s[q])
 
 
-def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = None) -> tuple:
+def fill_rows(grid: Buckets, r2: float, indptr: np.ndarray, workers: int | None = None) -> tuple:
     """The CSR rows of every arm.
 
     Blocks of rows go to ``workers`` threads as each thread comes free, so a
@@ -344,7 +342,7 @@ def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = 
 
     Parameters
     ----------
-    grid : tuple
+    grid : Buckets
         From :func:`buckets`.
     r2 : float
         Squared reach.
@@ -360,9 +358,8 @@ def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = 
     weights : (nnz,) float32
         ``k(i, j)`` rounded to float32 (the arm itself first, weight 1).
     """
-    es, key, order, start, boxes, nx, ny, nb, sub, wrap = grid
     idx, weights = _alloc(int(indptr[-1]))
-    k = order.shape[0]
+    k = grid.order.shape[0]
     step = max(256, -(-k // 64))
     blocks = [(p0, min(p0 + step, k)) for p0 in range(0, k, step)]
     if workers is None:
@@ -378,24 +375,7 @@ def fill_rows(grid: tuple, r2: float, indptr: np.ndarray, workers: int | None = 
         )
 
     def run(block):
-        _fill_block(
-            es,
-            r2,
-            key,
-            start,
-            boxes,
-            nx,
-            ny,
-            nb,
-            sub,
-            wrap,
-            order,
-            indptr,
-            idx,
-            weights,
-            block[0],
-            block[1],
-        )
+        _fill_block(grid, r2, indptr, idx, weights, block[0], block[1])
 
     if workers <= 1 or len(blocks) == 1:
         for block in blocks:

@@ -302,20 +302,16 @@ def neighbour_lists(cfg: KernelConfig, x: GraspFeatures) -> NeighbourLists:
     if m is not None and k > m:
         rows = np.random.default_rng(0).permutation(k)[: min(k, 2000)]
         for _ in range(8):
-            es, key_s, order, start, boxes, nx, ny, nb, sub, wrap = grid
-            mean = float(
-                count_rows(es, r * r, key_s, start, boxes, nx, ny, nb, sub, wrap, rows).mean()
-            )
+            mean = float(count_rows(grid, r * r, rows).mean())
             if mean <= m:
                 break
             # Row lengths grow about as the cube of the reach (centres on an
             # area, angles on a circle).
             r *= 0.97 * (m / mean) ** (1.0 / 3.0)
             grid = buckets(cfg, x, emb, r)
-    es, key_s, order, start, boxes, nx, ny, nb, sub, wrap = grid
     r2 = r * r
     counts = np.empty(k, np.int64)
-    counts[order] = count_all(es, r2, key_s, start, boxes, nx, ny, nb, sub, wrap)
+    counts[grid.order] = count_all(grid, r2)
     indptr = np.zeros(k + 1, np.int64)
     np.cumsum(counts, out=indptr[1:])
     indices, weights = fill_rows(grid, r2, indptr)

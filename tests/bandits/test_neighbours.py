@@ -58,10 +58,9 @@ def _build(cfg, x, workers=None, boxes=True):
     r = cfg.radius
     grid = nbr.buckets(cfg, x, emb, r)
     if not boxes:
-        grid = grid[:4] + (np.empty((0, 8)),) + grid[5:]
-    es, key, order, start, bx, nx, ny, nb, sub, wrap = grid
+        grid = grid._replace(boxes=np.empty((0, 8)))
     counts = np.empty(x.n_arms, np.int64)
-    counts[order] = nbr.count_all(es, r * r, key, start, bx, nx, ny, nb, sub, wrap)
+    counts[grid.order] = nbr.count_all(grid, r * r)
     indptr = np.zeros(x.n_arms + 1, np.int64)
     np.cumsum(counts, out=indptr[1:])
     idx, w = nbr.fill_rows(grid, r * r, indptr, workers=workers)
@@ -84,10 +83,9 @@ def test_counts_and_rows_do_not_depend_on_threads_or_box_pruning(fish_problem):
     cfg = KernelConfig(center_scale=2.5, angle_scale=0.3)
     x = _candidates(fish_problem, 3000, seed=5)
     grid, indptr, idx, w = _build(cfg, x, workers=1)
-    es, key, order, start, bx, nx, ny, nb, sub, wrap = grid
-    assert bx.shape[0] == nx * ny * nb  # the pruning is on
-    one_sided = nbr.count_rows(es, cfg.radius ** 2, key, start, bx, nx, ny, nb, sub, wrap,
-                               np.arange(3000, dtype=np.int64))
+    order = grid.order
+    assert grid.boxes.shape[0] == grid.nx * grid.ny * grid.nb  # the pruning is on
+    one_sided = nbr.count_rows(grid, cfg.radius ** 2, np.arange(3000, dtype=np.int64))
     np.testing.assert_array_equal(np.diff(indptr)[order], one_sided)
     # 3000 rows are 12 blocks of 256 for the threads.
     for workers, boxes in ((3, True), (1, False)):
