@@ -21,6 +21,7 @@ __all__ = ["RESULTS_VERSION", "SUFFIXES", "build", "check", "names", "order"]
 #: Mesh file endings (trimesh's loaders).
 SUFFIXES = MESH_SUFFIXES
 
+
 #: The mesh model's results version. History: 1, the first mesh model; 2, the
 #: open hand checked as three boxes (fingers with their depth, the palm's full
 #: cross-section) instead of nine lines, as the physics check builds it.

@@ -29,18 +29,14 @@ from mabgrasp.mesh.candidates import Candidates, grasp_geometry, sample_candidat
 from mabgrasp.mesh.config import MeshConfig
 from mabgrasp.mesh.field import ShapeField, build_field
 from mabgrasp.mesh.grippers import Gripper, load_gripper
-from mabgrasp.mesh.inputs import RESULTS_VERSION
 from mabgrasp.mesh.kernel import CLOSURE_LP, CLOSURE_NGUYEN, MeshKernel
 from mabgrasp.mesh.loading import Mesh, load_mesh
 from mabgrasp.mesh.sampler import MeshRewardSampler
 from mabgrasp.mesh.sdf import SdfGrid, build_sdf
 from mabgrasp.models.contract import ArmFeatures, GraspModel
+from mabgrasp.models.registry import kind_results_tag
 
 __all__ = ["MeshGraspModel", "build", "quaternion_wxyz"]
-
-#: The results version of the model (:data:`mabgrasp.mesh.inputs.RESULTS_VERSION`),
-#: part of the fingerprint.
-MODEL_VERSION = f"mesh-{RESULTS_VERSION}"
 
 
 def quaternion_wxyz(r: np.ndarray) -> np.ndarray:
@@ -259,7 +255,7 @@ class MeshGraspModel(GraspModel):
     def fingerprint(self) -> str:
         payload = json.dumps(
             {
-                "model": MODEL_VERSION,
+                "model": kind_results_tag("mesh"),
                 "mesh": self.mesh.digest,
                 "config": self.config.to_dict(),
                 "gripper": self.gripper.to_dict(),
