@@ -16,8 +16,8 @@ from collections import OrderedDict
 
 import numpy as np
 
-from mabgrasp.errors import ConfigError
 from mabgrasp.mesh.kernel import MeshKernel, evaluate_batch, simulate_batch
+from mabgrasp.models.contract import check_pulls
 from mabgrasp.rng import STREAM_SHAPE, STREAM_SHAPE_INDEPENDENT, normals_block, seed_key
 
 __all__ = ["MeshRewardSampler"]
@@ -113,17 +113,6 @@ class MeshRewardSampler:
         grids = np.concatenate([self._block(int(b)) for b in blocks])
         return grids, inv.astype(np.int64) * BLOCK + pulls % BLOCK
 
-    def _check(self, arms, pulls) -> tuple[np.ndarray, np.ndarray]:
-        arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
-        pulls = np.ascontiguousarray(pulls, dtype=np.int64).ravel()
-        if arms.shape != pulls.shape:
-            raise ConfigError("arms and pulls must have the same length")
-        if arms.size and (arms.min() < 0 or arms.max() >= self.n_arms):
-            raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
-        if arms.size and pulls.min() < 0:
-            raise ConfigError("pull indices must be >= 0")
-        return arms, pulls
-
     def pull(self, arms, pulls) -> np.ndarray:
         """Rewards of the given (arm, pull index) pairs.
 
@@ -139,7 +128,7 @@ class MeshRewardSampler:
         (n,) float64
             1.0 where force closure held on that sample, else 0.0.
         """
-        arms, pulls = self._check(arms, pulls)
+        arms, pulls = check_pulls(arms, pulls, self.n_arms)[:2]
         out = np.empty(arms.size, dtype=np.float64)
         if arms.size:
             grids, slots = self._deltas(arms, pulls)
@@ -150,7 +139,7 @@ class MeshRewardSampler:
         """Jaw closing of each (arm, pull) without the closure test: status
         codes, contacts and normals in the object frame, and friction (see
         :func:`mabgrasp.mesh.kernel.simulate_batch`)."""
-        arms, pulls = self._check(arms, pulls)
+        arms, pulls = check_pulls(arms, pulls, self.n_arms)[:2]
         grids, slots = self._deltas(arms, pulls)
         return simulate_batch(grids, slots, arms, pulls, self.kernel)
 

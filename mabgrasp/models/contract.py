@@ -38,7 +38,15 @@ import numpy as np
 
 from mabgrasp.errors import ConfigError
 
-__all__ = ["ArmFeatures", "CachedRewards", "GraspModel", "LiveRewards", "RewardSource", "model_of"]
+__all__ = [
+    "ArmFeatures",
+    "CachedRewards",
+    "GraspModel",
+    "LiveRewards",
+    "RewardSource",
+    "check_pulls",
+    "model_of",
+]
 
 
 class RewardSource(Protocol):
@@ -265,6 +273,46 @@ class GraspModel(abc.ABC):
         metres needs none.
         """
         return {}
+
+
+def check_pulls(arms: Any, pulls: Any, n_arms: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """The (arm, pull index) pairs of a :meth:`RewardSource.pull`, checked.
+
+    Parameters
+    ----------
+    arms, pulls : (n,) int
+        Arm indices in ``[0, n_arms)`` and pull indices ``>= 0``.
+    n_arms : int
+
+    Returns
+    -------
+    arms, pulls : (n,) int64, contiguous
+    j_hi : int
+        The largest pull index (-1 when there is none).
+
+    Raises
+    ------
+    ConfigError
+        Lengths differ, or an index is out of range.
+    """
+    arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
+    pulls = np.ascontiguousarray(pulls, dtype=np.int64).ravel()
+    if arms.shape != pulls.shape:
+        raise ConfigError("arms and pulls must have the same length")
+    if arms.size == 0:
+        return arms, pulls, -1
+    if arms.size == 1:
+        # Sequential policies pull one at a time: plain scalar checks.
+        a_lo = a_hi = int(arms[0])
+        j_lo = j_hi = int(pulls[0])
+    else:
+        a_lo, a_hi = int(arms.min()), int(arms.max())
+        j_lo, j_hi = int(pulls.min()), int(pulls.max())
+    if a_lo < 0 or a_hi >= n_arms:
+        raise ConfigError(f"arm indices must be in [0, {n_arms})")
+    if j_lo < 0:
+        raise ConfigError("pull indices must be >= 0")
+    return arms, pulls, j_hi
 
 
 def model_of(source: object) -> GraspModel | None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from mabgrasp.errors import ConfigError, check_int
+from mabgrasp.models.contract import check_pulls
 from mabgrasp.models.outcomes import BruteForce, OutcomeTable
 from mabgrasp.planar.quality.reward import (
     LiveInputs,
@@ -175,23 +176,9 @@ class RewardSampler:
         (n,) uint8
             1 where force closure held on that sample.
         """
-        arms = np.ascontiguousarray(arms, dtype=np.int64).ravel()
-        pulls = np.ascontiguousarray(pulls, dtype=np.int64).ravel()
-        if arms.shape != pulls.shape:
-            raise ConfigError("arms and pulls must have the same length")
+        arms, pulls, j_hi = check_pulls(arms, pulls, self.n_arms)
         if arms.size == 0:
             return np.zeros(0, dtype=np.uint8)
-        if arms.size == 1:
-            # Sequential policies pull one at a time: plain scalar checks.
-            a_lo = a_hi = int(arms[0])
-            j_lo = j_hi = int(pulls[0])
-        else:
-            a_lo, a_hi = int(arms.min()), int(arms.max())
-            j_lo, j_hi = int(pulls.min()), int(pulls.max())
-        if a_lo < 0 or a_hi >= self.n_arms:
-            raise ConfigError(f"arm indices must be in [0, {self.n_arms})")
-        if j_lo < 0:
-            raise ConfigError("pull indices must be >= 0")
         out = np.empty(arms.size, dtype=np.uint8)
         if self.crn and j_hi < self.max_cached_shapes:
             # Evaluate straight from the cache: slot of pull j is j.
