@@ -47,7 +47,9 @@ from dataclasses import replace  # noqa: E402
 from multiprocessing import get_context  # noqa: E402
 
 import numpy as np  # noqa: E402
-from paths import OUT  # noqa: E402
+from paths import OUT, source_numba_cache  # noqa: E402
+
+source_numba_cache()
 
 from mabgrasp.experiments.curves import per_run_within, pulls_to_mean_within  # noqa: E402
 from mabgrasp.experiments.output import atomic_write_text  # noqa: E402

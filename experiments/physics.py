@@ -34,7 +34,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from paths import KIMIA99, OCRTOC  # noqa: E402
+from paths import KIMIA99, OCRTOC, source_numba_cache  # noqa: E402
+
+source_numba_cache()
 
 
 def _study(args: tuple) -> dict:
