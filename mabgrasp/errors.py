@@ -45,6 +45,12 @@ class JobError(MabgraspError):
     """A submitted job is unknown, failed, or its result cannot be read."""
 
 
+class PlacementError(ClusterError):
+    """A Ray cluster cannot reserve the placement group a plan's actors need: it is
+    too small for it (raised at once), or too busy to free it within the setup
+    timeout. The message is one line: what was asked and what the cluster has."""
+
+
 class AuthError(ClusterError):
     """The cluster refused the request: missing or wrong authentication token."""
 

@@ -1,21 +1,26 @@
-"""Actor lifecycle: starting and reusing worker actors (:class:`WarmActors`)."""
+"""Actor lifecycle: starting and reusing worker actors and their placement
+groups (:class:`WarmActors`)."""
 
 from __future__ import annotations
 
 import ray
+from ray.util.placement_group import PlacementGroup
 
+from mabgrasp.distributed.placement import DEFAULT_STRATEGY, check_strategy, release
 from mabgrasp.distributed.ray_helpers import kill_actors
 from mabgrasp.distributed.workers import start_workers
 from mabgrasp.errors import ConfigError
 
 __all__ = ["WarmActors", "acquire_workers", "check_warm"]
 
+#: How long a busy cluster may take to free a worker group, unless told.
+SETUP_TIMEOUT_S = 120.0
 
-def acquire_workers(warm: WarmActors | None, n: int, options: dict | None) -> tuple[list, int]:
-    """``n`` worker actors (warm ones, else new) and the source version to load."""
-    if warm is not None:
-        return warm.workers_for(n, options), warm.next_version()
-    return start_workers(n, options=options), 0
+
+def acquire_workers(pool: WarmActors, n: int, options: dict | None,
+                    timeout_s: float = SETUP_TIMEOUT_S) -> tuple[list, int]:
+    """``n`` worker actors of ``pool`` (warm ones, else new) and the source version to load."""
+    return pool.workers_for(n, options, timeout_s), pool.next_version()
 
 
 class WarmActors:
@@ -27,7 +32,19 @@ class WarmActors:
     (tagged with a new version), exactly as after a restart. The same workers
     serve both schemes (sample workers in ``batch``, subset hosts in
     ``split``), one CPU each. ``actor_options`` apply when a worker is first
-    created.
+    created. A plan without warm actors runs on a ``WarmActors`` of its own,
+    closed when it ends.
+
+    The workers' CPUs are reserved in placement groups (one bundle per
+    worker, :mod:`~mabgrasp.distributed.placement`): one group for each set of
+    workers started together, kept as long as those workers and removed by
+    :meth:`close`.
+
+    Parameters
+    ----------
+    strategy : str
+        Placement strategy of the groups (default ``PACK``: see
+        :mod:`~mabgrasp.distributed.placement`).
 
     Example::
 
@@ -36,25 +53,41 @@ class WarmActors:
                 plan_distributed(shape, scheme="split", actors=warm)
     """
 
-    def __init__(self) -> None:
+    def __init__(self, strategy: str = DEFAULT_STRATEGY) -> None:
+        self.strategy = check_strategy(strategy)
         self.workers: list = []
+        self.groups: list[PlacementGroup] = []
         self._version = 0
 
     def next_version(self) -> int:
         self._version += 1
         return self._version
 
-    def workers_for(self, n: int, options: dict | None = None) -> list:
-        """The first ``n`` workers, starting the missing ones with ``options``."""
+    def workers_for(self, n: int, options: dict | None = None,
+                    timeout_s: float = SETUP_TIMEOUT_S) -> list:
+        """The first ``n`` workers, starting the missing ones with ``options`` in a
+        new placement group (reserved within ``timeout_s``).
+
+        Raises
+        ------
+        PlacementError
+            The cluster cannot hold the missing workers' group.
+        """
         if len(self.workers) < n:
-            self.workers += start_workers(n - len(self.workers), first_id=len(self.workers),
-                                          options=options)
+            workers, group = start_workers(n - len(self.workers), first_id=len(self.workers),
+                                           options=options, timeout_s=timeout_s,
+                                           strategy=self.strategy)
+            self.groups.append(group)
+            self.workers += workers
         return self.workers[:n]
 
     def close(self) -> None:
-        """Kill all the actors."""
+        """Kill all the actors and remove their placement groups."""
         kill_actors(self.workers)
+        for group in self.groups:
+            release(group)
         self.workers = []
+        self.groups = []
 
     def __enter__(self) -> WarmActors:
         return self

@@ -57,8 +57,9 @@ class BatchScheme:
         """Acquire the workers and send them the source; warm the policy's kernels."""
         cfg = self.cfg
         self.ctx = ctx
-        self.workers, version = acquire_workers(ctx.warm, cfg.workers,
-                                                ctx.actor_options.get("worker"))
+        self.workers, version = acquire_workers(ctx.pool, cfg.workers,
+                                                ctx.actor_options.get("worker"),
+                                                cfg.setup_timeout_s)
         loads = [w.load.remote(ctx.source_ref, version) for w in self.workers]
         self.pool = SamplePool(self.workers, ctx.source_ref, version,
                                max_in_flight_per_worker=cfg.max_in_flight_per_worker,

@@ -9,7 +9,7 @@ import numpy as np
 import ray
 
 from mabgrasp.distributed.actors import WarmActors, acquire_workers, check_warm
-from mabgrasp.distributed.ray_helpers import check_capacity, kill_actors
+from mabgrasp.distributed.placement import worker_bundle
 from mabgrasp.distributed.sample_pool import SamplePool
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.settings import resolve_source
@@ -88,15 +88,15 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
         js = np.arange(j0, min(n, j0 + block), dtype=np.int64) + int(start)
         for a0 in range(0, arms.size, per_arm_chunk):
             batches.append(((j0, a0), arms[a0:a0 + per_arm_chunk], js))
+    options = (actor_options or {}).get("worker")
+    worker_bundle(options)  # before Ray: bad actor options fail first
     check_warm(actors)
     session = connect(address)
-    handles: list = []
+    pool = actors if actors is not None else WarmActors()
     try:
-        check_capacity(workers, f"{workers} sample workers")
         t0 = time.perf_counter()
         ref = ray.put(src)
-        handles, version = acquire_workers(actors, workers,
-                                            (actor_options or {}).get("worker"))
+        handles, version = acquire_workers(pool, workers, options)
         pool = SamplePool(handles, ref, version, load=True)
         ray.get([h.warmup.remote() for h in handles], timeout=300)
         setup_s = time.perf_counter() - t0
@@ -110,7 +110,7 @@ def brute_force_distributed(problem, n_samples: int, workers: int = 2, seed: int
         stats = ray.get([h.stats.remote() for h in handles])
     finally:
         if actors is None:
-            kill_actors(handles)
+            pool.close()
         session.shutdown()
     p = out.mean(axis=1)
     return DistributedBruteForce(

@@ -44,14 +44,17 @@ batches are re-sent with the same ``(arm, pull)`` indices; the subsets of a
 restarted host are re-sent their checkpoints and re-run the round.
 
 Resources: every actor that computes is a worker reserving one CPU
-(``num_cpus=1``), so Ray never places more of them on a node than it has
-CPUs; the coordinator is not an actor. It was one (``num_cpus=0``, pinned to
-the driver's node, called by the driver only), and measured against the same
-object in the driver (fish, K = 1000, Thompson, 10,000 pulls, 2 workers,
-seed 0, six interleaved runs each, identical posterior digests; medians):
-batch M = 8, 5.05 s against 3.76 s of plan wall time (0.85-1.8 ms against
-0.05-0.07 ms of driver time a round); split M = 2, 0.79 s against 0.37 s.
-Its round trip earned nothing.
+(``num_cpus=1``) in a bundle of a placement group reserved whole before the
+workers start (:mod:`~mabgrasp.distributed.placement`), so Ray never places
+more of them on a node than it has CPUs, and a cluster too small or too busy
+gives a :class:`~mabgrasp.errors.PlacementError` instead of a plan that
+waits for CPUs with half its workers started. The coordinator is not an
+actor. It was one (``num_cpus=0``, pinned to the driver's node, called by
+the driver only), and measured against the same object in the driver (fish,
+K = 1000, Thompson, 10,000 pulls, 2 workers, seed 0, six interleaved runs
+each, identical posterior digests; medians): batch M = 8, 5.05 s against
+3.76 s of plan wall time (0.85-1.8 ms against 0.05-0.07 ms of driver time a
+round); split M = 2, 0.79 s against 0.37 s. Its round trip earned nothing.
 """
 
 from __future__ import annotations
@@ -68,7 +71,8 @@ from mabgrasp.distributed.actors import WarmActors, check_warm
 from mabgrasp.distributed.batch import BatchScheme
 from mabgrasp.distributed.brute_force import DistributedBruteForce, brute_force_distributed
 from mabgrasp.distributed.coordinator import Coordinator, Verdict
-from mabgrasp.distributed.ray_helpers import check_capacity, kill_actors, node_id
+from mabgrasp.distributed.placement import worker_bundle
+from mabgrasp.distributed.ray_helpers import node_id
 from mabgrasp.distributed.scheme import PlanContext, Scheme, Timing
 from mabgrasp.distributed.session import connect
 from mabgrasp.distributed.settings import DistributedConfig, resolve_source
@@ -126,6 +130,8 @@ class DistributedPlan:
         self.policy = policy
         self.cfg = cfg
         self.warm = warm
+        # The plan's own pool when it has no warm one: closed by teardown.
+        self.pool = warm if warm is not None else WarmActors()
         self.on_round = on_round
         self.progress = progress
         self.actor_options = dict(actor_options or {})
@@ -151,7 +157,7 @@ class DistributedPlan:
             policy=self.policy,
             cfg=self.cfg,
             coordinator=self.coordinator,
-            warm=self.warm,
+            pool=self.pool,
             actor_options=self.actor_options,
             on_round=self._hook,
             on_verdict=self._show,
@@ -162,9 +168,10 @@ class DistributedPlan:
         self.setup_s = time.perf_counter() - t0
 
     def teardown(self) -> None:
-        """Kill every actor this plan started (warm actors are kept for the next plan)."""
+        """Kill every actor this plan started and remove their placement groups
+        (warm actors and theirs are kept for the next plan)."""
         if self.warm is None:
-            kill_actors(self.scheme.actors())
+            self.pool.close()
         self.ctx = None
 
     def actor_nodes(self) -> dict:
@@ -337,8 +344,11 @@ def plan_distributed(
     ConfigError
         Bad parameters (checked before Ray is touched).
     ClusterError
-        The cluster is unreachable or cannot host the actors; nothing is left
-        running.
+        The cluster is unreachable; nothing is left running.
+    PlacementError
+        The cluster cannot reserve the workers' CPUs: at once when it has too
+        few, after ``setup_timeout_s`` when they are busy; nothing is left
+        running or reserved.
     """
     cfg = DistributedConfig(
         scheme=scheme,
@@ -359,6 +369,8 @@ def plan_distributed(
     # Prepared here once, so tables (Gittins') load in the driver and travel with
     # the policy, instead of each actor looking for a disk cache other nodes lack.
     pol.prepare(PolicyContext.for_source(src, cfg.max_pulls, seed=seed))
+    for role_options in (actor_options or {}).values():
+        worker_bundle(role_options)  # before Ray: bad actor options fail first
     check_warm(actors)
     session = connect(address)
     run = None
@@ -372,7 +384,6 @@ def plan_distributed(
             actor_options=actor_options,
             warm=actors,
         )
-        check_capacity(run.scheme.cpus(), f"{run.scheme.cpus()} worker actors")
         run.setup()
         result = run.run()
     finally:

@@ -3,7 +3,6 @@
 Failure classification (:data:`SYSTEM_FAILURES`, :func:`get_each`), waiting for
 actors with a timeout (:func:`wait_ready`), asking actors for their counters
 after a plan (:func:`collect_stats`), killing actors (:func:`kill_actors`),
-checking that the cluster has the CPUs a plan reserves (:func:`check_capacity`),
 the node this process runs on (:func:`node_id`) and the compact wire form of
 index arrays (:func:`compact_indices`).
 """
@@ -18,7 +17,7 @@ import ray
 
 from mabgrasp.errors import ClusterError
 
-__all__ = ["SYSTEM_FAILURES", "check_capacity", "collect_stats", "compact_indices",
+__all__ = ["SYSTEM_FAILURES", "collect_stats", "compact_indices",
            "get_each", "kill_actors", "node_id", "wait_ready"]
 
 #: Errors that mean "the actor or its node went away", as opposed to an error
@@ -104,14 +103,6 @@ def kill_actors(actors: Iterable) -> None:
             ray.kill(actor, no_restart=True)
         except Exception:  # already gone, or Ray is shutting down
             pass
-
-
-def check_capacity(cpus: int, what: str) -> None:
-    """Raise :class:`ClusterError` unless the cluster has ``cpus`` CPUs for ``what``."""
-    have = float(ray.cluster_resources().get("CPU", 0.0))
-    if have < cpus:
-        raise ClusterError(f"the Ray cluster has {have:g} CPUs; {what} need {cpus} "
-                           f"(one each)")
 
 
 def node_id() -> str:

@@ -92,8 +92,9 @@ class PlanContext:
     cfg : DistributedConfig
     coordinator : Coordinator
         The global posterior, best arm, stopping rules and trace.
-    warm : WarmActors or None
-        Reuse these workers (and leave them running).
+    pool : WarmActors
+        Where the scheme gets its workers: the caller's warm actors, or the
+        plan's own (closed with their placement groups when the plan ends).
     actor_options : dict
         Extra Ray options by role (``"worker"``, ``"subset"``).
     on_round : callable
@@ -108,7 +109,7 @@ class PlanContext:
     policy: Policy
     cfg: DistributedConfig
     coordinator: Coordinator
-    warm: Any
+    pool: Any
     actor_options: dict
     on_round: Callable[[int], None]
     on_verdict: Callable[[Verdict], None]

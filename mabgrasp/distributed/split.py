@@ -147,8 +147,9 @@ class SplitScheme:
         self.subset_arms = draw_subsets(ctx.policy, ctx.n_arms, m, cfg.seed)
         self._sub_batch = cfg.sub_batch_for(max(a.size for a in self.subset_arms))
         self._policy_ref = ray.put(ctx.policy)
-        self.hosts, self._version = acquire_workers(ctx.warm, self.cpus(),
-                                                    ctx.actor_options.get("subset"))
+        self.hosts, self._version = acquire_workers(ctx.pool, self.cpus(),
+                                                    ctx.actor_options.get("subset"),
+                                                    cfg.setup_timeout_s)
         return [self._host(s).restore_subset.remote(s, 0, self._subset_config(s),
                                                     self._policy_ref,
                                                     (np.ones(a.size), np.ones(a.size)), None)

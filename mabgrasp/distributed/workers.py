@@ -24,9 +24,11 @@ restarted or reused worker be told it holds another plan's source.
 In the split scheme a worker hosts one or more
 :class:`~mabgrasp.distributed.subset.SubsetActor` objects (subset ``s`` on
 worker ``s mod W``), so every actor that computes reserves the CPU it uses
-(``num_cpus=1``) and one pool of warm workers serves both schemes. A subset's
-rounds depend only on ``(seed, subset, round)`` and its checkpoint, never on
-its host, so the answer does not depend on how many workers host the subsets.
+(``num_cpus=1``, in its bundle of the placement group :func:`start_workers`
+reserves first: :mod:`~mabgrasp.distributed.placement`) and one pool of warm
+workers serves both schemes. A subset's rounds depend only on ``(seed,
+subset, round)`` and its checkpoint, never on its host, so the answer does
+not depend on how many workers host the subsets.
 """
 
 from __future__ import annotations
@@ -36,7 +38,15 @@ import time
 
 import numpy as np
 import ray
+from ray.util.placement_group import PlacementGroup
 
+from mabgrasp.distributed.placement import (
+    DEFAULT_STRATEGY,
+    bundle_strategy,
+    release,
+    reserve,
+    worker_bundle,
+)
 from mabgrasp.distributed.ray_helpers import node_id
 from mabgrasp.distributed.subset import StaleStateError, SubsetActor, SubsetRound
 from mabgrasp.errors import MabgraspError, check_int
@@ -220,11 +230,16 @@ SampleWorkerActor = ray.remote(num_cpus=1)(SampleWorker)
 
 
 def start_workers(n: int, *, first_id: int = 0, max_restarts: int = -1,
-                  options: dict | None = None) -> list:
-    """Create ``n`` empty sample-worker actors (``num_cpus=1`` each).
+                  options: dict | None = None, timeout_s: float = 120.0,
+                  strategy: str = DEFAULT_STRATEGY) -> tuple[list, PlacementGroup]:
+    """Reserve a placement group of ``n`` bundles, then start ``n`` empty
+    sample-worker actors in it, worker ``i`` in bundle ``i``.
 
     Load a source with ``ray.get([w.load.remote(ref, version) for w in workers])``
     (or let a :class:`~mabgrasp.distributed.sample_pool.SamplePool` do it).
+    The caller owns the group: :func:`~mabgrasp.distributed.placement.release`
+    it (which also ends the workers) when they are no longer needed
+    (:class:`~mabgrasp.distributed.actors.WarmActors` does).
 
     Parameters
     ----------
@@ -233,19 +248,39 @@ def start_workers(n: int, *, first_id: int = 0, max_restarts: int = -1,
     first_id : int
         Worker id of the first one.
     max_restarts : int
-        Ray restarts a dead worker up to this often (-1: always); the pool then
-        re-sends the source. Calls are not retried by Ray
-        (``max_task_retries=0``): the pool re-submits them to a
-        healthy worker instead of waiting for the restart.
+        Ray restarts a dead worker up to this often (-1: always), in its own
+        bundle; the pool then re-sends the source. Calls are not retried by
+        Ray (``max_task_retries=0``): the pool re-submits them to a healthy
+        worker instead of waiting for the restart.
     options : dict, optional
-        Extra ``.options()`` (for example ``resources`` or a scheduling strategy).
+        Extra ``.options()`` (for example ``resources``); they size each
+        bundle (:func:`~mabgrasp.distributed.placement.worker_bundle`) and
+        may not choose the placement.
+    timeout_s : float
+        How long a busy cluster may take to free the group.
+    strategy : str
+        Placement strategy of the group (default ``PACK``, see
+        :mod:`~mabgrasp.distributed.placement`).
 
     Returns
     -------
-    list of ActorHandle
+    workers : list of ActorHandle
+    group : PlacementGroup
+
+    Raises
+    ------
+    PlacementError
+        The cluster cannot hold the group (nothing is started or left reserved).
     """
     n = check_int("workers", n, 1)
-    opts = {"max_restarts": int(max_restarts), "max_task_retries": 0,
-            "scheduling_strategy": "SPREAD"}
+    opts = {"max_restarts": int(max_restarts), "max_task_retries": 0}
     opts.update(options or {})
-    return [SampleWorkerActor.options(**opts).remote(first_id + i) for i in range(int(n))]
+    pg = reserve(n, worker_bundle(options), timeout_s=timeout_s, strategy=strategy,
+                 what=f"{n} worker actors")
+    try:
+        workers = [SampleWorkerActor.options(**opts, scheduling_strategy=bundle_strategy(pg, i))
+                   .remote(first_id + i) for i in range(n)]
+    except BaseException:
+        release(pg)
+        raise
+    return workers, pg

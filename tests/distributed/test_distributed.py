@@ -2,8 +2,8 @@
 
 Starting an actor costs seconds on this machine, so the plans share one set of
 warm actors (each plan re-sends its source and configuration, as after a
-restart), and several tests check each plan's result. One plan starts and kills
-its own actors, to check that nothing is left behind.
+restart), and several tests check each plan's result. Plans that start and
+kill their own actors, and their placement groups, are in test_reservations.
 """
 
 from __future__ import annotations
@@ -59,12 +59,10 @@ def batch_runs(ray_session, warm, clear_arms):
 
 
 @pytest.fixture(scope="module")
-def split_runs(ray_session, warm, clear_arms):
-    warm_run = _plan(clear_arms, scheme="split", arms_per_round=2, actors=warm)
-    # The warm workers hold the session's 2 CPUs: the fresh ones ask for none.
-    fresh_run = _plan(clear_arms, scheme="split", arms_per_round=2,
-                      actor_options={"subset": {"num_cpus": 0}})
-    return warm_run, fresh_run
+def split_run(ray_session, warm, clear_arms):
+    # Warm or fresh actors give the same answer: test_reservations (fresh
+    # workers need CPUs, which the warm ones hold here).
+    return _plan(clear_arms, scheme="split", arms_per_round=2, actors=warm)
 
 
 def _same(a: PlanResult, b: PlanResult) -> None:
@@ -108,8 +106,8 @@ def test_progress_is_visible_while_running(batch_runs):
     assert later and all(0.0 <= p["ci_low"] <= p["mean"] <= p["ci_high"] <= 1.0 for p in later)
 
 
-def test_split_finds_the_clear_winner_with_a_contest(split_runs):
-    r, _ = split_runs
+def test_split_finds_the_clear_winner_with_a_contest(split_run):
+    r = split_run
     x = r.extra
     assert r.best_arm == BEST_ARM
     assert r.pulls == BUDGET and _counted(r) == BUDGET
@@ -119,11 +117,6 @@ def test_split_finds_the_clear_winner_with_a_contest(split_runs):
     assert x["subsets"] == 2 and sum(x["subset_sizes"]) == 200
     assert x["contest_pulls"] == 150 and BEST_ARM in x["leaders"]
     assert x["subset_restores"] == 0 and x["duplicates_ignored"] == 0
-
-
-def test_split_is_reproducible_with_warm_or_fresh_actors(split_runs):
-    warm_run, fresh_run = split_runs
-    _same(warm_run, fresh_run)
 
 
 def test_split_ttts_three_subsets_stops_on_interval(warm, clear_arms):
@@ -209,6 +202,9 @@ def test_plan_on_a_grasp_problem_uses_the_serial_rewards(warm, small_problem):
     ({"scheme": "star"}, "scheme"),
     ({"max_pulls": 0}, "max_pulls"),
     ({"epsilon": 1.5}, "epsilon"),
+    # A worker computes: it reserves a CPU (a bundle of the placement group).
+    ({"actor_options": {"subset": {"num_cpus": 0}}}, "num_cpus"),
+    ({"actor_options": {"worker": {"scheduling_strategy": "SPREAD"}}}, "scheduling_strategy"),
 ])
 def test_bad_input_is_a_one_line_config_error(clear_arms, kw, match):
     with pytest.raises(ConfigError, match=match) as info:
@@ -270,33 +266,6 @@ def test_connect_rejects_malformed_addresses():
     for bad in ("", "nohost", "host:port", "host:0"):
         with pytest.raises(ConfigError):
             parse_address(bad)
-
-
-@pytest.mark.parametrize("scheme", ["batch", "split"])
-def test_a_plan_kills_the_actors_it_started(ray_session, clear_arms, scheme):
-    # Without warm actors a plan starts its own; after it returns every one of
-    # them is dead. The module's warm actors keep the session's 2 CPUs, so this
-    # plan's worker asks for none (deliberately: test_reservations checks the
-    # CPUs a plan reserves).
-    from ray.exceptions import RayActorError
-
-    started = []
-
-    def grab(plan, r):
-        if not started:
-            started.extend(plan.actors)
-
-    r = _plan(clear_arms, scheme=scheme, workers=1, arms_per_round=2, max_pulls=400,
-              on_round=grab, actor_options={"worker": {"num_cpus": 0},
-                                            "subset": {"num_cpus": 0}})
-    assert r.pulls == 400 and started
-    # ray.kill is asynchronous: an actor may answer a call or two before it goes.
-    for actor in started:
-        deadline = time.monotonic() + 60
-        with pytest.raises(RayActorError):
-            while time.monotonic() < deadline:
-                ray_session.get(actor.node_id.remote(), timeout=60)
-                time.sleep(0.2)
 
 
 @pytest.mark.parametrize("policy", ["thompson", "pruning", "kl-lucb"])
