@@ -9,6 +9,7 @@ Quick start::
     import mabgrasp
     result = mabgrasp.plan("fish", policy="thompson", max_pulls=10_000, seed=0)
     print(result.best_arm, result.p_f, result.ci_low, result.ci_high)
+    same = mabgrasp.plan("fish", config="my.toml")  # = mabgrasp plan fish --config my.toml
 
 ``import mabgrasp`` loads only the error types; the pipeline (numba, scipy,
 OpenCV) and the job client (Ray) load on first use of a name below.
@@ -34,7 +35,7 @@ __version__ = "0.1.0"
 #: Public name -> module that defines it (imported on first access).
 _LAZY = {
     "Planner": "mabgrasp.planning.planner",
-    "plan": "mabgrasp.planning.planner",
+    "plan": "mabgrasp.front",
     "PlanResult": "mabgrasp.planning.result",
     "GraspProblem": "mabgrasp.planar.problem",
     "build_problem": "mabgrasp.planar.problem",

@@ -1,9 +1,10 @@
 """Planning one object from a resolved configuration (:mod:`mabgrasp.config.resolve`).
 
 The one path from a :class:`~mabgrasp.config.resolve.ResolvedConfig` (protocol, file and
-flags already applied) to a plan: ``mabgrasp plan`` of one object and every
-object of a dataset (:mod:`mabgrasp.dataset.tasks`) go through it, so a setting means
-the same on both.
+flags already applied) to a plan: ``mabgrasp plan`` of one object, every
+object of a dataset (:mod:`mabgrasp.dataset.tasks`) and ``mabgrasp.plan(...,
+config=...)`` (:func:`plan_from_config`) go through it, so a setting means
+the same on all of them.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ __all__ = [
     "configured_policy_params",
     "configured_problem",
     "plan_configured",
+    "plan_from_config",
     "plan_spec",
     "policy_kwargs",
 ]
@@ -146,3 +148,44 @@ def plan_spec(cfg, shape_spec, *, progress: bool = False, address: str | None = 
         verify_pulls=stop.verify_pulls,
     )
     return problem, result, None
+
+
+def plan_from_config(shape_spec, config, *, progress: bool = False):
+    """Plan ``shape_spec`` from a configuration, as ``mabgrasp plan SHAPE --config
+    FILE`` does: the same resolution (protocol ``stated`` unless the file
+    names one) and :func:`plan_spec`, so the same seed gives the same best
+    arm, P_F and pulls.
+
+    Parameters
+    ----------
+    shape_spec : str, Path or GraspModel
+    config : str, Path or ResolvedConfig
+        A TOML file (:func:`~mabgrasp.config.resolve.resolve`), or a resolved
+        configuration used as it is.
+    progress : bool
+
+    Returns
+    -------
+    PlanResult
+
+    Raises
+    ------
+    ConfigError
+        The file is missing or invalid, or ``config`` is neither a path nor
+        a :class:`~mabgrasp.config.resolve.ResolvedConfig`.
+    """
+    from pathlib import Path
+
+    from mabgrasp.config.resolve import ResolvedConfig, resolve
+    from mabgrasp.errors import ConfigError
+
+    if isinstance(config, str | Path):
+        cfg = resolve(None, config, None, default_protocol="stated")
+    elif isinstance(config, ResolvedConfig):
+        cfg = config
+    else:
+        raise ConfigError(f"config must be a TOML file or a ResolvedConfig, got "
+                          f"{type(config).__name__}")
+    if isinstance(shape_spec, Path):
+        shape_spec = str(shape_spec)
+    return plan_spec(cfg, shape_spec, progress=progress)[1]
