@@ -23,6 +23,36 @@ if str(PLUGINS) not in sys.path:
     sys.path.insert(0, str(PLUGINS))
 os.environ["PYTHONPATH"] = os.pathsep.join(
     p for p in (str(PLUGINS), os.environ.get("PYTHONPATH", "")) if p)
+os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+
+
+# ``ray_session`` starts one local in-process Ray instance per test session
+# (``address="local"``, so it never attaches to another user's cluster on this
+# machine). The fault-tolerance module needs a multi-node ``Cluster`` of its own:
+# it disconnects this instance for its duration and calls :func:`init_local_ray`
+# again afterwards, so tests running later still find Ray up.
+def init_local_ray() -> None:
+    """The one way these tests start Ray in-process."""
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+
+
+@pytest.fixture(scope="session")
+def ray_session():
+    import ray
+
+    init_local_ray()
+    yield ray
+    if ray.is_initialized():
+        ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def local_ray_init():
+    """:func:`init_local_ray`, for modules that must reconnect after their own cluster."""
+    return init_local_ray
 
 
 @pytest.fixture()
