@@ -85,8 +85,9 @@ def test_kimia_shapes_mostly_have_a_grasp_above_half(kimia_dir):
             s = p.sampler(0)
             screen = s.brute_force(30).p_f
             top = np.argsort(-screen)[:6]
-            # Re-estimate the screened arms on fresh pulls: the screen's max is biased up.
-            best.append(s.brute_force(200, arms=top, start=10_000).p_f.max())
+            # Re-estimate the screened arms on fresh pulls (30..229, disjoint from the
+            # screen's 0..29, so independent of it): the screen's max is biased up.
+            best.append(s.brute_force(200, arms=top, start=30).p_f.max())
     best = np.array(best)
     assert len(best) == 99
     assert (best > 0.5).mean() > 0.5, f"only {(best > 0.5).sum()} of 99 shapes"
