@@ -89,9 +89,13 @@ def test_plan_many_same_answers_for_one_and_two_workers(ray_session, mixed):
     assert runs[0] == runs[1]
 
 
-def test_kill_9_of_the_driver_then_resume_gives_one_line_per_object(kimia_dir, tmp_path):
+def test_kill_9_of_the_driver_then_resume_gives_one_line_per_object(kimia_dir, tmp_path,
+                                                                   ray_session, capsys):
     """The CLI in a subprocess (its own local Ray) is killed with SIGKILL once some
-    lines are written; the rerun completes the file with exactly one line each."""
+    lines are written; the rerun (the same command line, through main() on the
+    session's Ray instance) completes the file with exactly one line each."""
+    from mabgrasp.cli.main import main
+
     files = sorted(os.listdir(kimia_dir))[:14]
     d = tmp_path / "shapes"
     d.mkdir()
@@ -100,9 +104,9 @@ def test_kill_9_of_the_driver_then_resume_gives_one_line_per_object(kimia_dir, t
     out = tmp_path / "r.jsonl"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env["RAY_USAGE_STATS_ENABLED"] = "0"
-    cmd = [sys.executable, "-m", "mabgrasp.cli.main", "plan", str(d), "--grasps", "60",
-           "--max-pulls", "2000", "--grid", "24", "--seed", "5", "--out", str(out),
-           "--no-progress", "--workers", "2"]
+    argv = ["plan", str(d), "--grasps", "60", "--max-pulls", "2000", "--grid", "24",
+            "--seed", "5", "--out", str(out), "--no-progress", "--workers", "2"]
+    cmd = [sys.executable, "-m", "mabgrasp.cli.main", *argv]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     deadline = time.monotonic() + 120
@@ -120,13 +124,15 @@ def test_kill_9_of_the_driver_then_resume_gives_one_line_per_object(kimia_dir, t
         proc.stderr.close()
     before = [r["path"] for r in read_records(out)]
     assert 3 <= len(before) < len(files)
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
+    capsys.readouterr()
+    rc = main(argv)
+    stdout, stderr = capsys.readouterr()
+    assert rc == 0, stderr
     after = [r["path"] for r in read_records(out)]
     assert sorted(after) == sorted(str(d / f) for f in files), "one line per object"
     assert after[: len(before)] == before
     assert f"{len(files) - len(before)} planned, 0 failed, {len(before)} already in" \
-        in done.stdout
+        in stdout
     assert out.read_bytes().endswith(b"\n")
 
 
