@@ -2,9 +2,9 @@
 
 The cluster is started through :func:`mabgrasp.jobs.cluster.start_cluster` (free
 loopback ports, its own temp dir, its own token, a state file under pytest's tmp
-dir, so the user's default state file is never touched) once per session, and
-stopped at the end through :func:`stop_cluster`; teardown then checks that none
-of its processes is left.
+dir, so the user's default state file is never touched) once for the module that
+uses it, and stopped when it ends through :func:`stop_cluster`; teardown then
+checks that none of its processes is left.
 """
 
 from __future__ import annotations
@@ -101,9 +101,11 @@ def kimia() -> Path:
     return KIMIA
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    """A started cluster (:class:`ClusterInfo`) for the whole session."""
+    """A started cluster (:class:`ClusterInfo`) for the module that uses it
+    (test_jobs_e2e.py alone): stopped when that module ends, not left idling
+    beside the rest of the suite."""
     import mabgrasp
     from mabgrasp.jobs.cluster import start_cluster, stop_cluster
 
@@ -137,7 +139,7 @@ def cluster(tmp_path_factory):
             assert not state_file.exists(), "the state file still records a stopped cluster"
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def client(cluster):
     from mabgrasp.jobs import Client
 
