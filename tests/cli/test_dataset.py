@@ -92,7 +92,15 @@ def test_rerun_with_nothing_left_does_not_start_ray(tmp_path, nested):
     assert not _ray_imported(r), "a rerun with nothing left started Ray"
 
 
-def test_rerun_with_stored_failures_exits_1_until_retried(tmp_path, kimia_dir):
+def test_rerun_with_stored_failures_exits_1_until_retried(tmp_path, kimia_dir, capsys):
+    from mabgrasp.cli.main import main
+
+    def plan(*argv: str) -> tuple[int, str]:
+        """``main(argv)`` in this process (Ray is checked in the first run only)."""
+        capsys.readouterr()
+        rc = main(list(argv))
+        return rc, capsys.readouterr().out
+
     d = tmp_path / "mixed"
     d.mkdir()
     name = sorted(p.name for p in kimia_dir.iterdir())[0]
@@ -106,15 +114,15 @@ def test_rerun_with_stored_failures_exits_1_until_retried(tmp_path, kimia_dir):
     assert "1 object failed in an earlier run" in r.stdout and "--retry-failed" in r.stdout
     assert not _ray_imported(r)
     # Retried: planned again (in-process, one object left), a second line appended.
-    r = _cli("plan", str(d), "--out", str(out), "--retry-failed", *SMALL)
-    assert r.returncode == 1 and "0 planned, 1 failed, 1 already in" in r.stdout, r.stdout
+    rc, text = plan("plan", str(d), "--out", str(out), "--retry-failed", *SMALL)
+    assert rc == 1 and "0 planned, 1 failed, 1 already in" in text, text
     recs = [x for x in read_records(out) if x["path"].endswith("text.png")]
     assert len(recs) == 2 and all(x["status"] == "error" for x in recs)
     # The corrupt file fixed: a new file content, planned, and the rerun exits 0.
     shutil.copy(kimia_dir / name, d / "text.png")
-    r = _cli("plan", str(d), "--out", str(out), *SMALL)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "1 planned, 0 failed, 1 already in" in r.stdout
+    rc, text = plan("plan", str(d), "--out", str(out), *SMALL)
+    assert rc == 0, text
+    assert "1 planned, 0 failed, 1 already in" in text
 
 
 def test_retry_failed_needs_out(capsys):
