@@ -133,6 +133,48 @@ def test_free_box_sees_the_object_and_the_grids_edge():
     assert not _box(g, lo, hi, c=(0.0, 0.0, -0.02), frame=(Z, X, Y))
 
 
+def test_a_box_beyond_any_face_of_the_grid_is_free_and_one_touching_it_is_not():
+    """For each face of the grid, a slab of object along it (field -0.01 at
+    the nodes within 0.01 m of the face, +0.01 elsewhere; the clamped field
+    beyond the face reads -0.01). A box 10 mm beyond the face is free; a box
+    whose inner side lies on the face (2^-7 m deep, so the side is exactly the
+    face) touches the slab there and is not. The face's axis is carried by
+    each of the box's three sides in turn (a, e, b)."""
+    hi = ORIGIN + CELL * (N - 1)
+    nodes = _nodes()
+    perms = [(X, Y, Z), (Y, Z, X), (Z, X, Y)]  # side j carries world axis (j + k) % 3
+    w = 2.0**-7
+    for axis in range(3):
+        for side in (-1, 1):
+            beyond = nodes[axis] < -0.03 if side < 0 else nodes[axis] > 0.03
+            g = _surface(np.where(beyond, -0.01, 0.01))
+            c = [0.0, 0.0, 0.0]
+            c[axis] = ORIGIN[axis] if side < 0 else hi[axis]
+            for j in range(3):
+                frame = perms[(axis - j) % 3]
+                assert frame[j][axis] == 1.0
+                lo, up = [-0.005] * 3, [0.005] * 3
+                lo[j], up[j] = (-0.05, -0.01) if side < 0 else (0.01, 0.05)
+                assert _box(g, lo, up, c=tuple(c), frame=frame), (axis, side, j)
+                lo[j], up[j] = (-w, 0.0) if side < 0 else (0.0, w)
+                assert not _box(g, lo, up, c=tuple(c), frame=frame), (axis, side, j)
+
+
+def test_the_free_bound_is_the_box_s_half_diagonal():
+    """On a plane of slope 4 (f = 4 x - 0.04, in the object for x < 0.01; not
+    a distance, so the bound trusts it too far), a box whose centre reads
+    more than its half-diagonal is passed as free unseen, and one whose
+    centre reads less is cut across its long side, whose lower half's centre
+    is in the object. Boxes x in [0, 2h], y and z in [-0.003, 0.003]: the
+    centre reads 4 h - 0.04 against sqrt(h^2 + 2 * 0.003^2)."""
+    g = _surface(_plane(4.0, 0.0, 0.0, -0.04))
+    # h = 0.014: 0.016 > sqrt(0.000214) = 0.01463.
+    assert _box(g, (0.0, -0.003, -0.003), (0.028, 0.003, 0.003))
+    # h = 0.0135: 0.014 < sqrt(0.00020025) = 0.01415; x in [0, 0.0135]
+    # then reads 4 * 0.00675 - 0.04 = -0.013 at its centre.
+    assert not _box(g, (0.0, -0.003, -0.003), (0.027, 0.003, 0.003))
+
+
 def _exact_cube(p):
     q = np.abs(p) - HALF_BOX
     return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
