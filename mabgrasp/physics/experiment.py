@@ -88,6 +88,60 @@ def pick_spread(p_f: np.ndarray, n: int) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
+def policy_picks(model, pulls: int, seed: int) -> dict[str, int]:
+    """The top arm of Thompson sampling and of Dex-Net's rule after ``pulls``."""
+    from mabgrasp.planning.planner import plan
+
+    return {
+        name: plan(model, name, max_pulls=pulls, seed=seed).best_arm
+        for name in ("thompson", "dexnet")
+    }
+
+
+def random_arms(n_arms: int, n: int, seed: int) -> np.ndarray:
+    """``n`` distinct random arms: several, as one is too noisy a baseline (one
+    draw of P_F)."""
+    return generator(seed, TAG_PHYSICS, 2).choice(n_arms, n, replace=False)
+
+
+def studied_arms(chosen: np.ndarray, picks: dict, rand: np.ndarray) -> np.ndarray:
+    """Every arm the study simulates, sorted and unique."""
+    return np.unique(
+        np.concatenate([chosen, np.array(list(picks.values()), np.int64), rand.astype(np.int64)])
+    )
+
+
+def pooled_row(rows: list[dict]) -> dict:
+    """One row of several arms' rows: their arms, mean P_F (and epsilon),
+    and their trials, outcomes and reasons together."""
+    out = {
+        "arm": [r["arm"] for r in rows],
+        "p_f": float(np.mean([r["p_f"] for r in rows])),
+        "trials": sum(r["trials"] for r in rows),
+        "successes": sum(r["successes"] for r in rows),
+        "outcomes": [o for r in rows for o in r["outcomes"]],
+        "reasons": {
+            k: sum(r["reasons"].get(k, 0) for r in rows)
+            for k in sorted({k for r in rows for k in r["reasons"]})
+        },
+    }
+    if all("epsilon" in r for r in rows):
+        out["epsilon"] = float(np.mean([r["epsilon"] for r in rows]))
+    return out
+
+
+def study_rows(
+    row, chosen: np.ndarray, picks: dict, rand: np.ndarray, trials: int, baseline_trials: int
+) -> tuple[list[dict], dict]:
+    """The spread rows (``trials`` each) and the picks' rows (``baseline_trials``
+    each), the random arms pooled into ``picks["random"]``; ``row(arm, n)`` runs
+    one arm's trials."""
+    spread_rows = [row(int(a), trials) for a in chosen]
+    pick_rows = {name: row(int(a), baseline_trials) for name, a in picks.items()}
+    pick_rows["random"] = pooled_row([row(int(a), baseline_trials) for a in rand])
+    return spread_rows, pick_rows
+
+
 def object_study(
     spec: str,
     *,
@@ -127,7 +181,7 @@ def object_study(
     from mabgrasp.physics.scene import build_scene
     from mabgrasp.physics.simulate import TRIAL_START, object_geometry, run_trials, trial_poses
     from mabgrasp.planar.uncertainty import Uncertainty
-    from mabgrasp.planning.planner import as_problem, plan
+    from mabgrasp.planning.planner import as_problem
 
     cfg = config or TrialConfig()
     t0 = time.perf_counter()
@@ -138,21 +192,13 @@ def object_study(
     screen = sampler.brute_force(screen_samples).p_f
     chosen = pick_spread(screen, spread)
     t1 = time.perf_counter()
-    picks = {
-        "thompson": plan(problem, "thompson", max_pulls=pulls, seed=seed).best_arm,
-        "dexnet": plan(problem, "dexnet", max_pulls=pulls, seed=seed).best_arm,
-    }
-    # Several random candidates: one is too noisy a baseline (one draw of P_F).
-    rand = generator(seed, TAG_PHYSICS, 2).choice(problem.n_arms, random_picks, replace=False)
+    picks = policy_picks(problem, pulls, seed)
+    rand = random_arms(problem.n_arms, random_picks, seed)
     eps = ferrari_canny(problem)
     picks["nominal"] = nominal_choice(eps, seed)
     picks["ferrari_canny"] = int(np.argmax(eps))
     t2 = time.perf_counter()
-    arms = np.unique(
-        np.concatenate(
-            [chosen, np.array(list(picks.values()), dtype=np.int64), rand.astype(np.int64)]
-        )
-    )
+    arms = studied_arms(chosen, picks, rand)
     # Refined P_F on pulls the screen never used (its indices start at 0).
     refined = sampler.brute_force(refine_samples, arms=arms, start=1 << 30).p_f
     p_of = {int(a): float(p) for a, p in zip(arms, refined, strict=True)}
@@ -175,21 +221,7 @@ def object_study(
             "reasons": reasons,
         }
 
-    spread_rows = [row(int(a), trials) for a in chosen]
-    pick_rows = {name: row(int(a), baseline_trials) for name, a in picks.items()}
-    rows = [row(int(a), baseline_trials) for a in rand]
-    pick_rows["random"] = {
-        "arm": [r["arm"] for r in rows],
-        "p_f": float(np.mean([r["p_f"] for r in rows])),
-        "epsilon": float(np.mean([r["epsilon"] for r in rows])),
-        "trials": sum(r["trials"] for r in rows),
-        "successes": sum(r["successes"] for r in rows),
-        "outcomes": [o for r in rows for o in r["outcomes"]],
-        "reasons": {
-            k: sum(r["reasons"].get(k, 0) for r in rows)
-            for k in {k for r in rows for k in r["reasons"]}
-        },
-    }
+    spread_rows, pick_rows = study_rows(row, chosen, picks, rand, trials, baseline_trials)
     t4 = time.perf_counter()
     return {
         "shape": str(spec),

@@ -26,11 +26,16 @@ import time
 import numpy as np
 
 from mabgrasp.errors import check_real
-from mabgrasp.physics.baselines import TAG_PHYSICS, nominal_choice
+from mabgrasp.physics.baselines import nominal_choice
 from mabgrasp.physics.config import TrialConfig
-from mabgrasp.physics.experiment import pick_spread
+from mabgrasp.physics.experiment import (
+    pick_spread,
+    policy_picks,
+    random_arms,
+    studied_arms,
+    study_rows,
+)
 from mabgrasp.physics.mesh_scene import MeshSettings
-from mabgrasp.rng import generator
 
 __all__ = ["mesh_object_study", "scaled_mesh_noise"]
 
@@ -164,7 +169,6 @@ def mesh_object_study(
         As :func:`mabgrasp.physics.experiment.object_study`, with ``kind`` "mesh".
     """
     from mabgrasp.physics.mesh_adapter import ferrari_canny_3d, mesh_scene_of, nominal_closure
-    from mabgrasp.planning.planner import plan
 
     cfg = config or TrialConfig()
     t0 = time.perf_counter()
@@ -173,19 +177,14 @@ def mesh_object_study(
     screen = sampler.brute_force(screen_samples)
     chosen = pick_spread(screen, spread)
     t1 = time.perf_counter()
-    picks = {
-        "thompson": plan(model, "thompson", max_pulls=pulls, seed=seed).best_arm,
-        "dexnet": plan(model, "dexnet", max_pulls=pulls, seed=seed).best_arm,
-    }
-    rand = generator(seed, TAG_PHYSICS, 2).choice(model.n_arms, random_picks, replace=False)
+    picks = policy_picks(model, pulls, seed)
+    rand = random_arms(model.n_arms, random_picks, seed)
     closure = nominal_closure(model)
     picks["nominal"] = nominal_choice(closure, seed)
     eps = ferrari_canny_3d(model)
     picks["ferrari_canny"] = int(np.argmax(eps))
     t2 = time.perf_counter()
-    arms = np.unique(
-        np.concatenate([chosen, np.array(list(picks.values()), np.int64), rand.astype(np.int64)])
-    )
+    arms = studied_arms(chosen, picks, rand)
     refined = _p_f(sampler, arms, refine_samples, 1 << 30)
     p_of = {int(a): float(p) for a, p in zip(arms, refined, strict=True)}
     t3 = time.perf_counter()
@@ -204,20 +203,7 @@ def mesh_object_study(
             epsilon=float(eps[arm]),
         )
 
-    spread_rows = [row(int(a), trials) for a in chosen]
-    pick_rows = {name: row(int(a), baseline_trials) for name, a in picks.items()}
-    rows = [row(int(a), baseline_trials) for a in rand]
-    pick_rows["random"] = {
-        "arm": [r["arm"] for r in rows],
-        "p_f": float(np.mean([r["p_f"] for r in rows])),
-        "trials": sum(r["trials"] for r in rows),
-        "successes": sum(r["successes"] for r in rows),
-        "outcomes": [o for r in rows for o in r["outcomes"]],
-        "reasons": {
-            k: sum(r["reasons"].get(k, 0) for r in rows)
-            for k in sorted({k for r in rows for k in r["reasons"]})
-        },
-    }
+    spread_rows, pick_rows = study_rows(row, chosen, picks, rand, trials, baseline_trials)
     t4 = time.perf_counter()
     return {
         "kind": "mesh",
