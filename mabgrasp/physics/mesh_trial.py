@@ -6,7 +6,11 @@ the force from :class:`~mabgrasp.physics.mesh_scene.MeshSettings`):
 1. open check: with the pads fully open, the object must not touch the hand:
    touching a pad or a finger is ``"too_wide"`` (the object does not fit
    between the open fingers there), touching the palm only ``"blocked"`` (the
-   fingers are too short for this approach);
+   fingers are too short for this approach); then the approach: the open hand
+   is swept back along its approach, in steps of :data:`APPROACH_STEP`, until
+   it is clear of the object's bounding sphere, and touching the object
+   anywhere on that path is ``"approach"`` (a robot's hand comes in along its
+   approach, as the grasp model's check of the hand's path assumes);
 2. close, gravity off: the servo's target is fully closed, so the pads close
    at ``close_speed`` and squeeze with ``grip_force`` once they touch, for the
    time to close from the full opening plus 0.2 s; then both pads must touch
@@ -37,6 +41,10 @@ __all__ = ["MeshTrialPose", "run_mesh_trial"]
 
 #: Gravity (m/s^2) once the pads have closed.
 GRAVITY = 9.81
+#: Spacing (m) of the approach check's hand positions: under the palm's and
+#: the fingers' depth along the approach, so the positions' hands overlap and
+#: cover the swept volume.
+APPROACH_STEP = 0.01
 
 
 @dataclass(frozen=True)
@@ -96,6 +104,36 @@ def _contacts(scene: MeshScene) -> tuple[bool, bool]:
     return f, p
 
 
+def _approach_blocked(scene: MeshScene, hand: np.ndarray, quat) -> bool:
+    """Whether the open hand, moved back along its approach from ``hand`` (the
+    grasp pose) until clear of the object's bounding sphere, touches the object
+    on the way (the object held still: a kinematic sweep). Leaves the hand at
+    the grasp pose."""
+    mj = require_mujoco()
+    m, d = scene.model, scene.data
+    r = np.empty(9)
+    mj.mju_quat2Mat(r, np.asarray(quat, dtype=np.float64))
+    approach = r.reshape(3, 3)[:, 1]
+    geoms = np.asarray(scene.object_geoms, dtype=np.int64)
+    reach = float(np.max(np.linalg.norm(d.geom_xpos[geoms] - hand, axis=1) + m.geom_rbound[geoms]))
+    tip = 0.5 * float(scene.gripper.pad_height)
+    b = scene.hand_qpos
+    blocked = False
+    for k in range(1, int(math.ceil((reach + tip) / APPROACH_STEP)) + 1):
+        pos = hand - k * APPROACH_STEP * approach
+        d.qpos[b : b + 3] = pos
+        d.mocap_pos[0] = pos
+        mj.mj_forward(m, d)
+        fingers, palm = _contacts(scene)
+        if fingers or palm:
+            blocked = True
+            break
+    d.qpos[b : b + 3] = hand
+    d.mocap_pos[0] = hand
+    mj.mj_forward(m, d)
+    return blocked
+
+
 def run_mesh_trial(
     scene: MeshScene, pose: MeshTrialPose, *, record_every: int | None = None
 ) -> tuple[TrialOutcome, list]:
@@ -147,6 +185,8 @@ def run_mesh_trial(
         return outcome(False, "too_wide")
     if palm:
         return outcome(False, "blocked")
+    if _approach_blocked(scene, hand, pose.hand_quat):
+        return outcome(False, "approach")
     dt = m.opt.timestep
     d.ctrl[0] = -q_open
     touched = False

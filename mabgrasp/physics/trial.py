@@ -38,6 +38,7 @@ REASONS = (
     "held",
     "too_wide",
     "blocked",
+    "approach",
     "missed",
     "squeezed_out",
     "dropped",

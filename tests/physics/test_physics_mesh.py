@@ -125,6 +125,21 @@ def test_a_palm_in_the_object_is_blocked():
     assert out.reason == "blocked"
 
 
+def test_an_object_on_the_hands_way_in_fails_the_approach():
+    # A 4 cm cube grasped across its faces from above, and a second piece of
+    # the same body 13 cm up: clear of the hand at the grasp pose (the palm
+    # block spans z 4.5-8.5 cm), on its way down (the palm meets it 3.5 cm
+    # back along the approach).
+    lid = np.asarray(trimesh.creation.box(extents=(0.04, 0.04, 0.02)).vertices) + (0, 0, 0.13)
+    scene = build_mesh_scene(_box((0.04, 0.04, 0.04)) + [lid], FRANKA)
+    out, _ = run_mesh_trial(scene, _pose((0.0, 0.0, 0.0)))
+    assert out.reason == "approach", out
+    # The same lid beside the path (8 cm off the approach line) is never met.
+    aside = build_mesh_scene(_box((0.04, 0.04, 0.04)) + [lid + (0.0, 0.08, 0.0)], FRANKA)
+    out, _ = run_mesh_trial(aside, _pose((0.0, 0.0, 0.0)))
+    assert out.reason == "held", out
+
+
 def ring_mesh(h: float = 0.02):
     """A 6 x 6 cm block with a 22 x 40 mm hole, leaving an 8 mm bar (a mug
     handle) at x in [22, 30] mm; ``h`` thick. Non-convex: its hull fills the hole."""
