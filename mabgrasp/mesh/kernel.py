@@ -32,7 +32,8 @@ import numpy as np
 
 from mabgrasp.mesh.closure import fc_lp_into, fc_nguyen, scratch
 from mabgrasp.mesh.jaws import Surface, close_jaws
-from mabgrasp.rng import STREAM_APPROACH, STREAM_FRICTION, STREAM_POSE, normal_pair
+from mabgrasp.rng import STREAM_APPROACH, STREAM_FRICTION, STREAM_POSE
+from mabgrasp.rng import normal_pair as _inlined_normal_pair
 
 __all__ = [
     "CLOSURE_LP",
@@ -113,6 +114,15 @@ class MeshKernel(NamedTuple):
     facets: int
     torsion: float
     closure: int
+
+
+#: A called (not IR-inlined) copy of the counter normals, of one signature:
+#: inlined at the pose draws' eight call sites, or compiled for each call
+#: site's literal argument types, it cost ~2.5-3.5 s of the first compile.
+#: The same arithmetic, so the same draws.
+normal_pair = numba.njit("UniTuple(float64, 2)(uint64, int64, int64, int64, int64)", cache=True)(
+    _inlined_normal_pair.py_func
+)
 
 
 @numba.njit(cache=True)
