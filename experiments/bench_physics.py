@@ -83,7 +83,7 @@ def _sdf_scene(mesh, gripper, cfg):
         build_mesh_scene,
         mesh_scene_xml,
     )
-    from mabgrasp.physics.scene import _fmt
+    from mabgrasp.physics.scene import mjcf_floats as _fmt
 
     mujoco = require_mujoco()
     ref = build_mesh_scene([mesh.vertices], gripper, cfg)
