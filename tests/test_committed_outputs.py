@@ -35,6 +35,20 @@ def test_committed_outputs_are_of_the_current_results_version(protocol):
     assert not stale, f"{protocol}: outputs of another results version: {', '.join(stale)}"
 
 
+@pytest.mark.parametrize("folder", ["mesh", "physics"])
+def test_model_outputs_name_their_model_and_are_current(folder):
+    """The mesh and physics outputs come from one model each: every file has an
+    entry with that model's results tag, and the tag is the model's current one
+    (a change of the mesh model's results makes them stale until rerun)."""
+    d = OUT / folder
+    files = read_provenance(d)
+    assert set(files) == set(outputs(d)), "outputs without an entry, or entries without a file"
+    assert all(str(e.get("model_results", "")).split("-")[0] in ("planar", "mesh")
+               for e in files.values()), "an output without its model's results tag"
+    stale = stale_outputs(d)
+    assert not stale, f"{folder}: outputs of another results version: {', '.join(stale)}"
+
+
 def test_a_model_s_results_tag_makes_its_outputs_stale(tmp_path, monkeypatch):
     import mabgrasp.mesh.inputs as mesh_inputs
     from mabgrasp.experiments.provenance import output_snapshot, stamp_outputs
