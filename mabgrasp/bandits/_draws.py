@@ -41,9 +41,12 @@ def _u(seed, n):
     return float(np.int64(h >> _S11)) * _INV53 + 0.5 * _INV53
 
 
-@numba.njit(inline="always", cache=True)
+@numba.njit(cache=True)
 def _gamma(seed, n, a):
-    """Gamma(a, 1) from uniforms ``n, n + 1, ...``; returns (value, next n)."""
+    """Gamma(a, 1) from uniforms ``n, n + 1, ...``; returns (value, next n).
+
+    Called, not IR-inlined: a Beta draw takes two, and inlining both copies of
+    the rejection loop into every draw's body cost ~1 s of the first compile."""
     if a == math.floor(a) and a <= _SMALL:
         prod = 1.0
         for _ in range(int(a)):
