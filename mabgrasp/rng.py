@@ -8,6 +8,7 @@ from one draw to the next, the sample for (arm k, its j-th pull) does not depend
 on batch sizes, ordering or how many processes share the work.
 """
 
+#: numba cache salt: c3290399111539ef (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

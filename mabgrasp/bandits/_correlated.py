@@ -20,6 +20,7 @@ states would each need a Beta draw of ~75 ns at every decision), and a state
 changes only when a rounded count does.
 """
 
+#: numba cache salt: 25479546fc1a0428 (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

@@ -15,6 +15,7 @@ mix64(seed + n * golden)``, keyed by an integer drawn from the caller's
 draws, so the hashing pipelines.
 """
 
+#: numba cache salt: ecbe316763061735 (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

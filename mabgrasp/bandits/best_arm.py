@@ -1,5 +1,6 @@
 """Best-arm identification policies with confidence bounds: Bayes-UCB and KL-LUCB."""
 
+#: numba cache salt: 3d3f3db2af964e95 (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

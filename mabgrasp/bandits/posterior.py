@@ -1,5 +1,6 @@
 """Beta posteriors of a Bernoulli bandit, held as two ``(K,)`` arrays."""
 
+#: numba cache salt: 16c462b564fb2851 (tools/numba_salt.py)
 from __future__ import annotations
 
 import numba

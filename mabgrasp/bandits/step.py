@@ -5,6 +5,7 @@ all decide with :func:`step` and learn with :func:`apply`, so there is one
 batch-size rule (:func:`batch_size`) and one order of updates.
 """
 
+#: numba cache salt: 3d3f3db2af964e95 (tools/numba_salt.py)
 from __future__ import annotations
 
 import numba

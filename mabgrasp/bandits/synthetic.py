@@ -1,5 +1,6 @@
 """Synthetic Bernoulli arms, for tests and policy studies without grasps."""
 
+#: numba cache salt: ecbe316763061735 (tools/numba_salt.py)
 from __future__ import annotations
 
 import numba

@@ -31,6 +31,7 @@ Tails and quantiles come from :mod:`mabgrasp.bandits._beta`; the packed state
 and its bookkeeping from :mod:`mabgrasp.bandits.thompson_state`.
 """
 
+#: numba cache salt: fb920600d60f6dfc (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

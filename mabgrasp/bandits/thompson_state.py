@@ -9,6 +9,7 @@ changed since the last call. The decision law itself (the thinning argmax) is
 in :mod:`mabgrasp.bandits.thompson_index`.
 """
 
+#: numba cache salt: 16c462b564fb2851 (tools/numba_salt.py)
 from __future__ import annotations
 
 import numba

@@ -9,6 +9,7 @@ the call commented out and store uniform allocation's result under "ucb"
 (``grasp_transfer/compare_bandits.m``), so no figure of the paper shows it.
 """
 
+#: numba cache salt: 3d3f3db2af964e95 (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

@@ -20,6 +20,7 @@ inside ``clear_box_2``, 924 open edges), where the z axis alone reads 20% of
 outside ones.
 """
 
+#: numba cache salt: 38a2d8797c78033e (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

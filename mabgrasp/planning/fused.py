@@ -30,6 +30,7 @@ Python and resumes. Rewards are pure functions of (arm, pull index), so the
 result is the Python loop's.
 """
 
+#: numba cache salt: 47c71499b6cefbda (tools/numba_salt.py)
 from __future__ import annotations
 
 import time

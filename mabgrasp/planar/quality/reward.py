@@ -7,6 +7,7 @@ loop and the benchmarks all pass that structure; adding an uncertainty
 parameter means a field here, its packing, and its use in :func:`evaluate_one`.
 """
 
+#: numba cache salt: 5bc312c6d6de6f48 (tools/numba_salt.py)
 from __future__ import annotations
 
 import math
