@@ -263,20 +263,6 @@ def _simulate(delta, k, j, kern, out, rot):
 
 
 @numba.njit(cache=True)
-def _reward(delta, k, j, kern, out, rot, w, tab, basis):
-    status, mu = _simulate(delta, k, j, kern, out, rot)
-    if status != 0:
-        return 0.0
-    if kern.closure == CLOSURE_NGUYEN:
-        ok = fc_nguyen(out[0:3], out[6:9], out[3:6], out[9:12], mu)
-    else:
-        ok = fc_lp_into(
-            out[0:3], out[6:9], out[3:6], out[9:12], mu, kern.facets, kern.torsion, w, tab, basis
-        )
-    return 1.0 if ok else 0.0
-
-
-@numba.njit(cache=True)
 def evaluate_batch(deltas, slots, arms, pulls, kern, out):
     """Rewards of (``arms[e]``, ``pulls[e]``) on perturbation ``deltas[slots[e]]``.
 
@@ -293,8 +279,29 @@ def evaluate_batch(deltas, slots, arms, pulls, kern, out):
     buf = np.empty(12)
     rot = np.empty((2, 3, 3))
     w, tab, basis = scratch(kern.facets)
+    # The reward is written out here, not in a function of its own: numba
+    # optimises a caller with its callees linked in, so each extra level of
+    # the kernel's call chain cost ~1.3 s of the first compile.
     for e in range(arms.shape[0]):
-        out[e] = _reward(deltas[slots[e]], arms[e], pulls[e], kern, buf, rot, w, tab, basis)
+        status, mu = _simulate(deltas[slots[e]], arms[e], pulls[e], kern, buf, rot)
+        if status != 0:
+            ok = False
+        elif kern.closure == CLOSURE_NGUYEN:
+            ok = fc_nguyen(buf[0:3], buf[6:9], buf[3:6], buf[9:12], mu)
+        else:
+            ok = fc_lp_into(
+                buf[0:3],
+                buf[6:9],
+                buf[3:6],
+                buf[9:12],
+                mu,
+                kern.facets,
+                kern.torsion,
+                w,
+                tab,
+                basis,
+            )
+        out[e] = 1.0 if ok else 0.0
 
 
 @numba.njit(cache=True)
