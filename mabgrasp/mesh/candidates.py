@@ -12,7 +12,7 @@ without collision and both contacts are inside the cones (Nguyen's reading at
 seed gives the same candidates.
 """
 
-#: numba cache salt: afa38abb334bc415 (tools/numba_salt.py)
+#: numba cache salt: 06533584420c700a (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

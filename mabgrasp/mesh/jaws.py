@@ -135,10 +135,10 @@ STACK = 64
 
 
 @numba.njit(cache=True)
-def _free_box(g, c, a, e, b, lo_a, hi_a, lo_e, hi_e, lo_b, hi_b):
+def _free_box(g, c, a, e, b, lo_a, hi_a, lo_e, hi_e, lo_b, hi_b, stack):
     """Whether the box ``c + u_a a + u_e e + u_b b`` (``u`` in
     ``[lo_a, hi_a] x [lo_e, hi_e] x [lo_b, hi_b]``, m; ``a, e, b`` orthonormal)
-    is out of the object.
+    is out of the object; ``stack`` is (:data:`STACK`, 6) scratch.
 
     Bisection on a distance bound: a box whose centre reads more than its
     half-diagonal is free (the field is a distance, so nothing of the object
@@ -148,7 +148,6 @@ def _free_box(g, c, a, e, b, lo_a, hi_a, lo_e, hi_e, lo_b, hi_b):
     near the surface are refined. A box outside the grid is free (nothing of
     the object lies beyond it).
     """
-    stack = np.empty((STACK, 6))
     stack[0, 0], stack[0, 1], stack[0, 2] = lo_a, lo_e, lo_b
     stack[0, 3], stack[0, 4], stack[0, 5] = hi_a, hi_e, hi_b
     top = 1
@@ -235,13 +234,17 @@ def close_jaws(g, grip, c0, c1, c2, a0, a1, a2, b0, b1, b2, out):
     across = 0.5 * pad_w
     # Each finger with its pad: pad_depth thick outside the pad face at
     # +-half, pad_width across, from the tip back to the palm face.
-    if not _free_box(g, c, a, e, b, half, half + depth, -across, across, -fl, tip):
+    # One scratch stack for the three boxes: allocated once a closing.
+    stack = np.empty((STACK, 6))
+    if not _free_box(g, c, a, e, b, half, half + depth, -across, across, -fl, tip, stack):
         return 1
-    if not _free_box(g, c, a, e, b, -half - depth, -half, -across, across, -fl, tip):
+    if not _free_box(g, c, a, e, b, -half - depth, -half, -across, across, -fl, tip, stack):
         return 1
     # The palm, as wide as the open hand with its fingers, and the path the
     # hand came along: its cross-section from the palm face back ``reach``.
-    if not _free_box(g, c, a, e, b, -half - depth, half + depth, -across, across, -fl - reach, -fl):
+    if not _free_box(
+        g, c, a, e, b, -half - depth, half + depth, -across, across, -fl - reach, -fl, stack
+    ):
         return 1
     s1 = _march(
         g, c[0] - half * a[0], c[1] - half * a[1], c[2] - half * a[2], a[0], a[1], a[2], 2.0 * half

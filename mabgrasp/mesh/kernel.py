@@ -22,7 +22,7 @@ moving the object), the jaws close (:mod:`mabgrasp.mesh.jaws`) and the contacts
 are tested for force closure (:mod:`mabgrasp.mesh.closure`).
 """
 
-#: numba cache salt: afa38abb334bc415 (tools/numba_salt.py)
+#: numba cache salt: 06533584420c700a (tools/numba_salt.py)
 from __future__ import annotations
 
 import math

@@ -104,7 +104,8 @@ O3 = (0.0, 0.0, 0.0)
 
 def _box(g, lo, hi, c=O3, frame=(X, Y, Z)):
     """``_free_box`` of ``[lo, hi]`` (per axis of ``frame``) about ``c``."""
-    return jaws._free_box(g, c, *frame, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
+    stack = np.empty((jaws.STACK, 6))
+    return jaws._free_box(g, c, *frame, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2], stack)
 
 
 def test_free_box_sees_the_object_and_the_grids_edge():
