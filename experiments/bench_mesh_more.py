@@ -76,12 +76,9 @@ def _run(argv: list[str], env: dict[str, str]) -> tuple[float, float, subprocess
     return wall, cpu, out
 
 
-def bench_cold_cli(mesh: Path, grasps: int = 1000, pulls: int = 10_000) -> None:
-    """Cold and warm, of one CLI plan."""
-    argv = [
-        sys.executable,
-        "-m",
-        "mabgrasp",
+def _plan_args(mesh: Path, grasps: int, pulls: int) -> list[str]:
+    """``plan`` and its arguments for one quiet JSON plan of ``mesh``."""
+    return [
         "plan",
         str(mesh),
         "--grasps",
@@ -91,6 +88,11 @@ def bench_cold_cli(mesh: Path, grasps: int = 1000, pulls: int = 10_000) -> None:
         "--json",
         "--no-progress",
     ]
+
+
+def bench_cold_cli(mesh: Path, grasps: int = 1000, pulls: int = 10_000) -> None:
+    """Cold and warm, of one CLI plan."""
+    argv = [sys.executable, "-m", "mabgrasp", *_plan_args(mesh, grasps, pulls)]
     print(
         f"mabgrasp plan {mesh.name} ({grasps} grasps, {pulls:,} pulls), each in a fresh "
         f"process (CPU: the process and its children):"
@@ -117,19 +119,7 @@ def bench_cold_cli(mesh: Path, grasps: int = 1000, pulls: int = 10_000) -> None:
 def bench_compile(mesh: Path, grasps: int = 1000, pulls: int = 10_000, top: int = 25) -> None:
     """Per-function compile CPU of a cold CLI plan, everything in one process."""
     env = _env(NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="numba-cold-"))
-    argv = [
-        sys.executable,
-        "-c",
-        _PROFILE,
-        "plan",
-        str(mesh),
-        "--grasps",
-        str(grasps),
-        "--max-pulls",
-        str(pulls),
-        "--json",
-        "--no-progress",
-    ]
+    argv = [sys.executable, "-c", _PROFILE, *_plan_args(mesh, grasps, pulls)]
     load = loadavg()
     wall, _, out = _run(argv, env)
     rows, cpu = [], float("nan")
